@@ -1,0 +1,325 @@
+//! Gmsh `.msh` 4.1 reader (ASCII and binary, through `mshio`) with physical groups.
+//!
+//! The domain is made of the elements of the highest dimension present (triangles/quads for
+//! shells, tetrahedra for volumes). Every physical group becomes a node set (the nodes of its
+//! elements, of any dimension: points and lines name inlets and vents); physical groups of the
+//! domain dimension also become element sets (preform zones, race-tracking channels). Groups
+//! are named by `$PhysicalNames`, or `physical{tag}` when unnamed.
+
+use std::collections::{BTreeMap, HashMap};
+
+use mshio::mshfile::ElementType;
+
+use crate::{DarcyError, Element, Mesh};
+
+/// Reads a mesh from the bytes of a `.msh` 4.1 file. Thickness is 1 m for every element; set
+/// `mesh.thickness` afterwards for shells.
+pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
+    let names = physical_names(bytes)?;
+    let msh = mshio::parse_msh_bytes(bytes).map_err(|err| {
+        let (line, what) = match err.backtrace.first() {
+            Some((rest, kind)) => (line_of(bytes, rest), kind.to_string()),
+            None => (0, "unknown parse error".to_string()),
+        };
+        let context: Vec<String> = err
+            .backtrace
+            .iter()
+            .filter_map(|(_, k)| k.context().map(|c| c.to_string()))
+            .collect();
+        DarcyError::MeshFormat {
+            line,
+            message: format!("{what} (in {})", context.join(" / ")),
+        }
+    })?;
+    let last_line = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
+    let nodes_section = msh
+        .data
+        .nodes
+        .as_ref()
+        .ok_or_else(|| DarcyError::MeshFormat {
+            line: last_line,
+            message: "no $Nodes section".into(),
+        })?;
+    let elements_section = msh
+        .data
+        .elements
+        .as_ref()
+        .ok_or_else(|| DarcyError::MeshFormat {
+            line: last_line,
+            message: "no $Elements section".into(),
+        })?;
+
+    // Physical tags per (dim, entity tag).
+    let mut entity_groups: HashMap<(i32, i32), Vec<i32>> = HashMap::new();
+    if let Some(ent) = &msh.data.entities {
+        for p in &ent.points {
+            entity_groups.insert((0, p.tag), p.physical_tags.clone());
+        }
+        for c in &ent.curves {
+            entity_groups.insert((1, c.tag), c.physical_tags.clone());
+        }
+        for s in &ent.surfaces {
+            entity_groups.insert((2, s.tag), s.physical_tags.clone());
+        }
+        for v in &ent.volumes {
+            entity_groups.insert((3, v.tag), v.physical_tags.clone());
+        }
+    }
+
+    // Nodes: tag -> index.
+    let mut coords = Vec::new();
+    let mut node_index: HashMap<u64, usize> = HashMap::new();
+    let sparse = nodes_section
+        .node_blocks
+        .iter()
+        .any(|b| b.node_tags.is_some());
+    let mut next_tag = nodes_section.min_node_tag;
+    for block in &nodes_section.node_blocks {
+        let mut tags = vec![0u64; block.nodes.len()];
+        match &block.node_tags {
+            Some(map) => {
+                for (&tag, &k) in map {
+                    tags[k] = tag;
+                }
+            }
+            None => {
+                for t in tags.iter_mut() {
+                    *t = next_tag;
+                    next_tag += 1;
+                }
+            }
+        }
+        if sparse && block.node_tags.is_none() {
+            return Err(DarcyError::MeshFormat {
+                line: 0,
+                message: "node block without tags in a sparse-tagged file".into(),
+            });
+        }
+        for (node, tag) in block.nodes.iter().zip(tags) {
+            if node_index.insert(tag, coords.len()).is_some() {
+                return Err(DarcyError::MeshFormat {
+                    line: 0,
+                    message: format!("node tag {tag} defined twice"),
+                });
+            }
+            coords.push([node.x, node.y, node.z]);
+        }
+    }
+
+    let dim_of = |t: ElementType| -> Option<i32> {
+        match t {
+            ElementType::Pnt => Some(0),
+            ElementType::Lin2 => Some(1),
+            ElementType::Tri3 | ElementType::Qua4 => Some(2),
+            ElementType::Tet4 => Some(3),
+            _ => None,
+        }
+    };
+    let mut domain_dim = 0;
+    for block in &elements_section.element_blocks {
+        match dim_of(block.element_type) {
+            Some(d) => domain_dim = domain_dim.max(d),
+            None => {
+                let tag = block.elements.first().map(|e| e.element_tag).unwrap_or(0);
+                return Err(DarcyError::MeshElement { element_tag: tag, message: format!("unsupported element type {:?} (expected point, line2, tri3, quad4 or tet4)", block.element_type) });
+            }
+        }
+    }
+    if domain_dim < 2 {
+        return Err(DarcyError::MeshFormat {
+            line: last_line,
+            message: "no triangle, quadrilateral or tetrahedron elements".into(),
+        });
+    }
+
+    let group_name = |dim: i32, tag: i32| {
+        names
+            .get(&(dim, tag))
+            .cloned()
+            .unwrap_or_else(|| format!("physical{tag}"))
+    };
+    let mut elements = Vec::new();
+    let mut element_tags = Vec::new();
+    let mut node_sets: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    let mut element_sets: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for block in &elements_section.element_blocks {
+        let dim = dim_of(block.element_type).expect("checked above");
+        let groups = entity_groups
+            .get(&(block.entity_dim, block.entity_tag))
+            .cloned()
+            .unwrap_or_default();
+        let needed = match block.element_type {
+            ElementType::Pnt => 1,
+            ElementType::Lin2 => 2,
+            ElementType::Tri3 => 3,
+            _ => 4,
+        };
+        for el in &block.elements {
+            if el.nodes.len() < needed {
+                return Err(DarcyError::MeshElement {
+                    element_tag: el.element_tag,
+                    message: format!("has {} nodes, expected {needed}", el.nodes.len()),
+                });
+            }
+            let mut ids = [0usize; 4];
+            for (k, tag) in el.nodes.iter().take(needed).enumerate() {
+                ids[k] = *node_index.get(tag).ok_or_else(|| DarcyError::MeshElement {
+                    element_tag: el.element_tag,
+                    message: format!("refers to node tag {tag}, which is not defined in $Nodes"),
+                })?;
+            }
+            for &g in &groups {
+                node_sets
+                    .entry(group_name(block.entity_dim, g))
+                    .or_default()
+                    .extend_from_slice(&ids[..needed]);
+            }
+            if dim == domain_dim {
+                let e = elements.len();
+                elements.push(match block.element_type {
+                    ElementType::Tri3 => Element::tri3(ids[0], ids[1], ids[2]),
+                    ElementType::Qua4 => Element::quad4(ids[0], ids[1], ids[2], ids[3]),
+                    _ => Element::tet4(ids[0], ids[1], ids[2], ids[3]),
+                });
+                element_tags.push(el.element_tag);
+                for &g in &groups {
+                    element_sets
+                        .entry(group_name(block.entity_dim, g))
+                        .or_default()
+                        .push(e);
+                }
+            }
+        }
+    }
+    for set in node_sets.values_mut() {
+        set.sort_unstable();
+        set.dedup();
+    }
+    let ne = elements.len();
+    let mut mesh = Mesh::new(coords, elements, vec![1.0; ne]);
+    mesh.node_sets = node_sets;
+    mesh.element_sets = element_sets;
+    mesh.validate().map_err(|err| {
+        let e = match &err {
+            DarcyError::DegenerateElement { element, .. }
+            | DarcyError::InvertedElement { element, .. }
+            | DarcyError::NodeIndex { element, .. } => Some(*element),
+            _ => None,
+        };
+        match e {
+            Some(e) => DarcyError::MeshElement {
+                element_tag: element_tags[e],
+                message: err.to_string(),
+            },
+            None => err,
+        }
+    })?;
+    Ok(mesh)
+}
+
+/// Reads a `.msh` 4.1 file from disk.
+pub fn read_msh_file(path: &std::path::Path) -> Result<Mesh, DarcyError> {
+    let bytes = std::fs::read(path).map_err(|e| DarcyError::MeshFormat {
+        line: 0,
+        message: format!("cannot read {}: {e}", path.display()),
+    })?;
+    read_msh(&bytes)
+}
+
+/// 1-based line number of the position where `rest` starts inside `bytes`.
+fn line_of(bytes: &[u8], rest: &[u8]) -> usize {
+    let offset = bytes.len().saturating_sub(rest.len());
+    bytes[..offset].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// `$PhysicalNames` (always ASCII): (dim, tag) -> name.
+fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, DarcyError> {
+    let mut out = HashMap::new();
+    let key = b"$PhysicalNames";
+    let Some(start) = bytes.windows(key.len()).position(|w| w == key) else {
+        return Ok(out);
+    };
+    let first_line = line_of(bytes, &bytes[start..]);
+    let text = String::from_utf8_lossy(&bytes[start..]);
+    let mut lines = text.lines().skip(1);
+    let count: usize = lines
+        .next()
+        .and_then(|l| l.trim().parse().ok())
+        .ok_or_else(|| DarcyError::MeshFormat {
+            line: first_line + 1,
+            message: "expected the number of physical names".into(),
+        })?;
+    for k in 0..count {
+        let line_no = first_line + 2 + k;
+        let line = lines.next().ok_or_else(|| DarcyError::MeshFormat {
+            line: line_no,
+            message: format!("truncated $PhysicalNames: {k} of {count} names"),
+        })?;
+        let mut it = line.trim().splitn(3, ' ');
+        let bad = || DarcyError::MeshFormat {
+            line: line_no,
+            message: format!("expected `dim tag \"name\"`, found `{line}`"),
+        };
+        let dim: i32 = it.next().and_then(|s| s.parse().ok()).ok_or_else(bad)?;
+        let tag: i32 = it.next().and_then(|s| s.parse().ok()).ok_or_else(bad)?;
+        let name = it
+            .next()
+            .ok_or_else(bad)?
+            .trim()
+            .trim_matches('"')
+            .to_string();
+        out.insert((dim, tag), name);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two triangles on the unit square, inlet = left line, vent = point 3, zone = surface.
+    pub(crate) const SQUARE: &str = "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n3\n1 1 \"inlet\"\n0 2 \"vent\"\n2 3 \"preform\"\n$EndPhysicalNames\n$Entities\n1 1 1 0\n3 1 1 0 1 2\n4 0 0 0 0 1 0 1 1 2 1 -2\n1 0 0 0 1 1 0 1 3 1 4\n$EndEntities\n$Nodes\n3 4 1 4\n0 3 0 1\n1\n1 1 0\n1 4 0 2\n2\n3\n0 0 0\n0 1 0\n2 1 0 1\n4\n1 0 0\n$EndNodes\n$Elements\n3 4 1 4\n0 3 15 1\n1 1\n1 4 1 1\n2 2 3\n2 1 2 2\n3 2 4 1\n4 2 1 3\n$EndElements\n";
+
+    #[test]
+    fn reads_ascii_with_groups() {
+        let m = read_msh(SQUARE.as_bytes()).unwrap();
+        assert_eq!(m.node_count(), 4);
+        assert_eq!(m.element_count(), 2);
+        assert_eq!(m.node_set("inlet").unwrap().len(), 2);
+        assert_eq!(m.node_set("vent").unwrap().len(), 1);
+        assert_eq!(m.element_set("preform").unwrap(), &[0, 1]);
+        let area: f64 = (0..2).map(|e| m.element_geometry(e).unwrap().measure).sum();
+        assert!((area - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn truncated_file_names_a_line() {
+        let cut = &SQUARE[..SQUARE.find("$EndNodes").unwrap() - 6];
+        match read_msh(cut.as_bytes()) {
+            Err(DarcyError::MeshFormat { line, .. }) => assert!(line > 10, "line {line}"),
+            other => panic!("expected a format error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn wrong_node_tag_names_the_element() {
+        let bad = SQUARE.replace("4 2 1 3\n", "4 2 1 9\n");
+        match read_msh(bad.as_bytes()) {
+            Err(DarcyError::MeshElement {
+                element_tag: 4,
+                message,
+            }) => assert!(message.contains("node tag 9"), "{message}"),
+            other => panic!("expected an element error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn degenerate_element_names_the_element() {
+        // Move node 1 to (2, 0): element 3 (nodes 2 4 1) collapses onto y = 0.
+        let bad = SQUARE.replace("1 1 0\n", "2 0 0\n");
+        match read_msh(bad.as_bytes()) {
+            Err(DarcyError::MeshElement { element_tag: 3, .. }) => {}
+            other => panic!("expected a degenerate element error, got {other:?}"),
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! `resinflow check`: parse, validate and summarise a deck without running it.
+
+use crate::EXIT_INPUT;
+use case::{Scene, SphScene};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// Bytes of memory available on this machine (MemAvailable), if known.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// What `check` prints and `run` needs to decide whether to start.
+pub struct SceneSummary {
+    pub lines: Vec<String>,
+    pub memory_bytes: f64,
+}
+
+fn summarise_sph<const D: usize>(s: &SphScene<D>) -> SceneSummary {
+    let n = s.particles.len();
+    let fluid = s
+        .particles
+        .kind
+        .iter()
+        .filter(|k| **k == sph::ParticleKind::Fluid)
+        .count();
+    let memory = n as f64 * sph::Particles::<D>::bytes_per_particle() as f64;
+    let mut lines = vec![
+        format!("case        {} ({}D SPH)", s.name, D),
+        format!("particles   {n} ({fluid} fluid, {} wall)", n - fluid),
+    ];
+    for r in &s.regions {
+        lines.push(format!("  region    {:<20} {:?} {} particles", r.name, r.kind, r.particles));
+    }
+    let h = s.particles.smoothing_length.first().copied().unwrap_or(0.0);
+    lines.push(format!("spacing     dp = {:.4e} m, h = {:.4e} m ({:?})", s.dp, h, s.config.kernel));
+    let c0 = s.config.eos.sound_speed(s.config.eos.rho0);
+    lines.push(format!(
+        "fluid       rho0 = {} kg/m^3, c0 = {:.4} m/s, B = {:.4e} Pa, gamma = {}",
+        s.config.eos.rho0, c0, s.config.eos.b, s.config.eos.gamma
+    ));
+    lines.push(format!("end time    {} s; frames every {} s", s.end_time, s.output.frame_interval));
+    lines.push(format!("memory      about {:.1} MiB ({} B/particle)", memory / 1048576.0, sph::Particles::<D>::bytes_per_particle()));
+    SceneSummary {
+        lines,
+        memory_bytes: memory,
+    }
+}
+
+/// Summary of any scene, with a dt estimate from the solver itself.
+pub fn summarise(scene: Scene) -> Result<(SceneSummary, Scene), String> {
+    fn with_dt<const D: usize>(s: SphScene<D>) -> Result<(SceneSummary, SphScene<D>), String> {
+        let mut summary = summarise_sph(&s);
+        let SphScene {
+            name,
+            particles,
+            config,
+            end_time,
+            output,
+            regions,
+            dp,
+        } = s;
+        let sim = sph::Simulation::new(particles, config).map_err(|e| e.to_string())?;
+        let dt = sim.stable_time_step();
+        summary.lines.push(format!(
+            "time step   dt = {dt:.4e} s at start, about {:.0} steps to the end time",
+            end_time / dt
+        ));
+        let sph::Simulation {
+            particles, config, ..
+        } = sim;
+        Ok((
+            summary,
+            SphScene {
+                name,
+                particles,
+                config,
+                end_time,
+                output,
+                regions,
+                dp,
+            },
+        ))
+    }
+    match scene {
+        Scene::Sph2(s) => with_dt(s).map(|(a, b)| (a, Scene::Sph2(b))),
+        Scene::Sph3(s) => with_dt(s).map(|(a, b)| (a, Scene::Sph3(b))),
+    }
+}
+
+/// Refuses a scene that would not fit this machine's memory, unless forced.
+pub fn memory_check(summary: &SceneSummary, force: bool) -> Result<(), String> {
+    if let Some(avail) = available_memory() {
+        if summary.memory_bytes > 0.9 * avail as f64 && !force {
+            return Err(format!(
+                "the scene needs about {:.1} GiB but this machine has {:.1} GiB available: coarsen solver.dp or pass --force",
+                summary.memory_bytes / 1073741824.0,
+                avail as f64 / 1073741824.0
+            ));
+        }
+    }
+    Ok(())
+}
+
+pub fn main(deck: &Path, set: &[String], force: bool) -> ExitCode {
+    let loaded = match case::load(deck, set) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    let scene = match case::build(&loaded) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    let (summary, _) = match summarise(scene) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {}: {e}", deck.display());
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    for l in &summary.lines {
+        println!("{l}");
+    }
+    if let Err(e) = memory_check(&summary, force) {
+        eprintln!("error: {}: {e}", deck.display());
+        return ExitCode::from(EXIT_INPUT);
+    }
+    println!("deck OK");
+    ExitCode::SUCCESS
+}

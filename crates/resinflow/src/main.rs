@@ -1,0 +1,80 @@
+//! `resinflow`: the command line. A thin layer: parse arguments, load decks, call the drivers.
+
+mod check;
+mod run;
+mod validate;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Exit code for bad input (deck, mesh, arguments).
+pub const EXIT_INPUT: u8 = 2;
+/// Exit code for a run that stopped on a runtime failure (instability, I/O).
+pub const EXIT_RUNTIME: u8 = 1;
+
+#[derive(Parser)]
+#[command(name = "resinflow", version, about = "Liquid Composite Molding simulator (SPH, Darcy CV/FE, explicit FE)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a case deck; results go to out/<case>/ (or [output] dir).
+    Run {
+        deck: PathBuf,
+        /// Override a deck value, e.g. --set solver.dp=0.005 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Run even if the memory estimate exceeds this machine's available memory.
+        #[arg(long)]
+        force: bool,
+        /// Output folder (overrides [output] dir).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Parse and validate a deck, print the scene summary (counts, h, dt, memory).
+    Check {
+        deck: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Run the verification cases and print the table; non-zero exit on any FAIL.
+    Validate {
+        /// Coarse, fast versions (what the test suite runs).
+        #[arg(long)]
+        quick: bool,
+        /// Only cases whose name contains this text.
+        name: Option<String>,
+        /// List the cases and exit.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Throughput benchmarks on this machine.
+    Bench {
+        /// Smaller sizes only.
+        #[arg(long)]
+        quick: bool,
+        /// Only benchmarks whose name contains this text.
+        name: Option<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            deck,
+            set,
+            force,
+            out,
+        } => run::main(&deck, &set, force, out),
+        Command::Check { deck, set, force } => check::main(&deck, &set, force),
+        Command::Validate { quick, name, list } => validate::main(quick, name.as_deref(), list),
+        Command::Bench { quick, name } => validate::bench(quick, name.as_deref()),
+    }
+}

@@ -1,0 +1,180 @@
+//! Simulation configuration: a plain struct with public fields.
+
+use crate::eos::Murnaghan;
+use crate::kernel::KernelKind;
+use crate::terms::{ArtificialViscosity, Viscosity};
+use crate::SphError;
+use nalgebra::SVector;
+
+/// A plane of symmetry treated with mirror particles (Morris 1997, paper section 4.3).
+///
+/// Every particle within the kernel support on the fluid side of the plane gets a ghost at the
+/// reflected position `r' = r - 2 ((r - point) . n) n` with reflected velocity
+/// `u' = u - 2 (u . n) n` (and reflected viscous stress `R tau R`, `R = I - 2 n n^T`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MirrorPlane<const D: usize> {
+    /// A point of the plane (m).
+    pub point: SVector<f64, D>,
+    /// Normal pointing into the fluid (normalised by `Simulation::new`).
+    pub normal: SVector<f64, D>,
+}
+
+/// How the particle loops run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Execution {
+    /// rayon parallel loops (gather form: results are identical to `Sequential`).
+    #[default]
+    Parallel,
+    /// Plain sequential loops.
+    Sequential,
+}
+
+/// Everything a [`crate::Simulation`] needs besides the particles (SI units).
+#[derive(Debug, Clone)]
+pub struct SphConfig<const D: usize> {
+    /// Smoothing kernel (support 2h).
+    pub kernel: KernelKind,
+    /// Equation of state (eq 15).
+    pub eos: Murnaghan,
+    /// Physical viscosity law for the stress of eq 6 / 18 (inviscid: `-p I` only).
+    pub viscosity: Viscosity,
+    /// Monaghan artificial viscosity `alpha`, `beta`.
+    pub artificial_viscosity: ArtificialViscosity,
+    /// XSPH `epsilon` (eq 26); 0 disables.
+    pub xsph_epsilon: f64,
+    /// Body force per unit mass (m/s^2), e.g. gravity.
+    pub gravity: SVector<f64, D>,
+    /// Acoustic CFL factor: `dt <= cfl_factor * h / (c + |u|)`.
+    pub cfl_factor: f64,
+    /// Viscous factor: `dt <= viscous_factor * h^2 rho / mu`.
+    pub viscous_factor: f64,
+    /// Body-force factor: `dt <= force_factor * sqrt(h / |a|)`.
+    pub force_factor: f64,
+    /// Upper bound of the time step (s).
+    pub max_dt: Option<f64>,
+    /// Periodic axes: `Some((lo, hi))` (m).
+    pub periodic: [Option<(f64, f64)>; D],
+    /// Planes of symmetry (mirror particles).
+    pub mirror_planes: Vec<MirrorPlane<D>>,
+    /// Evolve `h = h0 (rho0 / rho)^(1/D)` per fluid particle.
+    pub variable_smoothing_length: bool,
+    /// Reorder particles by cell every this many steps (0: never).
+    pub reorder_interval: u64,
+    /// A fluid speed above this (m/s) stops the run with `SphError::Unstable`.
+    pub max_speed: f64,
+    /// Optional box `(min, max)` (m); fluid particles outside it are counted as escaped.
+    pub domain: Option<(SVector<f64, D>, SVector<f64, D>)>,
+    /// Parallel or sequential loops.
+    pub execution: Execution,
+}
+
+impl<const D: usize> SphConfig<D> {
+    /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
+    /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
+    /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
+    /// 20 steps, runaway speed = the reference sound speed, no domain box, parallel loops.
+    pub fn new(eos: Murnaghan) -> Self {
+        Self {
+            kernel: KernelKind::CubicSpline,
+            eos,
+            viscosity: Viscosity::Inviscid,
+            artificial_viscosity: ArtificialViscosity::new(0.01, 0.0),
+            xsph_epsilon: 0.3,
+            gravity: SVector::zeros(),
+            cfl_factor: 0.25,
+            viscous_factor: 0.125,
+            force_factor: 0.25,
+            max_dt: None,
+            periodic: [None; D],
+            mirror_planes: Vec::new(),
+            variable_smoothing_length: false,
+            reorder_interval: 20,
+            max_speed: eos.reference_sound_speed(),
+            domain: None,
+            execution: Execution::Parallel,
+        }
+    }
+
+    /// Checks every field; returns the first problem found.
+    pub fn validate(&self) -> Result<(), SphError> {
+        let bad = |msg: String| Err(SphError::InvalidConfig(msg));
+        if !(1..=3).contains(&D) {
+            return bad(format!("dimension must be 1, 2 or 3, found {D}"));
+        }
+        self.eos.validate()?;
+        self.viscosity.validate()?;
+        let av = &self.artificial_viscosity;
+        if !(av.alpha.is_finite() && av.alpha >= 0.0 && av.beta.is_finite() && av.beta >= 0.0) {
+            return bad(format!(
+                "artificial viscosity alpha and beta must be finite and >= 0, found {} and {}",
+                av.alpha, av.beta
+            ));
+        }
+        if !(av.epsilon.is_finite() && av.epsilon > 0.0) {
+            return bad(format!(
+                "artificial viscosity epsilon must be > 0, found {}",
+                av.epsilon
+            ));
+        }
+        if !(self.xsph_epsilon.is_finite() && (0.0..=1.0).contains(&self.xsph_epsilon)) {
+            return bad(format!(
+                "XSPH epsilon must be in [0, 1], found {}",
+                self.xsph_epsilon
+            ));
+        }
+        if self.gravity.iter().any(|g| !g.is_finite()) {
+            return bad(format!(
+                "gravity must be finite, found {:?}",
+                self.gravity.as_slice()
+            ));
+        }
+        for (name, f) in [
+            ("cfl_factor", self.cfl_factor),
+            ("viscous_factor", self.viscous_factor),
+            ("force_factor", self.force_factor),
+        ] {
+            if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+                return bad(format!("{name} must be in (0, 1], found {f}"));
+            }
+        }
+        if let Some(dt) = self.max_dt {
+            if !(dt.is_finite() && dt > 0.0) {
+                return bad(format!("max_dt must be positive, found {dt} s"));
+            }
+        }
+        for (k, p) in self.periodic.iter().enumerate() {
+            if let Some((lo, hi)) = p {
+                if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+                    return bad(format!(
+                        "periodic axis {k} needs finite lo < hi, found ({lo}, {hi})"
+                    ));
+                }
+            }
+        }
+        for (i, m) in self.mirror_planes.iter().enumerate() {
+            let n = m.normal.norm();
+            if !(n.is_finite() && n > 0.0) || m.point.iter().any(|x| !x.is_finite()) {
+                return bad(format!(
+                    "mirror plane {i} needs a finite point and a non-zero normal"
+                ));
+            }
+        }
+        if !(self.max_speed.is_finite() && self.max_speed > 0.0) {
+            return bad(format!(
+                "max_speed must be positive, found {} m/s",
+                self.max_speed
+            ));
+        }
+        if let Some((lo, hi)) = &self.domain {
+            for k in 0..D {
+                if !(lo[k].is_finite() && hi[k].is_finite() && hi[k] > lo[k]) {
+                    return bad(format!(
+                        "domain box needs finite min < max on axis {k}, found ({}, {})",
+                        lo[k], hi[k]
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,291 @@
+//! Smoothing kernels W(r, h) with compact support 2h (paper eq 9, lambda = 2).
+//!
+//! Kernels are zero-sized types implementing [`Kernel`]; the hot loops take the kernel as a
+//! generic parameter so that the choice is made once per stage, never per pair. The deck's
+//! choice is the enum [`KernelKind`], dispatched once per step.
+
+use nalgebra::SVector;
+use std::f64::consts::PI;
+
+/// Support radius in units of the smoothing length (paper eq 9: lambda = 2).
+pub const SUPPORT_FACTOR: f64 = 2.0;
+
+/// A smoothing kernel of dimension `D` with support `2 h`.
+///
+/// Implementations return, for a separation `r` (m) and smoothing length `h` (m), the kernel
+/// value `W` (m^-D) and `F = (1/r) dW/dr` (m^-(D+2)), so that
+/// `grad_a W_ab = F * (r_a - r_b)` (paper eq 12).
+pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
+    /// Kernel value W(r, h) in m^-D.
+    fn value(&self, r: f64, h: f64) -> f64;
+
+    /// `(1/r) dW/dr` in m^-(D+2); finite at r = 0 for both kernels.
+    fn gradient_factor(&self, r: f64, h: f64) -> f64;
+
+    /// `dW/dr` in m^-(D+1).
+    fn derivative(&self, r: f64, h: f64) -> f64 {
+        self.gradient_factor(r, h) * r
+    }
+
+    /// Both W and F at once (the hot loops use this).
+    fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
+        (self.value(r, h), self.gradient_factor(r, h))
+    }
+
+    /// `grad_a W(|r_ab|, h)` with `r_ab = r_a - r_b`, in m^-(D+1).
+    fn gradient(&self, r_ab: &SVector<f64, D>, h: f64) -> SVector<f64, D> {
+        r_ab * self.gradient_factor(r_ab.norm(), h)
+    }
+}
+
+/// Which kernel a simulation uses (dispatched once per step to the generic code path).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum KernelKind {
+    /// Cubic B-spline of Monaghan & Lattanzio (paper section 3.1, used in the paper's cases).
+    #[default]
+    CubicSpline,
+    /// Wendland C2 (Wendland 1995), support 2h.
+    WendlandC2,
+}
+
+/// Cubic B-spline (Monaghan & Lattanzio 1985), support 2h:
+///
+/// `W = sigma_D / h^D * { 1 - 3/2 q^2 + 3/4 q^3   (0 <= q < 1)
+///                        1/4 (2 - q)^3           (1 <= q < 2)
+///                        0                       (q >= 2) }`, `q = r / h`,
+///
+/// `sigma_1 = 2/3`, `sigma_2 = 10 / (7 pi)`, `sigma_3 = 1 / pi`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CubicSpline;
+
+impl CubicSpline {
+    /// Normalisation `sigma_D / h^D` from `1/h`.
+    #[inline(always)]
+    fn sigma<const D: usize>(ih: f64) -> f64 {
+        match D {
+            1 => 2.0 / 3.0 * ih,
+            2 => 10.0 / (7.0 * PI) * ih * ih,
+            _ => 1.0 / PI * ih * ih * ih,
+        }
+    }
+}
+
+impl<const D: usize> Kernel<D> for CubicSpline {
+    #[inline(always)]
+    fn value(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        let s = Self::sigma::<D>(ih);
+        if q < 1.0 {
+            s * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            s * 0.25 * t * t * t
+        } else {
+            0.0
+        }
+    }
+
+    #[inline(always)]
+    fn gradient_factor(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        let s = Self::sigma::<D>(ih) * ih * ih;
+        if q < 1.0 {
+            s * (-3.0 + 2.25 * q)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            // t^2 / q = t^2 h / r
+            -s * 0.75 * t * t * h / r
+        } else {
+            0.0
+        }
+    }
+
+    #[inline(always)]
+    fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        let s = Self::sigma::<D>(ih);
+        let inv_h2 = ih * ih;
+        if q < 1.0 {
+            (
+                s * (1.0 - 1.5 * q * q + 0.75 * q * q * q),
+                s * inv_h2 * (-3.0 + 2.25 * q),
+            )
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            (s * 0.25 * t * t * t, -s * inv_h2 * 0.75 * t * t * h / r)
+        } else {
+            (0.0, 0.0)
+        }
+    }
+}
+
+/// Wendland C2 kernel (Wendland 1995) with support 2h, for D = 2 and 3:
+///
+/// `W = alpha_D / h^D * (1 - q/2)^4 (2 q + 1)` for `q = r/h < 2`, zero beyond,
+///
+/// `alpha_2 = 7 / (4 pi)`, `alpha_3 = 21 / (16 pi)`; `(1/r) dW/dr = -5 alpha_D / h^(D+2) (1 - q/2)^3`.
+/// (For D = 1 the 1D Wendland C2 `(1 - q/2)^3 (3/2 q + 1)`, `alpha_1 = 3/4`, is used.)
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WendlandC2;
+
+impl<const D: usize> Kernel<D> for WendlandC2 {
+    #[inline(always)]
+    fn value(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        if q >= 2.0 {
+            return 0.0;
+        }
+        let t = 1.0 - 0.5 * q;
+        match D {
+            1 => 0.75 * ih * t * t * t * (1.5 * q + 1.0),
+            2 => 7.0 / (4.0 * PI) * ih * ih * t * t * t * t * (2.0 * q + 1.0),
+            _ => 21.0 / (16.0 * PI) * ih * ih * ih * t * t * t * t * (2.0 * q + 1.0),
+        }
+    }
+
+    #[inline(always)]
+    fn gradient_factor(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        if q >= 2.0 {
+            return 0.0;
+        }
+        let t = 1.0 - 0.5 * q;
+        let ih2 = ih * ih;
+        match D {
+            // d/dq [t^3 (3/2 q + 1)] = -3 q t^2, so F = -(3/4)(3) t^2 / h^3.
+            1 => -2.25 * ih2 * ih * t * t,
+            2 => -5.0 * 7.0 / (4.0 * PI) * ih2 * ih2 * t * t * t,
+            _ => -5.0 * 21.0 / (16.0 * PI) * ih2 * ih2 * ih * t * t * t,
+        }
+    }
+
+    #[inline(always)]
+    fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        if q >= 2.0 {
+            return (0.0, 0.0);
+        }
+        let t = 1.0 - 0.5 * q;
+        let t3 = t * t * t;
+        let a = match D {
+            1 => {
+                return (
+                    <Self as Kernel<D>>::value(self, r, h),
+                    <Self as Kernel<D>>::gradient_factor(self, r, h),
+                )
+            }
+            2 => 7.0 / (4.0 * PI) * ih * ih,
+            _ => 21.0 / (16.0 * PI) * ih * ih * ih,
+        };
+        (a * t3 * t * (2.0 * q + 1.0), -5.0 * a * t3 * ih * ih)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Integrates W over a fine lattice (midpoint rule) and returns (sum W dV, sum grad W dV,
+    /// sum r_x grad_x W dV) ; the last must be -1 (first moment of the gradient).
+    fn moments<const D: usize, K: Kernel<D>>(k: K, h: f64) -> (f64, f64, f64) {
+        let n = 200usize;
+        let l = 2.0 * h;
+        let dx = 2.0 * l / n as f64;
+        let dv = dx.powi(D as i32);
+        let mut idx = [0usize; D];
+        let mut s0 = 0.0;
+        let mut s1 = 0.0;
+        let mut s2 = 0.0;
+        loop {
+            let mut x = SVector::<f64, D>::zeros();
+            for k2 in 0..D {
+                x[k2] = -l + (idx[k2] as f64 + 0.5) * dx;
+            }
+            let r = x.norm();
+            s0 += k.value(r, h) * dv;
+            let g = k.gradient(&x, h);
+            s1 += g.sum() * dv;
+            s2 += x[0] * g[0] * dv;
+            let mut d = 0;
+            loop {
+                idx[d] += 1;
+                if idx[d] < n {
+                    break;
+                }
+                idx[d] = 0;
+                d += 1;
+                if d == D {
+                    return (s0, s1, s2);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn kernels_are_normalised_in_2d_and_3d() {
+        let h = 0.37;
+        for (s0, s1, s2) in [
+            moments::<2, _>(CubicSpline, h),
+            moments::<2, _>(WendlandC2, h),
+            moments::<3, _>(CubicSpline, h),
+            moments::<3, _>(WendlandC2, h),
+        ] {
+            assert!((s0 - 1.0).abs() < 2e-4, "integral of W = {s0}");
+            assert!(s1.abs() < 1e-9, "integral of grad W = {s1}");
+            assert!((s2 + 1.0).abs() < 2e-3, "first moment of grad W = {s2}");
+        }
+    }
+
+    #[test]
+    fn gradient_is_antisymmetric_and_matches_finite_difference() {
+        let h = 0.1;
+        let r_ab = SVector::<f64, 3>::new(0.031, -0.07, 0.052);
+        for kind in 0..2 {
+            let (ga, gb, w, dwdr) = if kind == 0 {
+                let k = CubicSpline;
+                (
+                    Kernel::<3>::gradient(&k, &r_ab, h),
+                    Kernel::<3>::gradient(&k, &(-r_ab), h),
+                    (|r: f64| Kernel::<3>::value(&CubicSpline, r, 0.1)) as fn(f64) -> f64,
+                    Kernel::<3>::derivative(&k, r_ab.norm(), h),
+                )
+            } else {
+                let k = WendlandC2;
+                (
+                    Kernel::<3>::gradient(&k, &r_ab, h),
+                    Kernel::<3>::gradient(&k, &(-r_ab), h),
+                    (|r: f64| Kernel::<3>::value(&WendlandC2, r, 0.1)) as fn(f64) -> f64,
+                    Kernel::<3>::derivative(&k, r_ab.norm(), h),
+                )
+            };
+            assert!((ga + gb).norm() <= 1e-15 * ga.norm());
+            let r = r_ab.norm();
+            let e = 1e-6;
+            let fd = (w(r + e) - w(r - e)) / (2.0 * e);
+            assert!((fd - dwdr).abs() < 1e-6 * dwdr.abs(), "fd {fd} vs {dwdr}");
+        }
+        // Compact support.
+        assert_eq!(Kernel::<2>::value(&CubicSpline, 0.2, 0.1), 0.0);
+        assert_eq!(Kernel::<2>::value(&WendlandC2, 0.2, 0.1), 0.0);
+    }
+
+    #[test]
+    fn joint_evaluation_matches_separate() {
+        for q in [0.0, 0.3, 0.99, 1.0, 1.5, 1.999, 2.5] {
+            let h = 0.2;
+            let r = q * h;
+            let (w, f) = Kernel::<2>::value_and_gradient_factor(&WendlandC2, r, h);
+            assert!((w - Kernel::<2>::value(&WendlandC2, r, h)).abs() < 1e-12);
+            assert!((f - Kernel::<2>::gradient_factor(&WendlandC2, r, h)).abs() < 1e-9);
+            let (w, f) = Kernel::<3>::value_and_gradient_factor(&CubicSpline, r, h);
+            assert!((w - Kernel::<3>::value(&CubicSpline, r, h)).abs() < 1e-12);
+            assert!((f - Kernel::<3>::gradient_factor(&CubicSpline, r, h)).abs() < 1e-9);
+        }
+    }
+}

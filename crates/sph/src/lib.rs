@@ -1,0 +1,56 @@
+//! Weakly compressible SPH core of resinflow (paper sections 3-4).
+//!
+//! One generic code path serves 2D and 3D (`const D: usize`). Particles live in a
+//! structure-of-arrays store ([`Particles`]); a cell-linked list ([`grid::NeighbourGrid`]) finds
+//! neighbours; the [`Simulation`] driver advances the leapfrog scheme of eq 20-25 with fused
+//! gather-form neighbour passes (parallel with rayon, deterministic).
+//!
+//! Physics: Murnaghan EOS (eq 15), continuity (eq 16/23), momentum with total stress
+//! `sigma = -p I + tau` (eq 17/18/24), Newtonian viscous stress (eq 6) from the Libersky velocity
+//! gradient (eq 19) through the [`Rheology`] interface, Monaghan artificial viscosity, XSPH
+//! (eq 26), variable smoothing length, solid walls (Adami, Hu & Adams 2012), mirror planes
+//! (Morris 1997), periodic axes and body forces.
+
+pub mod config;
+pub mod eos;
+mod exec;
+pub mod grid;
+pub mod kernel;
+pub mod particles;
+pub mod simulation;
+pub mod terms;
+
+pub use config::{Execution, MirrorPlane, SphConfig};
+pub use eos::Murnaghan;
+pub use grid::{Groups, NeighbourGrid};
+pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+pub use particles::{ParticleKind, Particles};
+pub use simulation::{Diagnostics, Simulation, StepInfo};
+pub use terms::{viscous_stress, ArtificialViscosity, Continuity, Rheology, Viscosity, Xsph};
+
+/// 2D particle store.
+pub type Particles2 = Particles<2>;
+/// 3D particle store.
+pub type Particles3 = Particles<3>;
+/// 2D simulation.
+pub type Simulation2 = Simulation<2>;
+/// 3D simulation.
+pub type Simulation3 = Simulation<3>;
+
+/// Errors of the SPH crate.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SphError {
+    /// A configuration value is out of range.
+    #[error("invalid SPH configuration: {0}")]
+    InvalidConfig(String),
+    /// The particle data are inconsistent or out of range.
+    #[error("invalid particles: {0}")]
+    InvalidParticles(String),
+    /// The run blew up; the particles hold the last good state.
+    #[error("SPH run unstable at step {step} (t = {time} s): {reason}")]
+    Unstable {
+        step: u64,
+        time: f64,
+        reason: String,
+    },
+}

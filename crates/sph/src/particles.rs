@@ -1,0 +1,296 @@
+//! Structure-of-arrays particle store.
+
+use crate::SphError;
+use nalgebra::{SMatrix, SVector};
+
+/// What a particle is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum ParticleKind {
+    /// A fluid particle, moved by the SPH equations (paper eq 16-17, 23-25).
+    Fluid = 0,
+    /// A solid wall particle (Adami, Hu & Adams 2012): moves with its prescribed `velocity`;
+    /// its pressure, density and no-slip velocity are extrapolated from the fluid every step.
+    Wall = 1,
+}
+
+/// Particles of a `D`-dimensional simulation, one `Vec` per field (SI units).
+///
+/// All fields have the same length; [`Particles::permute`] reorders all of them together.
+/// `id` is a stable identifier that survives reordering.
+#[derive(Debug, Clone, Default)]
+pub struct Particles<const D: usize> {
+    /// Position r_a (m).
+    pub position: Vec<SVector<f64, D>>,
+    /// Velocity u_a (m/s). Fluid: the leapfrog half-step velocity u^(n-1/2) (paper eq 21);
+    /// wall: the prescribed wall velocity (the wall moves with it).
+    pub velocity: Vec<SVector<f64, D>>,
+    /// Density rho_a (kg/m^3). Wall particles: the value extrapolated at the last step.
+    pub density: Vec<f64>,
+    /// Pressure p_a (Pa), from the equation of state (eq 15) for fluid, extrapolated for walls.
+    pub pressure: Vec<f64>,
+    /// Mass m_a (kg); constant.
+    pub mass: Vec<f64>,
+    /// Smoothing length h_a (m).
+    pub smoothing_length: Vec<f64>,
+    /// Fluid or wall.
+    pub kind: Vec<ParticleKind>,
+    /// Stable identifier (assigned by `push` in insertion order).
+    pub id: Vec<u32>,
+    next_id: u32,
+}
+
+impl<const D: usize> Particles<D> {
+    /// An empty store.
+    pub fn new() -> Self {
+        Self {
+            position: Vec::new(),
+            velocity: Vec::new(),
+            density: Vec::new(),
+            pressure: Vec::new(),
+            mass: Vec::new(),
+            smoothing_length: Vec::new(),
+            kind: Vec::new(),
+            id: Vec::new(),
+            next_id: 0,
+        }
+    }
+
+    /// An empty store with room for `n` particles.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            position: Vec::with_capacity(n),
+            velocity: Vec::with_capacity(n),
+            density: Vec::with_capacity(n),
+            pressure: Vec::with_capacity(n),
+            mass: Vec::with_capacity(n),
+            smoothing_length: Vec::with_capacity(n),
+            kind: Vec::with_capacity(n),
+            id: Vec::with_capacity(n),
+            next_id: 0,
+        }
+    }
+
+    /// Appends a particle (pressure 0 until the simulation evaluates the EOS) and returns its
+    /// index. Ids are handed out in insertion order (0 for the first).
+    pub fn push(
+        &mut self,
+        kind: ParticleKind,
+        position: SVector<f64, D>,
+        velocity: SVector<f64, D>,
+        density: f64,
+        mass: f64,
+        smoothing_length: f64,
+    ) -> usize {
+        let id = self.next_id;
+        self.push_with_id(
+            kind,
+            position,
+            velocity,
+            density,
+            mass,
+            smoothing_length,
+            id,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push_with_id(
+        &mut self,
+        kind: ParticleKind,
+        position: SVector<f64, D>,
+        velocity: SVector<f64, D>,
+        density: f64,
+        mass: f64,
+        smoothing_length: f64,
+        id: u32,
+    ) -> usize {
+        self.position.push(position);
+        self.velocity.push(velocity);
+        self.density.push(density);
+        self.pressure.push(0.0);
+        self.mass.push(mass);
+        self.smoothing_length.push(smoothing_length);
+        self.kind.push(kind);
+        self.id.push(id);
+        self.next_id = self.next_id.max(id.saturating_add(1));
+        self.position.len() - 1
+    }
+
+    /// Number of particles (fluid and wall).
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when there is no particle.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Number of fluid particles.
+    pub fn fluid_count(&self) -> usize {
+        self.kind
+            .iter()
+            .filter(|k| **k == ParticleKind::Fluid)
+            .count()
+    }
+
+    /// Checks that every field has `len()` entries.
+    pub fn check_consistent(&self) -> Result<(), SphError> {
+        let n = self.len();
+        let lens = [
+            ("velocity", self.velocity.len()),
+            ("density", self.density.len()),
+            ("pressure", self.pressure.len()),
+            ("mass", self.mass.len()),
+            ("smoothing_length", self.smoothing_length.len()),
+            ("kind", self.kind.len()),
+            ("id", self.id.len()),
+        ];
+        for (name, l) in lens {
+            if l != n {
+                return Err(SphError::InvalidParticles(format!(
+                    "field `{name}` has {l} entries, expected {n} (the number of positions)"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reorders every field: afterwards particle `i` is the former particle `perm[i]`.
+    ///
+    /// `perm` must be a permutation of `0..len()`.
+    pub fn permute(&mut self, perm: &[u32]) -> Result<(), SphError> {
+        let n = self.len();
+        if perm.len() != n {
+            return Err(SphError::InvalidParticles(format!(
+                "permutation has {} entries, expected {n}",
+                perm.len()
+            )));
+        }
+        let mut seen = vec![false; n];
+        for &p in perm {
+            let p = p as usize;
+            if p >= n || seen[p] {
+                return Err(SphError::InvalidParticles(format!(
+                    "not a permutation of 0..{n}: index {p} out of range or repeated"
+                )));
+            }
+            seen[p] = true;
+        }
+        self.permute_unchecked(perm);
+        Ok(())
+    }
+
+    pub(crate) fn permute_unchecked(&mut self, perm: &[u32]) {
+        fn gather<T: Copy>(v: &mut Vec<T>, perm: &[u32]) {
+            let out: Vec<T> = perm.iter().map(|&i| v[i as usize]).collect();
+            *v = out;
+        }
+        gather(&mut self.position, perm);
+        gather(&mut self.velocity, perm);
+        gather(&mut self.density, perm);
+        gather(&mut self.pressure, perm);
+        gather(&mut self.mass, perm);
+        gather(&mut self.smoothing_length, perm);
+        gather(&mut self.kind, perm);
+        gather(&mut self.id, perm);
+    }
+
+    /// Removes every particle with index >= `n`.
+    pub(crate) fn truncate(&mut self, n: usize) {
+        self.position.truncate(n);
+        self.velocity.truncate(n);
+        self.density.truncate(n);
+        self.pressure.truncate(n);
+        self.mass.truncate(n);
+        self.smoothing_length.truncate(n);
+        self.kind.truncate(n);
+        self.id.truncate(n);
+    }
+
+    /// Estimated memory per particle in bytes (f64 storage), counting the stored fields, the
+    /// simulation's per-particle scratch (new position, velocity, density and smoothing length,
+    /// sound speed, no-slip wall velocity and viscous stress tensor for viscous runs) and the
+    /// neighbour grid (cell index, sorted index, counting-sort key). An upper estimate: inviscid
+    /// runs do not allocate the stress tensor and no-slip velocity.
+    pub const fn bytes_per_particle() -> usize {
+        let v = D * 8;
+        let stored = 2 * v + 4 * 8 + 1 + 4;
+        let scratch = 2 * v + 2 * 8 + 8 + v + D * D * 8;
+        let grid = 4 + 4 + 4;
+        stored + scratch + grid
+    }
+}
+
+/// Reflection matrix `I - 2 n n^T` of a unit normal `n`.
+pub(crate) fn reflection<const D: usize>(n: &SVector<f64, D>) -> SMatrix<f64, D, D> {
+    SMatrix::<f64, D, D>::identity() - 2.0 * n * n.transpose()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn permute_keeps_every_field_consistent() {
+        let mut p = Particles::<2>::new();
+        for i in 0..7 {
+            let f = i as f64;
+            let kind = if i % 2 == 0 {
+                ParticleKind::Fluid
+            } else {
+                ParticleKind::Wall
+            };
+            p.push(
+                kind,
+                Vector2::new(f, -f),
+                Vector2::new(2.0 * f, 1.0),
+                1000.0 + f,
+                0.1 * f,
+                0.01 + f,
+            );
+            p.pressure[i] = 10.0 * f;
+        }
+        let perm = [3u32, 0, 6, 1, 5, 2, 4];
+        p.permute(&perm).unwrap();
+        for (i, &old) in perm.iter().enumerate() {
+            let f = old as f64;
+            assert_eq!(p.id[i], old);
+            assert_eq!(p.position[i], Vector2::new(f, -f));
+            assert_eq!(p.velocity[i], Vector2::new(2.0 * f, 1.0));
+            assert_eq!(p.density[i], 1000.0 + f);
+            assert_eq!(p.pressure[i], 10.0 * f);
+            assert_eq!(p.mass[i], 0.1 * f);
+            assert_eq!(p.smoothing_length[i], 0.01 + f);
+            let kind = if old % 2 == 0 {
+                ParticleKind::Fluid
+            } else {
+                ParticleKind::Wall
+            };
+            assert_eq!(p.kind[i], kind);
+        }
+        assert!(p.permute(&[0, 0, 1, 2, 3, 4, 5]).is_err());
+        assert!(p.permute(&[0, 1]).is_err());
+        // A new particle gets a fresh id.
+        assert_eq!(
+            p.push(
+                ParticleKind::Fluid,
+                Vector2::zeros(),
+                Vector2::zeros(),
+                1.0,
+                1.0,
+                1.0
+            ),
+            7
+        );
+        assert_eq!(p.id[7], 7);
+    }
+
+    #[test]
+    fn memory_estimate_is_within_budget() {
+        assert!(Particles::<3>::bytes_per_particle() <= 300);
+        assert!(Particles::<2>::bytes_per_particle() < Particles::<3>::bytes_per_particle());
+    }
+}

@@ -1,0 +1,749 @@
+//! The driver: leapfrog time stepping of paper eq 20-25 with the fused neighbour passes.
+//!
+//! One step from `t^n` (positions `r^n`, densities `rho^n`, velocities `u^(n-1/2)`):
+//!
+//! 0. every `reorder_interval` steps, particles are permuted into cell order;
+//! 1. mirror ghosts are appended (reflected copies of the particles near each symmetry plane);
+//! 2. the neighbour grid is built on `r^n`;
+//! 3. EOS (eq 15): `p^n`, `c^n` of the fluid;
+//! 4. wall pass (Adami, Hu & Adams 2012): wall pressure, density and no-slip velocity from the
+//!    fluid neighbours;
+//! 5. (viscous runs) velocity gradient (eq 19) and viscous stress (eq 6) of every particle;
+//! 6. time step `dt^(n+1/2)` = [`Simulation::stable_time_step`];
+//! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`;
+//! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, XSPH (eq 26) and positions (eq 25);
+//! 9. finiteness and runaway checks, THEN commit (the particles are untouched on error).
+//!
+//! Start-up: the initial velocities are taken as `u^0` and the first kick uses half a step,
+//! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
+
+use crate::config::{MirrorPlane, SphConfig};
+use crate::exec::{fill2_max, fill_max, min_over};
+use crate::grid::{Groups, NeighbourGrid};
+use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
+use crate::particles::{reflection, ParticleKind, Particles};
+use crate::terms::{
+    pair_velocity_gradient, strain_rate, stress_with_viscosity, Continuity, Rheology, Xsph,
+};
+use crate::SphError;
+use nalgebra::{SMatrix, SVector};
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Number of completed steps after this one.
+    pub step: u64,
+    /// Time after this step (s).
+    pub time: f64,
+    /// The step's time increment `dt^(n+1/2)` (s).
+    pub dt: f64,
+}
+
+/// Global figures of the fluid (velocities are the leapfrog half-step values).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    pub fluid_particles: usize,
+    /// Total fluid mass (kg; kg/m in 2D).
+    pub fluid_mass: f64,
+    /// `sum 1/2 m |u|^2` of the fluid (J; J/m in 2D).
+    pub kinetic_energy: f64,
+    /// Largest fluid speed (m/s).
+    pub max_speed: f64,
+    pub min_density: f64,
+    pub max_density: f64,
+    /// Fluid particles outside the configured domain box (0 without a box).
+    pub escaped_particles: usize,
+}
+
+/// Per-particle work arrays of a step (sized to particles + ghosts).
+#[derive(Debug, Clone, Default)]
+struct Scratch<const D: usize> {
+    new_position: Vec<SVector<f64, D>>,
+    new_velocity: Vec<SVector<f64, D>>,
+    new_density: Vec<f64>,
+    sound_speed: Vec<f64>,
+    wall_pressure: Vec<f64>,
+    /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
+    noslip_velocity: Vec<SVector<f64, D>>,
+    /// Velocity gradient L (eq 19) of each particle (viscous runs only).
+    velocity_gradient: Vec<SMatrix<f64, D, D>>,
+    /// Viscosity mu(E_a) of each particle (Pa s; viscous runs only).
+    viscosity: Vec<f64>,
+    /// For each ghost (index `n_real + g`): (source index, plane index).
+    ghost_source: Vec<(u32, u32)>,
+}
+
+/// A weakly compressible SPH simulation of `D` dimensions.
+#[derive(Debug, Clone)]
+pub struct Simulation<const D: usize> {
+    pub particles: Particles<D>,
+    pub config: SphConfig<D>,
+    grid: NeighbourGrid<D>,
+    scratch: Scratch<D>,
+    time: f64,
+    step: u64,
+    /// dt^(n-1/2) of the previous step (0 before the first step: half-step start-up).
+    previous_dt: f64,
+    /// Largest fluid acceleration of the last momentum pass (m/s^2).
+    last_max_acceleration: f64,
+    escaped: usize,
+}
+
+impl<const D: usize> Simulation<D> {
+    /// Validates the configuration and the particles and evaluates the initial pressures.
+    pub fn new(particles: Particles<D>, mut config: SphConfig<D>) -> Result<Self, SphError> {
+        config.validate()?;
+        for m in &mut config.mirror_planes {
+            m.normal = m.normal.normalize();
+        }
+        particles.check_consistent()?;
+        for i in 0..particles.len() {
+            let bad = |what: &str, v: String| {
+                Err(SphError::InvalidParticles(format!(
+                    "particle {i} (id {}): {what} must be {v}",
+                    particles.id[i]
+                )))
+            };
+            if particles.position[i].iter().any(|x| !x.is_finite()) {
+                return bad("position", "finite".into());
+            }
+            if particles.velocity[i].iter().any(|x| !x.is_finite()) {
+                return bad("velocity", "finite".into());
+            }
+            let rho = particles.density[i];
+            if !(rho.is_finite() && rho > 0.0) {
+                return bad(
+                    "density",
+                    format!("positive and finite, found {rho} kg/m^3"),
+                );
+            }
+            let m = particles.mass[i];
+            if !(m.is_finite() && m > 0.0) {
+                return bad("mass", format!("positive and finite, found {m} kg"));
+            }
+            let h = particles.smoothing_length[i];
+            if !(h.is_finite() && h > 0.0) {
+                return bad(
+                    "smoothing length",
+                    format!("positive and finite, found {h} m"),
+                );
+            }
+        }
+        let mut sim = Self {
+            particles,
+            config,
+            grid: NeighbourGrid::new(),
+            scratch: Scratch::default(),
+            time: 0.0,
+            step: 0,
+            previous_dt: 0.0,
+            last_max_acceleration: 0.0,
+            escaped: 0,
+        };
+        sim.wrap_periodic();
+        let eos = sim.config.eos;
+        for i in 0..sim.particles.len() {
+            if sim.particles.kind[i] == ParticleKind::Fluid {
+                sim.particles.pressure[i] = eos.pressure(sim.particles.density[i]);
+            }
+        }
+        sim.escaped = sim.count_escaped();
+        Ok(sim)
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Number of completed steps.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Largest smoothing length of all particles (m).
+    pub fn max_smoothing_length(&self) -> f64 {
+        self.particles
+            .smoothing_length
+            .iter()
+            .fold(0.0, |a, &b| a.max(b))
+    }
+
+    /// The stable time step (s) of the current state, a reduction over the fluid particles:
+    ///
+    /// `dt = min_a [ C_cfl h_a / (c_a + |u_a|),  C_visc h_a^2 rho_a / mu_max,
+    ///               C_force sqrt(h_a / |a|_max) ]`, capped by `max_dt`,
+    ///
+    /// with `c_a` the EOS sound speed, `|a|_max` the largest acceleration of the last momentum
+    /// pass (at least |g|) and `mu_max` the largest viscosity of the law.
+    pub fn stable_time_step(&self) -> f64 {
+        let c = &self.config;
+        let p = &self.particles;
+        let mu = c.viscosity.max_viscosity().max(0.0);
+        let acc = self.last_max_acceleration.max(c.gravity.norm());
+        let eos = c.eos;
+        let n = p.len();
+        let dt = min_over(c.execution, n, f64::INFINITY, |i| {
+            if p.kind[i] != ParticleKind::Fluid {
+                return f64::INFINITY;
+            }
+            let h = p.smoothing_length[i];
+            let rho = p.density[i];
+            let mut dt = c.cfl_factor * h / (eos.sound_speed(rho) + p.velocity[i].norm());
+            if mu > 0.0 {
+                dt = dt.min(c.viscous_factor * h * h * rho / mu);
+            }
+            if acc > 0.0 {
+                dt = dt.min(c.force_factor * (h / acc).sqrt());
+            }
+            dt
+        });
+        match c.max_dt {
+            Some(m) => dt.min(m),
+            None => dt,
+        }
+    }
+
+    /// Global figures of the fluid (sequential sums: reproducible).
+    pub fn diagnostics(&self) -> Diagnostics {
+        let p = &self.particles;
+        let mut d = Diagnostics {
+            fluid_particles: 0,
+            fluid_mass: 0.0,
+            kinetic_energy: 0.0,
+            max_speed: 0.0,
+            min_density: f64::INFINITY,
+            max_density: f64::NEG_INFINITY,
+            escaped_particles: self.escaped,
+        };
+        for i in 0..p.len() {
+            if p.kind[i] != ParticleKind::Fluid {
+                continue;
+            }
+            d.fluid_particles += 1;
+            d.fluid_mass += p.mass[i];
+            let u2 = p.velocity[i].norm_squared();
+            d.kinetic_energy += 0.5 * p.mass[i] * u2;
+            d.max_speed = d.max_speed.max(u2.sqrt());
+            d.min_density = d.min_density.min(p.density[i]);
+            d.max_density = d.max_density.max(p.density[i]);
+        }
+        if d.fluid_particles == 0 {
+            d.min_density = 0.0;
+            d.max_density = 0.0;
+        }
+        d
+    }
+
+    /// Advances one leapfrog step (see the module documentation).
+    ///
+    /// On `Err(SphError::Unstable)` the particles keep the state of the last good step (only
+    /// the derived wall pressures and densities may have been refreshed).
+    pub fn step(&mut self) -> Result<StepInfo, SphError> {
+        match self.config.kernel {
+            KernelKind::CubicSpline => self.step_with(CubicSpline),
+            KernelKind::WendlandC2 => self.step_with(WendlandC2),
+        }
+    }
+
+    /// Number of fluid particles outside the domain box.
+    fn count_escaped(&self) -> usize {
+        let Some((lo, hi)) = &self.config.domain else {
+            return 0;
+        };
+        let p = &self.particles;
+        (0..p.len())
+            .filter(|&i| {
+                p.kind[i] == ParticleKind::Fluid
+                    && (0..D).any(|k| p.position[i][k] < lo[k] || p.position[i][k] > hi[k])
+            })
+            .count()
+    }
+
+    fn wrap_periodic(&mut self) {
+        for k in 0..D {
+            if let Some((lo, hi)) = self.config.periodic[k] {
+                let l = hi - lo;
+                for x in &mut self.particles.position {
+                    if x[k] < lo || x[k] >= hi {
+                        x[k] -= l * ((x[k] - lo) / l).floor();
+                        if x[k] >= hi {
+                            x[k] = lo;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Appends mirror ghosts of every particle (including earlier ghosts, for corners) lying
+    /// within `support` on the fluid side of each plane.
+    fn append_ghosts(&mut self, support: f64) {
+        self.scratch.ghost_source.clear();
+        let planes: Vec<MirrorPlane<D>> = self.config.mirror_planes.clone();
+        let p = &mut self.particles;
+        for (k, plane) in planes.iter().enumerate() {
+            let n = plane.normal;
+            let r = reflection(&n);
+            let count = p.len();
+            for i in 0..count {
+                let d = (p.position[i] - plane.point).dot(&n);
+                if d > 1e-9 * support && d < support {
+                    let x = p.position[i] - n * (2.0 * d);
+                    let u = r * p.velocity[i];
+                    let (kind, rho, m, h, id) = (
+                        p.kind[i],
+                        p.density[i],
+                        p.mass[i],
+                        p.smoothing_length[i],
+                        p.id[i],
+                    );
+                    let g = p.push_with_id(kind, x, u, rho, m, h, id);
+                    p.pressure[g] = p.pressure[i];
+                    self.scratch.ghost_source.push((i as u32, k as u32));
+                }
+            }
+        }
+    }
+
+    fn step_with<K: Kernel<D>>(&mut self, kernel: K) -> Result<StepInfo, SphError> {
+        let n_real = self.particles.len();
+        let result = self.step_inner(kernel, n_real);
+        self.particles.truncate(n_real);
+        result
+    }
+
+    fn step_inner<K: Kernel<D>>(&mut self, kernel: K, n_real: usize) -> Result<StepInfo, SphError> {
+        let support = SUPPORT_FACTOR * self.max_smoothing_length();
+        let exec = self.config.execution;
+        // 0. locality: reorder by cell.
+        if self.config.reorder_interval > 0
+            && self.step.is_multiple_of(self.config.reorder_interval)
+        {
+            let p = &self.particles;
+            self.grid.build(
+                &p.position,
+                &p.smoothing_length,
+                &p.kind,
+                support,
+                &self.config.periodic,
+                self.config.domain.as_ref(),
+            )?;
+            let perm = self.grid.sorted().to_vec();
+            self.particles.permute_unchecked(&perm);
+        }
+        // 6 (computed first: it only needs the state at t^n).
+        let dt = self.stable_time_step();
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(self.unstable(format!("no finite positive stable time step (dt = {dt} s)")));
+        }
+        let dt_kick = 0.5 * (self.previous_dt + dt);
+        // 1. mirror ghosts, 2. grid.
+        self.append_ghosts(support);
+        let n_total = self.particles.len();
+        {
+            let p = &self.particles;
+            self.grid.build(
+                &p.position,
+                &p.smoothing_length,
+                &p.kind,
+                support,
+                &self.config.periodic,
+                self.config.domain.as_ref(),
+            )?;
+        }
+        let viscous = !self.config.viscosity.is_inviscid();
+        let s = &mut self.scratch;
+        s.new_position.resize(n_total, SVector::zeros());
+        s.new_velocity.resize(n_total, SVector::zeros());
+        s.new_density.resize(n_total, 0.0);
+        s.sound_speed.resize(n_total, 0.0);
+        s.wall_pressure.resize(n_total, 0.0);
+        if viscous {
+            s.noslip_velocity.resize(n_total, SVector::zeros());
+            s.velocity_gradient.resize(n_total, SMatrix::zeros());
+            s.viscosity.resize(n_total, 0.0);
+        }
+
+        // 3. EOS of the fluid (ghost copies included: same density).
+        let eos = self.config.eos;
+        {
+            let p = &mut self.particles;
+            let (pressure, density, kind) = (&mut p.pressure, &p.density, &p.kind);
+            fill2_max(
+                exec,
+                pressure,
+                &mut self.scratch.sound_speed,
+                0.0,
+                |i, pr, c| {
+                    if kind[i] == ParticleKind::Fluid {
+                        *pr = eos.pressure(density[i]);
+                        *c = eos.sound_speed(density[i]);
+                    }
+                    0.0
+                },
+            );
+        }
+
+        // 4. wall pass (Adami et al. 2012, eq 27-28 there).
+        let gravity = self.config.gravity;
+        {
+            let p = &self.particles;
+            let grid = &self.grid;
+            let s = &mut self.scratch;
+            fill2_max(
+                exec,
+                &mut s.wall_pressure[..n_real],
+                &mut s.new_velocity[..n_real],
+                0.0,
+                |w, pw, uw| {
+                    if p.kind[w] != ParticleKind::Wall {
+                        return 0.0;
+                    }
+                    let xw = p.position[w];
+                    let hw = p.smoothing_length[w];
+                    let mut sum_w = 0.0;
+                    let mut sum_p = 0.0;
+                    let mut sum_rr = SVector::<f64, D>::zeros();
+                    let mut sum_u = SVector::<f64, D>::zeros();
+                    grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
+                        let r_wf = grid.separation(&xw, &p.position[f]);
+                        let r2 = r_wf.norm_squared();
+                        let h = 0.5 * (hw + p.smoothing_length[f]);
+                        let sup = SUPPORT_FACTOR * h;
+                        if r2 >= sup * sup {
+                            return;
+                        }
+                        let wgt = kernel.value(r2.sqrt(), h);
+                        sum_w += wgt;
+                        sum_p += p.pressure[f] * wgt;
+                        sum_rr += r_wf * (p.density[f] * wgt);
+                        sum_u += p.velocity[f] * wgt;
+                    });
+                    if sum_w > 0.0 {
+                        *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
+                        *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
+                    } else {
+                        *pw = eos.p0;
+                        *uw = p.velocity[w];
+                    }
+                    0.0
+                },
+            );
+        }
+        {
+            let p = &mut self.particles;
+            let s = &mut self.scratch;
+            for w in 0..n_real {
+                if p.kind[w] == ParticleKind::Wall {
+                    let pw = s.wall_pressure[w];
+                    p.pressure[w] = pw;
+                    p.density[w] = eos.density(pw);
+                    s.sound_speed[w] = eos.sound_speed(p.density[w]);
+                }
+            }
+            if viscous {
+                for i in 0..n_real {
+                    s.noslip_velocity[i] = if p.kind[i] == ParticleKind::Wall {
+                        s.new_velocity[i]
+                    } else {
+                        p.velocity[i]
+                    };
+                }
+            }
+            // Ghost copies of the wall values (sources precede their ghosts).
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let (g, src) = (n_real + g, src as usize);
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                p.pressure[g] = p.pressure[src];
+                p.density[g] = p.density[src];
+                s.sound_speed[g] = s.sound_speed[src];
+                if viscous {
+                    s.noslip_velocity[g] = r * s.noslip_velocity[src];
+                }
+            }
+        }
+
+        // 5. velocity gradient (eq 19) and viscous stress (eq 6).
+        if viscous {
+            let p = &self.particles;
+            let grid = &self.grid;
+            let s = &mut self.scratch;
+            let law = self.config.viscosity;
+            let vel = &s.noslip_velocity;
+            fill2_max(
+                exec,
+                &mut s.velocity_gradient[..n_real],
+                &mut s.viscosity[..n_real],
+                0.0,
+                |a, l_out, mu_out| {
+                    let xa = p.position[a];
+                    let ha = p.smoothing_length[a];
+                    let ua = vel[a];
+                    let mut l = SMatrix::<f64, D, D>::zeros();
+                    grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                        let r_ab = grid.separation(&xa, &p.position[b]);
+                        let r2 = r_ab.norm_squared();
+                        let h = 0.5 * (ha + p.smoothing_length[b]);
+                        let sup = SUPPORT_FACTOR * h;
+                        if r2 >= sup * sup || r2 == 0.0 {
+                            return;
+                        }
+                        let f = kernel.gradient_factor(r2.sqrt(), h) * p.mass[b] / p.density[b];
+                        let du = vel[b] - ua;
+                        l += du * (r_ab * f).transpose();
+                    });
+                    *mu_out = law.viscosity(strain_rate(&l));
+                    *l_out = l;
+                    0.0
+                },
+            );
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                s.velocity_gradient[n_real + g] = r * s.velocity_gradient[src as usize] * r;
+                s.viscosity[n_real + g] = s.viscosity[src as usize];
+            }
+        }
+
+        // 7. momentum (eq 24).
+        let max_acc = if viscous {
+            self.momentum_pass::<K, true>(kernel, n_real, dt_kick)
+        } else {
+            self.momentum_pass::<K, false>(kernel, n_real, dt_kick)
+        };
+        {
+            let s = &mut self.scratch;
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                s.new_velocity[n_real + g] = r * s.new_velocity[src as usize];
+            }
+        }
+
+        // 8. continuity (eq 23), XSPH (eq 26), positions (eq 25).
+        if self.config.xsph_epsilon > 0.0 {
+            self.continuity_pass::<K, true>(kernel, n_real, dt);
+        } else {
+            self.continuity_pass::<K, false>(kernel, n_real, dt);
+        }
+
+        // 9. checks before commit.
+        let max_speed = self.config.max_speed;
+        let bad = {
+            let p = &self.particles;
+            let s = &self.scratch;
+            min_over(exec, n_real, f64::INFINITY, |i| {
+                if p.kind[i] != ParticleKind::Fluid {
+                    return f64::INFINITY;
+                }
+                let u = s.new_velocity[i];
+                let ok = u.iter().all(|x| x.is_finite())
+                    && s.new_position[i].iter().all(|x| x.is_finite())
+                    && s.new_density[i].is_finite()
+                    && s.new_density[i] > 0.0
+                    && u.norm() <= max_speed;
+                if ok {
+                    f64::INFINITY
+                } else {
+                    i as f64
+                }
+            })
+        };
+        if bad.is_finite() {
+            let i = bad as usize;
+            let s = &self.scratch;
+            let reason = format!(
+                "fluid particle id {} would get velocity {:?} m/s (limit {max_speed} m/s), position {:?} m, density {} kg/m^3",
+                self.particles.id[i],
+                s.new_velocity[i].as_slice(),
+                s.new_position[i].as_slice(),
+                s.new_density[i]
+            );
+            return Err(self.unstable(reason));
+        }
+
+        // Commit.
+        let variable_h = self.config.variable_smoothing_length;
+        {
+            let p = &mut self.particles;
+            let s = &mut self.scratch;
+            if variable_h {
+                let inv_d = 1.0 / D as f64;
+                for i in 0..n_real {
+                    if p.kind[i] == ParticleKind::Fluid {
+                        p.smoothing_length[i] *= (p.density[i] / s.new_density[i]).powf(inv_d);
+                    }
+                }
+            }
+            std::mem::swap(&mut p.position, &mut s.new_position);
+            std::mem::swap(&mut p.velocity, &mut s.new_velocity);
+            std::mem::swap(&mut p.density, &mut s.new_density);
+        }
+        self.particles.truncate(n_real);
+        self.wrap_periodic();
+        self.previous_dt = dt;
+        self.last_max_acceleration = max_acc;
+        self.time += dt;
+        self.step += 1;
+        self.escaped = self.count_escaped();
+        Ok(StepInfo {
+            step: self.step,
+            time: self.time,
+            dt,
+        })
+    }
+
+    fn unstable(&self, reason: String) -> SphError {
+        SphError::Unstable {
+            step: self.step,
+            time: self.time,
+            reason,
+        }
+    }
+
+    /// Momentum equation (eq 24 with eq 18): for each fluid particle
+    /// `a_a = sum_b m_b [ -(p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab) I + tau_ab (1/rho_a^2 + 1/rho_b^2) ]
+    ///        grad_a W_ab + g`,
+    /// with `tau_ab` the eq 6 stress of the pair velocity gradient
+    /// [`crate::terms::pair_velocity_gradient`] (the particles' eq 19 gradients, pair-corrected)
+    /// and the pair viscosity `(mu_a + mu_b)/2`; writes `u^(n+1/2) = u^(n-1/2) + dt a_a` into the scratch (walls:
+    /// their prescribed velocity) and returns the largest |a_a|.
+    fn momentum_pass<K: Kernel<D>, const VISCOUS: bool>(
+        &mut self,
+        kernel: K,
+        n_real: usize,
+        dt: f64,
+    ) -> f64 {
+        let p = &self.particles;
+        let grid = &self.grid;
+        let s = &mut self.scratch;
+        let (c, grad_u, visc, uv) = (
+            &s.sound_speed,
+            &s.velocity_gradient,
+            &s.viscosity,
+            &s.noslip_velocity,
+        );
+        let av = self.config.artificial_viscosity;
+        let use_av = !av.is_off();
+        let gravity = self.config.gravity;
+        fill_max(
+            self.config.execution,
+            &mut s.new_velocity[..n_real],
+            0.0,
+            |a, out| {
+                if p.kind[a] != ParticleKind::Fluid {
+                    *out = p.velocity[a];
+                    return 0.0;
+                }
+                let xa = p.position[a];
+                let ua = p.velocity[a];
+                let ha = p.smoothing_length[a];
+                let rho_a = p.density[a];
+                let ca = c[a];
+                let pa = p.pressure[a] / (rho_a * rho_a);
+                let inv_rho_a2 = 1.0 / (rho_a * rho_a);
+                let mut acc = SVector::<f64, D>::zeros();
+                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                    let r_ab = grid.separation(&xa, &p.position[b]);
+                    let r2 = r_ab.norm_squared();
+                    let h = 0.5 * (ha + p.smoothing_length[b]);
+                    let sup = SUPPORT_FACTOR * h;
+                    if r2 >= sup * sup || r2 == 0.0 {
+                        return;
+                    }
+                    let grad = r_ab * kernel.gradient_factor(r2.sqrt(), h);
+                    let rho_b = p.density[b];
+                    let mb = p.mass[b];
+                    let mut coef = pa + p.pressure[b] / (rho_b * rho_b);
+                    if use_av {
+                        let vr = (ua - p.velocity[b]).dot(&r_ab);
+                        if vr < 0.0 {
+                            coef += av.pi_ab(vr, r2, h, 0.5 * (ca + c[b]), 0.5 * (rho_a + rho_b));
+                        }
+                    }
+                    acc -= grad * (mb * coef);
+                    if VISCOUS {
+                        let l_ab = pair_velocity_gradient(
+                            &grad_u[a],
+                            &grad_u[b],
+                            &(uv[a] - uv[b]),
+                            &r_ab,
+                            r2,
+                        );
+                        let tau = stress_with_viscosity(0.5 * (visc[a] + visc[b]), &l_ab);
+                        acc += tau * grad * (mb * (inv_rho_a2 + 1.0 / (rho_b * rho_b)));
+                    }
+                });
+                acc += gravity;
+                *out = ua + acc * dt;
+                acc.norm()
+            },
+        )
+    }
+
+    /// Continuity (eq 23) with `u^(n+1/2)` on `r^n`, XSPH (eq 26, fluid neighbours) and the
+    /// position update (eq 25); walls move with their prescribed velocity.
+    fn continuity_pass<K: Kernel<D>, const XSPH: bool>(
+        &mut self,
+        kernel: K,
+        n_real: usize,
+        dt: f64,
+    ) {
+        let p = &self.particles;
+        let grid = &self.grid;
+        let s = &mut self.scratch;
+        let v = &s.new_velocity;
+        let eps = self.config.xsph_epsilon;
+        fill2_max(
+            self.config.execution,
+            &mut s.new_density[..n_real],
+            &mut s.new_position[..n_real],
+            0.0,
+            |a, rho_out, x_out| {
+                let xa = p.position[a];
+                if p.kind[a] != ParticleKind::Fluid {
+                    *rho_out = p.density[a];
+                    *x_out = xa + p.velocity[a] * dt;
+                    return 0.0;
+                }
+                let va = v[a];
+                let ha = p.smoothing_length[a];
+                let rho_a = p.density[a];
+                let mut drho = 0.0;
+                let mut xsph = SVector::<f64, D>::zeros();
+                grid.for_each_neighbour(&xa, ha, Groups::Fluid, |b| {
+                    let r_ab = grid.separation(&xa, &p.position[b]);
+                    let r2 = r_ab.norm_squared();
+                    let h = 0.5 * (ha + p.smoothing_length[b]);
+                    let sup = SUPPORT_FACTOR * h;
+                    if r2 >= sup * sup || r2 == 0.0 {
+                        return;
+                    }
+                    let mb = p.mass[b];
+                    let u_ab = va - v[b];
+                    if XSPH {
+                        let (w, f) = kernel.value_and_gradient_factor(r2.sqrt(), h);
+                        drho += Continuity::pair(mb, &u_ab, &(r_ab * f));
+                        xsph -= Xsph::pair(mb, &u_ab, rho_a, p.density[b], w);
+                    } else {
+                        let f = kernel.gradient_factor(r2.sqrt(), h);
+                        drho += Continuity::pair(mb, &u_ab, &(r_ab * f));
+                    }
+                });
+                grid.for_each_neighbour(&xa, ha, Groups::Wall, |b| {
+                    let r_ab = grid.separation(&xa, &p.position[b]);
+                    let r2 = r_ab.norm_squared();
+                    let h = 0.5 * (ha + p.smoothing_length[b]);
+                    let sup = SUPPORT_FACTOR * h;
+                    if r2 >= sup * sup || r2 == 0.0 {
+                        return;
+                    }
+                    let f = kernel.gradient_factor(r2.sqrt(), h);
+                    drho += Continuity::pair(p.mass[b], &(va - v[b]), &(r_ab * f));
+                });
+                *rho_out = rho_a + dt * drho;
+                *x_out = xa + (va + xsph * eps) * dt;
+                0.0
+            },
+        );
+    }
+}

@@ -1,0 +1,252 @@
+//! Behaviour of the `Simulation` driver: validation, instability handling, determinism,
+//! periodic axes, variable smoothing length and the time-step reduction.
+
+use nalgebra::Vector2;
+use sph::{
+    ArtificialViscosity, Execution, KernelKind, Murnaghan, ParticleKind, Particles, Simulation,
+    SphConfig, SphError, Viscosity,
+};
+
+const RHO: f64 = 1000.0;
+
+/// A small 2D dam break: column `nx x ny` of spacing `dp` in a tank with 3 wall layers.
+fn small_dam(nx: usize, ny: usize, dp: f64) -> (Particles<2>, SphConfig<2>) {
+    let h = 1.3 * dp;
+    let mut p = Particles::<2>::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            let x = Vector2::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
+            p.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                h,
+            );
+        }
+    }
+    let width = 3 * nx;
+    for j in 0..(ny + 5) {
+        for i in 0..(width + 6) {
+            let (x, y) = (i as f64 - 3.0 + 0.5, j as f64 - 3.0 + 0.5);
+            let inside = x > 0.0 && x < width as f64 && y > 0.0;
+            if !inside {
+                let pos = Vector2::new(x * dp, y * dp);
+                p.push(
+                    ParticleKind::Wall,
+                    pos,
+                    Vector2::zeros(),
+                    RHO,
+                    RHO * dp * dp,
+                    h,
+                );
+            }
+        }
+    }
+    let eos =
+        Murnaghan::for_max_velocity(RHO, 0.0, (2.0 * 9.81 * ny as f64 * dp).sqrt(), 10.0, 7.0)
+            .unwrap();
+    let mut c = SphConfig::new(eos);
+    c.gravity = Vector2::new(0.0, -9.81);
+    c.artificial_viscosity = ArtificialViscosity::new(0.05, 0.0);
+    (p, c)
+}
+
+#[test]
+fn new_rejects_bad_input_with_a_message() {
+    let (p, c) = small_dam(4, 4, 0.01);
+    let mut bad = p.clone();
+    bad.smoothing_length[3] = -1.0;
+    match Simulation::new(bad, c.clone()) {
+        Err(SphError::InvalidParticles(m)) => assert!(m.contains("smoothing length")),
+        other => panic!("expected InvalidParticles, got {other:?}"),
+    }
+    let mut bad = p.clone();
+    bad.position[0][1] = f64::NAN;
+    assert!(matches!(
+        Simulation::new(bad, c.clone()),
+        Err(SphError::InvalidParticles(_))
+    ));
+    let mut bad = p.clone();
+    bad.mass.pop();
+    assert!(matches!(
+        Simulation::new(bad, c.clone()),
+        Err(SphError::InvalidParticles(_))
+    ));
+    let mut cc = c.clone();
+    cc.cfl_factor = 0.0;
+    assert!(matches!(
+        Simulation::new(p.clone(), cc),
+        Err(SphError::InvalidConfig(_))
+    ));
+    let mut cc = c.clone();
+    cc.viscosity = Viscosity::Newtonian { mu: -1.0 };
+    assert!(matches!(
+        Simulation::new(p.clone(), cc),
+        Err(SphError::InvalidConfig(_))
+    ));
+    let mut cc = c.clone();
+    cc.periodic = [Some((1.0, 0.0)), None];
+    assert!(matches!(
+        Simulation::new(p, cc),
+        Err(SphError::InvalidConfig(_))
+    ));
+}
+
+#[test]
+fn unstable_step_reports_and_keeps_the_last_good_state() {
+    let (p, mut c) = small_dam(6, 6, 0.01);
+    c.max_speed = 0.05; // exceeded after a few steps of free fall
+    let mut sim = Simulation::new(p, c).unwrap();
+    let mut last = sim.particles.clone();
+    let mut t_last = 0.0;
+    let err = loop {
+        match sim.step() {
+            Ok(info) => {
+                last = sim.particles.clone();
+                t_last = info.time;
+            }
+            Err(e) => break e,
+        }
+        assert!(sim.step_count() < 10_000, "never became unstable");
+    };
+    match err {
+        SphError::Unstable { step, time, reason } => {
+            assert_eq!(step, sim.step_count());
+            assert_eq!(time, t_last);
+            assert!(reason.contains("limit"), "{reason}");
+        }
+        other => panic!("expected Unstable, got {other:?}"),
+    }
+    assert_eq!(sim.particles.position, last.position);
+    assert_eq!(sim.particles.velocity, last.velocity);
+    assert_eq!(sim.particles.id, last.id);
+    assert_eq!(sim.particles.len(), last.len());
+}
+
+#[test]
+fn sequential_and_parallel_runs_are_identical() {
+    let (p, mut c) = small_dam(8, 12, 0.01);
+    c.viscosity = Viscosity::Newtonian { mu: 1e-3 };
+    c.reorder_interval = 7;
+    let mut cs = c.clone();
+    cs.execution = Execution::Sequential;
+    let mut a = Simulation::new(p.clone(), c).unwrap();
+    let mut b = Simulation::new(p, cs).unwrap();
+    for _ in 0..60 {
+        let ia = a.step().unwrap();
+        let ib = b.step().unwrap();
+        assert_eq!(ia, ib);
+    }
+    assert_eq!(a.particles.position, b.particles.position);
+    assert_eq!(a.particles.velocity, b.particles.velocity);
+    assert_eq!(a.particles.density, b.particles.density);
+}
+
+#[test]
+fn uniform_periodic_flow_stays_uniform() {
+    // A fully periodic lattice translating at u0: continuity gives no density change, the
+    // pressure field stays uniform, positions wrap into the periodic box.
+    let dp = 0.01;
+    let (nx, ny) = (12, 10);
+    let mut p = Particles::<2>::new();
+    let u0 = Vector2::new(0.3, -0.2);
+    for j in 0..ny {
+        for i in 0..nx {
+            let x = Vector2::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
+            p.push(ParticleKind::Fluid, x, u0, RHO, RHO * dp * dp, 1.3 * dp);
+        }
+    }
+    let eos = Murnaghan::with_sound_speed(RHO, 100.0, 10.0, 7.0).unwrap();
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.periodic = [Some((0.0, nx as f64 * dp)), Some((0.0, ny as f64 * dp))];
+    let mut sim = Simulation::new(p, c).unwrap();
+    for _ in 0..200 {
+        sim.step().unwrap();
+    }
+    let d = sim.diagnostics();
+    assert!((d.max_density - RHO).abs() < 1e-9 * RHO, "{d:?}");
+    assert!((d.min_density - RHO).abs() < 1e-9 * RHO, "{d:?}");
+    for (x, u) in sim.particles.position.iter().zip(&sim.particles.velocity) {
+        assert!(x[0] >= 0.0 && x[0] < nx as f64 * dp && x[1] >= 0.0 && x[1] < ny as f64 * dp);
+        assert!((u - u0).norm() < 1e-9, "{u:?}");
+    }
+    assert!(sim.time() > 0.0);
+}
+
+#[test]
+fn variable_smoothing_length_follows_the_density() {
+    let (p, mut c) = small_dam(8, 12, 0.01);
+    c.variable_smoothing_length = true;
+    let h0: Vec<(u32, f64, f64)> = (0..p.len())
+        .map(|i| (p.id[i], p.smoothing_length[i], p.density[i]))
+        .collect();
+    let mut sim = Simulation::new(p, c).unwrap();
+    for _ in 0..100 {
+        sim.step().unwrap();
+    }
+    let p = &sim.particles;
+    let mut changed = false;
+    for i in 0..p.len() {
+        let (_, h_init, rho_init) = h0[p.id[i] as usize];
+        if p.kind[i] == ParticleKind::Fluid {
+            let expect = h_init * (rho_init / p.density[i]).sqrt();
+            assert!((p.smoothing_length[i] - expect).abs() < 1e-12 * expect);
+            changed |= (p.smoothing_length[i] - h_init).abs() > 1e-9 * h_init;
+        } else {
+            assert_eq!(p.smoothing_length[i], h_init);
+        }
+    }
+    assert!(changed);
+}
+
+#[test]
+fn stable_time_step_is_the_minimum_of_its_limits() {
+    let (p, mut c) = small_dam(4, 4, 0.01);
+    c.gravity = Vector2::zeros();
+    let h = 1.3 * 0.01;
+    let c0 = c.eos.reference_sound_speed();
+    let sim = Simulation::new(p.clone(), c.clone()).unwrap();
+    assert!((sim.stable_time_step() - 0.25 * h / c0).abs() < 1e-15);
+    // Viscous limit.
+    c.viscosity = Viscosity::Newtonian { mu: 500.0 };
+    let sim = Simulation::new(p.clone(), c.clone()).unwrap();
+    assert!((sim.stable_time_step() - 0.125 * h * h * RHO / 500.0).abs() < 1e-15);
+    // Body force limit and max_dt.
+    c.viscosity = Viscosity::Inviscid;
+    c.gravity = Vector2::new(0.0, -1.0e6);
+    let sim = Simulation::new(p.clone(), c.clone()).unwrap();
+    assert!((sim.stable_time_step() - 0.25 * (h / 1.0e6f64).sqrt()).abs() < 1e-15);
+    c.max_dt = Some(1e-9);
+    let sim = Simulation::new(p, c).unwrap();
+    assert_eq!(sim.stable_time_step(), 1e-9);
+}
+
+#[test]
+fn walls_hold_a_resting_column_and_mass_is_constant() {
+    let (p, c) = small_dam(10, 10, 0.01);
+    let mut sim = Simulation::new(p, c).unwrap();
+    let m0 = sim.diagnostics().fluid_mass;
+    while sim.time() < 0.2 {
+        sim.step().unwrap();
+    }
+    let d = sim.diagnostics();
+    assert_eq!(d.fluid_mass, m0);
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            assert!(
+                p.position[i][1] > 0.0,
+                "fluid particle below the floor: {:?}",
+                p.position[i]
+            );
+            assert!(
+                p.position[i][0] > 0.0,
+                "fluid particle in the left wall: {:?}",
+                p.position[i]
+            );
+        }
+    }
+}

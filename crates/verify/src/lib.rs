@@ -1,0 +1,137 @@
+//! Verification cases for every physics capability of resinflow.
+//!
+//! Each case builds its scene through the physics crates' plain-data APIs, runs it and compares a
+//! quantity with a reference (analytic solution, published table or the other solver). A case
+//! returns one [`Row`] per compared quantity; `resinflow validate` prints them as a table and the
+//! test suite asserts `passed` on the `--quick` versions.
+
+pub mod darcy_bench;
+mod darcy_cases;
+mod fem_cases;
+mod sph_cases;
+
+/// How the error of a row is measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ErrorKind {
+    /// |result - reference| / |reference| (a fraction; printed as percent).
+    Relative,
+    /// |result - reference| in the quantity's own unit (e.g. degrees, Pa).
+    Absolute,
+}
+
+/// One compared quantity of a verification case.
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// Case name, e.g. `sph/poiseuille`.
+    pub case: String,
+    /// What is compared, with its unit, e.g. `L2 velocity error at t=0.1 s`.
+    pub quantity: String,
+    pub reference: f64,
+    pub result: f64,
+    /// The error as defined by `kind` (a fraction for relative errors).
+    pub error: f64,
+    pub kind: ErrorKind,
+    /// Largest accepted `error`.
+    pub tolerance: f64,
+    /// Free-form extra information printed under the table (convergence order, dt, ...).
+    pub note: String,
+}
+
+impl Row {
+    /// Relative-error row: error = |result - reference| / |reference|.
+    pub fn relative(
+        case: &str,
+        quantity: &str,
+        reference: f64,
+        result: f64,
+        tolerance: f64,
+    ) -> Row {
+        let error = (result - reference).abs() / reference.abs().max(f64::MIN_POSITIVE);
+        Row {
+            case: case.into(),
+            quantity: quantity.into(),
+            reference,
+            result,
+            error,
+            kind: ErrorKind::Relative,
+            tolerance,
+            note: String::new(),
+        }
+    }
+
+    /// Absolute-error row: error = |result - reference|.
+    pub fn absolute(
+        case: &str,
+        quantity: &str,
+        reference: f64,
+        result: f64,
+        tolerance: f64,
+    ) -> Row {
+        Row {
+            case: case.into(),
+            quantity: quantity.into(),
+            reference,
+            result,
+            error: (result - reference).abs(),
+            kind: ErrorKind::Absolute,
+            tolerance,
+            note: String::new(),
+        }
+    }
+
+    /// A row whose error is computed by the case itself (e.g. an L2 norm over a profile).
+    pub fn with_error(
+        case: &str,
+        quantity: &str,
+        reference: f64,
+        result: f64,
+        error: f64,
+        kind: ErrorKind,
+        tolerance: f64,
+    ) -> Row {
+        Row {
+            case: case.into(),
+            quantity: quantity.into(),
+            reference,
+            result,
+            error,
+            kind,
+            tolerance,
+            note: String::new(),
+        }
+    }
+
+    pub fn note(mut self, note: impl Into<String>) -> Row {
+        self.note = note.into();
+        self
+    }
+
+    /// NaN errors never pass.
+    pub fn passed(&self) -> bool {
+        self.error.is_finite() && self.error <= self.tolerance
+    }
+}
+
+/// A named verification case. `quick` selects the coarse version the test suite runs.
+pub struct Case {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub run: fn(quick: bool) -> Vec<Row>,
+}
+
+/// Every verification case, in the order the table prints them.
+pub fn all_cases() -> Vec<Case> {
+    let mut cases = Vec::new();
+    cases.extend(sph_cases::cases());
+    cases.extend(darcy_cases::cases());
+    cases.extend(fem_cases::cases());
+    cases
+}
+
+/// Cases whose name contains `filter` (all when `filter` is empty).
+pub fn select(filter: &str) -> Vec<Case> {
+    all_cases()
+        .into_iter()
+        .filter(|c| filter.is_empty() || c.name.contains(filter))
+        .collect()
+}

@@ -1,0 +1,245 @@
+//! Benchmark scenes of the SPH core: the 2D and 3D dam breaks.
+//!
+//! The reference 3D case: open tank 1.6 x 0.67 x 0.4 m, water column 0.4 x 0.67 x 0.3 m at one
+//! end, `dp = 0.01 m` (79,200 fluid particles plus walls), rho0 = 1000 kg/m^3, c0 = 34.31 m/s,
+//! gamma = 7, Wendland C2, h = sqrt(3) dp, artificial viscosity alpha = 0.1, inviscid, CFL 0.2.
+
+use nalgebra::{SVector, Vector2, Vector3};
+use sph::{
+    ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig,
+};
+use std::time::Instant;
+
+/// Throughput figures of one benchmark run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchReport {
+    pub name: String,
+    /// All particles (fluid and wall).
+    pub particles: usize,
+    pub fluid_particles: usize,
+    pub steps: usize,
+    /// Wall-clock time of the timed steps (s).
+    pub wall_seconds: f64,
+    /// CPU time (user + system, all threads) of the timed steps from /proc/self/stat (s; 0
+    /// where unavailable): on a shared machine `fluid * steps / cpu_seconds` is the
+    /// per-core throughput.
+    pub cpu_seconds: f64,
+    /// Fluid particle-steps per wall second.
+    pub particle_steps_per_second: f64,
+    /// Mean number of neighbours (within the support, all kinds) per fluid particle at the start.
+    pub neighbours_per_particle: f64,
+    /// Resident-set growth (from /proc/self/statm) from before the scene was built to after the
+    /// first timed step, divided by all particles; the static estimate
+    /// `Particles::bytes_per_particle()` where /proc is not available.
+    pub bytes_per_particle: f64,
+}
+
+/// Resident set size in bytes (Linux), if available.
+fn resident_bytes() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: f64 = s.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096.0)
+}
+
+/// CPU time of this process (s), from /proc/self/stat (Linux, clock ticks of 10 ms).
+fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// Fills the box `[lo, hi)` with particles of spacing `dp` (nodes at `lo + (i + 1/2) dp`).
+fn fill_box<const D: usize>(
+    p: &mut Particles<D>,
+    kind: ParticleKind,
+    lo: SVector<f64, D>,
+    hi: SVector<f64, D>,
+    dp: f64,
+    density: impl Fn(&SVector<f64, D>) -> f64,
+    h: f64,
+    skip: impl Fn(&SVector<f64, D>) -> bool,
+) {
+    let mut n = [0usize; D];
+    for k in 0..D {
+        n[k] = ((hi[k] - lo[k]) / dp).round() as usize;
+    }
+    let mut idx = [0usize; D];
+    if n.iter().any(|&m| m == 0) {
+        return;
+    }
+    loop {
+        let mut x = lo;
+        for k in 0..D {
+            x[k] += (idx[k] as f64 + 0.5) * dp;
+        }
+        if !skip(&x) {
+            let rho = density(&x);
+            p.push(kind, x, SVector::zeros(), rho, rho * dp.powi(D as i32), h);
+        }
+        let mut k = 0;
+        loop {
+            idx[k] += 1;
+            if idx[k] < n[k] {
+                break;
+            }
+            idx[k] = 0;
+            k += 1;
+            if k == D {
+                return;
+            }
+        }
+    }
+}
+
+/// Builds a dam break: tank `[0, tank]` (open top, height `tank[D-1]`), column `[0, column]`,
+/// vertical axis `D-1`, wall layers covering the support.
+fn dam_break_scene<const D: usize>(
+    dp: f64,
+    tank: SVector<f64, D>,
+    column: SVector<f64, D>,
+) -> Simulation<D> {
+    let rho0 = 1000.0;
+    let g = 9.81;
+    let h = 3f64.sqrt() * dp;
+    let eos = Murnaghan::with_sound_speed(rho0, 0.0, 34.31, 7.0).expect("valid EOS");
+    let mut p = Particles::<D>::new();
+    let top = column[D - 1];
+    fill_box(
+        &mut p,
+        ParticleKind::Fluid,
+        SVector::zeros(),
+        column,
+        dp,
+        |x| eos.density(rho0 * g * (top - x[D - 1])),
+        h,
+        |_| false,
+    );
+    let layers = (2.0 * h / dp - 1e-9).ceil();
+    let t = layers * dp;
+    let mut lo = SVector::<f64, D>::repeat(-t);
+    let mut hi = tank + SVector::<f64, D>::repeat(t);
+    hi[D - 1] = tank[D - 1];
+    lo[D - 1] = -t;
+    fill_box(
+        &mut p,
+        ParticleKind::Wall,
+        lo,
+        hi,
+        dp,
+        |_| rho0,
+        h,
+        |x| (0..D).all(|k| x[k] > 0.0 && (x[k] < tank[k] || k == D - 1)),
+    );
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+    c.cfl_factor = 0.2;
+    c.xsph_epsilon = 0.0;
+    let mut gravity = SVector::<f64, D>::zeros();
+    gravity[D - 1] = -g;
+    c.gravity = gravity;
+    let mut dlo = SVector::<f64, D>::repeat(-t);
+    let mut dhi = tank + SVector::<f64, D>::repeat(t);
+    dlo[D - 1] = -t;
+    dhi[D - 1] = 2.0 * tank[D - 1];
+    c.domain = Some((dlo, dhi));
+    Simulation::new(p, c).expect("valid dam break scene")
+}
+
+fn run_bench<const D: usize>(name: &str, build: impl FnOnce() -> Simulation<D>, steps: usize) -> BenchReport {
+    let rss0 = resident_bytes();
+    let mut sim = build();
+    let n = sim.particles.len();
+    let fluid = sim.particles.fluid_count();
+    let neighbours = mean_neighbours(&sim);
+    // One untimed step (allocates the scratch and sorts the particles).
+    let _ = sim.step();
+    let rss1 = resident_bytes();
+    let bytes = match (rss0, rss1) {
+        (Some(a), Some(b)) if b > a => (b - a) / n as f64,
+        _ => Particles::<D>::bytes_per_particle() as f64,
+    };
+    let cpu0 = cpu_seconds();
+    let t = Instant::now();
+    let mut done = 0;
+    for _ in 0..steps {
+        if sim.step().is_err() {
+            break;
+        }
+        done += 1;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => 0.0,
+    };
+    BenchReport {
+        cpu_seconds: cpu,
+        name: name.into(),
+        particles: n,
+        fluid_particles: fluid,
+        steps: done,
+        wall_seconds: wall,
+        particle_steps_per_second: if wall > 0.0 { (fluid * done) as f64 / wall } else { 0.0 },
+        neighbours_per_particle: neighbours,
+        bytes_per_particle: bytes,
+    }
+}
+
+/// Mean number of particles within the support of each fluid particle (brute force on a sample).
+fn mean_neighbours<const D: usize>(sim: &Simulation<D>) -> f64 {
+    let p = &sim.particles;
+    let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == ParticleKind::Fluid).collect();
+    if fluid.is_empty() {
+        return 0.0;
+    }
+    let sample: Vec<usize> = fluid.iter().copied().step_by((fluid.len() / 200).max(1)).collect();
+    let mut total = 0usize;
+    for &a in &sample {
+        let xa = p.position[a];
+        total += (0..p.len())
+            .filter(|&b| {
+                let s = 0.5 * (p.smoothing_length[a] + p.smoothing_length[b]) * 2.0;
+                b != a && (p.position[b] - xa).norm_squared() < s * s
+            })
+            .count();
+    }
+    total as f64 / sample.len() as f64
+}
+
+/// The reference 3D dam break at spacing `dp` (m), timed over `steps` steps.
+pub fn dam_break_3d(dp: f64, steps: usize) -> BenchReport {
+    run_bench(
+        "sph/dam_break_3d",
+        || dam_break_scene::<3>(dp, Vector3::new(1.6, 0.67, 0.4), Vector3::new(0.4, 0.67, 0.3)),
+        steps,
+    )
+}
+
+/// The 2D section of the reference dam break (tank 1.6 x 0.4 m, column 0.4 x 0.3 m).
+pub fn dam_break_2d(dp: f64, steps: usize) -> BenchReport {
+    run_bench(
+        "sph/dam_break_2d",
+        || dam_break_scene::<2>(dp, Vector2::new(1.6, 0.4), Vector2::new(0.4, 0.3)),
+        steps,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_benchmarks_run() {
+        let r = dam_break_2d(0.02, 3);
+        assert_eq!(r.fluid_particles, 20 * 15);
+        assert_eq!(r.steps, 3);
+        assert!(r.neighbours_per_particle > 10.0);
+        let r = dam_break_3d(0.05, 2);
+        assert_eq!(r.fluid_particles, 8 * 13 * 6);
+        assert_eq!(r.steps, 2);
+    }
+}

@@ -1,0 +1,837 @@
+//! Verification cases of the `sph` crate: hydrostatics, Poiseuille and Couette start-up (Morris,
+//! Fox & Zhu 1997), the Martin & Moyce dam break, mass conservation and mirror symmetry.
+
+use crate::{Case, ErrorKind, Row};
+use nalgebra::{Vector2, Vector3};
+use sph::{
+    ArtificialViscosity, KernelKind, MirrorPlane, Murnaghan, ParticleKind, Particles, Simulation,
+    SphConfig, Viscosity,
+};
+use std::f64::consts::PI;
+
+pub fn cases() -> Vec<Case> {
+    vec![
+        Case {
+            name: "sph/hydrostatic",
+            description: "2D water column at rest in a wall tank: p = rho g (H - z)",
+            run: hydrostatic,
+        },
+        Case {
+            name: "sph/poiseuille",
+            description: "plane Poiseuille start-up vs series solution (Morris, Fox & Zhu 1997)",
+            run: poiseuille,
+        },
+        Case {
+            name: "sph/couette",
+            description: "plane Couette start-up vs series solution (Morris, Fox & Zhu 1997)",
+            run: couette,
+        },
+        Case {
+            name: "sph/dam_break",
+            description: "2D dam break, front position vs Martin & Moyce (1952), n^2 = 2",
+            run: dam_break,
+        },
+        Case {
+            name: "sph/mass_conservation",
+            description: "sloshing in a closed box: total mass exact, no particle leaks",
+            run: mass_conservation,
+        },
+        Case {
+            name: "sph/mirror",
+            description: "symmetric collapse: half domain with a mirror plane equals the full one",
+            run: mirror,
+        },
+        Case {
+            name: "sph/poiseuille_3d",
+            description: "3D plane Poiseuille (periodic in x and z), steady profile",
+            run: poiseuille_3d,
+        },
+    ]
+}
+
+/// Adds `layers` rows of wall particles filling the 2D rectangle `[x0, x1] x [y0, y1]` on a
+/// lattice of spacing `dp` with nodes at `x0 + (i + 1/2) dp`.
+#[allow(clippy::too_many_arguments)]
+fn wall_block_2d(
+    p: &mut Particles<2>,
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    dp: f64,
+    rho0: f64,
+    h: f64,
+    velocity: Vector2<f64>,
+) {
+    let nx = ((x1 - x0) / dp).round() as usize;
+    let ny = ((y1 - y0) / dp).round() as usize;
+    for j in 0..ny {
+        for i in 0..nx {
+            let x = Vector2::new(x0 + (i as f64 + 0.5) * dp, y0 + (j as f64 + 0.5) * dp);
+            p.push(ParticleKind::Wall, x, velocity, rho0, rho0 * dp * dp, h);
+        }
+    }
+}
+
+/// Number of wall layers covering the kernel support `2h`.
+fn wall_layers(h: f64, dp: f64) -> usize {
+    (2.0 * h / dp - 1e-9).ceil() as usize
+}
+
+/// Runs until `t_end`, calling `observe` after every step; returns the error of the first failed
+/// step as a string.
+fn run_until<const D: usize>(
+    sim: &mut Simulation<D>,
+    t_end: f64,
+    mut observe: impl FnMut(&Simulation<D>, f64),
+) -> Result<(), String> {
+    while sim.time() < t_end {
+        let info = sim.step().map_err(|e| e.to_string())?;
+        observe(sim, info.dt);
+    }
+    Ok(())
+}
+
+fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
+    vec![Row::with_error(
+        case,
+        what,
+        0.0,
+        f64::NAN,
+        f64::NAN,
+        ErrorKind::Absolute,
+        0.0,
+    )
+    .note(err)]
+}
+
+// ---------------------------------------------------------------------------------------------
+// Channel flows (Morris, Fox & Zhu 1997)
+// ---------------------------------------------------------------------------------------------
+
+/// Channel width L (m), kinematic viscosity nu (m^2/s), density (kg/m^3) of Morris et al.
+const CH_L: f64 = 1.0e-3;
+const CH_NU: f64 = 1.0e-6;
+const CH_RHO: f64 = 1000.0;
+/// Poiseuille body force F (m/s^2) and Couette plate speed v0 (m/s) of Morris et al.
+const CH_F: f64 = 2.0e-4;
+const CH_V0: f64 = 1.25e-5;
+
+/// Plane Poiseuille start-up, walls at y = 0 and L (Morris et al. 1997 eq 21):
+/// `u(y,t) = F/(2 nu) y (L - y) - sum_n 4 F L^2/(nu pi^3 (2n+1)^3) sin(pi y (2n+1)/L)
+///           exp(-(2n+1)^2 pi^2 nu t / L^2)`.
+pub fn poiseuille_series(y: f64, t: f64) -> f64 {
+    let mut u = CH_F / (2.0 * CH_NU) * y * (CH_L - y);
+    for n in 0..200 {
+        let k = (2 * n + 1) as f64;
+        u -= 4.0 * CH_F * CH_L * CH_L / (CH_NU * PI.powi(3) * k.powi(3))
+            * (PI * y * k / CH_L).sin()
+            * (-k * k * PI * PI * CH_NU * t / (CH_L * CH_L)).exp();
+    }
+    u
+}
+
+/// Plane Couette start-up, lower wall at rest, upper wall (y = L) at v0 (Morris et al. eq 22):
+/// `u(y,t) = v0 y/L + sum_n 2 v0/(n pi) (-1)^n sin(n pi y/L) exp(-nu n^2 pi^2 t/L^2)`.
+pub fn couette_series(y: f64, t: f64) -> f64 {
+    let mut u = CH_V0 * y / CH_L;
+    for n in 1..400 {
+        let k = n as f64;
+        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+        u += 2.0 * CH_V0 / (k * PI)
+            * sign
+            * (k * PI * y / CH_L).sin()
+            * (-CH_NU * k * k * PI * PI * t / (CH_L * CH_L)).exp();
+    }
+    u
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Channel {
+    Poiseuille,
+    Couette,
+}
+
+/// Smoothing length over particle spacing used by the channel cases.
+const CH_H_FACTOR: f64 = 1.3;
+
+/// Builds the periodic 2D channel with `n` particles across.
+fn channel_2d(n: usize, kind: Channel) -> Simulation<2> {
+    let dp = CH_L / n as f64;
+    let h = CH_H_FACTOR * dp;
+    let nx = ((4.0 * 2.0 * h / dp).ceil() as usize).max(8);
+    let lx = nx as f64 * dp;
+    let layers = wall_layers(h, dp);
+    let mut p = Particles::<2>::new();
+    for j in 0..n {
+        for i in 0..nx {
+            let x = Vector2::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
+            p.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                CH_RHO,
+                CH_RHO * dp * dp,
+                h,
+            );
+        }
+    }
+    let wall_top = if kind == Channel::Couette {
+        Vector2::new(CH_V0, 0.0)
+    } else {
+        Vector2::zeros()
+    };
+    let t = layers as f64 * dp;
+    wall_block_2d(&mut p, 0.0, lx, -t, 0.0, dp, CH_RHO, h, Vector2::zeros());
+    wall_block_2d(&mut p, 0.0, lx, CH_L, CH_L + t, dp, CH_RHO, h, wall_top);
+    let u_max = match kind {
+        Channel::Poiseuille => CH_F * CH_L * CH_L / (8.0 * CH_NU),
+        Channel::Couette => CH_V0,
+    };
+    let eos = Murnaghan::for_max_velocity(CH_RHO, 0.0, u_max, 10.0, 7.0).expect("valid EOS");
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::CubicSpline;
+    c.viscosity = Viscosity::Newtonian { mu: CH_NU * CH_RHO };
+    c.artificial_viscosity = ArtificialViscosity::none();
+    c.xsph_epsilon = 0.0;
+    if kind == Channel::Poiseuille {
+        c.gravity = Vector2::new(CH_F, 0.0);
+    }
+    c.periodic = [Some((0.0, lx)), None];
+    Simulation::new(p, c).expect("valid channel scene")
+}
+
+/// L2 error of the fluid velocity profile against `exact(y, t)`, relative to the largest exact
+/// velocity at that time; `t` is the time of the half-step velocities.
+fn profile_error(sim: &Simulation<2>, t: f64, exact: fn(f64, f64) -> f64) -> (f64, f64) {
+    let p = &sim.particles;
+    let mut se = 0.0;
+    let mut n = 0.0;
+    let mut umax: f64 = 0.0;
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let y = p.position[i][1];
+            let ue = exact(y, t);
+            se += (p.velocity[i][0] - ue).powi(2) + p.velocity[i][1].powi(2);
+            n += 1.0;
+            umax = umax.max(ue.abs());
+        }
+    }
+    ((se / n).sqrt() / umax, umax)
+}
+
+/// Runs the channel and returns (time, error, max exact speed) at each comparison time.
+fn channel_errors(n: usize, kind: Channel, times: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
+    let mut sim = channel_2d(n, kind);
+    let exact = match kind {
+        Channel::Poiseuille => poiseuille_series,
+        Channel::Couette => couette_series,
+    };
+    let mut out = Vec::new();
+    let mut last_dt = 0.0;
+    for &t in times {
+        run_until(&mut sim, t, |_, dt| last_dt = dt)?;
+        let t_vel = sim.time() - 0.5 * last_dt;
+        let (e, umax) = profile_error(&sim, t_vel, exact);
+        out.push((t_vel, e, umax));
+    }
+    Ok(out)
+}
+
+fn channel_case(name: &str, kind: Channel, quick: bool) -> Vec<Row> {
+    let times = [0.0225, 0.045, 0.1125, 0.225, 1.0];
+    // Quick: 20 particles across; full: 40 across plus 10 and 20 for the convergence order.
+    // Same 2 % tolerance (the 20-across error is below 1 %; the even-odd decoupling of a nested
+    // gradient operator gives 10-20 %).
+    let (resolutions, tol): (&[usize], f64) = if quick {
+        (&[20], 0.02)
+    } else {
+        (&[10, 20, 40], 0.02)
+    };
+    let mut results = Vec::new();
+    for &n in resolutions {
+        match channel_errors(n, kind, &times) {
+            Ok(r) => results.push((n, r)),
+            Err(e) => return failed_row(name, "run", e),
+        }
+    }
+    let (n_fine, fine) = results.last().expect("one resolution");
+    let mut note = String::new();
+    for w in results.windows(2) {
+        let (n0, r0) = (&w[0].0, &w[0].1);
+        let (n1, r1) = (&w[1].0, &w[1].1);
+        let e0: f64 = r0.iter().map(|x| x.1).sum::<f64>() / r0.len() as f64;
+        let e1: f64 = r1.iter().map(|x| x.1).sum::<f64>() / r1.len() as f64;
+        let order = (e0 / e1).ln() / ((*n1 as f64) / (*n0 as f64)).ln();
+        note.push_str(&format!(
+            "mean L2 error {n0} -> {n1} across: {:.3} % -> {:.3} %, observed order {order:.2}; ",
+            100.0 * e0,
+            100.0 * e1
+        ));
+    }
+    fine.iter()
+        .map(|&(t, e, umax)| {
+            Row::with_error(
+                name,
+                &format!("L2 velocity error / max u at t = {t:.4} s ({n_fine} across)"),
+                umax,
+                umax * (1.0 + e),
+                e,
+                ErrorKind::Relative,
+                tol,
+            )
+            .note(note.clone())
+        })
+        .collect()
+}
+
+fn poiseuille(quick: bool) -> Vec<Row> {
+    channel_case("sph/poiseuille", Channel::Poiseuille, quick)
+}
+
+fn couette(quick: bool) -> Vec<Row> {
+    channel_case("sph/couette", Channel::Couette, quick)
+}
+
+/// 3D Poiseuille between plates y = 0, L (periodic in x and z): the start-up profile at t = 1 s
+/// through the 3D code path.
+fn poiseuille_3d(quick: bool) -> Vec<Row> {
+    let name = "sph/poiseuille_3d";
+    let n = if quick { 10 } else { 20 };
+    let dp = CH_L / n as f64;
+    let h = CH_H_FACTOR * dp;
+    let nx = ((2.0 * 2.0 * h / dp).ceil() as usize).max(6);
+    let lx = nx as f64 * dp;
+    let layers = wall_layers(h, dp);
+    let mut p = Particles::<3>::new();
+    let m = CH_RHO * dp * dp * dp;
+    for j in 0..(n + 2 * layers) {
+        let y = (j as f64 + 0.5) * dp - layers as f64 * dp;
+        let kind = if y > 0.0 && y < CH_L {
+            ParticleKind::Fluid
+        } else {
+            ParticleKind::Wall
+        };
+        for k in 0..nx {
+            for i in 0..nx {
+                let x = Vector3::new((i as f64 + 0.5) * dp, y, (k as f64 + 0.5) * dp);
+                p.push(kind, x, Vector3::zeros(), CH_RHO, m, h);
+            }
+        }
+    }
+    let u_max = CH_F * CH_L * CH_L / (8.0 * CH_NU);
+    let eos = Murnaghan::for_max_velocity(CH_RHO, 0.0, u_max, 10.0, 7.0).expect("valid EOS");
+    let mut c = SphConfig::new(eos);
+    c.viscosity = Viscosity::Newtonian { mu: CH_NU * CH_RHO };
+    c.artificial_viscosity = ArtificialViscosity::none();
+    c.xsph_epsilon = 0.0;
+    c.gravity = Vector3::new(CH_F, 0.0, 0.0);
+    c.periodic = [Some((0.0, lx)), None, Some((0.0, lx))];
+    let mut sim = Simulation::new(p, c).expect("valid scene");
+    let mut last_dt = 0.0;
+    if let Err(e) = run_until(&mut sim, 1.0, |_, dt| last_dt = dt) {
+        return failed_row(name, "run", e);
+    }
+    let t = sim.time() - 0.5 * last_dt;
+    let p = &sim.particles;
+    let (mut se, mut cnt, mut umax) = (0.0, 0.0, 0.0f64);
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let ue = poiseuille_series(p.position[i][1], t);
+            let u = p.velocity[i];
+            se += (u[0] - ue).powi(2) + u[1].powi(2) + u[2].powi(2);
+            cnt += 1.0;
+            umax = umax.max(ue);
+        }
+    }
+    let e = (se / cnt).sqrt() / umax;
+    vec![Row::with_error(
+        name,
+        &format!("L2 velocity error / max u at t = {t:.3} s ({n} across)"),
+        umax,
+        umax * (1.0 + e),
+        e,
+        ErrorKind::Relative,
+        0.02,
+    )]
+}
+
+// ---------------------------------------------------------------------------------------------
+// Free-surface cases
+// ---------------------------------------------------------------------------------------------
+
+const G: f64 = 9.81;
+const WATER: f64 = 1000.0;
+
+/// A 2D open (or closed) tank with inner floor y = 0 and inner side walls x = 0 and `width`,
+/// walls up to `wall_height`; the fluid block `[fx0, fx0 + fw] x [0, fh]` on the lattice of
+/// spacing `dp` with hydrostatic initial density `rho(y) = EOS^-1(rho0 g (fh - y))` and mass
+/// `rho dp^2`.
+#[allow(clippy::too_many_arguments)]
+fn tank_2d(
+    width: f64,
+    wall_height: f64,
+    fx0: f64,
+    fw: f64,
+    fh: f64,
+    dp: f64,
+    h: f64,
+    eos: &Murnaghan,
+    closed: bool,
+) -> Particles<2> {
+    let mut p = Particles::<2>::new();
+    let nfx = (fw / dp).round() as usize;
+    let nfy = (fh / dp).round() as usize;
+    for j in 0..nfy {
+        for i in 0..nfx {
+            let y = (j as f64 + 0.5) * dp;
+            let x = fx0 + (i as f64 + 0.5) * dp;
+            let rho = eos.density(eos.p0 + WATER * G * (fh - y));
+            let pos = Vector2::new(x, y);
+            p.push(
+                ParticleKind::Fluid,
+                pos,
+                Vector2::zeros(),
+                rho,
+                rho * dp * dp,
+                h,
+            );
+        }
+    }
+    let t = wall_layers(h, dp) as f64 * dp;
+    let z = Vector2::zeros();
+    wall_block_2d(&mut p, -t, width + t, -t, 0.0, dp, WATER, h, z);
+    wall_block_2d(&mut p, -t, 0.0, 0.0, wall_height, dp, WATER, h, z);
+    wall_block_2d(&mut p, width, width + t, 0.0, wall_height, dp, WATER, h, z);
+    if closed {
+        wall_block_2d(
+            &mut p,
+            -t,
+            width + t,
+            wall_height,
+            wall_height + t,
+            dp,
+            WATER,
+            h,
+            z,
+        );
+    }
+    p
+}
+
+fn hydrostatic(quick: bool) -> Vec<Row> {
+    let name = "sph/hydrostatic";
+    let height = 0.4;
+    let width = 0.2;
+    let n = if quick { 20 } else { 40 };
+    let dp = height / n as f64;
+    let h = 1.3 * dp;
+    let c0_over = (2.0 * G * height).sqrt();
+    let eos = Murnaghan::for_max_velocity(WATER, 0.0, c0_over, 10.0, 7.0).expect("EOS");
+    let p = tank_2d(
+        width,
+        height + 4.0 * dp,
+        0.0,
+        width,
+        height,
+        dp,
+        h,
+        &eos,
+        false,
+    );
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.gravity = Vector2::new(0.0, -G);
+    c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+    let mut sim = Simulation::new(p, c).expect("valid tank");
+    let top0 = top_of_fluid(&sim);
+    // Settle (sqrt(H/g) = 0.2 s, H/c = 0.014 s), then average each particle's pressure and
+    // height over the last quarter of the run (residual acoustic and sloshing oscillations).
+    let t_end = if quick { 1.0 } else { 2.0 };
+    let t_avg = 0.75 * t_end;
+    if let Err(e) = run_until(&mut sim, t_avg, |_, _| {}) {
+        return failed_row(name, "run", e);
+    }
+    let top_mid = top_of_fluid(&sim);
+    let np = sim.particles.len();
+    let mut mean_p = vec![0.0; np];
+    let mut mean_y = vec![0.0; np];
+    let mut samples = 0.0;
+    // Ids are the insertion indices: accumulate by id (the store is reordered).
+    if let Err(e) = run_until(&mut sim, t_end, |s, _| {
+        let p = &s.particles;
+        for i in 0..p.len() {
+            let id = p.id[i] as usize;
+            mean_p[id] += p.pressure[i];
+            mean_y[id] += p.position[i][1];
+        }
+        samples += 1.0;
+    }) {
+        return failed_row(name, "run", e);
+    }
+    let top = top_of_fluid(&sim);
+    // Pressure vs rho0 g (H - z) with H the free surface: top particle + dp/2.
+    let surface = top + 0.5 * dp;
+    let p = &sim.particles;
+    let (mut se, mut cnt) = (0.0, 0.0);
+    let scale = WATER * G * height;
+    let (mut bottom_sph, mut bottom_n) = (0.0, 0.0);
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let id = p.id[i] as usize;
+            let (pm, y) = (mean_p[id] / samples, mean_y[id] / samples);
+            se += (pm - WATER * G * (surface - y)).powi(2);
+            cnt += 1.0;
+            if y < dp {
+                bottom_sph += pm;
+                bottom_n += 1.0;
+            }
+        }
+    }
+    let e = (se / cnt).sqrt() / scale;
+    let bottom_ref = WATER * G * (surface - 0.5 * dp);
+    let bottom = bottom_sph / bottom_n;
+    let d = sim.diagnostics();
+    vec![
+        Row::with_error(
+            name,
+            &format!(
+                "L2 error of time-averaged pressure / (rho g H), {t_avg}-{t_end} s ({n} particles deep)"
+            ),
+            scale,
+            scale * (1.0 + e),
+            e,
+            ErrorKind::Relative,
+            0.02,
+        )
+        .note(format!(
+            "bottom fluid row: {bottom:.1} Pa vs rho g (H - z) = {bottom_ref:.1} Pa ({:+.2} %)",
+            100.0 * (bottom - bottom_ref) / bottom_ref
+        )),
+        Row::absolute(
+            name,
+            "free-surface drift between 0.75 t_end and t_end (m)",
+            top_mid,
+            top,
+            0.1 * dp,
+        )
+        .note(format!(
+            "top particle at t=0: {top0:.5} m, 0.75 t_end: {top_mid:.5} m, t_end: {top:.5} m; dp = {dp} m; max speed at end {:.2e} m/s",
+            d.max_speed
+        )),
+    ]
+}
+
+fn top_of_fluid(sim: &Simulation<2>) -> f64 {
+    let p = &sim.particles;
+    (0..p.len())
+        .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+        .map(|i| p.position[i][1])
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Martin & Moyce (1952), n^2 = 2: (T = t sqrt(2g/a), Z = x/a).
+pub const MARTIN_MOYCE: [(f64, f64); 4] = [
+    (1.212, 1.443),
+    (1.602, 1.884),
+    (2.283, 2.689),
+    (2.950, 3.728),
+];
+
+fn dam_break(quick: bool) -> Vec<Row> {
+    let name = "sph/dam_break";
+    let a = 0.1;
+    let n = if quick { 25 } else { 50 };
+    let dp = a / n as f64;
+    let h = 1.3 * dp;
+    let eos = Murnaghan::for_max_velocity(WATER, 0.0, (2.0 * G * 2.0 * a).sqrt(), 10.0, 7.0)
+        .expect("EOS");
+    let p = tank_2d(5.0 * a, 2.5 * a, 0.0, a, 2.0 * a, dp, h, &eos, false);
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.gravity = Vector2::new(0.0, -G);
+    c.artificial_viscosity = ArtificialViscosity::new(0.05, 0.0);
+    c.domain = Some((
+        Vector2::new(-0.1 * a, -0.1 * a),
+        Vector2::new(5.1 * a, 3.0 * a),
+    ));
+    let mut sim = Simulation::new(p, c).expect("valid dam break");
+    let t_scale = (a / (2.0 * G)).sqrt();
+    let t_end = 3.05 * t_scale;
+    let mut history: Vec<(f64, f64)> = vec![(0.0, 1.0)];
+    let r = run_until(&mut sim, t_end, |s, _| {
+        let p = &s.particles;
+        let front = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| p.position[i][0])
+            .fold(f64::NEG_INFINITY, f64::max);
+        history.push((s.time() / t_scale, (front + 0.5 * dp) / a));
+    });
+    if let Err(e) = r {
+        return failed_row(name, "run", e);
+    }
+    let escaped = sim.diagnostics().escaped_particles;
+    let mut rows: Vec<Row> = MARTIN_MOYCE
+        .iter()
+        .map(|&(t, z)| {
+            let zs = interpolate(&history, t);
+            Row::relative(name, &format!("front Z = x/a at T = {t}"), z, zs, 0.10).note(format!(
+                "T = {t}: signed error {:+.2} %",
+                100.0 * (zs - z) / z
+            ))
+        })
+        .collect();
+    rows.push(Row::absolute(
+        name,
+        "escaped fluid particles",
+        0.0,
+        escaped as f64,
+        0.0,
+    ));
+    let notes: Vec<String> = rows.iter().take(4).map(|r| r.note.clone()).collect();
+    for r in rows.iter_mut().take(4) {
+        r.note = format!("{} ({} particles across the column)", notes.join("; "), n);
+    }
+    rows
+}
+
+fn interpolate(h: &[(f64, f64)], t: f64) -> f64 {
+    for w in h.windows(2) {
+        if w[1].0 >= t {
+            let s = (t - w[0].0) / (w[1].0 - w[0].0);
+            return w[0].1 + s * (w[1].1 - w[0].1);
+        }
+    }
+    f64::NAN
+}
+
+fn mass_conservation(quick: bool) -> Vec<Row> {
+    let name = "sph/mass_conservation";
+    let a = 0.1;
+    let n = if quick { 16 } else { 32 };
+    let dp = a / n as f64;
+    let h = 1.3 * dp;
+    let eos = Murnaghan::for_max_velocity(WATER, 0.0, (2.0 * G * 2.0 * a).sqrt(), 10.0, 7.0)
+        .expect("EOS");
+    let width = 2.0 * a;
+    let height = 2.5 * a;
+    let p = tank_2d(width, height, 0.0, a, 2.0 * a, dp, h, &eos, true);
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::CubicSpline;
+    c.gravity = Vector2::new(0.0, -G);
+    c.artificial_viscosity = ArtificialViscosity::new(0.05, 0.0);
+    // A fluid particle beyond the centre line of the first wall layer (dp/2 behind the inner
+    // face) has leaked into the wall.
+    let e = 0.5 * dp;
+    c.domain = Some((Vector2::new(-e, -e), Vector2::new(width + e, height + e)));
+    let mut sim = Simulation::new(p, c).expect("valid box");
+    let m0 = sim.diagnostics().fluid_mass;
+    let t_end = if quick { 0.3 } else { 1.0 };
+    let mut max_escaped = 0usize;
+    let mut max_pen: f64 = 0.0;
+    if let Err(e) = run_until(&mut sim, t_end, |s, _| {
+        max_escaped = max_escaped.max(s.diagnostics().escaped_particles);
+        let p = &s.particles;
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid {
+                let x = p.position[i];
+                let pen = (-x[0]).max(x[0] - width).max(-x[1]).max(x[1] - height);
+                max_pen = max_pen.max(pen);
+            }
+        }
+    }) {
+        return failed_row(name, "run", e);
+    }
+    let d = sim.diagnostics();
+    vec![
+        Row::relative(name, "total fluid mass (kg/m)", m0, d.fluid_mass, 1e-12),
+        Row::absolute(
+            name,
+            "fluid particles inside the wall layers (max over steps)",
+            0.0,
+            max_escaped as f64,
+            0.0,
+        )
+        .note(format!(
+            "{} steps to t = {t_end} s; deepest excursion beyond the inner wall face {:.3} dp",
+            sim.step_count(),
+            max_pen / dp
+        )),
+    ]
+}
+
+/// A column collapsing symmetrically in the middle of a tank, full width vs the right half with
+/// a mirror plane x = 0: every particle of the half run must match its twin.
+fn mirror(quick: bool) -> Vec<Row> {
+    let name = "sph/mirror";
+    let a = 0.05;
+    let n = if quick { 10 } else { 20 };
+    let dp = a / n as f64;
+    let h = 1.3 * dp;
+    let eos =
+        Murnaghan::for_max_velocity(WATER, 0.0, (2.0 * G * a).sqrt(), 10.0, 7.0).expect("EOS");
+    // Full: tank [-2a, 2a], column [-a/2, a/2] x [0, a]. Half: [0, 2a] with mirror at x = 0.
+    let full = tank_2d(4.0 * a, 1.5 * a, 1.5 * a, a, a, dp, h, &eos, false);
+    let shift = |mut p: Particles<2>| {
+        for x in &mut p.position {
+            x[0] -= 2.0 * a;
+        }
+        p
+    };
+    let full = shift(full);
+    let mut half = Particles::<2>::new();
+    for i in 0..full.len() {
+        if full.position[i][0] > 0.0 {
+            half.push(
+                full.kind[i],
+                full.position[i],
+                full.velocity[i],
+                full.density[i],
+                full.mass[i],
+                full.smoothing_length[i],
+            );
+        }
+    }
+    let mut c = SphConfig::new(eos);
+    c.gravity = Vector2::new(0.0, -G);
+    c.viscosity = Viscosity::Newtonian { mu: 1e-3 };
+    c.artificial_viscosity = ArtificialViscosity::new(0.05, 0.0);
+    let mut c_half = c.clone();
+    c_half.mirror_planes = vec![MirrorPlane {
+        point: Vector2::zeros(),
+        normal: Vector2::new(1.0, 0.0),
+    }];
+    let steps = if quick { 300 } else { 1000 };
+    let mut sf = Simulation::new(full, c).expect("full scene");
+    let mut sh = Simulation::new(half, c_half).expect("half scene");
+    for _ in 0..steps {
+        if let Err(e) = sf.step() {
+            return failed_row(name, "full run", e.to_string());
+        }
+        if let Err(e) = sh.step() {
+            return failed_row(name, "half run", e.to_string());
+        }
+    }
+    // Match twins through the stable ids: the half store holds the full store's right-half
+    // particles in the same order, so match by position at t = 0 recorded via id order.
+    let pos_by_id = |s: &Simulation<2>| {
+        let p = &s.particles;
+        let mut v: Vec<(u32, Vector2<f64>, Vector2<f64>, ParticleKind)> = (0..p.len())
+            .map(|i| (p.id[i], p.position[i], p.velocity[i], p.kind[i]))
+            .collect();
+        v.sort_by_key(|x| x.0);
+        v
+    };
+    let f = pos_by_id(&sf);
+    let hf = pos_by_id(&sh);
+    // Right-half particles of the full run, in id order = order of the half run's ids.
+    let right: Vec<_> = {
+        let init = shift(tank_2d(4.0 * a, 1.5 * a, 1.5 * a, a, a, dp, h, &eos, false));
+        (0..init.len())
+            .filter(|&i| init.position[i][0] > 0.0)
+            .collect()
+    };
+    let mut max_dx: f64 = 0.0;
+    let mut max_du: f64 = 0.0;
+    let mut umax: f64 = 0.0;
+    for (k, &i) in right.iter().enumerate() {
+        if f[i].3 != ParticleKind::Fluid {
+            continue;
+        }
+        max_dx = max_dx.max((f[i].1 - hf[k].1).norm());
+        max_du = max_du.max((f[i].2 - hf[k].2).norm());
+        umax = umax.max(f[i].2.norm());
+    }
+    vec![
+        Row::absolute(
+            name,
+            "max position difference / dp, full vs mirrored half",
+            0.0,
+            max_dx / dp,
+            1e-8,
+        ),
+        Row::absolute(
+            name,
+            "max velocity difference / max speed",
+            0.0,
+            max_du / umax,
+            1e-8,
+        )
+        .note(format!(
+            "{steps} steps to t = {:.4} s, max speed {umax:.3} m/s",
+            sf.time()
+        )),
+    ]
+}
+
+pub fn debug_profile(n: usize) {
+    let mut sim = channel_2d(n, Channel::Poiseuille);
+    let mut last_dt = 0.0;
+    run_until(&mut sim, 1.0, |_, dt| last_dt = dt).unwrap();
+    let t = sim.time() - 0.5 * last_dt;
+    let p = &sim.particles;
+    let mut rows: Vec<(f64, f64, f64, f64)> = (0..p.len())
+        .filter(|&i| p.kind[i] == ParticleKind::Fluid && p.position[i][0] < 1.5 * CH_L / n as f64)
+        .map(|i| {
+            (
+                p.position[i][1],
+                p.velocity[i][0],
+                poiseuille_series(p.position[i][1], t),
+                p.density[i],
+            )
+        })
+        .collect();
+    rows.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    for r in rows {
+        println!(
+            "y {:.5e} u {:.5e} exact {:.5e} ratio {:.4} rho {:.6}",
+            r.0,
+            r.1,
+            r.2,
+            r.1 / r.2,
+            r.3
+        );
+    }
+    println!("dt {last_dt} steps {}", sim.step_count());
+}
+
+pub fn debug_hydro(n: usize, t_end: f64) {
+    let height = 0.4;
+    let width = 0.2;
+    let dp = height / n as f64;
+    let h = 1.3 * dp;
+    let eos =
+        Murnaghan::for_max_velocity(WATER, 0.0, (2.0 * G * height).sqrt(), 10.0, 7.0).expect("EOS");
+    let p = tank_2d(
+        width,
+        height + 4.0 * dp,
+        0.0,
+        width,
+        height,
+        dp,
+        h,
+        &eos,
+        false,
+    );
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.gravity = Vector2::new(0.0, -G);
+    c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+    let mut sim = Simulation::new(p, c).expect("valid tank");
+    run_until(&mut sim, t_end, |_, _| {}).unwrap();
+    let p = &sim.particles;
+    let mut rows: Vec<(f64, f64, f64)> = (0..p.len())
+        .filter(|&i| p.kind[i] == ParticleKind::Fluid && (p.position[i][0] - 0.1).abs() < 0.6 * dp)
+        .map(|i| (p.position[i][1], p.pressure[i], p.density[i]))
+        .collect();
+    rows.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    for r in rows {
+        println!(
+            "y {:.5} p {:.2} exact {:.2} rho {:.4}",
+            r.0,
+            r.1,
+            WATER * G * (height - r.0),
+            r.2
+        );
+    }
+}
