@@ -5,7 +5,11 @@ fn main() {
         .skip(1)
         .filter_map(|a| a.parse().ok())
         .collect();
-    let sizes = if sizes.is_empty() { vec![1_000, 32_768, 262_144] } else { sizes };
+    let sizes = if sizes.is_empty() {
+        vec![1_000, 32_768, 262_144]
+    } else {
+        sizes
+    };
     println!("threads: {}", rayon::current_num_threads());
     println!("elements      steps   wall_s   element-steps/s");
     for n in sizes {

@@ -286,6 +286,39 @@ mod tests {
     }
 
     #[test]
+    fn reads_quadrilaterals_reorienting_clockwise_ones() {
+        // 2 x 1 quads over [0,2] x [0,1]; the second one listed clockwise; physical curve
+        // "left" (x = 0) and physical surface "plate"; node tags 10.. (dense, offset)
+        let xy = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 1.0]];
+        let mut s = String::new();
+        s.push_str("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n");
+        s.push_str("$PhysicalNames\n2\n1 3 \"left\"\n2 4 \"plate\"\n$EndPhysicalNames\n");
+        s.push_str("$Entities\n0 1 1 0\n1 0 0 0 0 1 0 1 3 0\n1 0 0 0 2 1 0 1 4 0\n$EndEntities\n");
+        writeln!(s, "$Nodes\n1 6 10 15\n2 1 0 6").unwrap();
+        for i in 0..6 {
+            writeln!(s, "{}", 10 + i).unwrap();
+        }
+        for p in xy {
+            writeln!(s, "{} {} 0", p[0], p[1]).unwrap();
+        }
+        s.push_str("$EndNodes\n");
+        s.push_str("$Elements\n2 3 1 3\n2 1 3 2\n1 10 11 14 13\n2 11 14 15 12\n");
+        s.push_str("1 1 1 1\n3 10 13\n$EndElements\n");
+        let m = Mesh::<2>::from_msh_bytes(s.as_bytes()).unwrap();
+        assert_eq!(m.n_elements(), 2);
+        assert_eq!(m.element_set("plate").unwrap(), &[0, 1]);
+        assert_eq!(m.node_set("left").unwrap(), &[0, 3]);
+        let area: f64 = (0..2)
+            .map(|e| {
+                let x: Vec<_> = m.element_nodes(e).iter().map(|&n| m.nodes()[n]).collect();
+                crate::ElementKinematics::<2>::new(e, &x).unwrap().volume
+            })
+            .sum();
+        assert!((area - 2.0).abs() < 1e-14);
+        assert_eq!(m.outer_faces().len(), 6);
+    }
+
+    #[test]
     fn rejects_wrong_element_type_and_garbage() {
         let text = two_hex_msh(false);
         assert!(matches!(

@@ -15,6 +15,34 @@
 //!   shape-function weights for penalty contact ([`project_onto_face`]).
 //!
 //! All quantities are SI; in 2D, forces, masses and energies are per metre of thickness.
+//!
+//! ```
+//! use fem::nalgebra::Vector3;
+//! use fem::{project_onto_face, FeModel, FeSolver, LinearElastic, Mesh, TimeCurve};
+//!
+//! // a foam block, bottom fixed, pressure ramped on the top face
+//! let mesh = Mesh::<3>::block([0.0; 3], [0.1, 0.1, 0.2], [2, 2, 4])?;
+//! let top = mesh.outer_faces_on_node_set("zmax")?;
+//! let mut model = FeModel::new(mesh);
+//! model.add_part("all", LinearElastic::new(5e7, 0.3, 100.0))?;
+//! model.fix("zmin", &[0, 1, 2])?;
+//! model.add_pressure(&top, 1e4, TimeCurve::Ramp { duration: 1e-3 })?;
+//! let mut solver = FeSolver::new(model)?;
+//! let dt = solver.stable_time_step();
+//! for _ in 0..100 {
+//!     // coupling: a penalty force on the face nodes of a point near the top face
+//!     let p = Vector3::new(0.03, 0.04, 0.2005);
+//!     let pr = project_onto_face(solver.positions(), &top[0], &p);
+//!     let force = pr.normal * (-1.0e3 * (pr.signed_distance - 1e-3).min(0.0));
+//!     for (&n, w) in top[0].nodes().iter().zip(pr.weights) {
+//!         solver.external_force_mut()[n] -= force * w;
+//!     }
+//!     solver.step(dt)?;
+//! }
+//! let e = solver.energies();
+//! assert!(e.total().abs() <= 1e-9 * e.external_work.abs().max(1e-30));
+//! # Ok::<(), fem::FemError>(())
+//! ```
 
 // Index loops over element nodes and tensor components read like the formulas they implement;
 // `!(x > 0.0)` comparisons are deliberate: they also reject NaN.
@@ -31,6 +59,7 @@ pub mod solver;
 pub mod surface;
 
 pub use bench::fem_bench;
+pub use nalgebra;
 pub use element::{nodes_per_element, ElementKinematics};
 pub use error::FemError;
 pub use material::LinearElastic;

@@ -20,7 +20,13 @@ fn single_element_column_frequency_is_exact() {
     let c = mat.dilatational_wave_speed();
     let mut model = FeModel::new(mesh);
     model.add_part("all", mat).unwrap();
-    for (set, comp) in [("xmin", 0), ("xmax", 0), ("ymin", 1), ("ymax", 1), ("zmin", 2)] {
+    for (set, comp) in [
+        ("xmin", 0),
+        ("xmax", 0),
+        ("ymin", 1),
+        ("ymax", 1),
+        ("zmin", 2),
+    ] {
         model.fix(set, &[comp]).unwrap();
     }
     let mut solver = FeSolver::new(model).unwrap();
@@ -83,7 +89,10 @@ fn hourglass_and_rigid_modes() {
     let amp = 1e-4;
     let hg = |n: usize, _: &Vector2<f64>| Vector2::new(amp * h[n], 0.0);
     let (e, f) = run(0.1, &hg);
-    assert!(e.internal.abs() < 1e-20, "hourglass mode carries no mean strain");
+    assert!(
+        e.internal.abs() < 1e-20,
+        "hourglass mode carries no mean strain"
+    );
     let mat = steel::<2>();
     // K = kappa E_oed V sum B^2 / 4, sum B^2 = 2 for a unit square; q = sum h^2 amp = 4 amp
     let k = 0.1 * mat.oedometric_modulus() * 1.0 * 2.0 / 4.0;
@@ -101,7 +110,10 @@ fn hourglass_and_rigid_modes() {
     // round-off level: the force of a strain of 1e-14 (the translation is 0.3 m)
     let scale = mat.oedometric_modulus() * 1e-14;
     assert!(er.internal.abs() < 1e-20 && er.hourglass.abs() < 1e-20);
-    assert!(fr.iter().all(|v| v.norm() < scale), "rigid motion gives no force");
+    assert!(
+        fr.iter().all(|v| v.norm() < scale),
+        "rigid motion gives no force"
+    );
 }
 
 fn distorted_block() -> FeModel<3> {
@@ -197,7 +209,9 @@ fn coupling_force_is_used_once_and_does_work() {
         .sum();
     assert!((momentum.z - 100.0 * dt).abs() < 1e-12);
     let e = s.energies();
-    assert!(((e.kinetic + e.internal + e.hourglass) - e.external_work).abs() < 1e-12 * e.external_work);
+    assert!(
+        ((e.kinetic + e.internal + e.hourglass) - e.external_work).abs() < 1e-12 * e.external_work
+    );
 }
 
 #[test]
@@ -210,7 +224,11 @@ fn parallel_and_sequential_agree_bitwise() {
             ..SolverControls::default()
         };
         model
-            .add_nodal_load("xmax", Vector3::new(0.0, 1.0, -2.0), TimeCurve::Ramp { duration: 1e-3 })
+            .add_nodal_load(
+                "xmax",
+                Vector3::new(0.0, 1.0, -2.0),
+                TimeCurve::Ramp { duration: 1e-3 },
+            )
             .unwrap();
         let mut s = FeSolver::new(model).unwrap();
         let dt = s.stable_time_step();
@@ -285,8 +303,14 @@ fn input_errors_are_reported() {
         Err(FemError::InvalidParameter { .. })
     ));
     let mut s = FeSolver::new(model).unwrap();
-    assert!(matches!(s.step(0.0), Err(FemError::InvalidParameter { .. })));
-    assert!(matches!(s.step(f64::NAN), Err(FemError::InvalidParameter { .. })));
+    assert!(matches!(
+        s.step(0.0),
+        Err(FemError::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        s.step(f64::NAN),
+        Err(FemError::InvalidParameter { .. })
+    ));
     assert!(matches!(
         s.set_velocities(&[Vector2::zeros()]),
         Err(FemError::LengthMismatch { .. })
@@ -308,21 +332,32 @@ fn balanced_initial_stress_stays_at_rest() {
     let sigma0 = Matrix3::from_diagonal(&Vector3::new(-2e4, 0.0, -1e5));
     let mut model = FeModel::new(mesh);
     model
-        .add_part("all", LinearElastic::new(5e7, 0.3, 100.0).with_initial_stress(sigma0))
+        .add_part(
+            "all",
+            LinearElastic::new(5e7, 0.3, 100.0).with_initial_stress(sigma0),
+        )
         .unwrap();
     model.fix("zmin", &[2]).unwrap();
     model.fix("xmin", &[0]).unwrap();
     model.fix("ymin", &[1]).unwrap();
     model.add_pressure(&top, 1e5, TimeCurve::Constant).unwrap();
     model
-        .add_traction(&side, SVector::<f64, 3>::new(-2e4, 0.0, 0.0), TimeCurve::Constant)
+        .add_traction(
+            &side,
+            SVector::<f64, 3>::new(-2e4, 0.0, 0.0),
+            TimeCurve::Constant,
+        )
         .unwrap();
     let mut s = FeSolver::new(model).unwrap();
     let dt = s.stable_time_step();
     for _ in 0..200 {
         s.step(dt).unwrap();
     }
-    let umax = s.displacements().iter().map(|u| u.norm()).fold(0.0, f64::max);
+    let umax = s
+        .displacements()
+        .iter()
+        .map(|u| u.norm())
+        .fold(0.0, f64::max);
     assert!(umax < 1e-15, "max displacement {umax:e}");
     let stress = s.element_stress();
     assert!(stress.iter().all(|t| (t - sigma0).norm() < 1e-6));

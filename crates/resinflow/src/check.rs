@@ -128,12 +128,12 @@ pub fn main(deck: &Path, set: &[String], force: bool) -> ExitCode {
         }
     };
     for l in &summary.lines {
-        println!("{l}");
+        crate::out!("{l}");
     }
     if let Err(e) = memory_check(&summary, force) {
         eprintln!("error: {}: {e}", deck.display());
         return ExitCode::from(EXIT_INPUT);
     }
-    println!("deck OK");
+    crate::out!("deck OK");
     ExitCode::SUCCESS
 }

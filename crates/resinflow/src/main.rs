@@ -1,5 +1,14 @@
 //! `resinflow`: the command line. A thin layer: parse arguments, load decks, call the drivers.
 
+/// `println!` that ignores a closed stdout (`resinflow validate | head` must not panic).
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($t)*);
+    }};
+}
+pub(crate) use out;
+
 mod check;
 mod run;
 mod validate;

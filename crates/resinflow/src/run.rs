@@ -174,6 +174,7 @@ fn run_sph<const D: usize>(
     }
     let wall = started.elapsed().as_secs_f64();
     plot_history(&dir, &rows)?;
+    plot_particles(&dir.join("final_pressure.png"), &sim.particles, sim.time())?;
     let d = sim.diagnostics();
     let summary = serde_json::json!({
         "resinflow_version": env!("CARGO_PKG_VERSION"),
@@ -215,6 +216,33 @@ fn run_sph<const D: usize>(
         )),
         None => Ok(dir),
     }
+}
+
+/// PNG snapshot of the particles coloured by pressure (2D: x-y; 3D: projected on x-z).
+fn plot_particles<const D: usize>(path: &Path, p: &sph::Particles<D>, time: f64) -> anyhow::Result<()> {
+    let (a, b) = if D == 3 { (0, 2) } else { (0, 1) };
+    let mut points = Vec::with_capacity(p.len());
+    let mut values = Vec::with_capacity(p.len());
+    for i in 0..p.len() {
+        points.push([p.position[i][a], p.position[i][b]]);
+        values.push(if p.kind[i] == sph::ParticleKind::Fluid {
+            p.pressure[i]
+        } else {
+            f64::NAN
+        });
+    }
+    output::plot::scatter_plot(
+        path,
+        &output::plot::ScatterPlot {
+            title: format!("Particles at t = {time:.4} s (walls grey)"),
+            y_label: if D == 3 { "z (m)".into() } else { "y (m)".into() },
+            points,
+            values,
+            colour_bar_label: "pressure (Pa)".into(),
+            ..Default::default()
+        },
+    )?;
+    Ok(())
 }
 
 /// PNG plots of the history: kinetic energy and maximum speed over time.

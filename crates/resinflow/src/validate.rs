@@ -49,7 +49,7 @@ pub fn main(quick: bool, name: Option<&str>, list: bool) -> ExitCode {
     let cases = verify::select(name.unwrap_or(""));
     if list {
         for c in &cases {
-            println!("{:<28} {}", c.name, c.description);
+            crate::out!("{:<28} {}", c.name, c.description);
         }
         return ExitCode::SUCCESS;
     }
@@ -65,9 +65,9 @@ pub fn main(quick: bool, name: Option<&str>, list: bool) -> ExitCode {
         eprintln!("  {} done in {:.1} s", c.name, t.elapsed().as_secs_f64());
         rows.extend(r);
     }
-    print!("{}", table(&rows));
+    crate::out!("{}", table(&rows).trim_end());
     let failed = rows.iter().filter(|r| !r.passed()).count();
-    println!("\n{} passed, {} failed", rows.len() - failed, failed);
+    crate::out!("\n{} passed, {} failed", rows.len() - failed, failed);
     if failed > 0 {
         ExitCode::from(crate::EXIT_RUNTIME)
     } else {
@@ -75,8 +75,70 @@ pub fn main(quick: bool, name: Option<&str>, list: bool) -> ExitCode {
     }
 }
 
+/// Throughput benchmarks: SPH dam breaks (particle-steps/s, neighbours, memory per particle),
+/// the Darcy radial fill (time per pressure solve) and the explicit FE block (element-steps/s).
 pub fn bench(quick: bool, name: Option<&str>) -> ExitCode {
-    let _ = (quick, name);
-    eprintln!("error: no benchmarks are built yet");
-    ExitCode::from(crate::EXIT_RUNTIME)
+    let filter = name.unwrap_or("");
+    let wanted = |n: &str| filter.is_empty() || n.contains(filter);
+    let threads = rayon::current_num_threads();
+    crate::out!("resinflow bench: {threads} threads; figures depend on the machine and its load");
+    if wanted("sph") {
+        crate::out!(
+            "\n{:<22} {:>10} {:>10} {:>7} {:>9} {:>16} {:>11} {:>10}",
+            "sph case", "particles", "fluid", "steps", "wall s", "fluid p-steps/s", "neighbours", "B/particle"
+        );
+        let mut runs: Vec<(&str, f64, usize)> = vec![("2d", 0.01, 200), ("2d", 0.005, 100), ("3d", 0.02, 50), ("3d", 0.01, 30)];
+        if !quick {
+            runs.push(("2d", 0.0025, 50));
+            runs.push(("3d", 0.005, 10));
+            runs.push(("3d", 0.004, 5));
+        }
+        for (dim, dp, steps) in runs {
+            let r = if dim == "2d" {
+                verify::sph_bench::dam_break_2d(dp, steps)
+            } else {
+                verify::sph_bench::dam_break_3d(dp, steps)
+            };
+            crate::out!(
+                "{:<22} {:>10} {:>10} {:>7} {:>9.2} {:>16.3e} {:>11.1} {:>10.0}",
+                format!("{} dp={}", r.name, dp),
+                r.particles,
+                r.fluid_particles,
+                r.steps,
+                r.wall_seconds,
+                r.particle_steps_per_second,
+                r.neighbours_per_particle,
+                r.bytes_per_particle
+            );
+        }
+    }
+    if wanted("darcy") {
+        crate::out!(
+            "\n{:<22} {:>10} {:>8} {:>9} {:>8} {:>14} {:>14}",
+            "darcy case", "nodes", "steps", "wall s", "solves", "s per solve", "fill-time err"
+        );
+        let sizes: &[usize] = if quick { &[10_000, 30_000] } else { &[10_000, 30_000, 100_000] };
+        for &n in sizes {
+            let r = verify::darcy_bench::radial_fill_bench(n);
+            crate::out!(
+                "{:<22} {:>10} {:>8} {:>9.2} {:>8} {:>14.3e} {:>13.3} %",
+                format!("radial {}", r.mesh),
+                r.nodes,
+                r.steps,
+                r.wall_seconds,
+                r.solves,
+                r.mean_solve_seconds,
+                100.0 * r.fill_time_error
+            );
+        }
+    }
+    if wanted("fem") {
+        crate::out!("\n{:<22} {:>10} {:>8} {:>9} {:>18}", "fem case", "elements", "steps", "wall s", "element-steps/s");
+        let sizes: &[usize] = if quick { &[8_000] } else { &[8_000, 64_000, 216_000] };
+        for &n in sizes {
+            let (elements, steps, wall, rate) = fem::bench::fem_bench(n);
+            crate::out!("{:<22} {:>10} {:>8} {:>9.2} {:>18.3e}", "hex8 block", elements, steps, wall, rate);
+        }
+    }
+    ExitCode::SUCCESS
 }

@@ -58,6 +58,9 @@ pub struct SphConfig<const D: usize> {
     pub mirror_planes: Vec<MirrorPlane<D>>,
     /// Evolve `h = h0 (rho0 / rho)^(1/D)` per fluid particle.
     pub variable_smoothing_length: bool,
+    /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
+    /// `h_max`, fewer candidates per particle; the default).
+    pub cells_per_support: usize,
     /// Reorder particles by cell every this many steps (0: never).
     pub reorder_interval: u64,
     /// A fluid speed above this (m/s) stops the run with `SphError::Unstable`.
@@ -72,7 +75,7 @@ impl<const D: usize> SphConfig<D> {
     /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
     /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
     /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
-    /// 20 steps, runaway speed = the reference sound speed, no domain box, parallel loops.
+    /// 20 steps, grid cells of half the support, runaway speed = the reference sound speed, no domain box, parallel loops.
     pub fn new(eos: Murnaghan) -> Self {
         Self {
             kernel: KernelKind::CubicSpline,
@@ -88,6 +91,7 @@ impl<const D: usize> SphConfig<D> {
             periodic: [None; D],
             mirror_planes: Vec::new(),
             variable_smoothing_length: false,
+            cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),
             domain: None,
@@ -158,6 +162,12 @@ impl<const D: usize> SphConfig<D> {
                     "mirror plane {i} needs a finite point and a non-zero normal"
                 ));
             }
+        }
+        if !(1..=crate::grid::MAX_REACH).contains(&self.cells_per_support) {
+            return bad(format!(
+                "cells_per_support must be 1 or 2, found {}",
+                self.cells_per_support
+            ));
         }
         if !(self.max_speed.is_finite() && self.max_speed > 0.0) {
             return bad(format!(

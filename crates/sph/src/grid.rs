@@ -41,7 +41,12 @@ pub struct NeighbourGrid<const D: usize> {
     period32: [f32; 3],
     /// Largest smoothing length of the particles (m).
     h_max: f64,
+    /// Cells per kernel support along each axis (1 or 2): the walk covers +-reach_cells cells.
+    reach_cells: usize,
 }
+
+/// Largest number of cells per support the grid supports.
+pub const MAX_REACH: usize = 2;
 
 impl<const D: usize> NeighbourGrid<D> {
     /// An empty grid (call [`NeighbourGrid::build`]).
@@ -52,11 +57,14 @@ impl<const D: usize> NeighbourGrid<D> {
             dims: vec![1; D],
             strides: vec![1; D],
             period: vec![0.0; D],
+            reach_cells: 1,
             ..Default::default()
         }
     }
 
-    /// Sorts `positions` into cells of size >= `support` (m).
+    /// Sorts `positions` into cells of size >= `support / cells_per_support` (m); a neighbour
+    /// walk then covers `cells_per_support` cells on each side (1 or 2; 2 halves the candidates
+    /// tested in 3D).
     ///
     /// `periodic[k] = Some((lo, hi))` makes axis `k` periodic with period `hi - lo`, which must be
     /// at least `2 support` (so that a pair interacts through one image only); positions on that
@@ -69,9 +77,16 @@ impl<const D: usize> NeighbourGrid<D> {
         smoothing_lengths: &[f64],
         kinds: &[ParticleKind],
         support: f64,
+        cells_per_support: usize,
         periodic: &[Option<(f64, f64)>; D],
         bounds: Option<&(SVector<f64, D>, SVector<f64, D>)>,
     ) -> Result<(), SphError> {
+        if !(1..=MAX_REACH).contains(&cells_per_support) {
+            return Err(SphError::InvalidConfig(format!(
+                "cells per support must be 1..={MAX_REACH}, found {cells_per_support}"
+            )));
+        }
+        self.reach_cells = cells_per_support;
         if !(support.is_finite() && support > 0.0) {
             return Err(SphError::InvalidConfig(format!(
                 "kernel support must be positive and finite, found {support} m"
@@ -117,7 +132,7 @@ impl<const D: usize> NeighbourGrid<D> {
                 }
             }
         }
-        let mut cell = support;
+        let mut cell = support / cells_per_support as f64;
         self.any_periodic = false;
         loop {
             let mut total: usize = 1;
@@ -259,6 +274,9 @@ impl<const D: usize> NeighbourGrid<D> {
     /// (the support `2 h_ab` of the mean smoothing length), tested in single precision with a
     /// relative margin of 1e-4: the caller re-tests exactly. Each particle is visited at most
     /// once. `h` is the smoothing length h_a of the particle at `x`.
+    ///
+    /// Cells whose box lies farther than `h_a + h_max` from `x` are skipped; the cells of a row
+    /// along axis 0 are one contiguous range of the sorted particles (two across a periodic seam).
     #[inline(always)]
     pub fn for_each_neighbour<F: FnMut(usize)>(
         &self,
@@ -292,55 +310,64 @@ impl<const D: usize> NeighbourGrid<D> {
                 f(b as usize);
             }
         };
-        // Neighbour cells, culled: a cell whose box is farther than h_a + h_max from x holds no
-        // neighbour. `dist2` is a lower bound of the squared distance to each listed cell.
         let reach = (h + self.h_max) * (1.0 + 1e-4);
         let reach2 = reach * reach;
+        let r = self.reach_cells as isize;
         let mut coords = [0usize; D];
-        let mut gaps = [(0.0f64, 0.0f64); D]; // distance to the lower and upper cell faces
+        // Lower bounds of the squared distance from x to the cell at offset o, o = -r..=r.
+        let mut offset_d2 = [[0.0f64; 2 * MAX_REACH + 1]; D];
         for k in 0..D {
             let c = self.coord(x[k], k);
             coords[k] = c;
             let cs = 1.0 / self.inv_cell[k];
             let xr = x[k] - self.origin[k];
-            gaps[k] = ((xr - c as f64 * cs).max(0.0), ((c + 1) as f64 * cs - xr).max(0.0));
+            let gl = (xr - c as f64 * cs).max(0.0);
+            let gh = ((c + 1) as f64 * cs - xr).max(0.0);
+            for o in -r..=r {
+                let d = match o.cmp(&0) {
+                    std::cmp::Ordering::Less => gl + (-o - 1) as f64 * cs,
+                    std::cmp::Ordering::Equal => 0.0,
+                    std::cmp::Ordering::Greater => gh + (o - 1) as f64 * cs,
+                };
+                offset_d2[k][(o + r) as usize] = d * d;
+            }
         }
-        // Cells along axes 1.. (deduplicated for short periodic axes).
-        let mut lists = [[0usize; 3]; D];
-        let mut dist2 = [[0.0f64; 3]; D];
+        // Cells along axes 1.. with their distance bounds (all cells of short periodic axes).
+        let mut lists = [[0usize; 2 * MAX_REACH + 1]; D];
+        let mut dist2 = [[0.0f64; 2 * MAX_REACH + 1]; D];
         let mut counts = [0usize; D];
         for k in 1..D {
-            let n = self.dims[k];
-            let c = coords[k];
-            let (gl, gh) = gaps[k];
-            if self.period[k] > 0.0 && n < 3 {
-                for (j, slot) in lists[k].iter_mut().enumerate().take(n) {
-                    *slot = j;
-                }
-                counts[k] = n;
-                continue;
-            }
-            let periodic = self.period[k] > 0.0;
+            let n = self.dims[k] as isize;
+            let c = coords[k] as isize;
             let mut m = 0;
-            if (c > 0 || periodic) && gl * gl < reach2 {
-                lists[k][m] = (c + n - 1) % n;
-                dist2[k][m] = gl * gl;
-                m += 1;
-            }
-            lists[k][m] = c;
-            dist2[k][m] = 0.0;
-            m += 1;
-            if (c + 1 < n || periodic) && gh * gh < reach2 {
-                lists[k][m] = (c + 1) % n;
-                dist2[k][m] = gh * gh;
-                m += 1;
+            if self.period[k] > 0.0 && n < 2 * r + 1 {
+                for j in 0..n as usize {
+                    lists[k][m] = j;
+                    dist2[k][m] = 0.0;
+                    m += 1;
+                }
+            } else {
+                for o in -r..=r {
+                    let d2 = offset_d2[k][(o + r) as usize];
+                    if d2 >= reach2 {
+                        continue;
+                    }
+                    let mut j = c + o;
+                    if self.period[k] > 0.0 {
+                        j = j.rem_euclid(n);
+                    } else if j < 0 || j >= n {
+                        continue;
+                    }
+                    lists[k][m] = j as usize;
+                    dist2[k][m] = d2;
+                    m += 1;
+                }
             }
             counts[k] = m;
         }
-        let n0 = self.dims[0];
-        let c0 = coords[0];
+        let n0 = self.dims[0] as isize;
+        let c0 = coords[0] as isize;
         let periodic0 = self.period[0] > 0.0;
-        let (gl0, gh0) = gaps[0];
         let (g0, g1) = match groups {
             Groups::Fluid => (0, 1),
             Groups::Wall => (1, 2),
@@ -354,29 +381,35 @@ impl<const D: usize> NeighbourGrid<D> {
                 base += lists[k][idx[k]] * self.strides[k];
                 d2 += dist2[k][idx[k]];
             }
-            // Contiguous ranges along axis 0 for this row.
+            // The contiguous cell range of this row along axis 0.
             let rest = reach2 - d2;
-            let lo_ok = gl0 * gl0 < rest;
-            let hi_ok = gh0 * gh0 < rest;
+            let mut lo = 0;
+            while lo > -r && offset_d2[0][(lo - 1 + r) as usize] < rest {
+                lo -= 1;
+            }
+            let mut hi = 0;
+            while hi < r && offset_d2[0][(hi + 1 + r) as usize] < rest {
+                hi += 1;
+            }
             let mut ranges = [(0usize, 0usize); 2];
             let mut nr = 1;
-            if periodic0 && n0 < 3 {
-                ranges[0] = (0, n0 - 1);
+            if periodic0 && n0 < 2 * r + 1 {
+                ranges[0] = (0, n0 as usize - 1);
             } else if periodic0 {
-                let (lo, wrap_lo) = if lo_ok { if c0 == 0 { (0, true) } else { (c0 - 1, false) } } else { (c0, false) };
-                let (hi, wrap_hi) = if hi_ok { if c0 == n0 - 1 { (c0, true) } else { (c0 + 1, false) } } else { (c0, false) };
-                ranges[0] = (lo, hi);
-                if wrap_lo {
-                    ranges[1] = (n0 - 1, n0 - 1);
+                let (a, b) = (c0 + lo, c0 + hi);
+                if a < 0 {
+                    ranges[0] = (0, b as usize);
+                    ranges[1] = ((a + n0) as usize, n0 as usize - 1);
                     nr = 2;
-                } else if wrap_hi {
-                    ranges[1] = (0, 0);
+                } else if b >= n0 {
+                    ranges[0] = (a as usize, n0 as usize - 1);
+                    ranges[1] = (0, (b - n0) as usize);
                     nr = 2;
+                } else {
+                    ranges[0] = (a as usize, b as usize);
                 }
             } else {
-                let lo = if lo_ok && c0 > 0 { c0 - 1 } else { c0 };
-                let hi = if hi_ok && c0 + 1 < n0 { c0 + 1 } else { c0 };
-                ranges[0] = (lo, hi);
+                ranges[0] = ((c0 + lo).max(0) as usize, (c0 + hi).min(n0 - 1) as usize);
             }
             for g in g0..g1 {
                 let off = g * self.ncells + base;
@@ -424,40 +457,46 @@ mod tests {
         periodic: [Option<(f64, f64)>; D],
     ) {
         let mut grid = NeighbourGrid::<D>::new();
-        let h = vec![0.5 * support; pos.len()];
-        grid.build(pos, &h, kinds, support, &periodic, None)
-            .unwrap();
-        for a in 0..pos.len() {
-            for groups in [Groups::All, Groups::Fluid, Groups::Wall] {
-                let mut found = Vec::new();
-                grid.for_each_neighbour(&pos[a], 0.5 * support, groups, |b| {
-                    if grid.separation(&pos[a], &pos[b]).norm() < support {
-                        found.push(b);
-                    }
-                });
-                let n_found = found.len();
-                found.sort();
-                found.dedup();
-                assert_eq!(found.len(), n_found, "a particle was visited twice");
-                let mut brute = Vec::new();
-                for b in 0..pos.len() {
-                    let want = match groups {
-                        Groups::All => true,
-                        Groups::Fluid => kinds[b] == ParticleKind::Fluid,
-                        Groups::Wall => kinds[b] == ParticleKind::Wall,
-                    };
-                    let mut d = pos[a] - pos[b];
-                    for k in 0..D {
-                        if let Some((lo, hi)) = periodic[k] {
-                            let l = hi - lo;
-                            d[k] -= l * (d[k] / l).round();
+        // Variable smoothing lengths in [0.3, 0.5] support; pairs interact within h_a + h_b.
+        let mut seed = 3;
+        let h: Vec<f64> = (0..pos.len())
+            .map(|_| support * (0.3 + 0.2 * lcg(&mut seed)))
+            .collect();
+        for cps in [1, 2] {
+            grid.build(pos, &h, kinds, support, cps, &periodic, None)
+                .unwrap();
+            for a in 0..pos.len() {
+                for groups in [Groups::All, Groups::Fluid, Groups::Wall] {
+                    let mut found = Vec::new();
+                    grid.for_each_neighbour(&pos[a], h[a], groups, |b| {
+                        if grid.separation(&pos[a], &pos[b]).norm() < h[a] + h[b] {
+                            found.push(b);
+                        }
+                    });
+                    let n_found = found.len();
+                    found.sort();
+                    found.dedup();
+                    assert_eq!(found.len(), n_found, "a particle was visited twice");
+                    let mut brute = Vec::new();
+                    for b in 0..pos.len() {
+                        let want = match groups {
+                            Groups::All => true,
+                            Groups::Fluid => kinds[b] == ParticleKind::Fluid,
+                            Groups::Wall => kinds[b] == ParticleKind::Wall,
+                        };
+                        let mut d = pos[a] - pos[b];
+                        for k in 0..D {
+                            if let Some((lo, hi)) = periodic[k] {
+                                let l = hi - lo;
+                                d[k] -= l * (d[k] / l).round();
+                            }
+                        }
+                        if want && d.norm() < h[a] + h[b] {
+                            brute.push(b);
                         }
                     }
-                    if want && d.norm() < support {
-                        brute.push(b);
-                    }
+                    assert_eq!(found, brute, "particle {a}, {cps} cells per support");
                 }
-                assert_eq!(found, brute, "particle {a}");
             }
         }
     }
@@ -521,6 +560,7 @@ mod tests {
             &[0.3],
             &[ParticleKind::Fluid],
             0.6,
+            1,
             &[Some((0.0, 1.0)), None],
             None,
         );

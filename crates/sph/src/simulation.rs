@@ -326,6 +326,7 @@ impl<const D: usize> Simulation<D> {
                 &p.smoothing_length,
                 &p.kind,
                 support,
+                self.config.cells_per_support,
                 &self.config.periodic,
                 self.config.domain.as_ref(),
             )?;
@@ -348,6 +349,7 @@ impl<const D: usize> Simulation<D> {
                 &p.smoothing_length,
                 &p.kind,
                 support,
+                self.config.cells_per_support,
                 &self.config.periodic,
                 self.config.domain.as_ref(),
             )?;

@@ -36,6 +36,11 @@ pub fn cases() -> Vec<Case> {
             run: radial_const_flow,
         },
         Case {
+            name: "darcy/radial_courant",
+            description: "radial constant-pressure fill on unstructured meshes with the Courant-limited step (several CVs per step) vs the classic one-CV step",
+            run: radial_courant,
+        },
+        Case {
             name: "darcy/anisotropic_radial",
             description: "point injection in a rotated orthotropic preform: elliptic front, axis ratio sqrt(K1/K2) along K's eigenvectors",
             run: anisotropic_radial,
@@ -383,6 +388,87 @@ fn radial_const_flow(quick: bool) -> Vec<Row> {
     ]
 }
 
+/// Unstructured disc (constrained Delaunay) with the same data as the radial cases.
+fn unstructured_disc(max_area: f64, front_courant: f64) -> Result<DarcyProblem, DarcyError> {
+    let n_outline = ((2.0 * PI * R1 / max_area.sqrt()) as usize).clamp(24, 4000);
+    let n_hole = ((2.0 * PI * R0 / max_area.sqrt()) as usize).clamp(12, 400);
+    let mesh = polygon_with_holes(
+        &circle([0.0, 0.0], R1, n_outline),
+        &[circle([0.0, 0.0], R0, n_hole)],
+        max_area,
+        DISC_B,
+    )?;
+    let inner = mesh.node_set("hole0")?.to_vec();
+    let outer = mesh.node_set("outer")?.to_vec();
+    let mut p = DarcyProblem::uniform(mesh, isotropic(K), PHI, MU);
+    p.inlets
+        .push(Inlet::new("hole", inner, InletCondition::Pressure(DP)));
+    p.vents.push(Vent {
+        name: "rim".into(),
+        nodes: outer,
+        pressure: 0.0,
+    });
+    p.front_courant = front_courant;
+    Ok(p)
+}
+
+fn radial_courant(quick: bool) -> Vec<Row> {
+    let case = "darcy/radial_courant";
+    let t_ref = radial_time(R1);
+    let areas = if quick {
+        vec![1.6e-4, 4e-5]
+    } else {
+        vec![1.6e-4, 4e-5, 1e-5]
+    };
+    let (mut h, mut e_c, mut notes) = (vec![], vec![], vec![]);
+    let mut last = f64::NAN;
+    for &area in &areas {
+        let (s, steps) = match unstructured_disc(area, 0.5).and_then(fill) {
+            Ok(r) => r,
+            Err(err) => {
+                return failed(
+                    case,
+                    "fill time (s), front_courant = 0.5",
+                    t_ref,
+                    0.02,
+                    &err,
+                )
+            }
+        };
+        let t = last_fill_time(&s);
+        h.push(area.sqrt());
+        e_c.push((t - t_ref) / t_ref);
+        notes.push(format!(
+            "{} nodes: {} steps;",
+            s.pore_volume().len(),
+            steps.len()
+        ));
+        last = t;
+    }
+    // The classic one-CV-per-step fill of the coarsest mesh, for comparison.
+    let classic = unstructured_disc(areas[0], 0.0).and_then(fill);
+    let classic_note = match classic {
+        Ok((s, steps)) => format!(
+            " classic (front_courant = 0) on the coarsest mesh: {} steps, fill time rel. error {:.3e}",
+            steps.len(),
+            (last_fill_time(&s) - t_ref) / t_ref
+        ),
+        Err(err) => format!(" classic run failed: {err}"),
+    };
+    vec![Row::relative(
+        case,
+        "fill time (s) of the rim, front_courant = 0.5",
+        t_ref,
+        last,
+        0.02,
+    )
+    .note(format!(
+        "{} {}{classic_note}",
+        convergence("fill time rel. error", &h, &e_c),
+        notes.join(" ")
+    ))]
+}
+
 // ---------------------------------------------------------------------------------------------
 
 fn anisotropic_radial(quick: bool) -> Vec<Row> {
@@ -640,4 +726,64 @@ fn tet_1d(quick: bool) -> Vec<Row> {
         0.02,
     )
     .note(convergence("fill time rel. error", &h, &e))]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(name: &str) {
+        let case = cases()
+            .into_iter()
+            .find(|c| c.name == name)
+            .expect("case exists");
+        let rows = (case.run)(true);
+        assert!(!rows.is_empty());
+        for r in rows {
+            assert!(
+                r.passed(),
+                "{} / {}: result {} vs reference {} (error {:.3e} > {:.1e}) {}",
+                r.case,
+                r.quantity,
+                r.result,
+                r.reference,
+                r.error,
+                r.tolerance,
+                r.note
+            );
+        }
+    }
+
+    #[test]
+    fn rect_const_pressure_quick() {
+        check("darcy/rect_const_pressure");
+    }
+    #[test]
+    fn rect_const_flow_quick() {
+        check("darcy/rect_const_flow");
+    }
+    #[test]
+    fn radial_const_pressure_quick() {
+        check("darcy/radial_const_pressure");
+    }
+    #[test]
+    fn radial_const_flow_quick() {
+        check("darcy/radial_const_flow");
+    }
+    #[test]
+    fn radial_courant_quick() {
+        check("darcy/radial_courant");
+    }
+    #[test]
+    fn anisotropic_radial_quick() {
+        check("darcy/anisotropic_radial");
+    }
+    #[test]
+    fn shell_3d_quick() {
+        check("darcy/shell_3d");
+    }
+    #[test]
+    fn tet_1d_quick() {
+        check("darcy/tet_1d");
+    }
 }

@@ -1,0 +1,91 @@
+//! End-to-end: the binary runs a real deck and writes a complete, readable output folder.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_resinflow"))
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("resinflow-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn dam_break_2d_runs_and_writes_outputs() {
+    let out = temp_dir("dam");
+    let status = bin()
+        .arg("run")
+        .arg(repo().join("cases/dam_break_2d.toml"))
+        .args(["--set", "solver.dp=0.02", "--set", "case.end_time=0.05"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert!(status.status.success(), "run failed: {stderr}");
+    for f in ["case.pvd", "history.csv", "summary.json", "kinetic_energy.png", "final_pressure.png"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let (cols, rows) = output::history::read_history(out.join("history.csv")).unwrap();
+    assert_eq!(cols[0], "time_s");
+    assert!(rows.len() > 5);
+    // Mass is conserved to round-off in the closed tank.
+    let m0 = rows[0][4];
+    let m1 = rows.last().unwrap()[4];
+    assert!((m1 - m0).abs() <= 1e-12 * m0, "mass drift {m0} -> {m1}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert!(summary["steps"].as_u64().unwrap() > 10);
+    let pvd = std::fs::read_to_string(out.join("case.pvd")).unwrap();
+    let frames = pvd.matches("<DataSet").count();
+    assert!(frames >= 2, "{pvd}");
+    // No lock left behind.
+    assert!(!out.join(".lock").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn check_prints_the_scene() {
+    let o = bin()
+        .arg("check")
+        .arg(repo().join("cases/dam_break_3d.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("80400 fluid"), "{s}");
+    assert!(s.contains("dt ="), "{s}");
+    assert!(s.contains("memory"), "{s}");
+}
+
+#[test]
+fn bad_deck_exits_2_with_the_key() {
+    let d = temp_dir("bad");
+    let deck = d.join("bad.toml");
+    let text = std::fs::read_to_string(repo().join("cases/dam_break_2d.toml"))
+        .unwrap()
+        .replace("dp = 0.005", "dp = -0.005");
+    std::fs::write(&deck, text).unwrap();
+    let o = bin().arg("check").arg(&deck).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("bad.toml") && e.contains("solver.dp"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn validate_lists_cases() {
+    let o = bin().args(["validate", "--list"]).output().unwrap();
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("sph/poiseuille"), "{s}");
+}

@@ -1,0 +1,69 @@
+//! The `--quick` versions of every verification case, one test each: every row must pass.
+
+fn run_case(name: &str) {
+    let cases = verify::all_cases();
+    let case = cases
+        .iter()
+        .find(|c| c.name == name)
+        .unwrap_or_else(|| panic!("no verification case named {name}"));
+    let rows = (case.run)(true);
+    assert!(!rows.is_empty(), "{name} produced no rows");
+    let mut report = String::new();
+    for r in &rows {
+        report.push_str(&format!(
+            "{} | {} | reference {:.6e} | result {:.6e} | error {:.4e} | tolerance {:.4e} | {} {}\n",
+            r.case,
+            r.quantity,
+            r.reference,
+            r.result,
+            r.error,
+            r.tolerance,
+            if r.passed() { "PASS" } else { "FAIL" },
+            r.note
+        ));
+    }
+    println!("{report}");
+    assert!(rows.iter().all(|r| r.passed()), "failed rows:\n{report}");
+}
+
+macro_rules! quick_cases {
+    ($($test:ident => $name:literal),* $(,)?) => {
+        $(
+            #[test]
+            fn $test() {
+                run_case($name);
+            }
+        )*
+
+        /// Every registered case has a test above.
+        #[test]
+        fn every_case_is_tested() {
+            let listed = [$($name),*];
+            for c in verify::all_cases() {
+                assert!(listed.contains(&c.name), "verification case {} has no quick test", c.name);
+            }
+        }
+    };
+}
+
+quick_cases! {
+    sph_hydrostatic => "sph/hydrostatic",
+    sph_poiseuille => "sph/poiseuille",
+    sph_couette => "sph/couette",
+    sph_dam_break => "sph/dam_break",
+    sph_mass_conservation => "sph/mass_conservation",
+    sph_mirror => "sph/mirror",
+    sph_poiseuille_3d => "sph/poiseuille_3d",
+    darcy_rect_const_pressure => "darcy/rect_const_pressure",
+    darcy_rect_const_flow => "darcy/rect_const_flow",
+    darcy_radial_const_pressure => "darcy/radial_const_pressure",
+    darcy_radial_const_flow => "darcy/radial_const_flow",
+    darcy_anisotropic_radial => "darcy/anisotropic_radial",
+    darcy_shell_3d => "darcy/shell_3d",
+    darcy_tet_1d => "darcy/tet_1d",
+    fem_patch_test => "fem/patch_test",
+    fem_cantilever => "fem/cantilever",
+    fem_wave_speed => "fem/wave_speed",
+    fem_energy_balance => "fem/energy_balance",
+    fem_confined_compression => "fem/confined_compression",
+}
