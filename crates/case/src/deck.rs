@@ -73,8 +73,8 @@ pub enum KernelName {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSection {
-    /// Initial particle spacing, m.
-    pub dp: f64,
+    /// Initial particle spacing, m (required).
+    pub dp: Option<f64>,
     /// Smoothing length over spacing, h = h_factor * dp (dimensionless).
     pub h_factor: f64,
     pub kernel: KernelName,
@@ -101,7 +101,7 @@ pub struct SolverSection {
 impl Default for SolverSection {
     fn default() -> Self {
         SolverSection {
-            dp: f64::NAN,
+            dp: None,
             h_factor: 1.3,
             kernel: KernelName::CubicSpline,
             cfl: 0.2,
@@ -132,12 +132,36 @@ pub struct FluidSection {
 }
 
 /// A maximum velocity given as a number (m/s) or `"auto"`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(untagged)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum MaxVelocity {
     Value(f64),
     /// "auto": sqrt(2 |g| H) with H the height of the fluid regions along gravity (free fall).
     Auto(String),
+}
+
+impl<'de> Deserialize<'de> for MaxVelocity {
+    fn deserialize<De: serde::Deserializer<'de>>(deserializer: De) -> Result<Self, De::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = MaxVelocity;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a speed in m/s or the string \"auto\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<MaxVelocity, E> {
+                Ok(MaxVelocity::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<MaxVelocity, E> {
+                Ok(MaxVelocity::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<MaxVelocity, E> {
+                Ok(MaxVelocity::Value(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<MaxVelocity, E> {
+                Ok(MaxVelocity::Auto(v.to_string()))
+            }
+        }
+        deserializer.deserialize_any(Visitor)
+    }
 }
 
 /// `[fluid.eos]`: Murnaghan equation of state (eq 15). Exactly one of `bulk_modulus`,
@@ -316,14 +340,38 @@ impl LoadedDeck {
     }
 }
 
+/// Most `.`-separated segments an override key may have (the deepest deck key has 7).
+pub const MAX_OVERRIDE_SEGMENTS: usize = 32;
+
 /// Reads `path`, applies `overrides` (`key.path=value`, value in TOML syntax or a bare string),
 /// and deserialises the deck.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedDeck, DeckError> {
-    let text = std::fs::read_to_string(path).map_err(|e| DeckError::Read {
+    let bytes = std::fs::read(path).map_err(|e| DeckError::Read {
         file: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    parse(path, &text, overrides)
+    parse_bytes(path, &bytes, overrides)
+}
+
+/// Like [`parse`] from raw bytes: text that is not UTF-8 is an error naming the line.
+pub fn parse_bytes(path: &Path, bytes: &[u8], overrides: &[String]) -> Result<LoadedDeck, DeckError> {
+    match std::str::from_utf8(bytes) {
+        Ok(text) => parse(path, text, overrides),
+        Err(e) => {
+            let at = e.valid_up_to();
+            let valid = &bytes[..at];
+            let line = valid.iter().filter(|b| **b == b'\n').count() + 1;
+            let line_start = valid.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
+            let column = String::from_utf8_lossy(&valid[line_start..]).chars().count() + 1;
+            Err(DeckError::Parse {
+                file: path.to_path_buf(),
+                message: format!(
+                    "line {line}, column {column}: expected UTF-8 text, found the invalid byte 0x{:02x} (byte offset {at})",
+                    bytes[at]
+                ),
+            })
+        }
+    }
 }
 
 /// Like [`load`] from a string; `path` only names the deck in messages.
@@ -331,7 +379,7 @@ pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck
     let file = path.to_path_buf();
     let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| DeckError::Parse {
         file: file.clone(),
-        message: e.to_string().trim_end().to_string(),
+        message: syntax_message(text, &e),
     })?;
     for assignment in overrides {
         apply_override(&mut table, assignment).map_err(|message| DeckError::Override {
@@ -342,17 +390,140 @@ pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck
     }
     let canonical = toml::to_string(&table).map_err(|e| DeckError::Parse {
         file: file.clone(),
-        message: e.to_string(),
+        message: format!("cannot write the merged deck back as TOML: {e}"),
     })?;
-    let deck: Deck = Deck::deserialize(toml::Value::Table(table)).map_err(|e| DeckError::Parse {
-        file: file.clone(),
-        message: e.to_string().trim_end().to_string(),
-    })?;
+    let deck = match Deck::deserialize(toml::Value::Table(table.clone())) {
+        Ok(deck) => deck,
+        Err(e) => {
+            let (key, mut message) = schema_error(&table, &e);
+            // Without overrides the text is the deck: point at the line as well.
+            if overrides.is_empty() {
+                if let Some(span) = toml::from_str::<Deck>(text).err().and_then(|e| e.span()) {
+                    let (line, column) = line_column(text, span.start);
+                    message.push_str(&format!(" (line {line}, column {column})"));
+                }
+            }
+            return Err(DeckError::Invalid { file, key, message });
+        }
+    };
     Ok(LoadedDeck {
         file,
         deck,
         canonical,
     })
+}
+
+/// 1-based line and column (in characters) of byte offset `at` of `text`.
+fn line_column(text: &str, at: usize) -> (usize, usize) {
+    let mut at = at.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+/// `line L, column C: message`, then the offending line with a caret under the column.
+fn syntax_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim_end().replace('\n', "; ");
+    let Some(span) = e.span() else {
+        return format!("TOML syntax error: {message}");
+    };
+    let (line, column) = line_column(text, span.start);
+    let content: String = text
+        .split('\n')
+        .nth(line - 1)
+        .unwrap_or("")
+        .trim_end_matches('\r')
+        .chars()
+        .map(|c| if c.is_control() { '\u{fffd}' } else { c })
+        .take(200)
+        .collect();
+    let gutter = " ".repeat(line.to_string().len());
+    let caret = " ".repeat(column.saturating_sub(1).min(200));
+    format!("line {line}, column {column}: {message}\n  {line} | {content}\n  {gutter} | {caret}^")
+}
+
+/// The deck key and a message for a deserialisation error.
+///
+/// The TOML value deserialiser names the key path without array indices (`region.kind`): the
+/// elements of the deck's arrays of tables are tried one by one to name the element
+/// (`region[1].kind`). `missing field` / `unknown field` errors get the field in the key.
+fn schema_error(table: &toml::Table, e: &toml::de::Error) -> (String, String) {
+    let display = e.to_string();
+    let mut key = display
+        .lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("in `").and_then(|l| l.strip_suffix('`')))
+        .unwrap_or("")
+        .to_string();
+    let mut message = e.message().trim_end().to_string();
+    type Check = fn(toml::Value) -> Result<(), toml::de::Error>;
+    let arrays: [(&str, Check); 3] = [
+        ("region", |v| RegionSection::deserialize(v).map(drop)),
+        ("boundaries.periodic", |v| PeriodicSection::deserialize(v).map(drop)),
+        ("boundaries.mirror", |v| MirrorSection::deserialize(v).map(drop)),
+    ];
+    for (array_key, check) in arrays {
+        if key != array_key && !key.starts_with(&format!("{array_key}.")) {
+            continue;
+        }
+        let elements = lookup(table, array_key)
+            .and_then(|v| v.as_array())
+            .cloned()
+            .unwrap_or_default();
+        for (i, element) in elements.into_iter().enumerate() {
+            if let Err(inner) = check(element) {
+                let (inner_key, inner_message) = schema_error(&toml::Table::new(), &inner);
+                let element_key = format!("{array_key}[{i}]");
+                let key = match inner_key.as_str() {
+                    "(deck)" => element_key,
+                    k => format!("{element_key}.{k}"),
+                };
+                return (key, inner_message);
+            }
+        }
+    }
+    if let Some(field) = between(&message, "missing field `", "`") {
+        key = join_key(&key, &field);
+        message = "required key is missing".into();
+    } else if let Some(field) = between(&message, "unknown field `", "`") {
+        key = join_key(&key, &field);
+        let expected = message.split_once(", expected ").map(|x| x.1.to_string());
+        message = match expected {
+            Some(x) => format!("unknown key, expected {x}"),
+            None => "unknown key".into(),
+        };
+    }
+    if key.is_empty() {
+        key = "(deck)".into();
+    }
+    (key, message)
+}
+
+/// The value at dotted path `dotted` (tables only).
+fn lookup<'a>(table: &'a toml::Table, dotted: &str) -> Option<&'a toml::Value> {
+    let mut segments = dotted.split('.');
+    let mut node = table.get(segments.next()?)?;
+    for s in segments {
+        node = node.get(s)?;
+    }
+    Some(node)
+}
+
+fn between(s: &str, start: &str, end: &str) -> Option<String> {
+    let rest = s.split_once(start)?.1;
+    Some(rest.split_once(end)?.0.to_string())
+}
+
+fn join_key(parent: &str, child: &str) -> String {
+    if parent.is_empty() {
+        child.to_string()
+    } else {
+        format!("{parent}.{child}")
+    }
 }
 
 /// Sets `a.b.c = value` in `table`; integer segments index arrays (`region.0.velocity`).
@@ -362,13 +533,28 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Strin
         .ok_or_else(|| "expected KEY=VALUE, e.g. solver.dp=0.005".to_string())?;
     let key = key.trim();
     let value_text = value.trim();
+    if key.is_empty() {
+        return Err("expected a key before `=`, e.g. solver.dp=0.005".into());
+    }
     let value: toml::Value = match format!("v = {value_text}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value_text.into())),
-        Err(_) => toml::Value::String(value_text.to_string()),
+        Ok(mut t) if t.len() == 1 => t.remove("v").unwrap_or(toml::Value::String(value_text.into())),
+        Ok(_) => return Err(format!("expected one TOML value after `=`, found `{value_text}`")),
+        Err(_) => {
+            if value_text.contains(['\n', '\r', '\0']) {
+                return Err("expected a value on one line".into());
+            }
+            toml::Value::String(value_text.to_string())
+        }
     };
-    let segments: Vec<&str> = key.split('.').collect();
+    let segments: Vec<&str> = key.split('.').map(str::trim).collect();
     if segments.iter().any(|s| s.is_empty()) {
         return Err(format!("empty segment in key `{key}`"));
+    }
+    if segments.len() > MAX_OVERRIDE_SEGMENTS {
+        return Err(format!(
+            "expected a key of at most {MAX_OVERRIDE_SEGMENTS} segments, found {}",
+            segments.len()
+        ));
     }
     let mut root = toml::Value::Table(std::mem::take(table));
     let result = set_path(&mut root, &segments, key, value);
@@ -384,8 +570,10 @@ fn set_path(
     key: &str,
     value: toml::Value,
 ) -> Result<(), String> {
-    let seg = segments[0];
-    let last = segments.len() == 1;
+    let Some((&seg, rest)) = segments.split_first() else {
+        return Err(format!("empty key `{key}`"));
+    };
+    let last = rest.is_empty();
     let child = match node {
         toml::Value::Table(t) => {
             if last {
@@ -411,7 +599,7 @@ fn set_path(
         }
         _ => return Err(format!("`{seg}` in `{key}` is below a value that is not a table")),
     };
-    set_path(child, &segments[1..], key, value)
+    set_path(child, rest, key, value)
 }
 
 #[cfg(test)]

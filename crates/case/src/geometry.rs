@@ -37,115 +37,196 @@ pub enum Shape {
     Difference { base: Box<Shape>, minus: Vec<Shape> },
 }
 
-/// A geometry error: which part of the shape is wrong and why.
+/// A geometry error: which part of the shape is wrong (`path`, e.g. `.minus[0].radius`, empty
+/// for the shape itself) and why.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ShapeError(pub String);
+pub struct ShapeError {
+    pub path: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for ShapeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.path.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.path.trim_start_matches('.'), self.message)
+        }
+    }
+}
+
+impl std::error::Error for ShapeError {}
+
+fn shape_error(path: &str, message: impl Into<String>) -> ShapeError {
+    ShapeError {
+        path: path.to_string(),
+        message: message.into(),
+    }
+}
+
+/// Polygons whose |area| is below this fraction of their bounding box area are degenerate
+/// (collinear points, a sliver, or a self-cancelling outline).
+pub const DEGENERATE_POLYGON_AREA_RATIO: f64 = 1e-9;
 
 impl Shape {
     /// Checks coordinates count against `dim`, positive sizes and finite values.
     pub fn validate(&self, dim: usize) -> Result<(), ShapeError> {
-        let finite = |v: &[f64], what: &str| -> Result<(), ShapeError> {
+        self.validate_at(dim, "")
+    }
+
+    fn validate_at(&self, dim: usize, path: &str) -> Result<(), ShapeError> {
+        let at = |key: &str| format!("{path}.{key}");
+        let finite = |v: &[f64], key: &str| -> Result<(), ShapeError> {
             if v.iter().all(|x| x.is_finite()) {
                 Ok(())
             } else {
-                Err(ShapeError(format!("{what}: expected finite coordinates, found {v:?}")))
+                Err(shape_error(&at(key), format!("expected finite coordinates in m, found {v:?}")))
+            }
+        };
+        let positive = |v: f64, key: &str| -> Result<(), ShapeError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(shape_error(&at(key), format!("expected a positive length in m, found {v}")))
+            }
+        };
+        let only = |wanted: usize, what: &str, instead: &str| -> Result<(), ShapeError> {
+            if dim == wanted {
+                Ok(())
+            } else {
+                Err(shape_error(
+                    &at("type"),
+                    format!("a {what} exists only in {wanted}D decks, this deck has dimension = {dim} ({instead})"),
+                ))
             }
         };
         match self {
             Shape::Box { min, max } => {
-                if min.len() != dim || max.len() != dim {
-                    return Err(ShapeError(format!(
-                        "box: expected {dim} coordinates in min and max, found {} and {}",
-                        min.len(),
-                        max.len()
-                    )));
+                for (v, key) in [(min, "min"), (max, "max")] {
+                    if v.len() != dim {
+                        return Err(shape_error(
+                            &at(key),
+                            format!("expected {dim} coordinates (dimension = {dim}), found {}", v.len()),
+                        ));
+                    }
+                    finite(v, key)?;
                 }
-                finite(min, "box.min")?;
-                finite(max, "box.max")?;
-                if min.iter().zip(max).any(|(a, b)| b <= a) {
-                    return Err(ShapeError(format!(
-                        "box: expected max > min on every axis, found min = {min:?}, max = {max:?}"
-                    )));
+                if let Some(axis) = (0..dim).find(|&i| max[i] <= min[i]) {
+                    return Err(shape_error(
+                        path,
+                        format!(
+                            "box: expected max > min on every axis, found min = {min:?}, max = {max:?} (axis {axis})"
+                        ),
+                    ));
                 }
             }
             Shape::Polygon { points } => {
-                if dim != 2 {
-                    return Err(ShapeError("polygon: only in 2D decks (dimension = 2)".into()));
-                }
+                only(2, "polygon", "use a box, sphere, cylinder or CSG of them")?;
                 if points.len() < 3 {
-                    return Err(ShapeError(format!(
-                        "polygon: expected at least 3 points, found {}",
-                        points.len()
-                    )));
+                    return Err(shape_error(
+                        &at("points"),
+                        format!("expected at least 3 points, found {}", points.len()),
+                    ));
                 }
-                for p in points {
-                    finite(p, "polygon.points")?;
+                if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| !p.iter().all(|x| x.is_finite())) {
+                    return Err(shape_error(
+                        &format!("{path}.points[{i}]"),
+                        format!("expected finite coordinates in m, found {p:?}"),
+                    ));
                 }
-                if polygon_area(points).abs() <= 0.0 {
-                    return Err(ShapeError("polygon: degenerate (zero area)".into()));
+                let (lo, hi) = self.bounding_box(2);
+                let box_area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+                let area = polygon_area(points).abs();
+                if !(box_area.is_finite() && area.is_finite()) {
+                    return Err(shape_error(
+                        &at("points"),
+                        format!("the polygon's extent overflows: bounding box {lo:?} to {hi:?} m"),
+                    ));
+                }
+                if !(area > DEGENERATE_POLYGON_AREA_RATIO * box_area) {
+                    return Err(shape_error(
+                        &at("points"),
+                        format!(
+                            "degenerate polygon: area {area:e} m^2 in a bounding box of {box_area:e} m^2 (collinear or repeated points, or a self-cancelling outline)"
+                        ),
+                    ));
                 }
             }
             Shape::Circle { center, radius } => {
-                if dim != 2 {
-                    return Err(ShapeError("circle: only in 2D decks (use sphere or cylinder in 3D)".into()));
-                }
-                finite(center, "circle.center")?;
-                positive(*radius, "circle.radius")?;
+                only(2, "circle", "use sphere or cylinder in 3D")?;
+                finite(center, "center")?;
+                positive(*radius, "radius")?;
             }
             Shape::Sphere { center, radius } => {
-                if dim != 3 {
-                    return Err(ShapeError("sphere: only in 3D decks (use circle in 2D)".into()));
-                }
-                finite(center, "sphere.center")?;
-                positive(*radius, "sphere.radius")?;
+                only(3, "sphere", "use circle in 2D")?;
+                finite(center, "center")?;
+                positive(*radius, "radius")?;
             }
             Shape::Cylinder { start, end, radius } => {
-                if dim != 3 {
-                    return Err(ShapeError("cylinder: only in 3D decks (use circle in 2D)".into()));
-                }
-                finite(start, "cylinder.start")?;
-                finite(end, "cylinder.end")?;
-                positive(*radius, "cylinder.radius")?;
+                only(3, "cylinder", "use box or polygon in 2D")?;
+                finite(start, "start")?;
+                finite(end, "end")?;
+                positive(*radius, "radius")?;
                 let len2: f64 = start.iter().zip(end).map(|(a, b)| (b - a) * (b - a)).sum();
-                if len2 <= 0.0 {
-                    return Err(ShapeError("cylinder: start and end coincide".into()));
+                if !(len2 > 0.0 && len2.is_finite()) {
+                    return Err(shape_error(
+                        path,
+                        format!("cylinder: expected distinct start and end at a finite distance, found {start:?} and {end:?}"),
+                    ));
                 }
             }
             Shape::Union { shapes } | Shape::Intersection { shapes } => {
                 if shapes.is_empty() {
-                    return Err(ShapeError("union/intersection: expected at least one shape".into()));
+                    return Err(shape_error(&at("shapes"), "expected at least one shape"));
                 }
-                for s in shapes {
-                    s.validate(dim)?;
+                for (i, s) in shapes.iter().enumerate() {
+                    s.validate_at(dim, &format!("{path}.shapes[{i}]"))?;
                 }
             }
             Shape::Difference { base, minus } => {
-                base.validate(dim)?;
-                for s in minus {
-                    s.validate(dim)?;
+                base.validate_at(dim, &at("base"))?;
+                for (i, s) in minus.iter().enumerate() {
+                    s.validate_at(dim, &format!("{path}.minus[{i}]"))?;
                 }
             }
         }
         Ok(())
     }
 
-    /// Whether point `p` (2 or 3 coordinates, m) lies inside the shape.
+    /// Whether point `p` (2 or 3 coordinates, m) lies inside the shape. A point with the wrong
+    /// number of coordinates for the shape is outside.
     pub fn contains(&self, p: &[f64]) -> bool {
         match self {
-            Shape::Box { min, max } => p
-                .iter()
-                .zip(min.iter().zip(max))
-                .all(|(x, (a, b))| *x >= *a && *x <= *b),
-            Shape::Polygon { points } => point_in_polygon(points, p[0], p[1]),
-            Shape::Circle { center, radius } => {
-                let (dx, dy) = (p[0] - center[0], p[1] - center[1]);
-                dx * dx + dy * dy <= radius * radius
+            Shape::Box { min, max } => {
+                p.len() == min.len()
+                    && p.len() == max.len()
+                    && p
+                        .iter()
+                        .zip(min.iter().zip(max))
+                        .all(|(x, (a, b))| *x >= *a && *x <= *b)
             }
-            Shape::Sphere { center, radius } => {
-                let d2: f64 = (0..3).map(|i| (p[i] - center[i]).powi(2)).sum();
-                d2 <= radius * radius
-            }
+            Shape::Polygon { points } => match p {
+                [x, y] => point_in_polygon(points, *x, *y),
+                _ => false,
+            },
+            Shape::Circle { center, radius } => match p {
+                [x, y] => {
+                    let (dx, dy) = (x - center[0], y - center[1]);
+                    dx * dx + dy * dy <= radius * radius
+                }
+                _ => false,
+            },
+            Shape::Sphere { center, radius } => match p {
+                [_, _, _] => {
+                    let d2: f64 = (0..3).map(|i| (p[i] - center[i]).powi(2)).sum();
+                    d2 <= radius * radius
+                }
+                _ => false,
+            },
             Shape::Cylinder { start, end, radius } => {
+                if p.len() != 3 {
+                    return false;
+                }
                 let axis: [f64; 3] = std::array::from_fn(|i| end[i] - start[i]);
                 let rel: [f64; 3] = std::array::from_fn(|i| p[i] - start[i]);
                 let len2: f64 = axis.iter().map(|a| a * a).sum();
@@ -157,43 +238,57 @@ impl Shape {
                 d2 <= radius * radius
             }
             Shape::Union { shapes } => shapes.iter().any(|s| s.contains(p)),
-            Shape::Intersection { shapes } => shapes.iter().all(|s| s.contains(p)),
+            Shape::Intersection { shapes } => {
+                !shapes.is_empty() && shapes.iter().all(|s| s.contains(p))
+            }
             Shape::Difference { base, minus } => {
                 base.contains(p) && !minus.iter().any(|s| s.contains(p))
             }
         }
     }
 
-    /// Axis-aligned bounding box `(min, max)` with `dim` coordinates each.
+    /// Axis-aligned bounding box `(min, max)` with `dim` coordinates each, m. Axes a shape does
+    /// not have (a circle asked for 3) are unbounded; an empty shape has min > max.
     pub fn bounding_box(&self, dim: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut lo = vec![f64::NEG_INFINITY; dim];
+        let mut hi = vec![f64::INFINITY; dim];
+        let mut set = |a: &[f64], b: &[f64]| {
+            for i in 0..dim.min(a.len()).min(b.len()) {
+                lo[i] = a[i];
+                hi[i] = b[i];
+            }
+        };
         match self {
-            Shape::Box { min, max } => (min.clone(), max.clone()),
+            Shape::Box { min, max } => set(min, max),
             Shape::Polygon { points } => {
-                let mut lo = vec![f64::INFINITY; 2];
-                let mut hi = vec![f64::NEG_INFINITY; 2];
+                let mut a = [f64::INFINITY; 2];
+                let mut b = [f64::NEG_INFINITY; 2];
                 for q in points {
                     for i in 0..2 {
-                        lo[i] = lo[i].min(q[i]);
-                        hi[i] = hi[i].max(q[i]);
+                        a[i] = a[i].min(q[i]);
+                        b[i] = b[i].max(q[i]);
                     }
                 }
-                (lo, hi)
+                set(&a, &b);
             }
-            Shape::Circle { center, radius } => (
-                center.iter().map(|c| c - radius).collect(),
-                center.iter().map(|c| c + radius).collect(),
-            ),
-            Shape::Sphere { center, radius } => (
-                center.iter().map(|c| c - radius).collect(),
-                center.iter().map(|c| c + radius).collect(),
-            ),
-            Shape::Cylinder { start, end, radius } => (
-                (0..3).map(|i| start[i].min(end[i]) - radius).collect(),
-                (0..3).map(|i| start[i].max(end[i]) + radius).collect(),
-            ),
+            Shape::Circle { center, radius } => {
+                let a: Vec<f64> = center.iter().map(|c| c - radius).collect();
+                let b: Vec<f64> = center.iter().map(|c| c + radius).collect();
+                set(&a, &b);
+            }
+            Shape::Sphere { center, radius } => {
+                let a: Vec<f64> = center.iter().map(|c| c - radius).collect();
+                let b: Vec<f64> = center.iter().map(|c| c + radius).collect();
+                set(&a, &b);
+            }
+            Shape::Cylinder { start, end, radius } => {
+                let a: Vec<f64> = (0..3).map(|i| start[i].min(end[i]) - radius).collect();
+                let b: Vec<f64> = (0..3).map(|i| start[i].max(end[i]) + radius).collect();
+                set(&a, &b);
+            }
             Shape::Union { shapes } => {
-                let mut lo = vec![f64::INFINITY; dim];
-                let mut hi = vec![f64::NEG_INFINITY; dim];
+                lo.fill(f64::INFINITY);
+                hi.fill(f64::NEG_INFINITY);
                 for s in shapes {
                     let (a, b) = s.bounding_box(dim);
                     for i in 0..dim {
@@ -201,11 +296,8 @@ impl Shape {
                         hi[i] = hi[i].max(b[i]);
                     }
                 }
-                (lo, hi)
             }
             Shape::Intersection { shapes } => {
-                let mut lo = vec![f64::NEG_INFINITY; dim];
-                let mut hi = vec![f64::INFINITY; dim];
                 for s in shapes {
                     let (a, b) = s.bounding_box(dim);
                     for i in 0..dim {
@@ -213,36 +305,38 @@ impl Shape {
                         hi[i] = hi[i].min(b[i]);
                     }
                 }
-                (lo, hi)
+                if shapes.is_empty() {
+                    lo.fill(f64::INFINITY);
+                    hi.fill(f64::NEG_INFINITY);
+                }
             }
-            Shape::Difference { base, .. } => base.bounding_box(dim),
+            Shape::Difference { base, .. } => return base.bounding_box(dim),
         }
+        (lo, hi)
     }
 }
 
-fn positive(v: f64, what: &str) -> Result<(), ShapeError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ShapeError(format!("{what}: expected a positive length in m, found {v}")))
-    }
-}
-
-/// Signed area of a polygon (shoelace), m^2.
+/// Signed area of a polygon (shoelace, relative to the first vertex), m^2.
 pub fn polygon_area(points: &[[f64; 2]]) -> f64 {
+    let Some(&o) = points.first() else {
+        return 0.0;
+    };
     let n = points.len();
     (0..n)
         .map(|i| {
             let (a, b) = (points[i], points[(i + 1) % n]);
-            a[0] * b[1] - b[0] * a[1]
+            (a[0] - o[0]) * (b[1] - o[1]) - (b[0] - o[0]) * (a[1] - o[1])
         })
         .sum::<f64>()
         * 0.5
 }
 
-/// Even-odd point-in-polygon test.
+/// Even-odd point-in-polygon test; fewer than 3 points contain nothing.
 fn point_in_polygon(points: &[[f64; 2]], x: f64, y: f64) -> bool {
     let n = points.len();
+    if n < 3 {
+        return false;
+    }
     let mut inside = false;
     let mut j = n - 1;
     for i in 0..n {

@@ -322,4 +322,97 @@ mod tests {
             other => panic!("expected a degenerate element error, got {other:?}"),
         }
     }
+
+    /// The SQUARE mesh in binary MSH 4.1 (little endian, 8-byte size_t).
+    fn square_binary() -> Vec<u8> {
+        let mut b: Vec<u8> = Vec::new();
+        let st = |b: &mut Vec<u8>, v: u64| b.extend_from_slice(&v.to_le_bytes());
+        let int = |b: &mut Vec<u8>, v: i32| b.extend_from_slice(&v.to_le_bytes());
+        let dbl = |b: &mut Vec<u8>, v: f64| b.extend_from_slice(&v.to_le_bytes());
+        b.extend_from_slice(b"$MeshFormat\n4.1 1 8\n");
+        int(&mut b, 1);
+        b.extend_from_slice(b"\n$EndMeshFormat\n");
+        b.extend_from_slice(
+            b"$PhysicalNames\n2\n1 1 \"inlet\"\n2 3 \"preform\"\n$EndPhysicalNames\n",
+        );
+        b.extend_from_slice(b"$Entities\n");
+        for n in [0u64, 1, 1, 0] {
+            st(&mut b, n);
+        }
+        // curve 4 with physical 1, bounded by points 1, -2
+        int(&mut b, 4);
+        for v in [0.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+            dbl(&mut b, v);
+        }
+        st(&mut b, 1);
+        int(&mut b, 1);
+        st(&mut b, 2);
+        int(&mut b, 1);
+        int(&mut b, -2);
+        // surface 1 with physical 3, bounded by curve 4
+        int(&mut b, 1);
+        for v in [0.0, 0.0, 0.0, 1.0, 1.0, 0.0] {
+            dbl(&mut b, v);
+        }
+        st(&mut b, 1);
+        int(&mut b, 3);
+        st(&mut b, 1);
+        int(&mut b, 4);
+        b.extend_from_slice(b"\n$EndEntities\n$Nodes\n");
+        for n in [2u64, 4, 1, 4] {
+            st(&mut b, n);
+        }
+        // curve 4: nodes 1 (0,0), 2 (0,1)
+        int(&mut b, 1);
+        int(&mut b, 4);
+        int(&mut b, 0);
+        st(&mut b, 2);
+        st(&mut b, 1);
+        st(&mut b, 2);
+        for v in [0.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+            dbl(&mut b, v);
+        }
+        // surface 1: nodes 3 (1,0), 4 (1,1)
+        int(&mut b, 2);
+        int(&mut b, 1);
+        int(&mut b, 0);
+        st(&mut b, 2);
+        st(&mut b, 3);
+        st(&mut b, 4);
+        for v in [1.0, 0.0, 0.0, 1.0, 1.0, 0.0] {
+            dbl(&mut b, v);
+        }
+        b.extend_from_slice(b"\n$EndNodes\n$Elements\n");
+        for n in [2u64, 3, 1, 3] {
+            st(&mut b, n);
+        }
+        int(&mut b, 1);
+        int(&mut b, 4);
+        int(&mut b, 1);
+        st(&mut b, 1);
+        for v in [1u64, 1, 2] {
+            st(&mut b, v);
+        }
+        int(&mut b, 2);
+        int(&mut b, 1);
+        int(&mut b, 2);
+        st(&mut b, 2);
+        for v in [2u64, 1, 3, 4, 3, 1, 4, 2] {
+            st(&mut b, v);
+        }
+        b.extend_from_slice(b"\n$EndElements\n");
+        b
+    }
+
+    #[test]
+    fn reads_binary_with_groups() {
+        let bytes = square_binary();
+        let m = read_msh(&bytes).unwrap();
+        assert_eq!((m.node_count(), m.element_count()), (4, 2));
+        assert_eq!(m.node_set("inlet").unwrap(), &[0, 1]);
+        assert_eq!(m.element_set("preform").unwrap(), &[0, 1]);
+        assert!((m.total_measure().unwrap() - 1.0).abs() < 1e-14);
+        // Truncated binary file: an error, not a panic.
+        assert!(read_msh(&bytes[..bytes.len() - 40]).is_err());
+    }
 }

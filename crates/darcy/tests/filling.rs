@@ -74,33 +74,28 @@ fn mass_is_conserved_at_constant_flow() {
 
 #[test]
 fn closed_pocket_becomes_a_dry_spot() {
-    // Square with inlets on left and right, vent on the bottom-middle node: the top-middle
-    // region is cut off from the vent before it fills.
-    let mesh = rectangle(1.0, 1.0, 20, 20, ElementKind::Quad4, 0.01).unwrap();
+    // Square with gates on the left and right edges and a vent at the top-middle node. A
+    // race-tracking strip along the top edge lets the two fronts meet at the vent first: the
+    // air below it is cut off from every vent and stays as a dry spot.
+    let mut mesh = rectangle(1.0, 1.0, 20, 20, ElementKind::Quad4, 0.01).unwrap();
+    mesh.element_sets.insert("top_strip".into(), (380..400).collect());
     let left = mesh.node_set("left").unwrap().to_vec();
     let right = mesh.node_set("right").unwrap().to_vec();
-    let bottom_mid = vec![10usize];
+    let top_mid = vec![20 * 21 + 10];
     let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
-    p.inlets
-        .push(Inlet::new("west", left, InletCondition::Pressure(1e5)));
-    p.inlets
-        .push(Inlet::new("east", right, InletCondition::Pressure(1e5)));
-    p.vents.push(Vent {
-        name: "vent".into(),
-        nodes: bottom_mid,
-        pressure: 0.0,
-    });
+    p.set_permeability_in("top_strip", isotropic(3e-9)).unwrap();
+    p.inlets.push(Inlet::new("west", left, InletCondition::Pressure(1e5)));
+    p.inlets.push(Inlet::new("east", right, InletCondition::Pressure(1e5)));
+    p.vents.push(Vent { name: "vent".into(), nodes: top_mid, pressure: 0.0 });
     let mut s = DarcySolver::new(p).unwrap();
     s.run().unwrap();
     let spots = s.dry_spots();
     assert_eq!(spots.len(), 1, "{spots:?}");
     let d = &spots[0];
-    assert!(
-        d.centroid[1] > 0.5 && (d.centroid[0] - 0.5).abs() < 1e-9,
-        "{d:?}"
-    );
-    assert!(d.measure > 0.0 && d.node_count > 0);
+    assert!((d.centroid[0] - 0.5).abs() < 1e-9 && d.centroid[1] > 0.2 && d.centroid[1] < 0.99, "{d:?}");
+    assert!(d.measure > 0.0 && d.node_count == d.nodes.len() && d.time > 0.0);
     assert!(s.filled_fraction() < 1.0);
+    assert!(s.is_complete());
 }
 
 #[test]
@@ -160,4 +155,58 @@ fn input_validation_names_the_culprit() {
         DarcySolver::new(p),
         Err(DarcyError::NodeOutOfRange { node: 10_000, .. })
     ));
+}
+
+#[test]
+fn race_tracking_channel_leads_the_front() {
+    // A strip of elements along the top edge with 20x the preform permeability.
+    let mut mesh = rectangle(1.0, 0.2, 40, 8, ElementKind::Quad4, 0.005).unwrap();
+    let channel: Vec<usize> = (0..mesh.element_count()).filter(|&e| e / 40 == 7).collect();
+    mesh.element_sets.insert("edge_channel".into(), channel);
+    let left = mesh.node_set("left").unwrap().to_vec();
+    let right = mesh.node_set("right").unwrap().to_vec();
+    let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
+    p.set_permeability_in("edge_channel", isotropic(2e-9))
+        .unwrap();
+    assert!(p.set_permeability_in("nope", isotropic(1e-9)).is_err());
+    p.inlets
+        .push(Inlet::new("gate", left, InletCondition::Pressure(1e5)));
+    p.vents.push(Vent {
+        name: "vent".into(),
+        nodes: right.clone(),
+        pressure: 0.0,
+    });
+    let mut s = DarcySolver::new(p).unwrap();
+    s.run().unwrap();
+    let (bottom_right, top_right) = (right[0], *right.last().unwrap());
+    let t = s.fill_time();
+    // The channel reaches the vent first; resin then closes in from the top: the bottom-right
+    // corner is cut off from the (already filled) vent line and stays a dry spot.
+    assert!(
+        t[top_right] < 0.5 * t[bottom_right] || t[bottom_right].is_nan(),
+        "{} {}",
+        t[top_right],
+        t[bottom_right]
+    );
+}
+
+#[test]
+fn gmsh_mesh_fills() {
+    let msh = "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n2\n1 1 \"inlet\"\n0 2 \"vent\"\n$EndPhysicalNames\n$Entities\n1 1 1 0\n3 1 1 0 1 2\n4 0 0 0 0 1 0 1 1 2 1 -2\n1 0 0 0 1 1 0 0 1 4\n$EndEntities\n$Nodes\n3 4 1 4\n0 3 0 1\n1\n1 1 0\n1 4 0 2\n2\n3\n0 0 0\n0 1 0\n2 1 0 1\n4\n1 0 0\n$EndNodes\n$Elements\n3 4 1 4\n0 3 15 1\n1 1\n1 4 1 1\n2 2 3\n2 1 2 2\n3 2 4 1\n4 2 1 3\n$EndElements\n";
+    let mut mesh = read_msh(msh.as_bytes()).unwrap();
+    mesh.thickness = vec![0.01; mesh.element_count()];
+    let inlet = mesh.node_set("inlet").unwrap().to_vec();
+    let vent = mesh.node_set("vent").unwrap().to_vec();
+    let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
+    p.inlets
+        .push(Inlet::new("inlet", inlet, InletCondition::FlowRate(1e-6)));
+    p.vents.push(Vent {
+        name: "vent".into(),
+        nodes: vent,
+        pressure: 0.0,
+    });
+    let mut s = DarcySolver::new(p).unwrap();
+    s.run().unwrap();
+    assert!((s.filled_fraction() - 1.0).abs() < 1e-9);
+    assert!(s.solve_stats().solves >= 1);
 }

@@ -17,7 +17,7 @@ pub enum FemError {
         node: usize,
         n_nodes: usize,
     },
-    #[error("element {element} is inverted or degenerate: Jacobian determinant {det:e} at its corner {corner}, expected > 0 (corners must be ordered counter-clockwise / hexahedron bottom face counter-clockwise seen from the top)")]
+    #[error("element {element} is inverted or degenerate: Jacobian determinant {det:e} at its corner (or Gauss point) {corner}, expected > 0 (corners must be ordered counter-clockwise / hexahedron bottom face counter-clockwise seen from the top)")]
     InvertedElement {
         element: usize,
         corner: usize,

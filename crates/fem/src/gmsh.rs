@@ -289,7 +289,14 @@ mod tests {
     fn reads_quadrilaterals_reorienting_clockwise_ones() {
         // 2 x 1 quads over [0,2] x [0,1]; the second one listed clockwise; physical curve
         // "left" (x = 0) and physical surface "plate"; node tags 10.. (dense, offset)
-        let xy = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 1.0]];
+        let xy = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [2.0, 0.0],
+            [0.0, 1.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+        ];
         let mut s = String::new();
         s.push_str("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n");
         s.push_str("$PhysicalNames\n2\n1 3 \"left\"\n2 4 \"plate\"\n$EndPhysicalNames\n");

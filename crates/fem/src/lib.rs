@@ -59,12 +59,12 @@ pub mod solver;
 pub mod surface;
 
 pub use bench::fem_bench;
-pub use nalgebra;
 pub use element::{nodes_per_element, ElementKinematics};
 pub use error::FemError;
 pub use material::LinearElastic;
 pub use mesh::Mesh;
 pub use model::{Constraint, FeModel, Motion, NodalLoad, Part, SolverControls, TimeCurve};
+pub use nalgebra;
 pub use solver::{Energies, FeSolver};
 pub use surface::{
     face_area, face_centroid, face_centroids, face_node_areas, face_normal, project_onto_face,

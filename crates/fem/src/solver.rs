@@ -12,7 +12,8 @@
 //! (a shifting core) are exact; finite rotations are not represented (no co-rotational frame),
 //! so the crate is not meant for large rotations. Positions reported for contact are `X + u`.
 //!
-//! # Time integration (central difference, the paper's eq. 20-23 for FE nodes)
+//! # Time integration (central difference: the explicit scheme of the paper's section 4.1, whose
+//! eq. 20-23 give its SPH form)
 //! With forces evaluated at the positions of time `t^n`:
 //! `m (v^{n+1/2} - v^{n-1/2}) / dt = f_ext^n - f_int^n - alpha m (v^{n+1/2} + v^{n-1/2}) / 2`,
 //! `u^{n+1} = u^n + dt v^{n+1/2}`. Fixed and prescribed-velocity components override the
@@ -105,6 +106,7 @@ pub struct FeSolver<const D: usize> {
     element_forces: Vec<SVector<f64, D>>,
     element_energy: Vec<[f64; 2]>,
     work_force_prev: Vec<SVector<f64, D>>,
+    reaction_force: Vec<SVector<f64, D>>,
     damping_force_prev: Vec<SVector<f64, D>>,
     dt_prev: f64,
     time: f64,
@@ -294,6 +296,7 @@ impl<const D: usize> FeSolver<D> {
             element_forces: vec![SVector::zeros(); n_el * npe],
             element_energy: vec![[0.0; 2]; n_el],
             work_force_prev: zeros.clone(),
+            reaction_force: zeros.clone(),
             damping_force_prev: zeros,
             dt_prev: 0.0,
             time: 0.0,
@@ -354,7 +357,8 @@ impl<const D: usize> FeSolver<D> {
                       v: &mut [SVector<f64, D>],
                       x: &mut [SVector<f64, D>],
                       wp: &mut [SVector<f64, D>],
-                      dp: &mut [SVector<f64, D>]|
+                      dp: &mut [SVector<f64, D>],
+                      rf: &mut [SVector<f64, D>]|
          -> [f64; 3] {
             let mut sums = [0.0; 3];
             for k in 0..u.len() {
@@ -391,6 +395,7 @@ impl<const D: usize> FeSolver<D> {
                 sums[2] -= 0.5 * (dp[k] + f_damp).dot(&du_prev);
                 wp[k] = f_work;
                 dp[k] = f_damp;
+                rf[k] = reaction;
                 v[k] = v_new;
                 u[k] += v_new * dt;
                 x[k] = reference[n] + u[k];
@@ -404,8 +409,9 @@ impl<const D: usize> FeSolver<D> {
                 .zip(self.position.par_chunks_mut(NODE_CHUNK))
                 .zip(self.work_force_prev.par_chunks_mut(NODE_CHUNK))
                 .zip(self.damping_force_prev.par_chunks_mut(NODE_CHUNK))
+                .zip(self.reaction_force.par_chunks_mut(NODE_CHUNK))
                 .enumerate()
-                .map(|(ci, ((((u, v), x), wp), dp))| update(ci, u, v, x, wp, dp))
+                .map(|(ci, (((((u, v), x), wp), dp), rf))| update(ci, u, v, x, wp, dp, rf))
                 .collect()
         } else {
             self.displacement
@@ -414,8 +420,9 @@ impl<const D: usize> FeSolver<D> {
                 .zip(self.position.chunks_mut(NODE_CHUNK))
                 .zip(self.work_force_prev.chunks_mut(NODE_CHUNK))
                 .zip(self.damping_force_prev.chunks_mut(NODE_CHUNK))
+                .zip(self.reaction_force.chunks_mut(NODE_CHUNK))
                 .enumerate()
-                .map(|(ci, ((((u, v), x), wp), dp))| update(ci, u, v, x, wp, dp))
+                .map(|(ci, (((((u, v), x), wp), dp), rf))| update(ci, u, v, x, wp, dp, rf))
                 .collect()
         };
         let mut sums = [0.0; 3];
@@ -539,6 +546,13 @@ impl<const D: usize> FeSolver<D> {
     /// Internal (resisting) nodal forces of the last step, N.
     pub fn internal_forces_last_step(&self) -> &[SVector<f64, D>] {
         &self.internal_force
+    }
+
+    /// Support reactions of the last step (N): the force the fixed and prescribed-velocity
+    /// components need to follow their motion, from the equation of motion at the time of the
+    /// last force evaluation; zero on free components.
+    pub fn reaction_forces(&self) -> &[SVector<f64, D>] {
+        &self.reaction_force
     }
 
     /// Nodal forces from outside (e.g. penalty contact with SPH particles), N: add to it before

@@ -45,6 +45,19 @@ pub struct NeighbourGrid<const D: usize> {
     reach_cells: usize,
 }
 
+/// How a [`NeighbourGrid`] lays out its cells.
+#[derive(Debug, Clone, Copy)]
+pub struct GridLayout<'a, const D: usize> {
+    /// Largest kernel support `2 h_max` (m).
+    pub support: f64,
+    /// Cells per support along each axis (1 or 2).
+    pub cells_per_support: usize,
+    /// Periodic axes `Some((lo, hi))` (m).
+    pub periodic: &'a [Option<(f64, f64)>; D],
+    /// Optional domain box `(min, max)` (m) clipping the grid on non-periodic axes.
+    pub bounds: Option<&'a (SVector<f64, D>, SVector<f64, D>)>,
+}
+
 /// Largest number of cells per support the grid supports.
 pub const MAX_REACH: usize = 2;
 
@@ -62,7 +75,8 @@ impl<const D: usize> NeighbourGrid<D> {
         }
     }
 
-    /// Sorts `positions` into cells of size >= `support / cells_per_support` (m); a neighbour
+    /// Sorts `positions` into cells of size >= `support / cells_per_support` (m, see
+    /// [`GridLayout`]); a neighbour
     /// walk then covers `cells_per_support` cells on each side (1 or 2; 2 halves the candidates
     /// tested in 3D).
     ///
@@ -76,11 +90,14 @@ impl<const D: usize> NeighbourGrid<D> {
         positions: &[SVector<f64, D>],
         smoothing_lengths: &[f64],
         kinds: &[ParticleKind],
-        support: f64,
-        cells_per_support: usize,
-        periodic: &[Option<(f64, f64)>; D],
-        bounds: Option<&(SVector<f64, D>, SVector<f64, D>)>,
+        layout: &GridLayout<'_, D>,
     ) -> Result<(), SphError> {
+        let GridLayout {
+            support,
+            cells_per_support,
+            periodic,
+            bounds,
+        } = *layout;
         if !(1..=MAX_REACH).contains(&cells_per_support) {
             return Err(SphError::InvalidConfig(format!(
                 "cells per support must be 1..={MAX_REACH}, found {cells_per_support}"
@@ -463,8 +480,13 @@ mod tests {
             .map(|_| support * (0.3 + 0.2 * lcg(&mut seed)))
             .collect();
         for cps in [1, 2] {
-            grid.build(pos, &h, kinds, support, cps, &periodic, None)
-                .unwrap();
+            let layout = GridLayout {
+                support,
+                cells_per_support: cps,
+                periodic: &periodic,
+                bounds: None,
+            };
+            grid.build(pos, &h, kinds, &layout).unwrap();
             for a in 0..pos.len() {
                 for groups in [Groups::All, Groups::Fluid, Groups::Wall] {
                     let mut found = Vec::new();
@@ -559,10 +581,12 @@ mod tests {
             &pos,
             &[0.3],
             &[ParticleKind::Fluid],
-            0.6,
-            1,
-            &[Some((0.0, 1.0)), None],
-            None,
+            &GridLayout {
+                support: 0.6,
+                cells_per_support: 1,
+                periodic: &[Some((0.0, 1.0)), None],
+                bounds: None,
+            },
         );
         assert!(r.is_err());
     }

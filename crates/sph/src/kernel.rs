@@ -16,20 +16,38 @@ pub const SUPPORT_FACTOR: f64 = 2.0;
 /// value `W` (m^-D) and `F = (1/r) dW/dr` (m^-(D+2)), so that
 /// `grad_a W_ab = F * (r_a - r_b)` (paper eq 12).
 pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
+    /// Kernel value W(r, h) in m^-D, from `inv_h = 1/h` (1/m).
+    fn value_inv(&self, r: f64, inv_h: f64) -> f64;
+
+    /// `(1/r) dW/dr` in m^-(D+2) from `inv_h = 1/h`; finite at r = 0 for both kernels.
+    fn gradient_factor_inv(&self, r: f64, inv_h: f64) -> f64;
+
+    /// Both W and F from `inv_h = 1/h` (the hot loops use this or `gradient_factor_inv`).
+    fn value_and_gradient_factor_inv(&self, r: f64, inv_h: f64) -> (f64, f64) {
+        (self.value_inv(r, inv_h), self.gradient_factor_inv(r, inv_h))
+    }
+
     /// Kernel value W(r, h) in m^-D.
-    fn value(&self, r: f64, h: f64) -> f64;
+    #[inline(always)]
+    fn value(&self, r: f64, h: f64) -> f64 {
+        self.value_inv(r, 1.0 / h)
+    }
 
     /// `(1/r) dW/dr` in m^-(D+2); finite at r = 0 for both kernels.
-    fn gradient_factor(&self, r: f64, h: f64) -> f64;
+    #[inline(always)]
+    fn gradient_factor(&self, r: f64, h: f64) -> f64 {
+        self.gradient_factor_inv(r, 1.0 / h)
+    }
 
     /// `dW/dr` in m^-(D+1).
     fn derivative(&self, r: f64, h: f64) -> f64 {
         self.gradient_factor(r, h) * r
     }
 
-    /// Both W and F at once (the hot loops use this).
+    /// Both W and F at once.
+    #[inline(always)]
     fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
-        (self.value(r, h), self.gradient_factor(r, h))
+        self.value_and_gradient_factor_inv(r, 1.0 / h)
     }
 
     /// `grad_a W(|r_ab|, h)` with `r_ab = r_a - r_b`, in m^-(D+1).
@@ -72,8 +90,7 @@ impl CubicSpline {
 
 impl<const D: usize> Kernel<D> for CubicSpline {
     #[inline(always)]
-    fn value(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+    fn value_inv(&self, r: f64, ih: f64) -> f64 {
         let q = r * ih;
         let s = Self::sigma::<D>(ih);
         if q < 1.0 {
@@ -87,24 +104,21 @@ impl<const D: usize> Kernel<D> for CubicSpline {
     }
 
     #[inline(always)]
-    fn gradient_factor(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+    fn gradient_factor_inv(&self, r: f64, ih: f64) -> f64 {
         let q = r * ih;
         let s = Self::sigma::<D>(ih) * ih * ih;
         if q < 1.0 {
             s * (-3.0 + 2.25 * q)
         } else if q < 2.0 {
             let t = 2.0 - q;
-            // t^2 / q = t^2 h / r
-            -s * 0.75 * t * t * h / r
+            -s * 0.75 * t * t / q
         } else {
             0.0
         }
     }
 
     #[inline(always)]
-    fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
-        let ih = 1.0 / h;
+    fn value_and_gradient_factor_inv(&self, r: f64, ih: f64) -> (f64, f64) {
         let q = r * ih;
         let s = Self::sigma::<D>(ih);
         let inv_h2 = ih * ih;
@@ -115,7 +129,7 @@ impl<const D: usize> Kernel<D> for CubicSpline {
             )
         } else if q < 2.0 {
             let t = 2.0 - q;
-            (s * 0.25 * t * t * t, -s * inv_h2 * 0.75 * t * t * h / r)
+            (s * 0.25 * t * t * t, -s * inv_h2 * 0.75 * t * t / q)
         } else {
             (0.0, 0.0)
         }
@@ -133,8 +147,7 @@ pub struct WendlandC2;
 
 impl<const D: usize> Kernel<D> for WendlandC2 {
     #[inline(always)]
-    fn value(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+    fn value_inv(&self, r: f64, ih: f64) -> f64 {
         let q = r * ih;
         if q >= 2.0 {
             return 0.0;
@@ -148,8 +161,7 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
     }
 
     #[inline(always)]
-    fn gradient_factor(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+    fn gradient_factor_inv(&self, r: f64, ih: f64) -> f64 {
         let q = r * ih;
         if q >= 2.0 {
             return 0.0;
@@ -165,8 +177,7 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
     }
 
     #[inline(always)]
-    fn value_and_gradient_factor(&self, r: f64, h: f64) -> (f64, f64) {
-        let ih = 1.0 / h;
+    fn value_and_gradient_factor_inv(&self, r: f64, ih: f64) -> (f64, f64) {
         let q = r * ih;
         if q >= 2.0 {
             return (0.0, 0.0);
@@ -176,8 +187,8 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
         let a = match D {
             1 => {
                 return (
-                    <Self as Kernel<D>>::value(self, r, h),
-                    <Self as Kernel<D>>::gradient_factor(self, r, h),
+                    <Self as Kernel<D>>::value_inv(self, r, ih),
+                    <Self as Kernel<D>>::gradient_factor_inv(self, r, ih),
                 )
             }
             2 => 7.0 / (4.0 * PI) * ih * ih,

@@ -22,7 +22,7 @@ pub mod terms;
 
 pub use config::{Execution, MirrorPlane, SphConfig};
 pub use eos::Murnaghan;
-pub use grid::{Groups, NeighbourGrid};
+pub use grid::{GridLayout, Groups, NeighbourGrid};
 pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 pub use particles::{ParticleKind, Particles};
 pub use simulation::{Diagnostics, Simulation, StepInfo};

@@ -210,15 +210,16 @@ impl<const D: usize> Particles<D> {
     }
 
     /// Estimated memory per particle in bytes (f64 storage), counting the stored fields, the
-    /// simulation's per-particle scratch (new position, velocity, density and smoothing length,
-    /// sound speed, no-slip wall velocity and viscous stress tensor for viscous runs) and the
-    /// neighbour grid (cell index, sorted index, counting-sort key). An upper estimate: inviscid
-    /// runs do not allocate the stress tensor and no-slip velocity.
+    /// simulation's per-particle scratch (new position, velocity and density, sound speed,
+    /// 1/rho^2, wall pressure; for viscous runs the no-slip velocity, velocity gradient and
+    /// viscosity) and the neighbour grid (cell index, sorted index, single-precision packed
+    /// position and h). An upper estimate: inviscid runs do not allocate the viscous scratch
+    /// (3D: 293 bytes viscous, 189 inviscid).
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
         let stored = 2 * v + 4 * 8 + 1 + 4;
-        let scratch = 2 * v + 2 * 8 + 8 + v + D * D * 8;
-        let grid = 4 + 4 + 4;
+        let scratch = 2 * v + 4 * 8 + v + D * D * 8 + 8;
+        let grid = 4 + 4 + 16;
         stored + scratch + grid
     }
 }

@@ -19,7 +19,7 @@
 
 use crate::config::{MirrorPlane, SphConfig};
 use crate::exec::{fill2_max, fill_max, min_over};
-use crate::grid::{Groups, NeighbourGrid};
+use crate::grid::{GridLayout, Groups, NeighbourGrid};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
 use crate::terms::{
@@ -27,6 +27,22 @@ use crate::terms::{
 };
 use crate::SphError;
 use nalgebra::{SMatrix, SVector};
+
+/// Squared support radius in units of h.
+const SUPPORT2: f64 = SUPPORT_FACTOR * SUPPORT_FACTOR;
+
+/// Mean smoothing length `h_ab = (h_a + h_b)/2` of a pair and its inverse (`uniform_ih` > 0:
+/// every particle has the smoothing length `1/uniform_ih`, no division needed).
+#[inline(always)]
+fn pair_h(ha: f64, hb: f64, uniform_ih: f64) -> (f64, f64) {
+    let h = 0.5 * (ha + hb);
+    let ih = if uniform_ih > 0.0 {
+        uniform_ih
+    } else {
+        1.0 / h
+    };
+    (h, ih)
+}
 
 /// What one step did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +78,8 @@ struct Scratch<const D: usize> {
     new_velocity: Vec<SVector<f64, D>>,
     new_density: Vec<f64>,
     sound_speed: Vec<f64>,
+    /// `1 / rho^2` of every particle (after the wall pass).
+    inv_rho2: Vec<f64>,
     wall_pressure: Vec<f64>,
     /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
     noslip_velocity: Vec<SVector<f64, D>>,
@@ -316,6 +334,16 @@ impl<const D: usize> Simulation<D> {
     fn step_inner<K: Kernel<D>>(&mut self, kernel: K, n_real: usize) -> Result<StepInfo, SphError> {
         let support = SUPPORT_FACTOR * self.max_smoothing_length();
         let exec = self.config.execution;
+        let h_min = self
+            .particles
+            .smoothing_length
+            .iter()
+            .fold(f64::INFINITY, |a, &b| a.min(b));
+        let uniform_ih = if h_min == 0.5 * support {
+            1.0 / h_min
+        } else {
+            0.0
+        };
         // 0. locality: reorder by cell.
         if self.config.reorder_interval > 0
             && self.step.is_multiple_of(self.config.reorder_interval)
@@ -325,10 +353,12 @@ impl<const D: usize> Simulation<D> {
                 &p.position,
                 &p.smoothing_length,
                 &p.kind,
-                support,
-                self.config.cells_per_support,
-                &self.config.periodic,
-                self.config.domain.as_ref(),
+                &GridLayout {
+                    support,
+                    cells_per_support: self.config.cells_per_support,
+                    periodic: &self.config.periodic,
+                    bounds: self.config.domain.as_ref(),
+                },
             )?;
             let perm = self.grid.sorted().to_vec();
             self.particles.permute_unchecked(&perm);
@@ -348,10 +378,12 @@ impl<const D: usize> Simulation<D> {
                 &p.position,
                 &p.smoothing_length,
                 &p.kind,
-                support,
-                self.config.cells_per_support,
-                &self.config.periodic,
-                self.config.domain.as_ref(),
+                &GridLayout {
+                    support,
+                    cells_per_support: self.config.cells_per_support,
+                    periodic: &self.config.periodic,
+                    bounds: self.config.domain.as_ref(),
+                },
             )?;
         }
         let viscous = !self.config.viscosity.is_inviscid();
@@ -360,6 +392,7 @@ impl<const D: usize> Simulation<D> {
         s.new_velocity.resize(n_total, SVector::zeros());
         s.new_density.resize(n_total, 0.0);
         s.sound_speed.resize(n_total, 0.0);
+        s.inv_rho2.resize(n_total, 0.0);
         s.wall_pressure.resize(n_total, 0.0);
         if viscous {
             s.noslip_velocity.resize(n_total, SVector::zeros());
@@ -411,12 +444,11 @@ impl<const D: usize> Simulation<D> {
                     grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
                         let r_wf = grid.separation(&xw, &p.position[f]);
                         let r2 = r_wf.norm_squared();
-                        let h = 0.5 * (hw + p.smoothing_length[f]);
-                        let sup = SUPPORT_FACTOR * h;
-                        if r2 >= sup * sup {
+                        let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
+                        if r2 * ih * ih >= SUPPORT2 {
                             return;
                         }
-                        let wgt = kernel.value(r2.sqrt(), h);
+                        let wgt = kernel.value_inv(r2.sqrt(), ih);
                         sum_w += wgt;
                         sum_p += p.pressure[f] * wgt;
                         sum_rr += r_wf * (p.density[f] * wgt);
@@ -466,6 +498,14 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        {
+            let rho = &self.particles.density;
+            fill_max(exec, &mut self.scratch.inv_rho2, 0.0, |i, out| {
+                *out = 1.0 / (rho[i] * rho[i]);
+                0.0
+            });
+        }
+
         // 5. velocity gradient (eq 19) and viscous stress (eq 6).
         if viscous {
             let p = &self.particles;
@@ -486,12 +526,12 @@ impl<const D: usize> Simulation<D> {
                     grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
                         let r_ab = grid.separation(&xa, &p.position[b]);
                         let r2 = r_ab.norm_squared();
-                        let h = 0.5 * (ha + p.smoothing_length[b]);
-                        let sup = SUPPORT_FACTOR * h;
-                        if r2 >= sup * sup || r2 == 0.0 {
+                        let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                        if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
                             return;
                         }
-                        let f = kernel.gradient_factor(r2.sqrt(), h) * p.mass[b] / p.density[b];
+                        let f =
+                            kernel.gradient_factor_inv(r2.sqrt(), ih) * p.mass[b] / p.density[b];
                         let du = vel[b] - ua;
                         l += du * (r_ab * f).transpose();
                     });
@@ -509,9 +549,9 @@ impl<const D: usize> Simulation<D> {
 
         // 7. momentum (eq 24).
         let max_acc = if viscous {
-            self.momentum_pass::<K, true>(kernel, n_real, dt_kick)
+            self.momentum_pass::<K, true>(kernel, n_real, dt_kick, uniform_ih)
         } else {
-            self.momentum_pass::<K, false>(kernel, n_real, dt_kick)
+            self.momentum_pass::<K, false>(kernel, n_real, dt_kick, uniform_ih)
         };
         {
             let s = &mut self.scratch;
@@ -523,9 +563,9 @@ impl<const D: usize> Simulation<D> {
 
         // 8. continuity (eq 23), XSPH (eq 26), positions (eq 25).
         if self.config.xsph_epsilon > 0.0 {
-            self.continuity_pass::<K, true>(kernel, n_real, dt);
+            self.continuity_pass::<K, true>(kernel, n_real, dt, uniform_ih);
         } else {
-            self.continuity_pass::<K, false>(kernel, n_real, dt);
+            self.continuity_pass::<K, false>(kernel, n_real, dt, uniform_ih);
         }
 
         // 9. checks before commit.
@@ -614,10 +654,12 @@ impl<const D: usize> Simulation<D> {
         kernel: K,
         n_real: usize,
         dt: f64,
+        uniform_ih: f64,
     ) -> f64 {
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
+        let inv_rho2 = &s.inv_rho2;
         let (c, grad_u, visc, uv) = (
             &s.sound_speed,
             &s.velocity_gradient,
@@ -647,15 +689,14 @@ impl<const D: usize> Simulation<D> {
                 grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();
-                    let h = 0.5 * (ha + p.smoothing_length[b]);
-                    let sup = SUPPORT_FACTOR * h;
-                    if r2 >= sup * sup || r2 == 0.0 {
+                    let (h, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
                         return;
                     }
-                    let grad = r_ab * kernel.gradient_factor(r2.sqrt(), h);
+                    let grad = r_ab * kernel.gradient_factor_inv(r2.sqrt(), ih);
                     let rho_b = p.density[b];
                     let mb = p.mass[b];
-                    let mut coef = pa + p.pressure[b] / (rho_b * rho_b);
+                    let mut coef = pa + p.pressure[b] * inv_rho2[b];
                     if use_av {
                         let vr = (ua - p.velocity[b]).dot(&r_ab);
                         if vr < 0.0 {
@@ -672,7 +713,7 @@ impl<const D: usize> Simulation<D> {
                             r2,
                         );
                         let tau = stress_with_viscosity(0.5 * (visc[a] + visc[b]), &l_ab);
-                        acc += tau * grad * (mb * (inv_rho_a2 + 1.0 / (rho_b * rho_b)));
+                        acc += tau * grad * (mb * (inv_rho_a2 + inv_rho2[b]));
                     }
                 });
                 acc += gravity;
@@ -689,6 +730,7 @@ impl<const D: usize> Simulation<D> {
         kernel: K,
         n_real: usize,
         dt: f64,
+        uniform_ih: f64,
     ) {
         let p = &self.particles;
         let grid = &self.grid;
@@ -715,31 +757,29 @@ impl<const D: usize> Simulation<D> {
                 grid.for_each_neighbour(&xa, ha, Groups::Fluid, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();
-                    let h = 0.5 * (ha + p.smoothing_length[b]);
-                    let sup = SUPPORT_FACTOR * h;
-                    if r2 >= sup * sup || r2 == 0.0 {
+                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
                         return;
                     }
                     let mb = p.mass[b];
                     let u_ab = va - v[b];
                     if XSPH {
-                        let (w, f) = kernel.value_and_gradient_factor(r2.sqrt(), h);
+                        let (w, f) = kernel.value_and_gradient_factor_inv(r2.sqrt(), ih);
                         drho += Continuity::pair(mb, &u_ab, &(r_ab * f));
                         xsph -= Xsph::pair(mb, &u_ab, rho_a, p.density[b], w);
                     } else {
-                        let f = kernel.gradient_factor(r2.sqrt(), h);
+                        let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
                         drho += Continuity::pair(mb, &u_ab, &(r_ab * f));
                     }
                 });
                 grid.for_each_neighbour(&xa, ha, Groups::Wall, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();
-                    let h = 0.5 * (ha + p.smoothing_length[b]);
-                    let sup = SUPPORT_FACTOR * h;
-                    if r2 >= sup * sup || r2 == 0.0 {
+                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
                         return;
                     }
-                    let f = kernel.gradient_factor(r2.sqrt(), h);
+                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
                     drho += Continuity::pair(p.mass[b], &(va - v[b]), &(r_ab * f));
                 });
                 *rho_out = rho_a + dt * drho;

@@ -6,9 +6,11 @@
 //! test suite asserts `passed` on the `--quick` versions.
 
 pub mod darcy_bench;
+mod contact_cases;
 mod darcy_cases;
 mod fem_cases;
 mod sph_cases;
+pub mod sph_bench;
 
 /// How the error of a row is measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,6 +127,7 @@ pub fn all_cases() -> Vec<Case> {
     cases.extend(sph_cases::cases());
     cases.extend(darcy_cases::cases());
     cases.extend(fem_cases::cases());
+    cases.extend(contact_cases::cases());
     cases
 }
 

@@ -55,8 +55,7 @@ fn cpu_seconds() -> Option<f64> {
 fn fill_box<const D: usize>(
     p: &mut Particles<D>,
     kind: ParticleKind,
-    lo: SVector<f64, D>,
-    hi: SVector<f64, D>,
+    (lo, hi): (SVector<f64, D>, SVector<f64, D>),
     dp: f64,
     density: impl Fn(&SVector<f64, D>) -> f64,
     h: f64,
@@ -67,7 +66,7 @@ fn fill_box<const D: usize>(
         n[k] = ((hi[k] - lo[k]) / dp).round() as usize;
     }
     let mut idx = [0usize; D];
-    if n.iter().any(|&m| m == 0) {
+    if n.contains(&0) {
         return;
     }
     loop {
@@ -110,8 +109,7 @@ fn dam_break_scene<const D: usize>(
     fill_box(
         &mut p,
         ParticleKind::Fluid,
-        SVector::zeros(),
-        column,
+        (SVector::zeros(), column),
         dp,
         |x| eos.density(rho0 * g * (top - x[D - 1])),
         h,
@@ -126,8 +124,7 @@ fn dam_break_scene<const D: usize>(
     fill_box(
         &mut p,
         ParticleKind::Wall,
-        lo,
-        hi,
+        (lo, hi),
         dp,
         |_| rho0,
         h,
@@ -149,7 +146,11 @@ fn dam_break_scene<const D: usize>(
     Simulation::new(p, c).expect("valid dam break scene")
 }
 
-fn run_bench<const D: usize>(name: &str, build: impl FnOnce() -> Simulation<D>, steps: usize) -> BenchReport {
+fn run_bench<const D: usize>(
+    name: &str,
+    build: impl FnOnce() -> Simulation<D>,
+    steps: usize,
+) -> BenchReport {
     let rss0 = resident_bytes();
     let mut sim = build();
     let n = sim.particles.len();
@@ -183,7 +184,11 @@ fn run_bench<const D: usize>(name: &str, build: impl FnOnce() -> Simulation<D>, 
         fluid_particles: fluid,
         steps: done,
         wall_seconds: wall,
-        particle_steps_per_second: if wall > 0.0 { (fluid * done) as f64 / wall } else { 0.0 },
+        particle_steps_per_second: if wall > 0.0 {
+            (fluid * done) as f64 / wall
+        } else {
+            0.0
+        },
         neighbours_per_particle: neighbours,
         bytes_per_particle: bytes,
     }
@@ -192,11 +197,17 @@ fn run_bench<const D: usize>(name: &str, build: impl FnOnce() -> Simulation<D>, 
 /// Mean number of particles within the support of each fluid particle (brute force on a sample).
 fn mean_neighbours<const D: usize>(sim: &Simulation<D>) -> f64 {
     let p = &sim.particles;
-    let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == ParticleKind::Fluid).collect();
+    let fluid: Vec<usize> = (0..p.len())
+        .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+        .collect();
     if fluid.is_empty() {
         return 0.0;
     }
-    let sample: Vec<usize> = fluid.iter().copied().step_by((fluid.len() / 200).max(1)).collect();
+    let sample: Vec<usize> = fluid
+        .iter()
+        .copied()
+        .step_by((fluid.len() / 200).max(1))
+        .collect();
     let mut total = 0usize;
     for &a in &sample {
         let xa = p.position[a];
@@ -214,7 +225,13 @@ fn mean_neighbours<const D: usize>(sim: &Simulation<D>) -> f64 {
 pub fn dam_break_3d(dp: f64, steps: usize) -> BenchReport {
     run_bench(
         "sph/dam_break_3d",
-        || dam_break_scene::<3>(dp, Vector3::new(1.6, 0.67, 0.4), Vector3::new(0.4, 0.67, 0.3)),
+        || {
+            dam_break_scene::<3>(
+                dp,
+                Vector3::new(1.6, 0.67, 0.4),
+                Vector3::new(0.4, 0.67, 0.3),
+            )
+        },
         steps,
     )
 }

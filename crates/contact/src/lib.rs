@@ -1,0 +1,1 @@
+//! Penalty particle-to-surface contact (placeholder).
