@@ -354,7 +354,11 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedDeck, DeckError> 
 }
 
 /// Like [`parse`] from raw bytes: text that is not UTF-8 is an error naming the line.
-pub fn parse_bytes(path: &Path, bytes: &[u8], overrides: &[String]) -> Result<LoadedDeck, DeckError> {
+pub fn parse_bytes(
+    path: &Path,
+    bytes: &[u8],
+    overrides: &[String],
+) -> Result<LoadedDeck, DeckError> {
     match std::str::from_utf8(bytes) {
         Ok(text) => parse(path, text, overrides),
         Err(e) => {
@@ -362,7 +366,10 @@ pub fn parse_bytes(path: &Path, bytes: &[u8], overrides: &[String]) -> Result<Lo
             let valid = &bytes[..at];
             let line = valid.iter().filter(|b| **b == b'\n').count() + 1;
             let line_start = valid.iter().rposition(|b| *b == b'\n').map_or(0, |p| p + 1);
-            let column = String::from_utf8_lossy(&valid[line_start..]).chars().count() + 1;
+            let column = String::from_utf8_lossy(&valid[line_start..])
+                .chars()
+                .count()
+                + 1;
             Err(DeckError::Parse {
                 file: path.to_path_buf(),
                 message: format!(
@@ -377,10 +384,12 @@ pub fn parse_bytes(path: &Path, bytes: &[u8], overrides: &[String]) -> Result<Lo
 /// Like [`load`] from a string; `path` only names the deck in messages.
 pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck, DeckError> {
     let file = path.to_path_buf();
-    let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| DeckError::Parse {
-        file: file.clone(),
-        message: syntax_message(text, &e),
-    })?;
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| DeckError::Parse {
+            file: file.clone(),
+            message: syntax_message(text, &e),
+        })?;
     for assignment in overrides {
         apply_override(&mut table, assignment).map_err(|message| DeckError::Override {
             file: file.clone(),
@@ -392,13 +401,18 @@ pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck
         file: file.clone(),
         message: format!("cannot write the merged deck back as TOML: {e}"),
     })?;
+    if let Err((key, message)) = check_tables(&table) {
+        return Err(DeckError::Invalid { file, key, message });
+    }
     let deck = match Deck::deserialize(toml::Value::Table(table.clone())) {
         Ok(deck) => deck,
         Err(e) => {
             let (key, mut message) = schema_error(&table, &e);
             // Without overrides the text is the deck: point at the line as well.
             if overrides.is_empty() {
-                if let Some(span) = toml::from_str::<Deck>(text).err().and_then(|e| e.span()) {
+                let span = toml::from_str::<Deck>(text).err().and_then(|e| e.span());
+                // A span over the whole document (a key missing at the top) says nothing.
+                if let Some(span) = span.filter(|s| s.start > 0 || s.end < text.trim_end().len()) {
                     let (line, column) = line_column(text, span.start);
                     message.push_str(&format!(" (line {line}, column {column})"));
                 }
@@ -411,6 +425,71 @@ pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck
         deck,
         canonical,
     })
+}
+
+/// Sections that must be tables when present. (serde fills a struct from an array too, in
+/// field order: `output = []` or `solver = [0.01]` would otherwise be accepted.)
+const TABLES: [&str; 8] = [
+    "case",
+    "solver",
+    "fluid",
+    "fluid.eos",
+    "fluid.artificial_viscosity",
+    "boundaries",
+    "boundaries.domain",
+    "output",
+];
+
+/// Arrays whose elements must be tables.
+const TABLE_ARRAYS: [&str; 3] = ["region", "boundaries.periodic", "boundaries.mirror"];
+
+fn type_name(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::String(_) => "a string",
+        toml::Value::Integer(_) => "an integer",
+        toml::Value::Float(_) => "a float",
+        toml::Value::Boolean(_) => "a boolean",
+        toml::Value::Datetime(_) => "a date-time",
+        toml::Value::Array(_) => "an array",
+        toml::Value::Table(_) => "a table",
+    }
+}
+
+/// Checks that sections are tables and arrays of tables hold tables: (key, message) if not.
+fn check_tables(table: &toml::Table) -> Result<(), (String, String)> {
+    for key in TABLES {
+        if let Some(v) = lookup(table, key) {
+            if !v.is_table() {
+                return Err((
+                    key.into(),
+                    format!("invalid type: {}, expected a table", type_name(v)),
+                ));
+            }
+        }
+    }
+    for key in TABLE_ARRAYS {
+        match lookup(table, key) {
+            Some(toml::Value::Array(a)) => {
+                if let Some((i, v)) = a.iter().enumerate().find(|(_, v)| !v.is_table()) {
+                    return Err((
+                        format!("{key}[{i}]"),
+                        format!("invalid type: {}, expected a table", type_name(v)),
+                    ));
+                }
+            }
+            Some(v) => {
+                return Err((
+                    key.into(),
+                    format!(
+                        "invalid type: {}, expected an array of tables",
+                        type_name(v)
+                    ),
+                ));
+            }
+            None => {}
+        }
+    }
+    Ok(())
 }
 
 /// 1-based line and column (in characters) of byte offset `at` of `text`.
@@ -463,8 +542,12 @@ fn schema_error(table: &toml::Table, e: &toml::de::Error) -> (String, String) {
     type Check = fn(toml::Value) -> Result<(), toml::de::Error>;
     let arrays: [(&str, Check); 3] = [
         ("region", |v| RegionSection::deserialize(v).map(drop)),
-        ("boundaries.periodic", |v| PeriodicSection::deserialize(v).map(drop)),
-        ("boundaries.mirror", |v| MirrorSection::deserialize(v).map(drop)),
+        ("boundaries.periodic", |v| {
+            PeriodicSection::deserialize(v).map(drop)
+        }),
+        ("boundaries.mirror", |v| {
+            MirrorSection::deserialize(v).map(drop)
+        }),
     ];
     for (array_key, check) in arrays {
         if key != array_key && !key.starts_with(&format!("{array_key}.")) {
@@ -537,8 +620,14 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Strin
         return Err("expected a key before `=`, e.g. solver.dp=0.005".into());
     }
     let value: toml::Value = match format!("v = {value_text}").parse::<toml::Table>() {
-        Ok(mut t) if t.len() == 1 => t.remove("v").unwrap_or(toml::Value::String(value_text.into())),
-        Ok(_) => return Err(format!("expected one TOML value after `=`, found `{value_text}`")),
+        Ok(mut t) if t.len() == 1 => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(value_text.into())),
+        Ok(_) => {
+            return Err(format!(
+                "expected one TOML value after `=`, found `{value_text}`"
+            ))
+        }
         Err(_) => {
             if value_text.contains(['\n', '\r', '\0']) {
                 return Err("expected a value on one line".into());
@@ -597,7 +686,11 @@ fn set_path(
             }
             slot
         }
-        _ => return Err(format!("`{seg}` in `{key}` is below a value that is not a table")),
+        _ => {
+            return Err(format!(
+                "`{seg}` in `{key}` is below a value that is not a table"
+            ))
+        }
     };
     set_path(child, rest, key, value)
 }
@@ -625,9 +718,13 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
 
     #[test]
     fn parses_and_overrides() {
-        let d = parse(Path::new("t.toml"), DECK, &["solver.dp=0.005".into(), "region.0.name=w2".into()])
-            .unwrap();
-        assert_eq!(d.deck.solver.dp, 0.005);
+        let d = parse(
+            Path::new("t.toml"),
+            DECK,
+            &["solver.dp=0.005".into(), "region.0.name=w2".into()],
+        )
+        .unwrap();
+        assert_eq!(d.deck.solver.dp, Some(0.005));
         assert_eq!(d.deck.region[0].name, "w2");
         assert_eq!(d.deck.solver.h_factor, 1.3);
     }
@@ -635,14 +732,18 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
     #[test]
     fn unknown_key_names_key_and_file() {
         let bad = DECK.replace("dp = 0.01", "dp = 0.01\ndpp = 3");
-        let e = parse(Path::new("bad.toml"), &bad, &[]).unwrap_err().to_string();
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bad.toml") && e.contains("dpp"), "{e}");
     }
 
     #[test]
     fn wrong_type_is_an_error() {
         let bad = DECK.replace("dp = 0.01", "dp = \"small\"");
-        let e = parse(Path::new("bad.toml"), &bad, &[]).unwrap_err().to_string();
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("dp"), "{e}");
     }
 
@@ -659,6 +760,169 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
         let a = parse(Path::new("t.toml"), DECK, &[]).unwrap();
         let b = parse(Path::new("t.toml"), DECK, &["solver.dp=0.005".into()]).unwrap();
         assert_ne!(a.hash(), b.hash());
-        assert_eq!(a.hash(), parse(Path::new("t.toml"), DECK, &[]).unwrap().hash());
+        assert_eq!(
+            a.hash(),
+            parse(Path::new("t.toml"), DECK, &[]).unwrap().hash()
+        );
+    }
+
+    #[test]
+    fn syntax_error_names_line_and_column() {
+        let bad = DECK.replace("[solver]", "[solver");
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("bad.toml: line 6, column 8:"), "{e}");
+        assert!(e.contains("6 | [solver"), "{e}");
+    }
+
+    #[test]
+    fn schema_errors_name_the_element_the_key_and_the_line() {
+        let bad = DECK.replace("kind = \"fluid\"", "kind = \"liquid\"");
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("bad.toml: region[0].kind: unknown variant `liquid`"),
+            "{e}"
+        );
+        assert!(e.contains("(line 14, column 8)"), "{e}");
+        let bad = DECK.replace("name = \"water\"\n", "");
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("bad.toml: region[0].name: required key is missing"),
+            "{e}"
+        );
+        let e = parse(Path::new("bad.toml"), "", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("bad.toml: case: required key is missing"),
+            "{e}"
+        );
+        let bad = DECK.replace("density = 1000.0", "density = 1000.0\nfoo = 1");
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("bad.toml: fluid.foo: unknown key, expected one of"),
+            "{e}"
+        );
+        let bad = DECK.replace("sound_speed = 20.0", "max_velocity = true");
+        let e = parse(Path::new("bad.toml"), &bad, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fluid.eos.max_velocity") && e.contains("\"auto\""),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn max_velocity_takes_integers_floats_and_strings() {
+        for (v, expected) in [
+            ("3", MaxVelocity::Value(3.0)),
+            ("2.5", MaxVelocity::Value(2.5)),
+            ("\"auto\"", MaxVelocity::Auto("auto".into())),
+        ] {
+            let text = DECK.replace("sound_speed = 20.0", &format!("max_velocity = {v}"));
+            let d = parse(Path::new("t.toml"), &text, &[]).unwrap();
+            assert_eq!(d.deck.fluid.eos.max_velocity, Some(expected));
+        }
+    }
+
+    #[test]
+    fn invalid_utf8_names_line_and_byte() {
+        let mut bytes = DECK.as_bytes().to_vec();
+        let at = DECK.find("dp").unwrap();
+        bytes[at] = 0xff;
+        let e = parse_bytes(Path::new("bin.toml"), &bytes, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("bin.toml: line 7, column 1:") && e.contains("0xff"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn malformed_overrides_are_errors() {
+        for (o, needle) in [
+            ("=3", "expected a key"),
+            ("solver..dp=3", "empty segment"),
+            ("solver.dp=1\nx = 2", "one TOML value"),
+            ("case.name.x=1", "not a table"),
+            ("region.x.name=1", "array index"),
+        ] {
+            let e = parse(Path::new("t.toml"), DECK, &[o.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("t.toml: --set") && e.contains(needle),
+                "{o}: {e}"
+            );
+        }
+        let deep = format!("{}=1", vec!["a"; 10_000].join("."));
+        let e = parse(Path::new("t.toml"), DECK, &[deep])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at most 32 segments"), "{e}");
+        // A wrong type through an override names the key.
+        let e = parse(Path::new("t.toml"), DECK, &["solver.dp=small".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.toml: solver.dp: invalid type"), "{e}");
+    }
+
+    #[test]
+    fn sections_given_as_arrays_are_errors() {
+        // serde would fill these structs from arrays in field order.
+        let e = parse(
+            Path::new("t.toml"),
+            &format!(
+                "solver = [0.01]\n{}",
+                DECK.replace("[solver]\ndp = 0.01", "")
+            ),
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("t.toml: solver: invalid type: an array"),
+            "{e}"
+        );
+        let e = parse(Path::new("t.toml"), DECK, &["fluid.eos=[0.0]".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t.toml: fluid.eos: invalid type: an array"),
+            "{e}"
+        );
+        let e = parse(Path::new("t.toml"), DECK, &["region=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t.toml: region: invalid type: an integer, expected an array of tables"),
+            "{e}"
+        );
+        for extra in ["output = []", "boundaries = []"] {
+            let e = parse(Path::new("t.toml"), &format!("{extra}\n{DECK}"), &[])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("invalid type"), "{extra}: {e}");
+        }
+        let e = parse(
+            Path::new("t.toml"),
+            DECK,
+            &["region.0=[\"w\", \"fluid\"]".into()],
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("t.toml: region[0]: invalid type: an array"),
+            "{e}"
+        );
     }
 }

@@ -80,14 +80,20 @@ impl Shape {
             if v.iter().all(|x| x.is_finite()) {
                 Ok(())
             } else {
-                Err(shape_error(&at(key), format!("expected finite coordinates in m, found {v:?}")))
+                Err(shape_error(
+                    &at(key),
+                    format!("expected finite coordinates in m, found {v:?}"),
+                ))
             }
         };
         let positive = |v: f64, key: &str| -> Result<(), ShapeError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(shape_error(&at(key), format!("expected a positive length in m, found {v}")))
+                Err(shape_error(
+                    &at(key),
+                    format!("expected a positive length in m, found {v}"),
+                ))
             }
         };
         let only = |wanted: usize, what: &str, instead: &str| -> Result<(), ShapeError> {
@@ -106,7 +112,10 @@ impl Shape {
                     if v.len() != dim {
                         return Err(shape_error(
                             &at(key),
-                            format!("expected {dim} coordinates (dimension = {dim}), found {}", v.len()),
+                            format!(
+                                "expected {dim} coordinates (dimension = {dim}), found {}",
+                                v.len()
+                            ),
                         ));
                     }
                     finite(v, key)?;
@@ -128,7 +137,11 @@ impl Shape {
                         format!("expected at least 3 points, found {}", points.len()),
                     ));
                 }
-                if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| !p.iter().all(|x| x.is_finite())) {
+                if let Some((i, p)) = points
+                    .iter()
+                    .enumerate()
+                    .find(|(_, p)| !p.iter().all(|x| x.is_finite()))
+                {
                     return Err(shape_error(
                         &format!("{path}.points[{i}]"),
                         format!("expected finite coordinates in m, found {p:?}"),
@@ -143,7 +156,7 @@ impl Shape {
                         format!("the polygon's extent overflows: bounding box {lo:?} to {hi:?} m"),
                     ));
                 }
-                if !(area > DEGENERATE_POLYGON_AREA_RATIO * box_area) {
+                if area.is_nan() || area <= DEGENERATE_POLYGON_AREA_RATIO * box_area {
                     return Err(shape_error(
                         &at("points"),
                         format!(
@@ -200,8 +213,7 @@ impl Shape {
             Shape::Box { min, max } => {
                 p.len() == min.len()
                     && p.len() == max.len()
-                    && p
-                        .iter()
+                    && p.iter()
                         .zip(min.iter().zip(max))
                         .all(|(x, (a, b))| *x >= *a && *x <= *b)
             }
@@ -253,10 +265,9 @@ impl Shape {
         let mut lo = vec![f64::NEG_INFINITY; dim];
         let mut hi = vec![f64::INFINITY; dim];
         let mut set = |a: &[f64], b: &[f64]| {
-            for i in 0..dim.min(a.len()).min(b.len()) {
-                lo[i] = a[i];
-                hi[i] = b[i];
-            }
+            let n = dim.min(a.len()).min(b.len());
+            lo[..n].copy_from_slice(&a[..n]);
+            hi[..n].copy_from_slice(&b[..n]);
         };
         match self {
             Shape::Box { min, max } => set(min, max),

@@ -1,11 +1,15 @@
 //! Input decks: TOML -> validated scene.
 //!
 //! Data flows one way: [`deck::load`] reads and merges a deck, [`scene::build`] validates it and
-//! builds the solver's plain data. Nothing here runs a solver or writes results.
+//! builds the solver's plain data. Nothing here runs a solver or writes results, and nothing
+//! here panics on a bad deck: every problem is a [`DeckError`] naming the file and the key (or
+//! the line and column of a TOML syntax error).
 
 pub mod deck;
 pub mod geometry;
 pub mod scene;
 
-pub use deck::{load, parse, DeckError, LoadedDeck};
-pub use scene::{build, Scene, SphScene};
+pub use deck::{load, parse, parse_bytes, DeckError, LoadedDeck};
+pub use scene::{
+    available_memory, build, build_with, BuildOptions, Scene, SphScene, MAX_LATTICE_POINTS,
+};

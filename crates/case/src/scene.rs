@@ -1,4 +1,8 @@
 //! Deck -> validated scene: particles on a lattice, solver configuration, output settings.
+//!
+//! Every scalar key is checked before the lattice is touched, and the lattice is sized (with
+//! overflow-safe arithmetic) and checked against [`MAX_LATTICE_POINTS`] and the memory limit of
+//! [`BuildOptions`] before a single particle is allocated.
 
 use crate::deck::{
     DeckError, KernelName, LoadedDeck, MaxVelocity, RegionKind, RegionSection, Side,
@@ -6,8 +10,45 @@ use crate::deck::{
 use nalgebra::SVector;
 use sph::{KernelKind, Murnaghan, ParticleKind, Particles, SphConfig};
 
-/// Largest lattice a deck may ask for before any memory check (points).
+/// Largest lattice a deck may ask for, even with `--force` (points).
 pub const MAX_LATTICE_POINTS: f64 = 5.0e8;
+
+/// Fraction of the available memory a run may plan to use without `--force`.
+pub const MEMORY_FRACTION: f64 = 0.9;
+
+/// Largest lattice index along one axis (|i| <= 2^52): beyond it `origin + (i + 1/2) dp` no
+/// longer resolves neighbouring lattice points.
+const MAX_LATTICE_INDEX: f64 = 4.5e15;
+
+/// How a deck is turned into a scene.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BuildOptions {
+    /// Build even if the memory estimate exceeds `memory_limit_bytes` (`--force`). Lattices
+    /// beyond [`MAX_LATTICE_POINTS`] are refused all the same.
+    pub force: bool,
+    /// Bytes the particles may take; `None`: no memory check.
+    pub memory_limit_bytes: Option<u64>,
+}
+
+impl BuildOptions {
+    /// No force; the limit is [`MEMORY_FRACTION`] of this machine's available memory (none if
+    /// `/proc/meminfo` cannot be read).
+    pub fn machine() -> Self {
+        BuildOptions {
+            force: false,
+            memory_limit_bytes: available_memory()
+                .map(|avail| (avail as f64 * MEMORY_FRACTION) as u64),
+        }
+    }
+}
+
+/// Bytes of memory available on this machine (`MemAvailable` of `/proc/meminfo`), if known.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kb.checked_mul(1024)
+}
 
 /// What the output writers need to know.
 #[derive(Debug, Clone)]
@@ -59,7 +100,10 @@ fn positive(d: &LoadedDeck, key: &str, v: f64, unit: &str) -> Result<(), DeckErr
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(d.invalid(key, format!("expected a positive value in {unit}, found {v}")))
+        Err(d.invalid(
+            key,
+            format!("expected a positive value in {unit}, found {v}"),
+        ))
     }
 }
 
@@ -71,13 +115,27 @@ fn non_negative(d: &LoadedDeck, key: &str, v: f64, unit: &str) -> Result<(), Dec
     }
 }
 
+fn factor(d: &LoadedDeck, key: &str, v: f64) -> Result<(), DeckError> {
+    if v.is_finite() && v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(d.invalid(key, format!("expected a factor in (0, 1], found {v}")))
+    }
+}
+
 fn vector<const D: usize>(
     d: &LoadedDeck,
     key: &str,
     v: &[f64],
 ) -> Result<SVector<f64, D>, DeckError> {
     if v.len() != D {
-        return Err(d.invalid(key, format!("expected {D} components, found {}", v.len())));
+        return Err(d.invalid(
+            key,
+            format!(
+                "expected {D} components (dimension = {D}), found {}",
+                v.len()
+            ),
+        ));
     }
     if v.iter().any(|x| !x.is_finite()) {
         return Err(d.invalid(key, format!("expected finite values, found {v:?}")));
@@ -85,22 +143,56 @@ fn vector<const D: usize>(
     Ok(SVector::<f64, D>::from_iterator(v.iter().copied()))
 }
 
-/// Validates the deck and builds its scene.
+/// Whether a name can be a file or folder name on every platform.
+fn path_safe(name: &str) -> bool {
+    !name.is_empty()
+        && name != "."
+        && name != ".."
+        && !name
+            .chars()
+            .any(|c| c.is_control() || "/\\:*?\"<>|".contains(c))
+}
+
+/// Validates the deck and builds its scene: no force, memory limit from this machine
+/// ([`BuildOptions::machine`]).
 pub fn build(d: &LoadedDeck) -> Result<Scene, DeckError> {
+    build_with(d, &BuildOptions::machine())
+}
+
+/// Validates the deck and builds its scene under `opts`. The lattice is sized and checked
+/// against [`MAX_LATTICE_POINTS`] and `opts.memory_limit_bytes` before any particle is
+/// allocated.
+pub fn build_with(d: &LoadedDeck, opts: &BuildOptions) -> Result<Scene, DeckError> {
     match d.deck.case.dimension {
-        2 => Ok(Scene::Sph2(build_sph::<2>(d)?)),
-        3 => Ok(Scene::Sph3(build_sph::<3>(d)?)),
+        2 => Ok(Scene::Sph2(build_sph::<2>(d, opts)?)),
+        3 => Ok(Scene::Sph3(build_sph::<3>(d, opts)?)),
         n => Err(d.invalid("case.dimension", format!("expected 2 or 3, found {n}"))),
     }
 }
 
-/// Number of lattice points a deck would generate, without generating them.
+/// Number of lattice points in the bounding box of all regions (an upper bound on the particle
+/// count), without generating them; infinite when the deck's spacing or geometry is not usable.
 pub fn lattice_point_estimate(d: &LoadedDeck) -> f64 {
-    let dim = d.deck.case.dimension;
-    let (lo, hi) = regions_bounding_box(&d.deck.region, dim);
-    (0..dim)
-        .map(|i| ((hi[i] - lo[i]) / d.deck.solver.dp).max(0.0) + 1.0)
-        .product()
+    fn estimate<const D: usize>(d: &LoadedDeck) -> f64 {
+        let Some(dp) = d.deck.solver.dp else {
+            return f64::INFINITY;
+        };
+        let origin = match &d.deck.solver.lattice_origin {
+            Some(o) if o.len() == D => SVector::<f64, D>::from_iterator(o.iter().copied()),
+            Some(_) => return f64::INFINITY,
+            None => SVector::<f64, D>::zeros(),
+        };
+        let (lo, hi) = regions_bounding_box(&d.deck.region, D);
+        match Lattice::<D>::new(origin, dp, &lo, &hi) {
+            Ok(l) => l.points,
+            Err(_) => f64::INFINITY,
+        }
+    }
+    match d.deck.case.dimension {
+        2 => estimate::<2>(d),
+        3 => estimate::<3>(d),
+        _ => f64::INFINITY,
+    }
 }
 
 fn regions_bounding_box(regions: &[RegionSection], dim: usize) -> (Vec<f64>, Vec<f64>) {
@@ -116,65 +208,244 @@ fn regions_bounding_box(regions: &[RegionSection], dim: usize) -> (Vec<f64>, Vec
     (lo, hi)
 }
 
-fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
+/// The particle lattice `origin + (first + k + 1/2) dp`, `0 <= k < count`, over a bounding box.
+struct Lattice<const D: usize> {
+    origin: SVector<f64, D>,
+    dp: f64,
+    first: [i64; D],
+    count: [u64; D],
+    /// Product of the counts, as a float so that it cannot overflow.
+    points: f64,
+}
+
+impl<const D: usize> Lattice<D> {
+    /// Err: the axis whose index range does not fit (non-finite or beyond 2^52 steps).
+    fn new(origin: SVector<f64, D>, dp: f64, lo: &[f64], hi: &[f64]) -> Result<Self, usize> {
+        let mut first = [0i64; D];
+        let mut count = [0u64; D];
+        let mut points = 1.0;
+        for i in 0..D {
+            if lo[i] > hi[i] {
+                // Empty box (e.g. an intersection of disjoint shapes).
+                count = [0; D];
+                points = 0.0;
+                break;
+            }
+            let a = ((lo[i] - origin[i]) / dp - 0.5).floor();
+            let b = ((hi[i] - origin[i]) / dp - 0.5).ceil();
+            if !(a.is_finite()
+                && b.is_finite()
+                && a.abs() <= MAX_LATTICE_INDEX
+                && b.abs() <= MAX_LATTICE_INDEX)
+            {
+                return Err(i);
+            }
+            first[i] = a as i64;
+            let n = (b - a + 1.0).max(0.0);
+            count[i] = n as u64;
+            points *= n;
+        }
+        Ok(Lattice {
+            origin,
+            dp,
+            first,
+            count,
+            points,
+        })
+    }
+
+    /// Visits every lattice point (only call when `points` is small enough to loop over).
+    fn for_each<E>(&self, mut f: impl FnMut(&[f64; D]) -> Result<(), E>) -> Result<(), E> {
+        let total = self.points as u64;
+        let mut point = [0.0f64; D];
+        for flat in 0..total {
+            let mut rest = flat;
+            for (i, x) in point.iter_mut().enumerate() {
+                let k = rest % self.count[i];
+                rest /= self.count[i];
+                *x = self.origin[i] + ((self.first[i] + k as i64) as f64 + 0.5) * self.dp;
+            }
+            f(&point)?;
+        }
+        Ok(())
+    }
+}
+
+/// Key naming region `i` in messages: `region[i] (name)`.
+fn region_key(i: usize, r: &RegionSection) -> String {
+    format!("region[{i}] ({})", r.name)
+}
+
+fn priority(r: &RegionSection) -> i32 {
+    r.priority.unwrap_or(match r.kind {
+        RegionKind::Wall => 1,
+        RegionKind::Fluid => 0,
+    })
+}
+
+/// The region that owns `point`: the highest priority among those containing it, the first
+/// of them on ties of one kind; a tie between a fluid and a wall region is an error.
+fn owner(d: &LoadedDeck, point: &[f64]) -> Result<Option<usize>, DeckError> {
+    let regions = &d.deck.region;
+    let mut best: Option<(usize, i32)> = None;
+    for (ri, r) in regions.iter().enumerate() {
+        if !r.shape.contains(point) {
+            continue;
+        }
+        let p = priority(r);
+        match best {
+            None => best = Some((ri, p)),
+            Some((bi, bp)) => {
+                if p > bp {
+                    best = Some((ri, p));
+                } else if p == bp && regions[bi].kind != r.kind {
+                    return Err(d.invalid(
+                        &region_key(ri, r),
+                        format!(
+                            "this {:?} region overlaps the {:?} region {} at {point:?} m with the same priority {p}: set `priority` on one of them",
+                            r.kind,
+                            regions[bi].kind,
+                            region_key(bi, &regions[bi])
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(best.map(|b| b.0))
+}
+
+/// Checks the keys that do not need the lattice; returns gravity.
+fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, DeckError> {
     let deck = &d.deck;
     let s = &deck.solver;
+    if !path_safe(&deck.case.name) {
+        return Err(d.invalid(
+            "case.name",
+            format!(
+                "expected a non-empty name usable as a folder name (no / \\ : * ? \" < > | or control characters), found {:?}",
+                deck.case.name
+            ),
+        ));
+    }
     positive(d, "case.end_time", deck.case.end_time, "s")?;
-    if deck.case.name.trim().is_empty() {
-        return Err(d.invalid("case.name", "expected a non-empty name"));
+    let gravity = match &deck.case.gravity {
+        Some(g) => vector::<D>(d, "case.gravity", g)?,
+        None => SVector::<f64, D>::zeros(),
+    };
+    if !gravity.norm().is_finite() {
+        return Err(d.invalid(
+            "case.gravity",
+            format!(
+                "expected a finite magnitude in m/s^2, found {:?}",
+                gravity.as_slice()
+            ),
+        ));
     }
-    positive(d, "solver.dp", s.dp, "m")?;
+    let Some(dp) = s.dp else {
+        return Err(d.invalid(
+            "solver.dp",
+            "required key is missing: the initial particle spacing in m",
+        ));
+    };
+    positive(d, "solver.dp", dp, "m")?;
     positive(d, "solver.h_factor", s.h_factor, "(dimensionless)")?;
-    positive(d, "solver.cfl", s.cfl, "(dimensionless)")?;
-    if s.cfl > 1.0 {
-        return Err(d.invalid("solver.cfl", format!("expected a Courant factor <= 1, found {}", s.cfl)));
+    let h = s.h_factor * dp;
+    if !(h.is_finite() && h > 0.0) {
+        return Err(d.invalid(
+            "solver.h_factor",
+            format!(
+                "h = h_factor * dp = {} * {dp} m = {h} m is not a usable smoothing length",
+                s.h_factor
+            ),
+        ));
     }
-    positive(d, "solver.viscous_factor", s.viscous_factor, "(dimensionless)")?;
-    positive(d, "solver.force_factor", s.force_factor, "(dimensionless)")?;
+    factor(d, "solver.cfl", s.cfl)?;
+    factor(d, "solver.viscous_factor", s.viscous_factor)?;
+    factor(d, "solver.force_factor", s.force_factor)?;
     if let Some(m) = s.max_dt {
         positive(d, "solver.max_dt", m, "s")?;
     }
     non_negative(d, "solver.xsph", s.xsph, "(dimensionless)")?;
     if s.xsph > 1.0 {
-        return Err(d.invalid("solver.xsph", format!("expected epsilon in [0, 1], found {}", s.xsph)));
+        return Err(d.invalid(
+            "solver.xsph",
+            format!("expected epsilon in [0, 1], found {}", s.xsph),
+        ));
+    }
+    if let Some(v) = s.max_speed {
+        positive(d, "solver.max_speed", v, "m/s")?;
+    }
+    if let Some(o) = &s.lattice_origin {
+        vector::<D>(d, "solver.lattice_origin", o)?;
     }
     let f = &deck.fluid;
     positive(d, "fluid.density", f.density, "kg/m^3")?;
-    non_negative(d, "fluid.viscosity", f.viscosity, "Pa s")?;
-    non_negative(d, "fluid.artificial_viscosity.alpha", f.artificial_viscosity.alpha, "(dimensionless)")?;
-    non_negative(d, "fluid.artificial_viscosity.beta", f.artificial_viscosity.beta, "(dimensionless)")?;
-    positive(d, "fluid.eos.gamma", f.eos.gamma, "(dimensionless)")?;
-    if !f.eos.p0.is_finite() {
-        return Err(d.invalid("fluid.eos.p0", format!("expected a finite pressure in Pa, found {}", f.eos.p0)));
+    let mass = f.density * dp.powi(D as i32);
+    if !(mass.is_finite() && mass > 0.0) {
+        return Err(d.invalid(
+            "solver.dp",
+            format!("the particle mass density * dp^{D} = {} kg/m^3 * ({dp} m)^{D} = {mass} kg is not a usable mass", f.density),
+        ));
     }
-    let gravity = match &deck.case.gravity {
-        Some(g) => vector::<D>(d, "case.gravity", g)?,
-        None => SVector::<f64, D>::zeros(),
-    };
+    non_negative(d, "fluid.viscosity", f.viscosity, "Pa s")?;
+    non_negative(
+        d,
+        "fluid.artificial_viscosity.alpha",
+        f.artificial_viscosity.alpha,
+        "(dimensionless)",
+    )?;
+    non_negative(
+        d,
+        "fluid.artificial_viscosity.beta",
+        f.artificial_viscosity.beta,
+        "(dimensionless)",
+    )?;
+    positive(d, "fluid.eos.gamma", f.eos.gamma, "(dimensionless)")?;
+    positive(
+        d,
+        "fluid.eos.sound_speed_factor",
+        f.eos.sound_speed_factor,
+        "(dimensionless)",
+    )?;
+    if !f.eos.p0.is_finite() {
+        return Err(d.invalid(
+            "fluid.eos.p0",
+            format!("expected a finite pressure in Pa, found {}", f.eos.p0),
+        ));
+    }
+
     if deck.region.is_empty() {
         return Err(d.invalid("region", "expected at least one [[region]]"));
     }
-    let mut names = std::collections::HashSet::new();
+    let mut names = std::collections::HashMap::new();
     for (i, r) in deck.region.iter().enumerate() {
-        let key = format!("region[{i}] ({})", r.name);
-        if !names.insert(r.name.clone()) {
-            return Err(d.invalid(&key, "region names must be unique"));
+        let key = region_key(i, r);
+        if r.name.trim().is_empty() {
+            return Err(d.invalid(&format!("region[{i}].name"), "expected a non-empty name"));
+        }
+        if let Some(j) = names.insert(r.name.clone(), i) {
+            return Err(d.invalid(
+                &format!("{key}.name"),
+                format!("region names must be unique: region[{j}] has the same name"),
+            ));
         }
         r.shape
             .validate(D)
-            .map_err(|e| d.invalid(&format!("{key}.shape"), e.0))?;
+            .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
         if let Some(v) = &r.velocity {
             vector::<D>(d, &format!("{key}.velocity"), v)?;
         }
         if let Some(h) = r.hydrostatic_surface {
+            let key = format!("{key}.hydrostatic_surface");
             if !h.is_finite() {
-                return Err(d.invalid(&format!("{key}.hydrostatic_surface"), "expected a finite level in m"));
+                return Err(d.invalid(&key, format!("expected a finite level in m, found {h}")));
             }
             if r.kind != RegionKind::Fluid {
-                return Err(d.invalid(&format!("{key}.hydrostatic_surface"), "only fluid regions start hydrostatic"));
+                return Err(d.invalid(&key, "only fluid regions start hydrostatic"));
             }
             if gravity.norm() == 0.0 {
-                return Err(d.invalid(&format!("{key}.hydrostatic_surface"), "needs case.gravity"));
+                return Err(d.invalid(&key, "needs a non-zero case.gravity"));
             }
         }
     }
@@ -182,12 +453,114 @@ fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
         return Err(d.invalid("region", "expected at least one region of kind \"fluid\""));
     }
 
-    // Equation of state: exactly one way of fixing B.
+    let mut periodic_axes = [false; 3];
+    for (i, p) in deck.boundaries.periodic.iter().enumerate() {
+        let key = format!("boundaries.periodic[{i}]");
+        let a = p.axis.index();
+        if a >= D {
+            return Err(d.invalid(
+                &format!("{key}.axis"),
+                format!("axis {:?} does not exist in {D}D", p.axis),
+            ));
+        }
+        if std::mem::replace(&mut periodic_axes[a], true) {
+            return Err(d.invalid(
+                &format!("{key}.axis"),
+                format!("axis {:?} is periodic twice", p.axis),
+            ));
+        }
+        if !(p.min.is_finite() && p.max.is_finite() && p.max > p.min && (p.max - p.min).is_finite())
+        {
+            return Err(d.invalid(
+                &key,
+                format!(
+                    "expected finite min < max in m, found {} and {}",
+                    p.min, p.max
+                ),
+            ));
+        }
+        if p.max - p.min < 4.0 * h {
+            return Err(d.invalid(
+                &key,
+                format!(
+                    "period {} m is shorter than two kernel supports (4 h = {} m)",
+                    p.max - p.min,
+                    4.0 * h
+                ),
+            ));
+        }
+    }
+    for (i, m) in deck.boundaries.mirror.iter().enumerate() {
+        let key = format!("boundaries.mirror[{i}]");
+        let a = m.axis.index();
+        if a >= D {
+            return Err(d.invalid(
+                &format!("{key}.axis"),
+                format!("axis {:?} does not exist in {D}D", m.axis),
+            ));
+        }
+        if periodic_axes[a] {
+            return Err(d.invalid(
+                &format!("{key}.axis"),
+                format!("axis {:?} is already periodic", m.axis),
+            ));
+        }
+        if !m.position.is_finite() {
+            return Err(d.invalid(
+                &format!("{key}.position"),
+                format!("expected a finite position in m, found {}", m.position),
+            ));
+        }
+    }
+    if let Some(dom) = &deck.boundaries.domain {
+        let lo = vector::<D>(d, "boundaries.domain.min", &dom.min)?;
+        let hi = vector::<D>(d, "boundaries.domain.max", &dom.max)?;
+        if (0..D).any(|i| hi[i] <= lo[i]) {
+            return Err(d.invalid(
+                "boundaries.domain",
+                format!(
+                    "expected max > min on every axis, found min = {:?}, max = {:?}",
+                    dom.min, dom.max
+                ),
+            ));
+        }
+    }
+    let frame_interval = deck
+        .output
+        .frame_interval
+        .unwrap_or(deck.case.end_time / 50.0);
+    positive(d, "output.frame_interval", frame_interval, "s")?;
+    let history_interval = deck
+        .output
+        .history_interval
+        .unwrap_or(frame_interval / 10.0);
+    positive(d, "output.history_interval", history_interval, "s")?;
+    if let Some(dir) = &deck.output.dir {
+        if dir.trim().is_empty() || dir.contains('\0') {
+            return Err(d.invalid(
+                "output.dir",
+                format!("expected a folder path, found {dir:?}"),
+            ));
+        }
+    }
+    Ok(gravity)
+}
+
+/// The bulk modulus B (Pa) of the Murnaghan EOS (eq 15) from the one key that fixes it.
+fn bulk_modulus<const D: usize>(
+    d: &LoadedDeck,
+    gravity: SVector<f64, D>,
+) -> Result<f64, DeckError> {
+    let f = &d.deck.fluid;
     let e = &f.eos;
-    let given = [e.bulk_modulus.is_some(), e.sound_speed.is_some(), e.max_velocity.is_some()]
-        .iter()
-        .filter(|x| **x)
-        .count();
+    let given = [
+        e.bulk_modulus.is_some(),
+        e.sound_speed.is_some(),
+        e.max_velocity.is_some(),
+    ]
+    .iter()
+    .filter(|x| **x)
+    .count();
     if given != 1 {
         return Err(d.invalid(
             "fluid.eos",
@@ -195,96 +568,115 @@ fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
         ));
     }
     let rho0 = f.density;
-    let bulk_modulus = if let Some(b) = e.bulk_modulus {
+    let (b, key) = if let Some(b) = e.bulk_modulus {
         positive(d, "fluid.eos.bulk_modulus", b, "Pa")?;
-        b
+        (b, "fluid.eos.bulk_modulus")
     } else if let Some(c) = e.sound_speed {
         positive(d, "fluid.eos.sound_speed", c, "m/s")?;
-        rho0 * c * c / e.gamma
+        (rho0 * c * c / e.gamma, "fluid.eos.sound_speed")
     } else {
-        positive(d, "fluid.eos.sound_speed_factor", e.sound_speed_factor, "(dimensionless)")?;
-        let vmax = match e.max_velocity.as_ref().expect("counted above") {
-            MaxVelocity::Value(v) => {
+        let vmax = match &e.max_velocity {
+            Some(MaxVelocity::Value(v)) => {
                 positive(d, "fluid.eos.max_velocity", *v, "m/s")?;
                 *v
             }
-            MaxVelocity::Auto(s) if s == "auto" => auto_max_velocity::<D>(d, gravity)?,
-            MaxVelocity::Auto(s) => {
-                return Err(d.invalid("fluid.eos.max_velocity", format!("expected a speed in m/s or \"auto\", found \"{s}\"")))
+            Some(MaxVelocity::Auto(s)) if s == "auto" => auto_max_velocity::<D>(d, gravity)?,
+            other => {
+                return Err(d.invalid(
+                    "fluid.eos.max_velocity",
+                    format!("expected a speed in m/s or \"auto\", found {other:?}"),
+                ))
             }
         };
         let c = e.sound_speed_factor * vmax;
-        rho0 * c * c / e.gamma
+        (rho0 * c * c / e.gamma, "fluid.eos.max_velocity")
     };
-    let eos = Murnaghan::new(rho0, e.p0, bulk_modulus, e.gamma)
+    if !(b.is_finite() && b > 0.0) {
+        return Err(d.invalid(key, format!("gives the bulk modulus B = {b} Pa (with density {rho0} kg/m^3, gamma {}), expected a finite B > 0", e.gamma)));
+    }
+    Ok(b)
+}
+
+fn build_sph<const D: usize>(
+    d: &LoadedDeck,
+    opts: &BuildOptions,
+) -> Result<SphScene<D>, DeckError> {
+    let deck = &d.deck;
+    let s = &deck.solver;
+    let f = &deck.fluid;
+    let gravity = check_scalars::<D>(d)?;
+    let dp = s.dp.unwrap_or(f64::NAN);
+    let h = s.h_factor * dp;
+    let rho0 = f.density;
+    let e = &f.eos;
+    let b = bulk_modulus::<D>(d, gravity)?;
+    let eos = Murnaghan::new(rho0, e.p0, b, e.gamma)
         .map_err(|err| d.invalid("fluid.eos", err.to_string()))?;
 
-    // Lattice.
-    let points_estimate = lattice_point_estimate(d);
-    if points_estimate > MAX_LATTICE_POINTS {
-        return Err(d.invalid(
-            "solver.dp",
-            format!("spacing {} m gives about {points_estimate:.3e} lattice points, more than the {MAX_LATTICE_POINTS:.0e} any deck may ask for", s.dp),
-        ));
-    }
+    // Lattice: size it before allocating anything.
     let origin = match &s.lattice_origin {
         Some(o) => vector::<D>(d, "solver.lattice_origin", o)?,
         None => SVector::<f64, D>::zeros(),
     };
-    let dp = s.dp;
-    let h = s.h_factor * dp;
     let (lo, hi) = regions_bounding_box(&deck.region, D);
-    let mut first = [0i64; D];
-    let mut count = [0usize; D];
-    for i in 0..D {
-        first[i] = ((lo[i] - origin[i]) / dp - 0.5).floor() as i64;
-        let last = ((hi[i] - origin[i]) / dp - 0.5).ceil() as i64;
-        count[i] = (last - first[i] + 1).max(0) as usize;
+    let lattice = Lattice::<D>::new(origin, dp, &lo, &hi).map_err(|axis| {
+        d.invalid(
+            if s.lattice_origin.is_some() { "solver.lattice_origin" } else { "solver.dp" },
+            format!(
+                "the lattice index overflows on axis {axis}: the regions span {} to {} m, the lattice origin is {} m and the spacing {dp} m (at most {MAX_LATTICE_INDEX:e} steps)",
+                lo[axis], hi[axis], origin[axis]
+            ),
+        )
+    })?;
+    if lattice.points.is_nan() || lattice.points > MAX_LATTICE_POINTS {
+        return Err(d.invalid(
+            "solver.dp",
+            format!(
+                "spacing {dp} m gives about {:.3e} lattice points over the regions' bounding box, more than the {MAX_LATTICE_POINTS:.0e} any deck may ask for (even with --force)",
+                lattice.points
+            ),
+        ));
     }
-    let priority = |r: &RegionSection| {
-        r.priority.unwrap_or(match r.kind {
-            RegionKind::Wall => 1,
-            RegionKind::Fluid => 0,
-        })
+    let bytes = Particles::<D>::bytes_per_particle() as f64;
+    let mut exact_count = None;
+    if let (Some(limit), false) = (opts.memory_limit_bytes, opts.force) {
+        if lattice.points * bytes > limit as f64 {
+            // The bounding box over-counts (tanks, CSG): count exactly, still without allocating.
+            let mut n = 0usize;
+            lattice.for_each(|p| {
+                if owner(d, p)?.is_some() {
+                    n += 1;
+                }
+                Ok::<(), DeckError>(())
+            })?;
+            if n as f64 * bytes > limit as f64 {
+                return Err(d.invalid(
+                    "solver.dp",
+                    format!(
+                        "spacing {dp} m gives {n} particles, about {:.3} GiB at {bytes} B/particle, more than the memory limit of {:.3} GiB: coarsen solver.dp, or pass --force to run anyway",
+                        n as f64 * bytes / GIB,
+                        limit as f64 / GIB,
+                    ),
+                ));
+            }
+            exact_count = Some(n);
+        }
+    }
+
+    let mut particles = match exact_count {
+        Some(n) => Particles::<D>::with_capacity(n),
+        None => Particles::<D>::new(),
     };
-    let mut particles = Particles::<D>::new();
     let mut counts = vec![0usize; deck.region.len()];
-    let total: usize = count.iter().product();
     let gdir = if gravity.norm() > 0.0 {
         gravity / gravity.norm()
     } else {
         gravity
     };
-    let mut point = [0.0f64; D];
-    for flat in 0..total {
-        let mut rest = flat;
-        for i in 0..D {
-            let k = rest % count[i];
-            rest /= count[i];
-            point[i] = origin[i] + ((first[i] + k as i64) as f64 + 0.5) * dp;
-        }
-        // The winning region at this point.
-        let mut best: Option<(usize, i32)> = None;
-        for (ri, r) in deck.region.iter().enumerate() {
-            if !r.shape.contains(&point) {
-                continue;
-            }
-            let p = priority(r);
-            match best {
-                None => best = Some((ri, p)),
-                Some((bi, bp)) => {
-                    if p > bp {
-                        best = Some((ri, p));
-                    } else if p == bp && deck.region[bi].kind != r.kind {
-                        return Err(d.invalid(
-                            &format!("region {} / region {}", deck.region[bi].name, r.name),
-                            format!("a {:?} and a {:?} region overlap at {point:?} with the same priority {p}: set `priority` on one of them", deck.region[bi].kind, r.kind),
-                        ));
-                    }
-                }
-            }
-        }
-        let Some((ri, _)) = best else { continue };
+    lattice.for_each(|point| {
+        let Some(ri) = owner(d, point)? else {
+            return Ok(());
+        };
         let r = &deck.region[ri];
         let x = SVector::<f64, D>::from_iterator(point.iter().copied());
         let v = match &r.velocity {
@@ -302,15 +694,30 @@ fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
                     }
                     None => rho0,
                 };
+                if !(rho.is_finite() && rho > 0.0) {
+                    return Err(d.invalid(
+                        &format!("{}.hydrostatic_surface", region_key(ri, r)),
+                        format!("the hydrostatic density at {point:?} m is {rho} kg/m^3: the surface level is too far from the region"),
+                    ));
+                }
                 (ParticleKind::Fluid, rho)
             }
         };
         let mass = density * dp.powi(D as i32);
         particles.push(kind, x, v, density, mass, h);
         counts[ri] += 1;
-    }
-    if particles.len() == 0 {
-        return Err(d.invalid("region", format!("no lattice point at spacing {dp} m falls inside any region")));
+        Ok(())
+    })?;
+    if let Some((i, r)) = deck
+        .region
+        .iter()
+        .enumerate()
+        .find(|(i, _)| counts[*i] == 0)
+    {
+        return Err(d.invalid(
+            &format!("{}.shape", region_key(i, r)),
+            format!("no lattice point at spacing solver.dp = {dp} m falls inside this region (or all are taken by regions of higher priority): the shape is thinner than dp or outside the lattice"),
+        ));
     }
 
     let mut config = SphConfig::<D>::new(eos);
@@ -334,51 +741,39 @@ fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
     config.variable_smoothing_length = s.variable_h;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
-        positive(d, "solver.max_speed", v, "m/s")?;
         config.max_speed = v;
     }
-    for (i, p) in deck.boundaries.periodic.iter().enumerate() {
-        let key = format!("boundaries.periodic[{i}]");
-        let a = p.axis.index();
-        if a >= D {
-            return Err(d.invalid(&key, format!("axis {:?} does not exist in {D}D", p.axis)));
-        }
-        if !(p.min.is_finite() && p.max.is_finite() && p.max > p.min) {
-            return Err(d.invalid(&key, format!("expected finite min < max in m, found {} and {}", p.min, p.max)));
-        }
-        if p.max - p.min < 4.0 * h {
-            return Err(d.invalid(&key, format!("period {} m is shorter than two kernel supports (4 h = {} m)", p.max - p.min, 4.0 * h)));
-        }
-        config.periodic[a] = Some((p.min, p.max));
+    for p in &deck.boundaries.periodic {
+        config.periodic[p.axis.index()] = Some((p.min, p.max));
     }
-    for (i, m) in deck.boundaries.mirror.iter().enumerate() {
-        let key = format!("boundaries.mirror[{i}]");
+    for m in &deck.boundaries.mirror {
         let a = m.axis.index();
-        if a >= D {
-            return Err(d.invalid(&key, format!("axis {:?} does not exist in {D}D", m.axis)));
-        }
-        if !m.position.is_finite() {
-            return Err(d.invalid(&key, "expected a finite position in m"));
-        }
         let mut point = SVector::<f64, D>::zeros();
         point[a] = m.position;
         let mut normal = SVector::<f64, D>::zeros();
-        normal[a] = if m.fluid_side == Side::Above { 1.0 } else { -1.0 };
-        config.mirror_planes.push(sph::MirrorPlane { point, normal });
+        normal[a] = if m.fluid_side == Side::Above {
+            1.0
+        } else {
+            -1.0
+        };
+        config
+            .mirror_planes
+            .push(sph::MirrorPlane { point, normal });
     }
     if let Some(dom) = &deck.boundaries.domain {
         let lo = vector::<D>(d, "boundaries.domain.min", &dom.min)?;
         let hi = vector::<D>(d, "boundaries.domain.max", &dom.max)?;
-        if (0..D).any(|i| hi[i] <= lo[i]) {
-            return Err(d.invalid("boundaries.domain", "expected max > min on every axis"));
-        }
         config.domain = Some((lo, hi));
     }
 
-    let frame_interval = deck.output.frame_interval.unwrap_or(deck.case.end_time / 50.0);
-    positive(d, "output.frame_interval", frame_interval, "s")?;
-    let history_interval = deck.output.history_interval.unwrap_or(frame_interval / 10.0);
-    positive(d, "output.history_interval", history_interval, "s")?;
+    let frame_interval = deck
+        .output
+        .frame_interval
+        .unwrap_or(deck.case.end_time / 50.0);
+    let history_interval = deck
+        .output
+        .history_interval
+        .unwrap_or(frame_interval / 10.0);
     let dir = deck
         .output
         .dir
@@ -410,6 +805,8 @@ fn build_sph<const D: usize>(d: &LoadedDeck) -> Result<SphScene<D>, DeckError> {
     })
 }
 
+const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+
 /// Free-fall speed sqrt(2 |g| H) over the height H of the fluid regions along gravity.
 fn auto_max_velocity<const D: usize>(
     d: &LoadedDeck,
@@ -435,5 +832,232 @@ fn auto_max_velocity<const D: usize>(
             hi = hi.max(s);
         }
     }
-    Ok((2.0 * g * (hi - lo)).sqrt())
+    let v = (2.0 * g * (hi - lo)).sqrt();
+    if !(v.is_finite() && v > 0.0) {
+        return Err(d.invalid(
+            "fluid.eos.max_velocity",
+            format!("\"auto\" gives the free-fall speed sqrt(2 |g| H) = {v} m/s over a fluid height H = {} m: give a speed in m/s", hi - lo),
+        ));
+    }
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    const DECK: &str = r#"
+[case]
+name = "t"
+dimension = 2
+end_time = 1.0
+[solver]
+dp = 0.01
+[fluid]
+density = 1000.0
+[fluid.eos]
+sound_speed = 20.0
+[[region]]
+name = "water"
+kind = "fluid"
+shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
+"#;
+
+    fn err(text: &str, opts: &BuildOptions) -> String {
+        let d = crate::parse(Path::new("t.toml"), text, &[]).unwrap();
+        match build_with(&d, opts) {
+            Ok(_) => panic!("expected an error for\n{text}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    fn no_limit() -> BuildOptions {
+        BuildOptions::default()
+    }
+
+    #[test]
+    fn valid_deck_builds_and_counts() {
+        let d = crate::parse(Path::new("t.toml"), DECK, &[]).unwrap();
+        let Scene::Sph2(s) = build_with(&d, &no_limit()).unwrap() else {
+            panic!("2D")
+        };
+        assert_eq!(s.particles.len(), 100);
+        // The bounding-box lattice is an upper bound: 12 candidate points per axis for 10 inside.
+        assert_eq!(lattice_point_estimate(&d), 12.0 * 12.0);
+    }
+
+    #[test]
+    fn memory_limit_refuses_before_allocating_unless_forced() {
+        let text = DECK.replace("dp = 0.01", "dp = 0.001");
+        // 1e4 particles; a limit of 1 kB refuses them, naming the key and --force.
+        let tight = BuildOptions {
+            force: false,
+            memory_limit_bytes: Some(1000),
+        };
+        let e = err(&text, &tight);
+        assert!(
+            e.contains("solver.dp") && e.contains("--force") && e.contains("10000 particles"),
+            "{e}"
+        );
+        let d = crate::parse(Path::new("t.toml"), &text, &[]).unwrap();
+        let forced = BuildOptions {
+            force: true,
+            ..tight
+        };
+        let Scene::Sph2(s) = build_with(&d, &forced).unwrap() else {
+            panic!("2D")
+        };
+        assert_eq!(s.particles.len(), 10000);
+        // Loose bounding box (a tank), tight count: the exact count decides.
+        let bpp = Particles::<2>::bytes_per_particle() as u64;
+        let just_enough = BuildOptions {
+            force: false,
+            memory_limit_bytes: Some(10000 * bpp),
+        };
+        let with_far_wall = format!(
+            "{text}\n[[region]]\nname = \"far\"\nkind = \"wall\"\nshape = {{ type = \"box\", min = [0.5, 0.5], max = [0.501, 0.501] }}\n"
+        );
+        let d = crate::parse(Path::new("t.toml"), &with_far_wall, &[]).unwrap();
+        assert!(lattice_point_estimate(&d) * bpp as f64 > (10000 * bpp) as f64);
+        let e = build_with(&d, &just_enough).err().map(|e| e.to_string());
+        assert!(e.unwrap_or_default().contains("10001 particles"));
+        let enough = BuildOptions {
+            memory_limit_bytes: Some(10001 * bpp),
+            ..just_enough
+        };
+        assert!(build_with(&d, &enough).is_ok());
+    }
+
+    #[test]
+    fn huge_lattice_is_refused_even_with_force() {
+        let forced = BuildOptions {
+            force: true,
+            memory_limit_bytes: None,
+        };
+        for dp in ["1e-7", "1e-300", "5e-324"] {
+            let e = err(&DECK.replace("dp = 0.01", &format!("dp = {dp}")), &forced);
+            assert!(e.contains("t.toml") && e.contains("solver.dp"), "{e}");
+        }
+        let far = DECK.replace("max = [0.1, 0.1]", "max = [1e300, 0.1]");
+        let e = err(&far, &forced);
+        assert!(e.contains("solver.dp") && e.contains("lattice"), "{e}");
+        let origin = DECK.replace("dp = 0.01", "dp = 0.01\nlattice_origin = [1e300, 0.0]");
+        let e = err(&origin, &forced);
+        assert!(e.contains("solver.lattice_origin"), "{e}");
+    }
+
+    #[test]
+    fn overflowing_products_are_errors() {
+        // h = h_factor dp overflows; mass = rho dp^D underflows / overflows.
+        let e = err(
+            &DECK.replace("dp = 0.01", "dp = 1e300\nh_factor = 1e10"),
+            &no_limit(),
+        );
+        assert!(e.contains("solver.h_factor"), "{e}");
+        let e = err(&DECK.replace("dp = 0.01", "dp = 1e200"), &no_limit());
+        assert!(e.contains("solver.dp") && e.contains("mass"), "{e}");
+        let e = err(
+            &DECK.replace("density = 1000.0", "density = 1e308"),
+            &no_limit(),
+        );
+        assert!(
+            e.contains("fluid.eos.sound_speed") && e.contains("bulk modulus"),
+            "{e}"
+        );
+        let e = err(
+            &DECK.replace("end_time = 1.0", "end_time = 1.0\ngravity = [1e200, 1e200]"),
+            &no_limit(),
+        );
+        assert!(e.contains("case.gravity"), "{e}");
+    }
+
+    #[test]
+    fn missing_dp_says_missing() {
+        let e = err(&DECK.replace("dp = 0.01", ""), &no_limit());
+        assert!(e.contains("solver.dp") && e.contains("missing"), "{e}");
+    }
+
+    #[test]
+    fn factors_above_one_are_errors_naming_the_key() {
+        for key in ["cfl", "viscous_factor", "force_factor"] {
+            let e = err(
+                &DECK.replace("dp = 0.01", &format!("dp = 0.01\n{key} = 1.5")),
+                &no_limit(),
+            );
+            assert!(e.contains(&format!("solver.{key}")), "{e}");
+        }
+    }
+
+    #[test]
+    fn equal_priority_overlap_names_both_regions() {
+        let text = format!("{DECK}\n[[region]]\nname = \"w\"\nkind = \"wall\"\npriority = 0\nshape = {{ type = \"box\", min = [0.05, 0.05], max = [0.2, 0.2] }}\n");
+        let e = err(&text, &no_limit());
+        assert!(
+            e.contains("region[1] (w)")
+                && e.contains("region[0] (water)")
+                && e.contains("priority"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn region_without_particles_is_an_error() {
+        let text = format!("{DECK}\n[[region]]\nname = \"thin\"\nkind = \"wall\"\nshape = {{ type = \"box\", min = [0.5, 0.5], max = [0.501, 0.501] }}\n");
+        let e = err(&text, &no_limit());
+        assert!(
+            e.contains("region[1] (thin).shape") && e.contains("no lattice point"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn shape_errors_name_the_nested_key() {
+        let text = DECK.replace(
+            "shape = { type = \"box\", min = [0.0, 0.0], max = [0.1, 0.1] }",
+            "shape = { type = \"difference\", base = { type = \"box\", min = [0.0, 0.0], max = [0.1, 0.1] }, minus = [ { type = \"circle\", center = [0.0, 0.0], radius = -1.0 } ] }",
+        );
+        let e = err(&text, &no_limit());
+        assert!(e.contains("region[0] (water).shape.minus[0].radius"), "{e}");
+    }
+
+    #[test]
+    fn hydrostatic_level_far_away_is_an_error() {
+        let text = DECK
+            .replace("end_time = 1.0", "end_time = 1.0\ngravity = [0.0, -9.81]")
+            .replace(
+                "kind = \"fluid\"",
+                "kind = \"fluid\"\nhydrostatic_surface = 1e306",
+            );
+        let e = err(&text, &no_limit());
+        assert!(e.contains("hydrostatic_surface"), "{e}");
+    }
+
+    #[test]
+    fn periodic_and_mirror_conflicts_are_errors() {
+        let text = format!("{DECK}\n[boundaries]\nperiodic = [{{ axis = \"x\", min = 0.0, max = 0.1 }}, {{ axis = \"x\", min = 0.0, max = 0.1 }}]\n");
+        assert!(err(&text, &no_limit()).contains("boundaries.periodic[1].axis"));
+        let text = format!("{DECK}\n[boundaries]\nperiodic = [{{ axis = \"x\", min = 0.0, max = 0.1 }}]\nmirror = [{{ axis = \"x\", position = 0.0, fluid_side = \"above\" }}]\n");
+        assert!(err(&text, &no_limit()).contains("boundaries.mirror[0].axis"));
+    }
+
+    #[test]
+    fn unsafe_case_name_is_an_error() {
+        for name in ["", "../up", "a/b", "nul\\u0000"] {
+            let e = err(
+                &DECK.replace("name = \"t\"", &format!("name = \"{name}\"")),
+                &no_limit(),
+            );
+            assert!(e.contains("case.name"), "{e}");
+        }
+    }
+
+    #[test]
+    fn machine_options_have_a_limit_below_available_memory() {
+        let o = BuildOptions::machine();
+        assert!(!o.force);
+        if let (Some(limit), Some(avail)) = (o.memory_limit_bytes, available_memory()) {
+            assert!(limit < avail && limit as f64 >= 0.89 * avail as f64);
+        }
+    }
 }

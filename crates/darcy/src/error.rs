@@ -92,11 +92,6 @@ pub enum DarcyError {
     /// The sparse pressure solve failed (e.g. a filled region without any pressure condition).
     #[error("pressure solve at t = {time} s failed: {message}")]
     Solve { time: f64, message: String },
-    /// No resin enters the mould any more and no inlet opens later: the fill cannot progress.
-    #[error(
-        "filling stalled at t = {time} s: no open inlet delivers resin and no inlet opens later"
-    )]
-    Stalled { time: f64 },
     /// `step` was called after the fill ended.
     #[error("the fill is already complete (t = {time} s)")]
     Finished { time: f64 },

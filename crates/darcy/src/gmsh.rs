@@ -74,15 +74,28 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
         .iter()
         .any(|b| b.node_tags.is_some());
     let mut next_tag = nodes_section.min_node_tag;
-    for block in &nodes_section.node_blocks {
+    // mshio drops contiguous node tags; in ASCII files read them back (binary files are taken
+    // to list contiguous tags in increasing order, as Gmsh writes them).
+    let ascii_tags = if msh.header.file_type == 0 {
+        ascii_node_tags(bytes).filter(|t| {
+            t.len() == nodes_section.node_blocks.len()
+                && t.iter()
+                    .zip(&nodes_section.node_blocks)
+                    .all(|(a, b)| a.len() == b.nodes.len())
+        })
+    } else {
+        None
+    };
+    for (b, block) in nodes_section.node_blocks.iter().enumerate() {
         let mut tags = vec![0u64; block.nodes.len()];
-        match &block.node_tags {
-            Some(map) => {
+        match (&block.node_tags, &ascii_tags) {
+            (Some(map), _) => {
                 for (&tag, &k) in map {
                     tags[k] = tag;
                 }
             }
-            None => {
+            (None, Some(all)) => tags.copy_from_slice(&all[b]),
+            (None, None) => {
                 for t in tags.iter_mut() {
                     *t = next_tag;
                     next_tag += 1;
@@ -226,6 +239,36 @@ pub fn read_msh_file(path: &std::path::Path) -> Result<Mesh, DarcyError> {
     read_msh(&bytes)
 }
 
+/// Node tags per node block of an ASCII `$Nodes` section (None if it cannot be read).
+fn ascii_node_tags(bytes: &[u8]) -> Option<Vec<Vec<u64>>> {
+    let key = b"$Nodes";
+    let start = bytes.windows(key.len()).position(|w| w == key)? + key.len();
+    let end = start + bytes[start..].windows(9).position(|w| w == b"$EndNodes")?;
+    let text = std::str::from_utf8(&bytes[start..end]).ok()?;
+    let mut it = text.split_ascii_whitespace();
+    let mut next = || it.next().and_then(|t| t.parse::<f64>().ok());
+    let blocks = next()? as usize;
+    for _ in 0..3 {
+        next()?;
+    }
+    let mut out = Vec::with_capacity(blocks);
+    for _ in 0..blocks {
+        let dim = next()? as usize;
+        let _entity = next()?;
+        let parametric = next()? != 0.0;
+        let n = next()? as usize;
+        let tags: Vec<u64> = (0..n)
+            .map(|_| next().map(|t| t as u64))
+            .collect::<Option<_>>()?;
+        let per_node = 3 + if parametric { dim } else { 0 };
+        for _ in 0..n * per_node {
+            next()?;
+        }
+        out.push(tags);
+    }
+    Some(out)
+}
+
 /// 1-based line number of the position where `rest` starts inside `bytes`.
 fn line_of(bytes: &[u8], rest: &[u8]) -> usize {
     let offset = bytes.len().saturating_sub(rest.len());
@@ -290,6 +333,22 @@ mod tests {
         assert_eq!(m.element_set("preform").unwrap(), &[0, 1]);
         let area: f64 = (0..2).map(|e| m.element_geometry(e).unwrap().measure).sum();
         assert!((area - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn contiguous_but_unordered_node_tags() {
+        // Swap the tags of nodes 2 and 3 (and fix the connectivity accordingly): same mesh.
+        let swapped = SQUARE
+            .replace("1 4 0 2\n2\n3\n", "1 4 0 2\n3\n2\n")
+            .replace("1 4 1 1\n2 2 3\n", "1 4 1 1\n2 3 2\n")
+            .replace("3 2 4 1\n4 2 1 3\n", "3 3 4 1\n4 3 1 2\n");
+        let a = read_msh(SQUARE.as_bytes()).unwrap();
+        let b = read_msh(swapped.as_bytes()).unwrap();
+        for e in 0..2 {
+            let xa: Vec<[f64; 3]> = a.elements[e].nodes().iter().map(|&i| a.nodes[i]).collect();
+            let xb: Vec<[f64; 3]> = b.elements[e].nodes().iter().map(|&i| b.nodes[i]).collect();
+            assert_eq!(xa, xb);
+        }
     }
 
     #[test]

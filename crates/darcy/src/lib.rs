@@ -37,4 +37,4 @@ pub use permeability::{
 };
 pub use problem::{DarcyProblem, Inlet, InletCondition, Vent};
 pub use sample::sample_on_grid;
-pub use solver::{DarcySolver, DrySpot, SolveStats, StepInfo};
+pub use solver::{Completion, DarcySolver, DrySpot, SolveStats, StepInfo};

@@ -1,11 +1,17 @@
 //! Sparse SPD pressure system on the filled region: the full-mesh conductance matrix is
 //! assembled once; each step extracts the rows/columns of the unknown nodes and factorises them
 //! with faer's supernodal Cholesky (a factorisation is reused while the unknown set is unchanged).
+//! The fill-reducing ordering (AMD) is computed once for the whole mesh and restricted to each
+//! step's unknowns, so a step pays only the symbolic elimination tree and the numeric factor.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{MatMut, Side};
+use faer::{Conj, MatMut, Par, Side};
 
 use crate::Mesh;
 
@@ -15,6 +21,8 @@ pub(crate) struct Conductance {
     pub col_ptr: Vec<usize>,
     pub row_idx: Vec<usize>,
     pub values: Vec<f64>,
+    /// AMD elimination order of the whole mesh: `order[k]` is the k-th node eliminated.
+    pub order: Vec<usize>,
 }
 
 impl Conductance {
@@ -51,11 +59,13 @@ impl Conductance {
                 }
             }
         }
+        let order = amd_order(n, &col_ptr, &row_idx);
         Conductance {
             n,
             col_ptr,
             row_idx,
             values,
+            order,
         }
     }
 
@@ -76,19 +86,46 @@ impl Conductance {
     }
 }
 
+/// AMD ordering of a symmetric pattern (identity if AMD fails, e.g. out of memory).
+fn amd_order(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> Vec<usize> {
+    let identity: Vec<usize> = (0..n).collect();
+    if n == 0 {
+        return identity;
+    }
+    let mut perm = vec![0usize; n];
+    let mut perm_inv = vec![0usize; n];
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
+    let Ok(mut mem) = MemBuffer::try_new(amd::order_scratch::<usize>(n, row_idx.len())) else {
+        return identity;
+    };
+    match amd::order(
+        &mut perm,
+        &mut perm_inv,
+        sym,
+        amd::Control::default(),
+        MemStack::new(&mut mem),
+    ) {
+        Ok(_) => perm,
+        Err(_) => identity,
+    }
+}
+
 /// The factorised reduced system of one unknown set.
 pub(crate) struct ReducedSystem {
     /// dof index per node (`usize::MAX` for Dirichlet nodes).
     pub dof: Vec<usize>,
-    llt: Llt<usize, f64>,
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
 }
 
 impl ReducedSystem {
     /// Extracts and factorises the unknown rows/columns (`dof[i] != usize::MAX`).
+    /// `par`: parallelism of the numeric factorisation (`Par::Seq` or `Par::rayon(n)`).
     pub fn factorize(
         a: &Conductance,
         dof: Vec<usize>,
         n_dof: usize,
+        par: Par,
     ) -> Result<ReducedSystem, String> {
         let mut col_ptr = Vec::with_capacity(n_dof + 1);
         let mut row_idx = Vec::new();
@@ -107,19 +144,53 @@ impl ReducedSystem {
             }
             col_ptr.push(row_idx.len());
         }
+        // The global elimination order restricted to the unknowns.
+        let fwd: Vec<usize> = a
+            .order
+            .iter()
+            .filter(|&&node| dof[node] != usize::MAX)
+            .map(|&node| dof[node])
+            .collect();
+        let mut inv = vec![0usize; n_dof];
+        for (k, &d) in fwd.iter().enumerate() {
+            inv[d] = k;
+        }
+        let perm = PermRef::new_checked(&fwd, &inv, n_dof);
         let sym = SymbolicSparseColMatRef::new_checked(n_dof, n_dof, &col_ptr, None, &row_idx);
         let mat = SparseColMatRef::new(sym, &values);
-        let symbolic = SymbolicLlt::try_new(sym, Side::Lower)
-            .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
-        let llt = Llt::try_new_with_symbolic(symbolic, mat, Side::Lower)
+        let symbolic = factorize_symbolic_cholesky(
+            sym,
+            Side::Lower,
+            SymmetricOrdering::Custom(perm),
+            Default::default(),
+        )
+        .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
+        let mut l_values = vec![0.0; symbolic.len_val()];
+        let mut mem = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|e| format!("Cholesky workspace: {e:?}"))?;
+        symbolic
+            .factorize_numeric_llt::<f64>(&mut l_values, mat, Side::Lower, Default::default(), par, MemStack::new(&mut mem), Default::default())
             .map_err(|e| format!("numeric Cholesky ({n_dof} unknowns): {e:?} (a filled region without any imposed pressure?)"))?;
-        Ok(ReducedSystem { dof, llt })
+        Ok(ReducedSystem {
+            dof,
+            symbolic,
+            values: l_values,
+        })
     }
 
     /// Solves in place: `rhs` (length n_dof) becomes the solution.
     pub fn solve(&self, rhs: &mut [f64]) {
         let n = rhs.len();
+        let par = Par::Seq;
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(1, par));
         let m = MatMut::from_column_major_slice_mut(rhs, n, 1);
-        self.llt.solve_in_place(m);
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            m,
+            par,
+            MemStack::new(&mut mem),
+        );
     }
 }

@@ -133,6 +133,28 @@ impl DarcyProblem {
         Ok(())
     }
 
+    /// Adds an inlet on the mesh node set `set` (open from t = 0 for ever).
+    pub fn add_inlet(
+        &mut self,
+        set: &str,
+        condition: InletCondition,
+    ) -> Result<&mut Inlet, DarcyError> {
+        let nodes = self.mesh.node_set(set)?.to_vec();
+        self.inlets.push(Inlet::new(set, nodes, condition));
+        Ok(self.inlets.last_mut().expect("just pushed"))
+    }
+
+    /// Adds a vent at `pressure` (Pa) on the mesh node set `set`.
+    pub fn add_vent(&mut self, set: &str, pressure: f64) -> Result<(), DarcyError> {
+        let nodes = self.mesh.node_set(set)?.to_vec();
+        self.vents.push(Vent {
+            name: set.into(),
+            nodes,
+            pressure,
+        });
+        Ok(())
+    }
+
     /// Sets the porosity of every element of the element set `name`.
     pub fn set_porosity_in(&mut self, name: &str, porosity: f64) -> Result<(), DarcyError> {
         let set = self.mesh.element_set(name)?.to_vec();

@@ -41,6 +41,22 @@ pub struct DrySpot {
     pub time: f64,
 }
 
+/// Why a fill ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Completion {
+    /// Every control volume is filled.
+    Filled,
+    /// Every control volume is filled except those trapped in dry spots.
+    FilledWithDrySpots,
+    /// `end_time` was reached.
+    EndTime,
+    /// `max_steps` steps were taken.
+    MaxSteps,
+    /// No resin enters any more (all inlets closed, or no pressure difference) and no inlet
+    /// opens later.
+    Stalled,
+}
+
 /// Cost of the pressure solves.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SolveStats {
@@ -87,10 +103,11 @@ pub struct DarcySolver {
     pressure: Vec<f64>,
     activated: Vec<bool>,
     dry_spots: Vec<DrySpot>,
-    complete: bool,
+    completion: Option<Completion>,
     stats: SolveStats,
     system: Option<ReducedSystem>,
     total_pore_volume: f64,
+    parallel: bool,
 }
 
 impl DarcySolver {
@@ -145,12 +162,19 @@ impl DarcySolver {
             pressure: vec![front; nn],
             activated: vec![false; ninlets],
             dry_spots: Vec::new(),
-            complete: false,
+            completion: None,
             stats: SolveStats::default(),
             system: None,
             total_pore_volume,
+            parallel: true,
             problem,
         })
+    }
+
+    /// Runs the numeric Cholesky factorisations on the rayon thread pool (`true`, the
+    /// default) or sequentially (`false`: deterministic timing, no thread pool).
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.parallel = parallel;
     }
 
     /// The problem being solved.
@@ -204,9 +228,13 @@ impl DarcySolver {
             .sum()
     }
     /// True once every CV is filled or trapped in a dry spot, or the time / step limit is hit,
-    /// or the fill stalled.
+    /// or the fill stalled (see [`DarcySolver::completion`]).
     pub fn is_complete(&self) -> bool {
-        self.complete
+        self.completion.is_some()
+    }
+    /// Why the fill ended (None while it runs).
+    pub fn completion(&self) -> Option<Completion> {
+        self.completion
     }
     /// Dry spots formed so far (regions cut off from every vent before they filled).
     pub fn dry_spots(&self) -> Vec<DrySpot> {
@@ -220,17 +248,19 @@ impl DarcySolver {
     /// Runs `step` until the fill is complete; returns every step's info.
     pub fn run(&mut self) -> Result<Vec<StepInfo>, DarcyError> {
         let mut out = Vec::new();
-        while !self.complete {
+        while self.completion.is_none() {
             out.push(self.step()?);
         }
         Ok(out)
     }
 
-    /// Advances to the time the next control volume fills; every other front CV that is then
-    /// within `fill_tolerance` of full counts as filled too (or, with `front_courant > 0`, by
-    /// the Courant-limited step), or to the next inlet event / end time if that comes first.
+    /// Advances to the time the next control volume is full (every other front CV then within
+    /// `fill_tolerance` of full fills with it), or, with `front_courant > 0`, by the
+    /// Courant-limited step if that is longer; a step never passes the next inlet open/close
+    /// event or `end_time`. When nothing flows any more and no inlet opens later, the step has
+    /// `dt = 0` and the fill ends with [`Completion::Stalled`].
     pub fn step(&mut self) -> Result<StepInfo, DarcyError> {
-        if self.complete {
+        if self.completion.is_some() {
             return Err(DarcyError::Finished { time: self.time });
         }
         let t = self.time;
@@ -254,8 +284,17 @@ impl DarcySolver {
         };
         dt = dt.min(event - t).min(self.problem.end_time - t);
         if !dt.is_finite() {
-            self.complete = true;
-            return Err(DarcyError::Stalled { time: t });
+            // Nothing flows and nothing will change: the fill is over.
+            self.completion = Some(Completion::Stalled);
+            self.steps += 1;
+            return Ok(StepInfo {
+                time: t,
+                dt: 0.0,
+                filled_fraction: self.filled_fraction(),
+                inlet_pressures,
+                inlet_flow_rates,
+                newly_filled: 0,
+            });
         }
         let newly = if dt_fill.is_finite() {
             self.advance_front(&q, dt)
@@ -267,15 +306,19 @@ impl DarcySolver {
         if !self.problem.vents.is_empty() {
             self.detect_dry_spots();
         }
-        if self
+        if self.filled.iter().all(|f| *f) {
+            self.completion = Some(Completion::Filled);
+        } else if self
             .filled
             .iter()
             .zip(&self.trapped)
             .all(|(f, tr)| *f || *tr)
-            || self.time >= self.problem.end_time
-            || self.steps >= self.problem.max_steps
         {
-            self.complete = true;
+            self.completion = Some(Completion::FilledWithDrySpots);
+        } else if self.time >= self.problem.end_time {
+            self.completion = Some(Completion::EndTime);
+        } else if self.steps >= self.problem.max_steps {
+            self.completion = Some(Completion::MaxSteps);
         }
         Ok(StepInfo {
             time: self.time,
@@ -370,8 +413,17 @@ impl DarcySolver {
                 self.stats.factorization_reuses += 1;
             } else {
                 self.system = None;
-                let sys = ReducedSystem::factorize(&self.conductance, dof, n_dof)
-                    .map_err(|message| DarcyError::Solve { time: t, message })?;
+                let sys = ReducedSystem::factorize(
+                    &self.conductance,
+                    dof,
+                    n_dof,
+                    if self.parallel {
+                        faer::Par::rayon(0)
+                    } else {
+                        faer::Par::Seq
+                    },
+                )
+                .map_err(|message| DarcyError::Solve { time: t, message })?;
                 self.system = Some(sys);
                 self.stats.factorizations += 1;
             }

@@ -78,24 +78,34 @@ fn closed_pocket_becomes_a_dry_spot() {
     // race-tracking strip along the top edge lets the two fronts meet at the vent first: the
     // air below it is cut off from every vent and stays as a dry spot.
     let mut mesh = rectangle(1.0, 1.0, 20, 20, ElementKind::Quad4, 0.01).unwrap();
-    mesh.element_sets.insert("top_strip".into(), (380..400).collect());
+    mesh.element_sets
+        .insert("top_strip".into(), (380..400).collect());
     let left = mesh.node_set("left").unwrap().to_vec();
     let right = mesh.node_set("right").unwrap().to_vec();
     let top_mid = vec![20 * 21 + 10];
     let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
     p.set_permeability_in("top_strip", isotropic(3e-9)).unwrap();
-    p.inlets.push(Inlet::new("west", left, InletCondition::Pressure(1e5)));
-    p.inlets.push(Inlet::new("east", right, InletCondition::Pressure(1e5)));
-    p.vents.push(Vent { name: "vent".into(), nodes: top_mid, pressure: 0.0 });
+    p.inlets
+        .push(Inlet::new("west", left, InletCondition::Pressure(1e5)));
+    p.inlets
+        .push(Inlet::new("east", right, InletCondition::Pressure(1e5)));
+    p.vents.push(Vent {
+        name: "vent".into(),
+        nodes: top_mid,
+        pressure: 0.0,
+    });
     let mut s = DarcySolver::new(p).unwrap();
     s.run().unwrap();
     let spots = s.dry_spots();
     assert_eq!(spots.len(), 1, "{spots:?}");
     let d = &spots[0];
-    assert!((d.centroid[0] - 0.5).abs() < 1e-9 && d.centroid[1] > 0.2 && d.centroid[1] < 0.99, "{d:?}");
+    assert!(
+        (d.centroid[0] - 0.5).abs() < 1e-9 && d.centroid[1] > 0.2 && d.centroid[1] < 0.99,
+        "{d:?}"
+    );
     assert!(d.measure > 0.0 && d.node_count == d.nodes.len() && d.time > 0.0);
     assert!(s.filled_fraction() < 1.0);
-    assert!(s.is_complete());
+    assert_eq!(s.completion(), Some(Completion::FilledWithDrySpots));
 }
 
 #[test]
@@ -108,16 +118,11 @@ fn inlet_opens_late_and_closes() {
     assert_eq!(first.time, 10.0);
     assert_eq!(first.inlet_flow_rates[0], 0.0);
     let mut times = vec![];
-    loop {
-        match s.step() {
-            Ok(info) => times.push(info.time),
-            Err(DarcyError::Stalled { time }) => {
-                assert_eq!(time, 100.0);
-                break;
-            }
-            Err(e) => panic!("{e}"),
-        }
+    while !s.is_complete() {
+        times.push(s.step().unwrap().time);
     }
+    assert_eq!(s.completion(), Some(Completion::Stalled));
+    assert_eq!(*times.last().unwrap(), 100.0);
     assert!(times.contains(&100.0));
     assert!(s.is_complete() && s.filled_fraction() < 1.0);
     assert!(matches!(s.step(), Err(DarcyError::Finished { .. })));
@@ -208,5 +213,59 @@ fn gmsh_mesh_fills() {
     let mut s = DarcySolver::new(p).unwrap();
     s.run().unwrap();
     assert!((s.filled_fraction() - 1.0).abs() < 1e-9);
+    assert_eq!(s.completion(), Some(Completion::Filled));
     assert!(s.solve_stats().solves >= 1);
+}
+
+#[test]
+fn inlets_and_vents_from_named_sets() {
+    let mesh = rectangle(1.0, 0.1, 20, 2, ElementKind::Quad4, 0.01).unwrap();
+    let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
+    p.add_inlet("left", InletCondition::FlowRate(1e-6))
+        .unwrap()
+        .close_time = 1e6;
+    p.add_vent("right", 0.0).unwrap();
+    assert!(matches!(
+        p.add_vent("nowhere", 0.0),
+        Err(DarcyError::UnknownSet { .. })
+    ));
+    assert_eq!(p.inlets[0].nodes.len(), 3);
+    // Flow-rate shares follow the boundary edges: 1/4, 1/2, 1/4 along the left edge, so the
+    // gate pressure is uniform and equals mu Q x / (K A) exactly once the channel is full.
+    let mut s = DarcySolver::new(p).unwrap();
+    let steps = s.run().unwrap();
+    let last = steps.last().unwrap();
+    let p_ref = 0.1 * 1e-6 * 1.0 / (1e-10 * 0.1 * 0.01);
+    assert!(
+        (last.inlet_pressures[0] - p_ref).abs() < 1e-9 * p_ref,
+        "{} vs {p_ref}",
+        last.inlet_pressures[0]
+    );
+    let gate = &s.problem().inlets[0].nodes;
+    let spread = gate
+        .iter()
+        .map(|&a| s.pressure()[a])
+        .fold(f64::NEG_INFINITY, f64::max)
+        - gate
+            .iter()
+            .map(|&a| s.pressure()[a])
+            .fold(f64::INFINITY, f64::min);
+    assert!(spread < 1e-9 * p_ref);
+}
+
+#[test]
+fn tet_box_constant_flow_gate_pressure_is_exact_at_the_end() {
+    // Flow-rate shares follow the boundary face areas, so the flux is uniform over the gate
+    // face and the P1 solution is exactly 1D: p_in = mu Q L / (K A) once the box is full.
+    let mesh = box_tets([0.5, 0.05, 0.05], [20, 2, 2]).unwrap();
+    let mut p = DarcyProblem::uniform(mesh, isotropic(1e-10), 0.5, 0.1);
+    p.add_inlet("left", InletCondition::FlowRate(1e-6)).unwrap();
+    p.add_vent("right", 0.0).unwrap();
+    p.front_courant = 0.5;
+    let mut s = DarcySolver::new(p).unwrap();
+    let steps = s.run().unwrap();
+    let p_ref = 0.1 * 1e-6 * 0.5 / (1e-10 * 0.05 * 0.05);
+    let p_end = steps.last().unwrap().inlet_pressures[0];
+    assert!((p_end - p_ref).abs() < 1e-9 * p_ref, "{p_end} vs {p_ref}");
+    assert_eq!(s.completion(), Some(Completion::Filled));
 }

@@ -58,6 +58,11 @@ pub struct SphConfig<const D: usize> {
     pub mirror_planes: Vec<MirrorPlane<D>>,
     /// Evolve `h = h0 (rho0 / rho)^(1/D)` per fluid particle.
     pub variable_smoothing_length: bool,
+    /// Clamp the extrapolated wall pressure at the EOS reference pressure `p0` (no suction):
+    /// a wall then never pulls fluid towards it, which keeps violent free-surface impacts from
+    /// drawing particles into the wall layers (with tension allowed, a 2D sloshing box at
+    /// dp = a/32 had particles 0.83 dp beyond the wall face; clamped 0.27 dp). Default on.
+    pub clamp_wall_pressure: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
     pub cells_per_support: usize,
@@ -75,7 +80,7 @@ impl<const D: usize> SphConfig<D> {
     /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
     /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
     /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
-    /// 20 steps, grid cells of half the support, runaway speed = the reference sound speed, no domain box, parallel loops.
+    /// 20 steps, grid cells of half the support, wall pressure clamped at p0, runaway speed = the reference sound speed, no domain box, parallel loops.
     pub fn new(eos: Murnaghan) -> Self {
         Self {
             kernel: KernelKind::CubicSpline,
@@ -91,6 +96,7 @@ impl<const D: usize> SphConfig<D> {
             periodic: [None; D],
             mirror_planes: Vec::new(),
             variable_smoothing_length: false,
+            clamp_wall_pressure: true,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),

@@ -38,6 +38,8 @@ pub struct NeighbourGrid<const D: usize> {
     /// `(x - origin, h)` of the particles in sorted order, single precision: the cheap
     /// candidate test of the neighbour walk (sequential reads).
     packed: Vec<[f32; 4]>,
+    /// The same data as structure of arrays (x, y, z, h), for the vectorised test.
+    soa: [Vec<f32>; 4],
     period32: [f32; 3],
     /// Largest smoothing length of the particles (m).
     h_max: f64,
@@ -223,6 +225,9 @@ impl<const D: usize> NeighbourGrid<D> {
             *slot += 1;
         }
         self.packed.resize(n, [0.0; 4]);
+        for v in &mut self.soa {
+            v.resize(n, 0.0);
+        }
         for (k, &i) in self.sorted.iter().enumerate() {
             let x = &positions[i as usize];
             let mut q = [0.0f32; 4];
@@ -231,6 +236,9 @@ impl<const D: usize> NeighbourGrid<D> {
             }
             q[3] = smoothing_lengths[i as usize] as f32;
             self.packed[k] = q;
+            for d in 0..4 {
+                self.soa[d][k] = q[d];
+            }
         }
         for d in 0..D {
             self.period32[d] = self.period[d] as f32;
@@ -309,24 +317,6 @@ impl<const D: usize> NeighbourGrid<D> {
         let ha = h as f32;
         let periodic = self.any_periodic;
         let per = self.period32;
-        let mut test = |q: &[f32; 4], b: u32| {
-            let mut r2 = 0.0f32;
-            for d in 0..D {
-                let mut dd = xa[d] - q[d];
-                if periodic && per[d] > 0.0 {
-                    if dd > 0.5 * per[d] {
-                        dd -= per[d];
-                    } else if dd < -0.5 * per[d] {
-                        dd += per[d];
-                    }
-                }
-                r2 += dd * dd;
-            }
-            let s = ha + q[3];
-            if r2 < s * s * 1.0002 {
-                f(b as usize);
-            }
-        };
         let reach = (h + self.h_max) * (1.0 + 1e-4);
         let reach2 = reach * reach;
         let r = self.reach_cells as isize;
@@ -433,8 +423,52 @@ impl<const D: usize> NeighbourGrid<D> {
                 for &(lo, hi) in &ranges[..nr] {
                     let s = self.cell_start[off + lo] as usize;
                     let e = self.cell_start[off + hi + 1] as usize;
-                    for (q, &b) in self.packed[s..e].iter().zip(&self.sorted[s..e]) {
-                        test(q, b);
+                    if periodic {
+                        for (q, &b) in self.packed[s..e].iter().zip(&self.sorted[s..e]) {
+                            let mut r2 = 0.0f32;
+                            for d in 0..D {
+                                let mut dd = xa[d] - q[d];
+                                if per[d] > 0.0 {
+                                    if dd > 0.5 * per[d] {
+                                        dd -= per[d];
+                                    } else if dd < -0.5 * per[d] {
+                                        dd += per[d];
+                                    }
+                                }
+                                r2 += dd * dd;
+                            }
+                            let sh = ha + q[3];
+                            if r2 < sh * sh * 1.0002 {
+                                f(b as usize);
+                            }
+                        }
+                    } else {
+                        // Vectorisable: squared distances of a chunk, then the accepted ones.
+                        const CHUNK: usize = 16;
+                        let mut k = s;
+                        while k < e {
+                            let m = (e - k).min(CHUNK);
+                            let mut r2 = [0.0f32; CHUNK];
+                            let mut lim = [0.0f32; CHUNK];
+                            let hs = &self.soa[3][k..k + m];
+                            for j in 0..m {
+                                let sh = ha + hs[j];
+                                lim[j] = sh * sh * 1.0002;
+                            }
+                            for d in 0..D {
+                                let xs = &self.soa[d][k..k + m];
+                                for j in 0..m {
+                                    let dd = xa[d] - xs[j];
+                                    r2[j] += dd * dd;
+                                }
+                            }
+                            for j in 0..m {
+                                if r2[j] < lim[j] {
+                                    f(self.sorted[k + j] as usize);
+                                }
+                            }
+                            k += m;
+                        }
                     }
                 }
             }

@@ -10,6 +10,20 @@
 //! gradient (eq 19) through the [`Rheology`] interface, Monaghan artificial viscosity, XSPH
 //! (eq 26), variable smoothing length, solid walls (Adami, Hu & Adams 2012), mirror planes
 //! (Morris 1997), periodic axes and body forces.
+//!
+//! Choices worth knowing:
+//! - The viscous stress of the momentum equation is eq 6 evaluated with a *pair* velocity
+//!   gradient: the mean of the two particles' eq 19 (Libersky) gradients with its component along
+//!   the pair replaced by the pair's finite difference ([`terms::pair_velocity_gradient`]). The
+//!   plain nested eq 19 + eq 17 operator has an even-odd null mode that leaves 10-20 % errors in
+//!   Poiseuille flow; the pair form is exact for linear fields and damps that mode.
+//! - Wall particles: pressure `p_w = (sum_f p_f W + g . sum_f rho_f r_wf W) / sum_f W`, density
+//!   from the inverse EOS, no-slip velocity `2 u_w - u~` for the viscous stress; the wall
+//!   acceleration is taken as zero (walls move at constant prescribed velocity). The artificial
+//!   viscosity and the continuity equation use the prescribed wall velocity.
+//! - The neighbour grid uses cells of half the largest support by default
+//!   ([`SphConfig::cells_per_support`] = 2; 1 gives cells of the full support) and tests
+//!   candidates on a single-precision copy of the positions before the exact f64 test.
 
 pub mod config;
 pub mod eos;

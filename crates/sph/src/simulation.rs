@@ -422,6 +422,7 @@ impl<const D: usize> Simulation<D> {
 
         // 4. wall pass (Adami et al. 2012, eq 27-28 there).
         let gravity = self.config.gravity;
+        let clamp = self.config.clamp_wall_pressure;
         {
             let p = &self.particles;
             let grid = &self.grid;
@@ -456,6 +457,9 @@ impl<const D: usize> Simulation<D> {
                     });
                     if sum_w > 0.0 {
                         *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
+                        if clamp {
+                            *pw = pw.max(eos.p0);
+                        }
                         *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
                     } else {
                         *pw = eos.p0;
@@ -754,7 +758,9 @@ impl<const D: usize> Simulation<D> {
                 let rho_a = p.density[a];
                 let mut drho = 0.0;
                 let mut xsph = SVector::<f64, D>::zeros();
-                grid.for_each_neighbour(&xa, ha, Groups::Fluid, |b| {
+                // Without XSPH one walk over fluid and walls; with it, XSPH sums fluid only.
+                let first = if XSPH { Groups::Fluid } else { Groups::All };
+                grid.for_each_neighbour(&xa, ha, first, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();
                     let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
@@ -772,6 +778,11 @@ impl<const D: usize> Simulation<D> {
                         drho += Continuity::pair(mb, &u_ab, &(r_ab * f));
                     }
                 });
+                if !XSPH {
+                    *rho_out = rho_a + dt * drho;
+                    *x_out = xa + va * dt;
+                    return 0.0;
+                }
                 grid.for_each_neighbour(&xa, ha, Groups::Wall, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();

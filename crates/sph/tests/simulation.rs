@@ -250,3 +250,89 @@ fn walls_hold_a_resting_column_and_mass_is_constant() {
         }
     }
 }
+
+#[test]
+fn mirror_plane_reproduces_the_symmetric_full_run() {
+    use sph::MirrorPlane;
+    let dp = 0.005;
+    let h = 1.3 * dp;
+    // Full: fluid [-4dp, 4dp] x [0, 8dp], tank [-12dp, 12dp] with 3 wall layers.
+    let mut full = Particles::<2>::new();
+    for j in 0..8 {
+        for i in -4..4 {
+            let x = Vector2::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
+            full.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                h,
+            );
+        }
+    }
+    for j in -3..12 {
+        for i in -15..15 {
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            if x.abs() > 12.0 || y < 0.0 {
+                let pos = Vector2::new(x * dp, y * dp);
+                full.push(
+                    ParticleKind::Wall,
+                    pos,
+                    Vector2::zeros(),
+                    RHO,
+                    RHO * dp * dp,
+                    h,
+                );
+            }
+        }
+    }
+    let mut half = Particles::<2>::new();
+    let mut twin = Vec::new();
+    for i in 0..full.len() {
+        if full.position[i][0] > 0.0 {
+            twin.push(full.id[i]);
+            half.push(
+                full.kind[i],
+                full.position[i],
+                full.velocity[i],
+                full.density[i],
+                full.mass[i],
+                h,
+            );
+        }
+    }
+    let eos =
+        Murnaghan::for_max_velocity(RHO, 0.0, (2.0 * 9.81 * 8.0 * dp).sqrt(), 10.0, 7.0).unwrap();
+    let mut c = SphConfig::new(eos);
+    c.gravity = Vector2::new(0.0, -9.81);
+    c.viscosity = Viscosity::Newtonian { mu: 1e-3 };
+    let mut ch = c.clone();
+    ch.mirror_planes = vec![MirrorPlane {
+        point: Vector2::zeros(),
+        normal: Vector2::new(2.0, 0.0),
+    }];
+    let mut a = Simulation::new(full, c).unwrap();
+    let mut b = Simulation::new(half, ch).unwrap();
+    for _ in 0..150 {
+        let ia = a.step().unwrap();
+        let ib = b.step().unwrap();
+        assert!((ia.dt - ib.dt).abs() < 1e-12 * ia.dt);
+    }
+    let by_id = |s: &Simulation<2>, id: u32| {
+        let i = s.particles.id.iter().position(|&x| x == id).unwrap();
+        (s.particles.position[i], s.particles.velocity[i])
+    };
+    let mut moved = 0.0f64;
+    for (k, &id_full) in twin.iter().enumerate() {
+        let (xa, ua) = by_id(&a, id_full);
+        let (xb, ub) = by_id(&b, k as u32);
+        assert!((xa - xb).norm() < 1e-10 * dp, "{xa:?} vs {xb:?}");
+        assert!((ua - ub).norm() < 1e-9, "{ua:?} vs {ub:?}");
+        moved = moved.max(ua.norm());
+    }
+    assert!(
+        moved > 0.05,
+        "the column did not collapse: max speed {moved}"
+    );
+}

@@ -74,9 +74,9 @@ pub fn radial_fill_bench(target_nodes: usize) -> DarcyBenchReport {
 /// Radial fill on an unstructured (constrained Delaunay) triangle disc of about
 /// `target_nodes` nodes with the given `front_courant`.
 pub fn unstructured_radial_fill_bench(target_nodes: usize, front_courant: f64) -> DarcyBenchReport {
-    // Mean triangle area ~ 0.55 max_area for the refined mesh; triangles ~ 2 nodes.
+    // Mean triangle area ~ 0.64 max_area for the refined mesh (measured); triangles ~ 2 nodes.
     let area = PI * (R1 * R1 - R0 * R0);
-    let max_area = area / (2.0 * target_nodes.max(10) as f64) / 0.55;
+    let max_area = area / (2.0 * target_nodes.max(10) as f64) / 0.64;
     let t = Instant::now();
     let n_outline = ((2.0 * PI * R1 / max_area.sqrt()) as usize).clamp(24, 4000);
     let n_hole = ((2.0 * PI * R0 / max_area.sqrt()) as usize).clamp(12, 400);

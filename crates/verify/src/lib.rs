@@ -9,6 +9,7 @@ pub mod darcy_bench;
 mod contact_cases;
 mod darcy_cases;
 mod fem_cases;
+mod porous_cases;
 mod sph_cases;
 pub mod sph_bench;
 
@@ -125,6 +126,7 @@ pub struct Case {
 pub fn all_cases() -> Vec<Case> {
     let mut cases = Vec::new();
     cases.extend(sph_cases::cases());
+    cases.extend(porous_cases::cases());
     cases.extend(darcy_cases::cases());
     cases.extend(fem_cases::cases());
     cases.extend(contact_cases::cases());

@@ -425,7 +425,10 @@ fn hydrostatic(quick: bool) -> Vec<Row> {
     let width = 0.2;
     let n = if quick { 20 } else { 40 };
     let dp = height / n as f64;
-    let h = 1.3 * dp;
+    // Wendland C2 at h = 2 dp: its lattice moment sum_b V_b x_b dW/dx is within 0.1 % of 1,
+    // so the discrete pressure gradient balances rho g with the exact slope (at h = 1.3 dp the
+    // moment is 0.974 and the settled pressure is 2.7 % too steep).
+    let h = 2.0 * dp;
     let c0_over = (2.0 * G * height).sqrt();
     let eos = Murnaghan::for_max_velocity(WATER, 0.0, c0_over, 10.0, 7.0).expect("EOS");
     let p = tank_2d(

@@ -1,0 +1,296 @@
+//! Deck -> Darcy filling scene: mesh of the cavity, per-element preform data, gates and vents.
+
+use crate::deck::{DeckError, LoadedDeck};
+use crate::mould::{segment_distance, DarcySection, InletDrive, MouldSection};
+use crate::scene::OutputSettings;
+use darcy::{DarcyProblem, ElementKind, InletCondition, Mesh};
+
+/// The background grid on which fill-time maps are sampled and compared (2D), m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FillGrid {
+    pub origin: [f64; 2],
+    pub spacing: f64,
+    pub nx: usize,
+    pub ny: usize,
+}
+
+impl FillGrid {
+    /// A grid over the bounding box of `outline` with about `target` nodes along the long side.
+    pub fn over(outline: &[[f64; 2]], spacing: f64) -> FillGrid {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in outline {
+            for i in 0..2 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+        let n = |i: usize| (((hi[i] - lo[i]) / spacing).floor() as usize) + 1;
+        FillGrid {
+            origin: lo,
+            spacing,
+            nx: n(0),
+            ny: n(1),
+        }
+    }
+
+    pub fn point(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin[0] + i as f64 * self.spacing,
+            self.origin[1] + j as f64 * self.spacing,
+        ]
+    }
+}
+
+/// A ready-to-run Darcy filling scene.
+pub struct DarcyScene {
+    pub name: String,
+    pub problem: DarcyProblem,
+    pub end_time: f64,
+    pub output: OutputSettings,
+    pub fill_grid: FillGrid,
+    pub mould: MouldSection,
+    pub inlet_names: Vec<String>,
+    pub mesh_size: f64,
+}
+
+/// Inserts the end points of gates and vents into the outline so that the mesher puts nodes
+/// there; errors when a point is not on the outline.
+fn outline_with_gates(
+    d: &LoadedDeck,
+    mould: &MouldSection,
+    segments: &[(String, [[f64; 2]; 2])],
+    scale: f64,
+) -> Result<Vec<[f64; 2]>, DeckError> {
+    let mut outline = mould.outline.clone();
+    let tol = 1e-9 * scale;
+    for (key, seg) in segments {
+        for p in seg {
+            let n = outline.len();
+            if outline.iter().any(|q| segment_distance(*p, *q, *q) <= tol) {
+                continue;
+            }
+            let edge = (0..n).find(|&i| segment_distance(*p, outline[i], outline[(i + 1) % n]) <= tol);
+            match edge {
+                Some(i) => outline.insert(i + 1, *p),
+                None => {
+                    return Err(d.invalid(
+                        &format!("{key}.segment"),
+                        format!("end point {p:?} is not on the mould outline"),
+                    ))
+                }
+            }
+        }
+    }
+    Ok(outline)
+}
+
+/// Validates the filling sections and builds the Darcy scene.
+pub fn build_darcy(
+    d: &LoadedDeck,
+    mould: &MouldSection,
+    output: OutputSettings,
+    fill_grid: FillGrid,
+) -> Result<DarcyScene, DeckError> {
+    let deck = &d.deck;
+    if deck.case.dimension != 2 {
+        return Err(d.invalid(
+            "case.dimension",
+            "the Darcy solver's built-in mesher is 2D: use dimension = 2 (3D meshes come from Gmsh files)",
+        ));
+    }
+    let default_section = DarcySection::default();
+    let ds = deck.darcy.as_ref().unwrap_or(&default_section);
+    let (lo, hi) = bbox(&mould.outline);
+    let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let mesh_size = ds.mesh_size.unwrap_or(scale / 100.0);
+    if !(mesh_size.is_finite() && mesh_size > 0.0) {
+        return Err(d.invalid("darcy.mesh_size", format!("expected a positive size in m, found {mesh_size}")));
+    }
+    if scale / mesh_size > 5000.0 {
+        return Err(d.invalid("darcy.mesh_size", format!("{mesh_size} m gives more than 5000 elements along the mould ({scale} m): coarsen it")));
+    }
+    if !(ds.fill_tolerance.is_finite() && (0.0..0.5).contains(&ds.fill_tolerance)) {
+        return Err(d.invalid("darcy.fill_tolerance", format!("expected a fraction in [0, 0.5), found {}", ds.fill_tolerance)));
+    }
+    if !(ds.front_courant.is_finite() && (0.0..=1.0).contains(&ds.front_courant)) {
+        return Err(d.invalid("darcy.front_courant", format!("expected a value in [0, 1], found {}", ds.front_courant)));
+    }
+    let mut segments: Vec<(String, [[f64; 2]; 2])> = Vec::new();
+    for (i, g) in deck.inlet.iter().enumerate() {
+        segments.push((format!("inlet[{i}] ({})", g.name), g.segment));
+    }
+    for (i, v) in deck.vent.iter().enumerate() {
+        segments.push((format!("vent[{i}] ({})", v.name), v.segment));
+    }
+    let thickness = mould.thickness;
+    let is_box = mould.outline.len() == 4
+        && mould.outline.iter().all(|p| {
+            (p[0] == lo[0] || p[0] == hi[0]) && (p[1] == lo[1] || p[1] == hi[1])
+        });
+    let mut mesh: Mesh = match ds.element.as_str() {
+        "quad" => {
+            if !is_box || !mould.inserts.is_empty() {
+                return Err(d.invalid("darcy.element", "\"quad\" meshes a box outline without inserts; use \"tri\" for this mould"));
+            }
+            let (lx, ly) = (hi[0] - lo[0], hi[1] - lo[1]);
+            let nx = ((lx / mesh_size).round() as usize).max(1);
+            let ny = ((ly / mesh_size).round() as usize).max(1);
+            let mut m = darcy::mesher::rectangle(lx, ly, nx, ny, ElementKind::Quad4, thickness)
+                .map_err(|e| d.invalid("darcy", e.to_string()))?;
+            for n in &mut m.nodes {
+                n[0] += lo[0];
+                n[1] += lo[1];
+            }
+            m
+        }
+        "tri" => {
+            let outline = outline_with_gates(d, mould, &segments, scale)?;
+            let circle_segments = mould
+                .inserts
+                .iter()
+                .map(|s| match s {
+                    crate::geometry::Shape::Circle { radius, .. } => {
+                        ((2.0 * std::f64::consts::PI * radius / mesh_size).ceil() as usize).max(12)
+                    }
+                    _ => 12,
+                })
+                .max()
+                .unwrap_or(12);
+            let holes = mould
+                .insert_polygons(circle_segments)
+                .map_err(|e| d.invalid("mould.inserts", e))?;
+            let max_area = mesh_size * mesh_size * 3f64.sqrt() / 4.0;
+            darcy::mesher::polygon_with_holes(&outline, &holes, max_area, thickness)
+                .map_err(|e| d.invalid("mould", format!("meshing failed: {e}")))?
+        }
+        other => {
+            return Err(d.invalid("darcy.element", format!("expected \"tri\" or \"quad\", found \"{other}\"")))
+        }
+    };
+    // Gate and vent node sets: outline nodes on each segment.
+    let tol = 1e-6 * mesh_size;
+    for (key, seg) in &segments {
+        let nodes: Vec<usize> = mesh
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| segment_distance([p[0], p[1]], seg[0], seg[1]) <= tol)
+            .map(|(i, _)| i)
+            .collect();
+        if nodes.is_empty() {
+            return Err(d.invalid(&format!("{key}.segment"), "no mesh node lies on this segment: is it on the mould outline?"));
+        }
+        mesh.node_sets.insert(set_name(key), nodes);
+    }
+    // Per-element preform data.
+    let ne = mesh.elements.len();
+    let mut permeability = Vec::with_capacity(ne);
+    let mut porosity = Vec::with_capacity(ne);
+    let tensors: Vec<[[f64; 3]; 3]> = deck
+        .preform
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            p.permeability
+                .tensor(2)
+                .map_err(|e| d.invalid(&format!("preform[{i}] ({}).permeability", p.name), e))
+        })
+        .collect::<Result<_, _>>()?;
+    for e in &mesh.elements {
+        let nodes = e.nodes();
+        let mut c = [0.0; 2];
+        for &n in nodes {
+            c[0] += mesh.nodes[n][0] / nodes.len() as f64;
+            c[1] += mesh.nodes[n][1] / nodes.len() as f64;
+        }
+        let found = crate::mould::preform_at(&deck.preform, &c).map_err(|(k, m)| d.invalid(&k, m))?;
+        match found {
+            Some(i) => {
+                permeability.push(tensors[i]);
+                porosity.push(deck.preform[i].porosity);
+            }
+            None => match ds.open_permeability {
+                Some(k) if k.is_finite() && k > 0.0 => {
+                    permeability.push([[k, 0.0, 0.0], [0.0, k, 0.0], [0.0, 0.0, 0.0]]);
+                    porosity.push(1.0);
+                }
+                Some(k) => return Err(d.invalid("darcy.open_permeability", format!("expected a positive permeability in m^2, found {k}"))),
+                None => {
+                    return Err(d.invalid(
+                        "preform",
+                        format!("the cavity point {c:?} lies in no preform: the Darcy solver needs darcy.open_permeability (m^2) for open channels"),
+                    ))
+                }
+            },
+        }
+    }
+    let viscosity = deck.fluid.viscosity;
+    if !(viscosity.is_finite() && viscosity > 0.0) {
+        return Err(d.invalid("fluid.viscosity", format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}")));
+    }
+    let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
+    problem.permeability = permeability;
+    problem.porosity = porosity;
+    problem.fill_tolerance = ds.fill_tolerance;
+    problem.front_courant = ds.front_courant;
+    problem.end_time = deck.case.end_time;
+    let mut inlet_names = Vec::new();
+    for (i, g) in deck.inlet.iter().enumerate() {
+        let key = format!("inlet[{i}] ({})", g.name);
+        let drive = g.drive(thickness).map_err(|e| d.invalid(&key, e))?;
+        let condition = match drive {
+            InletDrive::FlowRate(q) => InletCondition::FlowRate(q),
+            InletDrive::Pressure(p) => InletCondition::Pressure(p),
+        };
+        let inlet = problem
+            .add_inlet(&set_name(&key), condition)
+            .map_err(|e| d.invalid(&key, e.to_string()))?;
+        inlet.name = g.name.clone();
+        inlet.open_time = g.open;
+        inlet.close_time = g.close.unwrap_or(f64::INFINITY);
+        if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
+            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+        }
+        inlet_names.push(g.name.clone());
+    }
+    for (i, v) in deck.vent.iter().enumerate() {
+        let key = format!("vent[{i}] ({})", v.name);
+        if !v.pressure.is_finite() {
+            return Err(d.invalid(&format!("{key}.pressure"), "expected a finite pressure in Pa"));
+        }
+        problem
+            .add_vent(&set_name(&key), v.pressure)
+            .map_err(|e| d.invalid(&key, e.to_string()))?;
+    }
+    if deck.inlet.is_empty() {
+        return Err(d.invalid("inlet", "a filling needs at least one [[inlet]]"));
+    }
+    problem
+        .validate()
+        .map_err(|e| d.invalid("mould", e.to_string()))?;
+    Ok(DarcyScene {
+        name: deck.case.name.clone(),
+        problem,
+        end_time: deck.case.end_time,
+        output,
+        fill_grid,
+        mould: mould.clone(),
+        inlet_names,
+        mesh_size,
+    })
+}
+
+fn set_name(key: &str) -> String {
+    key.to_string()
+}
+
+pub(crate) fn bbox(points: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for i in 0..2 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    (lo, hi)
+}
