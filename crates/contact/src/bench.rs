@@ -79,3 +79,15 @@ pub fn contact_bench(n_particles: usize, n_faces: usize) -> (usize, f64, f64) {
     }
     (pairs, search / reps as f64, total / reps as f64)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn bench_runs_and_finds_the_first_layer() {
+        let (pairs, search, total) = super::contact_bench(4000, 800);
+        // 4 layers of 31 x 31 particles (spacing 2 / sqrt(4000)), only the first in contact
+        assert_eq!(pairs, 31 * 31);
+        assert!(search > 0.0 && total >= search);
+        assert_eq!(super::contact_bench(0, 10), (0, 0.0, 0.0));
+    }
+}

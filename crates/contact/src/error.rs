@@ -3,7 +3,9 @@
 /// Everything that can go wrong while building or evaluating a penalty contact.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ContactError {
-    #[error("unsupported dimension {0}: expected D = 2 (segment faces) or D = 3 (quadrilateral faces)")]
+    #[error(
+        "unsupported dimension {0}: expected D = 2 (segment faces) or D = 3 (quadrilateral faces)"
+    )]
     UnsupportedDimension(usize),
     #[error("face {face} has {found} nodes, expected {expected} for D = {dim}")]
     FaceNodeCount {
@@ -34,8 +36,17 @@ pub enum ContactError {
     NonFinite { what: &'static str, index: usize },
     #[error("particle mass {index} is {found} kg, expected finite and > 0")]
     BadMass { index: usize, found: f64 },
-    #[error("FE node {node} carries contact stiffness but has mass {found} kg, expected finite and > 0")]
+    #[error(
+        "FE node {node} carries contact stiffness but has mass {found} kg, expected finite and > 0"
+    )]
     BadNodeMass { node: usize, found: f64 },
+    #[error("contact pair refers to particle {particle} and face {face}, expected indices below {n_particles} particles and {n_faces} faces")]
+    BadPair {
+        particle: usize,
+        face: usize,
+        n_particles: usize,
+        n_faces: usize,
+    },
     #[error("face set: {0}")]
     Mesh(#[from] fem::FemError),
 }

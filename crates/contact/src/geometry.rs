@@ -1,8 +1,9 @@
-//! Point-to-face projection without allocation (the hot loop of the contact search).
+//! Point-to-face geometry without allocation (the hot loop of the contact search).
 //!
 //! Segments (2D) are projected exactly; bilinear quadrilaterals (3D) by Gauss-Newton iterations
-//! on the natural coordinates `(s, t)`, unconstrained: the contact only uses feet of the
-//! perpendicular that fall on the face (or on its edges), so no clamping is needed.
+//! on the natural coordinates `(s, t)`, unconstrained. When the foot of the perpendicular falls
+//! off the face, the closest point is on the face boundary (an end point in 2D, one of the
+//! four straight edges in 3D), found exactly ([`closest_on_boundary`]).
 
 use nalgebra::SVector;
 
@@ -133,6 +134,106 @@ pub fn project<const D: usize>(
     })
 }
 
+/// Closest point of the face boundary to `point`: an end point of the segment (2D) or the
+/// closest point of the four straight edges of the quadrilateral (3D). Returns the point, its
+/// face shape functions and its natural coordinates.
+pub fn closest_on_boundary<const D: usize>(
+    x: &[SVector<f64, D>; 4],
+    point: &SVector<f64, D>,
+) -> (SVector<f64, D>, [f64; 4], [f64; 2]) {
+    if D == 2 {
+        let (d0, d1) = ((point - x[0]).norm_squared(), (point - x[1]).norm_squared());
+        return if d0 <= d1 {
+            (x[0], [1.0, 0.0, 0.0, 0.0], [-1.0, 0.0])
+        } else {
+            (x[1], [0.0, 1.0, 0.0, 0.0], [1.0, 0.0])
+        };
+    }
+    let mut best = (f64::INFINITY, x[0], [1.0, 0.0, 0.0, 0.0], CORNERS[0]);
+    for a in 0..4 {
+        let b = (a + 1) % 4;
+        let e = x[b] - x[a];
+        let len2 = e.norm_squared();
+        let u = if len2 > 0.0 {
+            ((point - x[a]).dot(&e) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let c = x[a] + e * u;
+        let d2 = (point - c).norm_squared();
+        if d2 < best.0 {
+            let mut w = [0.0; 4];
+            w[a] = 1.0 - u;
+            w[b] = u;
+            let nat = [
+                CORNERS[a][0] + u * (CORNERS[b][0] - CORNERS[a][0]),
+                CORNERS[a][1] + u * (CORNERS[b][1] - CORNERS[a][1]),
+            ];
+            best = (d2, c, w, nat);
+        }
+    }
+    (best.1, best.2, best.3)
+}
+
+/// Where a point stands against a face for the contact law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactGeometry<const D: usize> {
+    /// Signed normal distance (foot on the face: negative behind it) or, off the face, the
+    /// distance to the closest boundary point (only reported on the outer side), m.
+    pub distance: f64,
+    /// Direction of the contact force on the point: the outward face normal at the foot, or
+    /// off the face the unit vector from the closest boundary point to the point (the face is
+    /// rounded at its edges by the contact thickness, so that the contact surface around convex
+    /// corners is continuous).
+    pub normal: SVector<f64, D>,
+    /// Face shape functions of the contact point (sum 1).
+    pub weights: [f64; 4],
+    /// Whether the foot of the perpendicular lies on the face.
+    pub on_face: bool,
+}
+
+/// Contact geometry of `point` against the face with corners `x`: the foot of the
+/// perpendicular when it lies on the face, else the closest boundary point provided the point
+/// is on the outer side of the face there (`None` behind an edge, for a degenerate face or for
+/// non-finite data).
+pub fn contact_geometry<const D: usize>(
+    x: &[SVector<f64, D>; 4],
+    point: &SVector<f64, D>,
+) -> Option<ContactGeometry<D>> {
+    let pr = project(x, point)?;
+    if pr.on_face {
+        return Some(ContactGeometry {
+            distance: pr.signed_distance,
+            normal: pr.normal,
+            weights: pr.weights,
+            on_face: true,
+        });
+    }
+    let (c, weights, nat) = closest_on_boundary(x, point);
+    let face_normal = if D == 2 {
+        pr.normal
+    } else {
+        let (_, ts, tt, _) = bilinear(x, nat[0], nat[1]);
+        let n = cross(&ts, &tt);
+        let nn = n.norm();
+        if !(nn > 0.0) {
+            return None;
+        }
+        n / nn
+    };
+    let r = point - c;
+    let distance = r.norm();
+    if !(r.dot(&face_normal) > 0.0 && distance > 0.0 && distance.is_finite()) {
+        return None;
+    }
+    Some(ContactGeometry {
+        distance,
+        normal: r / distance,
+        weights,
+        on_face: false,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,6 +321,67 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Off the face, the contact point is the closest point of the boundary (checked against a
+    /// dense sampling of the edges) and the point is only reported on the outer side.
+    #[test]
+    fn boundary_contact_points() {
+        let m = Mesh::<3>::block([0.0; 3], [1.0, 1.0, 0.5], [2, 2, 1])
+            .unwrap()
+            .map_nodes(|x| {
+                let mut y = *x;
+                y.z += 0.1 * x.x * x.y;
+                y
+            })
+            .unwrap();
+        let mut checked = 0;
+        for (i, f) in m.outer_faces().iter().enumerate() {
+            let x = corners(m.nodes(), f.nodes());
+            let c0 = fem::face_centroid(m.nodes(), f);
+            let n0 = fem::face_normal(m.nodes(), f);
+            for k in 0..30 {
+                let p = c0
+                    + n0 * (0.1 * jitter(i, 40 + k))
+                    + SVector::<f64, 3>::from_fn(|d, _| 0.8 * jitter(1000 * i + k, d));
+                let Some(g) = contact_geometry(&x, &p) else {
+                    continue;
+                };
+                if g.on_face {
+                    continue;
+                }
+                checked += 1;
+                let mut best = f64::INFINITY;
+                for a in 0..4 {
+                    let b = (a + 1) % 4;
+                    for s in 0..=2000 {
+                        let u = s as f64 / 2000.0;
+                        best = best.min((p - (x[a] + (x[b] - x[a]) * u)).norm());
+                    }
+                }
+                assert!(g.distance <= best + 1e-12 && g.distance >= best - 1e-3);
+                let c = p - g.normal * g.distance;
+                let cw: SVector<f64, 3> = (0..4).map(|a| x[a] * g.weights[a]).sum();
+                assert!((c - cw).norm() < 1e-12);
+                assert!((g.weights.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+            }
+        }
+        assert!(checked > 50, "{checked}");
+        // 2D: beyond the end point of a segment, on the outer side only
+        let x = [
+            SVector::<f64, 2>::new(0.0, 0.0),
+            SVector::<f64, 2>::new(1.0, 0.0),
+            SVector::<f64, 2>::zeros(),
+            SVector::<f64, 2>::zeros(),
+        ];
+        // segment (0,0)-(1,0): outward normal (0,-1)
+        let g = contact_geometry(&x, &SVector::<f64, 2>::new(1.3, -0.4)).unwrap();
+        assert!(!g.on_face && (g.distance - 0.5).abs() < 1e-15);
+        assert!((g.normal - SVector::<f64, 2>::new(0.6, -0.8)).norm() < 1e-15);
+        assert_eq!(g.weights, [0.0, 1.0, 0.0, 0.0]);
+        assert!(contact_geometry(&x, &SVector::<f64, 2>::new(1.3, 0.4)).is_none());
+        let g = contact_geometry(&x, &SVector::<f64, 2>::new(0.3, 0.4)).unwrap();
+        assert!(g.on_face && (g.distance + 0.4).abs() < 1e-15);
     }
 
     #[test]

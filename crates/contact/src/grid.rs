@@ -80,7 +80,9 @@ impl<const D: usize> FaceGrid<D> {
             if total <= max_cells {
                 break;
             }
-            cell *= (total as f64 / max_cells as f64).powf(1.0 / D as f64).max(1.01);
+            cell *= (total as f64 / max_cells as f64)
+                .powf(1.0 / D as f64)
+                .max(1.01);
         }
         self.origin = [0.0; 3];
         self.origin[..D].copy_from_slice(&lo[..D]);
@@ -194,7 +196,11 @@ mod tests {
         let mut boxes = Vec::new();
         for i in 0..300 {
             let c = SVector::<f64, D>::from_fn(|k, _| jitter(i, k));
-            let size = if i % 50 == 0 { 0.5 } else { 0.02 + 0.05 * jitter(i, 9) };
+            let size = if i % 50 == 0 {
+                0.5
+            } else {
+                0.02 + 0.05 * jitter(i, 9)
+            };
             let h = SVector::<f64, D>::from_fn(|k, _| size * (0.2 + jitter(i, 10 + k)));
             boxes.push((c - h, c + h));
         }

@@ -13,6 +13,24 @@
 //!   particle side) and [`ContactResult::stable_time_step`] (current contacts, particle and node
 //!   sides), so the coupled `dt = min(dt_sph, dt_fem, dt_contact)`.
 //!
+//! # Coupled step
+//! With positions at `t^n` and the latest velocities: `r = contact.compute(...)`; then
+//! `dt = min(dt_sph, dt_fem, contact.stable_time_step(m_p), r.stable_time_step(fe.masses()))`
+//! (the last one covers many particles pressing on a light FE node, the binding limit for a
+//! light foam core); add `r.particle_forces` to the particle forces and `r.node_forces` to
+//! `fem::FeSolver::external_force_mut`; update velocities and positions with the same `dt`.
+//! Momentum is then conserved to round-off (verification case `contact/momentum`).
+//!
+//! # Limitations
+//! * One face per particle (the deepest penetration): a particle pushed deeper than the
+//!   thickness into the solid near a convex edge may be expelled through the side face. With
+//!   the default stiffness the penetration stays a few percent of the thickness.
+//! * Solids must be thicker than the depth limit (default: the thickness), or particles on one
+//!   side are caught by the faces of the other side.
+//! * Faces are rounded by the thickness at their edges only on the outer side; 3D faces are
+//!   bilinear patches, their edge contact uses the straight edges (exact).
+//! * No friction, no adhesion, no self-contact of the FE mesh.
+//!
 //! The crate does not know about particles' other fields: it takes plain slices of positions
 //! (m), velocities (m/s) and masses (kg; per metre of thickness in 2D). All quantities are SI.
 //!
@@ -38,6 +56,10 @@
 //! assert!(contact.stable_time_step(&m)? > 2.0 * dt);
 //! # Ok::<(), contact::ContactError>(())
 //! ```
+
+// Index loops over face nodes read like the formulas; `!(x > 0.0)` comparisons are deliberate:
+// they also reject NaN.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod bench;
 mod error;

@@ -5,13 +5,18 @@
 //! # Contact law (paper, section 3.5)
 //! A particle (slave) at signed distance `d` from a master face (`d > 0` on the outer side) is in
 //! contact when the foot of its perpendicular lies on the face (edges included) and
-//! `-depth_limit <= d < thickness`. Its penetration is `delta = thickness - d` (m) and the
-//! normal force on the particle is
+//! `-depth_limit <= d < thickness`; when the foot falls off the face, `d` is the distance to
+//! the closest point of the face boundary and `n` points from there to the particle (only on
+//! the outer side of the face): the faces are rounded by the thickness at their edges, so the
+//! contact surface is continuous around convex corners (no sudden penetration when a particle
+//! comes round an edge). Its penetration is `delta = thickness - d` (m) and the normal force on
+//! the particle is
 //!
 //! `F = max(0, k delta - c v_n) n`, with `v_n = (v_p - sum_a N_a v_a) . n` and
 //! `c = 2 zeta sqrt(k m_p)`,
 //!
-//! `n` the outward unit normal at the foot, `N_a` the face shape functions there, `zeta` the
+//! `n` the outward unit normal at the foot (or the direction from the closest boundary point),
+//! `N_a` the face shape functions there, `zeta` the
 //! contact damping ratio (fraction of critical damping of the particle against a rigid face).
 //! There is no tangential force (friction-free sliding) and no adhesion (`F >= 0`). The face
 //! nodes receive `-N_a F`, so the contact forces sum to zero (momentum is conserved). When
@@ -20,7 +25,7 @@
 use nalgebra::SVector;
 use rayon::prelude::*;
 
-use crate::geometry::{project, Projection};
+use crate::geometry::{contact_geometry, ContactGeometry};
 use crate::grid::{contains, Aabb, FaceGrid};
 use crate::{ContactError, ContactSurface};
 
@@ -385,8 +390,16 @@ impl<const D: usize> PenaltyContact<D> {
         let np = particle_positions.len();
         check_len("particle velocities", np, particle_velocities.len())?;
         check_len("particle masses", np, particle_masses.len())?;
-        check_len("node positions", self.surface.n_nodes(), node_positions.len())?;
-        check_len("node velocities", self.surface.n_nodes(), node_velocities.len())?;
+        check_len(
+            "node positions",
+            self.surface.n_nodes(),
+            node_positions.len(),
+        )?;
+        check_len(
+            "node velocities",
+            self.surface.n_nodes(),
+            node_velocities.len(),
+        )?;
         let par = self.parameters.parallel;
         check_finite("particle position", particle_positions, par)?;
         check_finite("particle velocity", particle_velocities, par)?;
@@ -406,7 +419,7 @@ impl<const D: usize> PenaltyContact<D> {
         let (grid, boxes, surface) = (&self.grid, &self.boxes, &self.surface);
         let search = |p: usize| -> Option<ContactPair<D>> {
             let x = &particle_positions[p];
-            let mut best: Option<(usize, Projection<D>)> = None;
+            let mut best: Option<(usize, ContactGeometry<D>)> = None;
             let mut deepest = 0.0;
             for &f in grid.candidates(x) {
                 let f = f as usize;
@@ -418,38 +431,38 @@ impl<const D: usize> PenaltyContact<D> {
                 for k in 0..npf {
                     corners[k] = node_positions[nodes[k]];
                 }
-                let Some(pr) = project(&corners, x) else {
+                let Some(g) = contact_geometry(&corners, x) else {
                     continue;
                 };
-                let d = pr.signed_distance;
-                if !pr.on_face || d >= thickness || d < -depth_limit {
+                let d = g.distance;
+                if d >= thickness || (g.on_face && d < -depth_limit) {
                     continue;
                 }
                 let penetration = thickness - d;
                 if penetration > deepest {
                     deepest = penetration;
-                    best = Some((f, pr));
+                    best = Some((f, g));
                 }
             }
-            let (face, pr) = best?;
+            let (face, g) = best?;
             let m = particle_masses[p];
             let k = stiffness.of_particle(m);
             let nodes = surface.raw(face);
             let mut v_face = SVector::<f64, D>::zeros();
             for a in 0..npf {
-                v_face += node_velocities[nodes[a]] * pr.weights[a];
+                v_face += node_velocities[nodes[a]] * g.weights[a];
             }
-            let v_n = (particle_velocities[p] - v_face).dot(&pr.normal);
+            let v_n = (particle_velocities[p] - v_face).dot(&g.normal);
             let c = 2.0 * damping_ratio * (k * m).sqrt();
             let magnitude = (k * deepest - c * v_n).max(0.0);
             Some(ContactPair {
                 particle: p,
                 face,
                 penetration: deepest,
-                normal: pr.normal,
-                weights: pr.weights,
+                normal: g.normal,
+                weights: g.weights,
                 stiffness: k,
-                force: pr.normal * magnitude,
+                force: g.normal * magnitude,
             })
         };
         Ok(if par {
@@ -481,10 +494,11 @@ impl<const D: usize> PenaltyContact<D> {
         let mut particle_omega2 = 0.0_f64;
         for pair in &pairs {
             if pair.particle >= np || pair.face >= self.surface.len() {
-                return Err(ContactError::LengthMismatch {
-                    what: "particle masses (a contact pair refers past them)",
-                    expected: pair.particle + 1,
-                    found: np,
+                return Err(ContactError::BadPair {
+                    particle: pair.particle,
+                    face: pair.face,
+                    n_particles: np,
+                    n_faces: self.surface.len(),
                 });
             }
             particle_forces[pair.particle] += pair.force;
@@ -505,7 +519,10 @@ impl<const D: usize> PenaltyContact<D> {
             let nodes = self.surface.raw(pair.face);
             for a in 0..npf {
                 let n = nodes[a];
-                contributions[fill[n]] = (-pair.force * pair.weights[a], pair.stiffness * pair.weights[a]);
+                contributions[fill[n]] = (
+                    -pair.force * pair.weights[a],
+                    pair.stiffness * pair.weights[a],
+                );
                 fill[n] += 1;
             }
         }
@@ -625,7 +642,7 @@ mod tests {
         Scene { mesh, x, v, m, vn }
     }
 
-    /// Grid detection = brute force over all faces with the independent `fem` projection.
+    /// Grid detection = brute force over all faces (same geometry, no grid).
     fn grid_matches_brute_force<const D: usize>() {
         let thickness = 0.02;
         let s = scene::<D>(3000, thickness);
@@ -644,13 +661,24 @@ mod tests {
         for (p, x) in s.x.iter().enumerate() {
             let mut best: Option<(usize, f64)> = None;
             for (f, face) in faces.iter().enumerate() {
-                let pr = project_onto_face(s.mesh.nodes(), face, x);
-                let d = pr.signed_distance;
-                if pr.inside && d < thickness && d >= -thickness {
+                let mut corners = [SVector::<f64, D>::zeros(); 4];
+                for (k, &n) in face.nodes().iter().enumerate() {
+                    corners[k] = s.mesh.nodes()[n];
+                }
+                let Some(g) = crate::geometry::contact_geometry(&corners, x) else {
+                    continue;
+                };
+                let d = g.distance;
+                if d < thickness && (!g.on_face || d >= -thickness) {
                     let pen = thickness - d;
                     if best.is_none_or(|(_, b)| pen > b) {
                         best = Some((f, pen));
                     }
+                }
+                // the foot agrees with the independent projection of `fem`
+                let pr = project_onto_face(s.mesh.nodes(), face, x);
+                if g.on_face && pr.inside {
+                    assert!((pr.signed_distance - d).abs() < 1e-10);
                 }
             }
             match (best, by_particle[p]) {
@@ -694,14 +722,22 @@ mod tests {
             },
         )
         .unwrap();
-        let a = par.compute(&s.x, &s.v, &s.m, s.mesh.nodes(), &s.vn).unwrap();
-        let b = seq.compute(&s.x, &s.v, &s.m, s.mesh.nodes(), &s.vn).unwrap();
+        let a = par
+            .compute(&s.x, &s.v, &s.m, s.mesh.nodes(), &s.vn)
+            .unwrap();
+        let b = seq
+            .compute(&s.x, &s.v, &s.m, s.mesh.nodes(), &s.vn)
+            .unwrap();
         assert_eq!(a, b);
         assert!(a.active_pairs > 1000);
         let sum_p: SVector<f64, D> = a.particle_forces.iter().sum();
         let sum_n: SVector<f64, D> = a.node_forces.iter().sum();
         let scale: f64 = a.particle_forces.iter().map(|f| f.norm()).sum();
-        assert!((sum_p + sum_n).norm() < 1e-14 * scale, "{}", (sum_p + sum_n).norm() / scale);
+        assert!(
+            (sum_p + sum_n).norm() < 1e-14 * scale,
+            "{}",
+            (sum_p + sum_n).norm() / scale
+        );
         let npf = ContactSurface::<D>::NODES_PER_FACE;
         let mut damped = 0;
         for pair in &a.pairs {
@@ -744,7 +780,8 @@ mod tests {
         )
         .unwrap();
         let m = [2e-3, 5e-3];
-        let expected = 2.0_f64.sqrt() * DEFAULT_STEPS_PER_PERIOD * dt / (2.0 * std::f64::consts::PI);
+        let expected =
+            2.0_f64.sqrt() * DEFAULT_STEPS_PER_PERIOD * dt / (2.0 * std::f64::consts::PI);
         assert!((c.stable_time_step(&m).unwrap() - expected).abs() < 1e-15);
         assert!(c.stable_time_step(&[]).unwrap().is_infinite());
         assert!(matches!(
@@ -833,6 +870,11 @@ mod tests {
         let r = c.compute(&x, &v, &[1.0, 1.0], nodes, &vn).unwrap();
         assert_eq!(r.active_pairs, 2);
         assert!((r.max_penetration - 0.009).abs() < 1e-12);
+        let pairs = c.detect(&x, &v, &[1.0, 1.0], nodes, &vn).unwrap();
+        assert!(matches!(
+            c.assemble(pairs, &[1.0]),
+            Err(ContactError::BadPair { particle: 1, .. })
+        ));
         // no particles, no contact
         let r = c.compute(&[], &[], &[], nodes, &vn).unwrap();
         assert_eq!((r.active_pairs, r.max_penetration), (0, 0.0));

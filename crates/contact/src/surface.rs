@@ -26,7 +26,10 @@ impl<const D: usize> ContactSurface<D> {
     /// `n_nodes`, ordered so that the normal points out of the solid, see the type docs), e.g.
     /// a rigid mould wall meshed by hand. Fails on an unsupported dimension, a wrong node count
     /// or an index out of range.
-    pub fn from_face_nodes(face_nodes: &[Vec<usize>], n_nodes: usize) -> Result<Self, ContactError> {
+    pub fn from_face_nodes(
+        face_nodes: &[Vec<usize>],
+        n_nodes: usize,
+    ) -> Result<Self, ContactError> {
         if D != 2 && D != 3 {
             return Err(ContactError::UnsupportedDimension(D));
         }
@@ -74,7 +77,10 @@ impl<const D: usize> ContactSurface<D> {
 
     /// Boundary faces of the named element set of `mesh` (e.g. the outer surface of a core).
     pub fn of_element_set(mesh: &Mesh<D>, element_set: &str) -> Result<Self, ContactError> {
-        Self::from_faces(&mesh.outer_faces_in_element_set(element_set)?, mesh.n_nodes())
+        Self::from_faces(
+            &mesh.outer_faces_in_element_set(element_set)?,
+            mesh.n_nodes(),
+        )
     }
 
     /// Number of faces.

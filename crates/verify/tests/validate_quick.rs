@@ -66,4 +66,7 @@ quick_cases! {
     fem_wave_speed => "fem/wave_speed",
     fem_energy_balance => "fem/energy_balance",
     fem_confined_compression => "fem/confined_compression",
+    contact_static_penetration => "contact/static_penetration",
+    contact_momentum => "contact/momentum",
+    contact_no_tunnelling => "contact/no_tunnelling",
 }
