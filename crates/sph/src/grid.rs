@@ -35,10 +35,8 @@ pub struct NeighbourGrid<const D: usize> {
     sorted: Vec<u32>,
     cell_of: Vec<u32>,
     counts: Vec<u32>,
-    /// `(x - origin, h)` of the particles in sorted order, single precision: the cheap
-    /// candidate test of the neighbour walk (sequential reads).
-    packed: Vec<[f32; 4]>,
-    /// The same data as structure of arrays (x, y, z, h), for the vectorised test.
+    /// `(x - origin, h)` of the particles in sorted order, single precision, one array per
+    /// component: the cheap (vectorised) candidate test of the neighbour walk.
     soa: [Vec<f32>; 4],
     period32: [f32; 3],
     /// Largest smoothing length of the particles (m).
@@ -224,7 +222,6 @@ impl<const D: usize> NeighbourGrid<D> {
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
-        self.packed.resize(n, [0.0; 4]);
         for v in &mut self.soa {
             v.resize(n, 0.0);
         }
@@ -235,9 +232,8 @@ impl<const D: usize> NeighbourGrid<D> {
                 q[d] = (x[d] - self.origin[d]) as f32;
             }
             q[3] = smoothing_lengths[i as usize] as f32;
-            self.packed[k] = q;
-            for d in 0..4 {
-                self.soa[d][k] = q[d];
+            for (v, qd) in self.soa.iter_mut().zip(q) {
+                v[k] = qd;
             }
         }
         for d in 0..D {
@@ -424,10 +420,10 @@ impl<const D: usize> NeighbourGrid<D> {
                     let s = self.cell_start[off + lo] as usize;
                     let e = self.cell_start[off + hi + 1] as usize;
                     if periodic {
-                        for (q, &b) in self.packed[s..e].iter().zip(&self.sorted[s..e]) {
+                        for k in s..e {
                             let mut r2 = 0.0f32;
-                            for d in 0..D {
-                                let mut dd = xa[d] - q[d];
+                            for (d, &xd) in xa.iter().enumerate().take(D) {
+                                let mut dd = xd - self.soa[d][k];
                                 if per[d] > 0.0 {
                                     if dd > 0.5 * per[d] {
                                         dd -= per[d];
@@ -437,9 +433,9 @@ impl<const D: usize> NeighbourGrid<D> {
                                 }
                                 r2 += dd * dd;
                             }
-                            let sh = ha + q[3];
+                            let sh = ha + self.soa[3][k];
                             if r2 < sh * sh * 1.0002 {
-                                f(b as usize);
+                                f(self.sorted[k] as usize);
                             }
                         }
                     } else {
@@ -455,10 +451,10 @@ impl<const D: usize> NeighbourGrid<D> {
                                 let sh = ha + hs[j];
                                 lim[j] = sh * sh * 1.0002;
                             }
-                            for d in 0..D {
+                            for (d, &xd) in xa.iter().enumerate().take(D) {
                                 let xs = &self.soa[d][k..k + m];
                                 for j in 0..m {
-                                    let dd = xa[d] - xs[j];
+                                    let dd = xd - xs[j];
                                     r2[j] += dd * dd;
                                 }
                             }

@@ -18,9 +18,11 @@
 //!   plain nested eq 19 + eq 17 operator has an even-odd null mode that leaves 10-20 % errors in
 //!   Poiseuille flow; the pair form is exact for linear fields and damps that mode.
 //! - Wall particles: pressure `p_w = (sum_f p_f W + g . sum_f rho_f r_wf W) / sum_f W`, density
-//!   from the inverse EOS, no-slip velocity `2 u_w - u~` for the viscous stress; the wall
-//!   acceleration is taken as zero (walls move at constant prescribed velocity). The artificial
-//!   viscosity and the continuity equation use the prescribed wall velocity.
+//!   from the inverse EOS (clamped at `p0` by default: no suction), velocity `2 u_w - u~` in the
+//!   viscous stress and in the continuity equation (a fluid particle approaching a wall then
+//!   compresses as against its mirror image: no penetration); the wall acceleration is taken as
+//!   zero (walls move at constant prescribed velocity). The artificial viscosity uses the
+//!   prescribed wall velocity.
 //! - The neighbour grid uses cells of half the largest support by default
 //!   ([`SphConfig::cells_per_support`] = 2; 1 gives cells of the full support) and tests
 //!   candidates on a single-precision copy of the positions before the exact f64 test.

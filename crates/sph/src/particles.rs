@@ -211,10 +211,10 @@ impl<const D: usize> Particles<D> {
 
     /// Estimated memory per particle in bytes (f64 storage), counting the stored fields, the
     /// simulation's per-particle scratch (new position, velocity and density, sound speed,
-    /// 1/rho^2, wall pressure; for viscous runs the no-slip velocity, velocity gradient and
-    /// viscosity) and the neighbour grid (cell index, sorted index, single-precision packed
-    /// position and h). An upper estimate: inviscid runs do not allocate the viscous scratch
-    /// (3D: 293 bytes viscous, 189 inviscid).
+    /// 1/rho^2, wall pressure, no-slip velocity; for viscous runs the velocity gradient and
+    /// viscosity) and the neighbour grid (cell index, sorted index, single-precision position
+    /// and h). An upper estimate: inviscid runs do not allocate the viscous scratch
+    /// (3D: 293 bytes viscous, 213 inviscid).
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
         let stored = 2 * v + 4 * 8 + 1 + 4;

@@ -10,7 +10,8 @@
 //!    fluid neighbours;
 //! 5. (viscous runs) velocity gradient (eq 19) and viscous stress (eq 6) of every particle;
 //! 6. time step `dt^(n+1/2)` = [`Simulation::stable_time_step`];
-//! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`;
+//! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`,
+//!    then the wall velocity seen by continuity, `2 u_w - u~^(n+1/2)` (new fluid velocities);
 //! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, XSPH (eq 26) and positions (eq 25);
 //! 9. finiteness and runaway checks, THEN commit (the particles are untouched on error).
 //!
@@ -394,8 +395,8 @@ impl<const D: usize> Simulation<D> {
         s.sound_speed.resize(n_total, 0.0);
         s.inv_rho2.resize(n_total, 0.0);
         s.wall_pressure.resize(n_total, 0.0);
+        s.noslip_velocity.resize(n_total, SVector::zeros());
         if viscous {
-            s.noslip_velocity.resize(n_total, SVector::zeros());
             s.velocity_gradient.resize(n_total, SMatrix::zeros());
             s.viscosity.resize(n_total, 0.0);
         }
@@ -480,14 +481,12 @@ impl<const D: usize> Simulation<D> {
                     s.sound_speed[w] = eos.sound_speed(p.density[w]);
                 }
             }
-            if viscous {
-                for i in 0..n_real {
-                    s.noslip_velocity[i] = if p.kind[i] == ParticleKind::Wall {
-                        s.new_velocity[i]
-                    } else {
-                        p.velocity[i]
-                    };
-                }
+            for i in 0..n_real {
+                s.noslip_velocity[i] = if p.kind[i] == ParticleKind::Wall {
+                    s.new_velocity[i]
+                } else {
+                    p.velocity[i]
+                };
             }
             // Ghost copies of the wall values (sources precede their ghosts).
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
@@ -496,9 +495,7 @@ impl<const D: usize> Simulation<D> {
                 p.pressure[g] = p.pressure[src];
                 p.density[g] = p.density[src];
                 s.sound_speed[g] = s.sound_speed[src];
-                if viscous {
-                    s.noslip_velocity[g] = r * s.noslip_velocity[src];
-                }
+                s.noslip_velocity[g] = r * s.noslip_velocity[src];
             }
         }
 
@@ -565,11 +562,69 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        // 7b. wall velocity at n+1/2 for the continuity equation: 2 u_w - u~^(n+1/2), u~ the
+        // Shepard average of the new fluid velocities (a fluid particle approaching a wall
+        // compresses as against its mirror image).
+        {
+            let p = &self.particles;
+            let grid = &self.grid;
+            let s = &mut self.scratch;
+            let v = &s.new_velocity;
+            fill_max(exec, &mut s.noslip_velocity[..n_real], 0.0, |w, out| {
+                if p.kind[w] != ParticleKind::Wall {
+                    return 0.0;
+                }
+                let xw = p.position[w];
+                let hw = p.smoothing_length[w];
+                let mut sum_w = 0.0;
+                let mut sum_u = SVector::<f64, D>::zeros();
+                grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
+                    let r2 = grid.separation(&xw, &p.position[f]).norm_squared();
+                    let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 {
+                        return;
+                    }
+                    let wgt = kernel.value_inv(r2.sqrt(), ih);
+                    sum_w += wgt;
+                    sum_u += v[f] * wgt;
+                });
+                *out = if sum_w > 0.0 {
+                    p.velocity[w] * 2.0 - sum_u / sum_w
+                } else {
+                    p.velocity[w]
+                };
+                0.0
+            });
+            for w in 0..n_real {
+                if p.kind[w] == ParticleKind::Wall {
+                    s.new_velocity[w] = s.noslip_velocity[w];
+                }
+            }
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let src = src as usize;
+                if p.kind[src] == ParticleKind::Wall {
+                    let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                    s.new_velocity[n_real + g] = r * s.new_velocity[src];
+                }
+            }
+        }
+
         // 8. continuity (eq 23), XSPH (eq 26), positions (eq 25).
         if self.config.xsph_epsilon > 0.0 {
             self.continuity_pass::<K, true>(kernel, n_real, dt, uniform_ih);
         } else {
             self.continuity_pass::<K, false>(kernel, n_real, dt, uniform_ih);
+        }
+
+        // Walls keep their prescribed velocity.
+        {
+            let p = &self.particles;
+            let s = &mut self.scratch;
+            for w in 0..n_real {
+                if p.kind[w] == ParticleKind::Wall {
+                    s.new_velocity[w] = p.velocity[w];
+                }
+            }
         }
 
         // 9. checks before commit.
