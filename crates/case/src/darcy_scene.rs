@@ -69,7 +69,8 @@ fn outline_with_gates(
             if outline.iter().any(|q| segment_distance(*p, *q, *q) <= tol) {
                 continue;
             }
-            let edge = (0..n).find(|&i| segment_distance(*p, outline[i], outline[(i + 1) % n]) <= tol);
+            let edge =
+                (0..n).find(|&i| segment_distance(*p, outline[i], outline[(i + 1) % n]) <= tol);
             match edge {
                 Some(i) => outline.insert(i + 1, *p),
                 None => {
@@ -104,33 +105,69 @@ pub fn build_darcy(
     let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     let mesh_size = ds.mesh_size.unwrap_or(scale / 100.0);
     if !(mesh_size.is_finite() && mesh_size > 0.0) {
-        return Err(d.invalid("darcy.mesh_size", format!("expected a positive size in m, found {mesh_size}")));
+        return Err(d.invalid(
+            "darcy.mesh_size",
+            format!("expected a positive size in m, found {mesh_size}"),
+        ));
     }
     if scale / mesh_size > 5000.0 {
         return Err(d.invalid("darcy.mesh_size", format!("{mesh_size} m gives more than 5000 elements along the mould ({scale} m): coarsen it")));
     }
     if !(ds.fill_tolerance.is_finite() && (0.0..0.5).contains(&ds.fill_tolerance)) {
-        return Err(d.invalid("darcy.fill_tolerance", format!("expected a fraction in [0, 0.5), found {}", ds.fill_tolerance)));
+        return Err(d.invalid(
+            "darcy.fill_tolerance",
+            format!(
+                "expected a fraction in [0, 0.5), found {}",
+                ds.fill_tolerance
+            ),
+        ));
     }
     if !(ds.front_courant.is_finite() && (0.0..=1.0).contains(&ds.front_courant)) {
-        return Err(d.invalid("darcy.front_courant", format!("expected a value in [0, 1], found {}", ds.front_courant)));
+        return Err(d.invalid(
+            "darcy.front_courant",
+            format!("expected a value in [0, 1], found {}", ds.front_courant),
+        ));
     }
     let mut segments: Vec<(String, [[f64; 2]; 2])> = Vec::new();
+    // Ports become holes of the mesh; their boundary nodes are the gate.
+    let mut mould = mould.clone();
+    let mut ports: Vec<(String, crate::mould::PortSection)> = Vec::new();
     for (i, g) in deck.inlet.iter().enumerate() {
-        segments.push((format!("inlet[{i}] ({})", g.name), g.segment));
+        let key = format!("inlet[{i}] ({})", g.name);
+        g.validate_geometry().map_err(|e| d.invalid(&key, e))?;
+        if let Some(seg) = g.segment {
+            segments.push((key, seg));
+        } else if let Some(p) = g.port {
+            if !mould.in_cavity(p.center) {
+                return Err(d.invalid(
+                    &format!("{key}.port"),
+                    format!("the port centre {:?} is not inside the cavity", p.center),
+                ));
+            }
+            mould.inserts.push(crate::geometry::Shape::Circle {
+                center: p.center,
+                radius: p.radius,
+            });
+            ports.push((key, p));
+        }
     }
+    let mould = &mould;
     for (i, v) in deck.vent.iter().enumerate() {
         segments.push((format!("vent[{i}] ({})", v.name), v.segment));
     }
     let thickness = mould.thickness;
     let is_box = mould.outline.len() == 4
-        && mould.outline.iter().all(|p| {
-            (p[0] == lo[0] || p[0] == hi[0]) && (p[1] == lo[1] || p[1] == hi[1])
-        });
+        && mould
+            .outline
+            .iter()
+            .all(|p| (p[0] == lo[0] || p[0] == hi[0]) && (p[1] == lo[1] || p[1] == hi[1]));
     let mut mesh: Mesh = match ds.element.as_str() {
         "quad" => {
             if !is_box || !mould.inserts.is_empty() {
-                return Err(d.invalid("darcy.element", "\"quad\" meshes a box outline without inserts; use \"tri\" for this mould"));
+                return Err(d.invalid(
+                    "darcy.element",
+                    "\"quad\" meshes a box outline without inserts; use \"tri\" for this mould",
+                ));
             }
             let (lx, ly) = (hi[0] - lo[0], hi[1] - lo[1]);
             let nx = ((lx / mesh_size).round() as usize).max(1);
@@ -164,7 +201,10 @@ pub fn build_darcy(
                 .map_err(|e| d.invalid("mould", format!("meshing failed: {e}")))?
         }
         other => {
-            return Err(d.invalid("darcy.element", format!("expected \"tri\" or \"quad\", found \"{other}\"")))
+            return Err(d.invalid(
+                "darcy.element",
+                format!("expected \"tri\" or \"quad\", found \"{other}\""),
+            ))
         }
     };
     // Gate and vent node sets: outline nodes on each segment.
@@ -178,7 +218,29 @@ pub fn build_darcy(
             .map(|(i, _)| i)
             .collect();
         if nodes.is_empty() {
-            return Err(d.invalid(&format!("{key}.segment"), "no mesh node lies on this segment: is it on the mould outline?"));
+            return Err(d.invalid(
+                &format!("{key}.segment"),
+                "no mesh node lies on this segment: is it on the mould outline?",
+            ));
+        }
+        mesh.node_sets.insert(set_name(key), nodes);
+    }
+    for (key, p) in &ports {
+        let nodes: Vec<usize> = mesh
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| {
+                ((q[0] - p.center[0]).powi(2) + (q[1] - p.center[1]).powi(2)).sqrt()
+                    <= p.radius * (1.0 + 1e-9)
+            })
+            .map(|(i, _)| i)
+            .collect();
+        if nodes.is_empty() {
+            return Err(d.invalid(
+                &format!("{key}.port"),
+                "no mesh node lies on the port circle",
+            ));
         }
         mesh.node_sets.insert(set_name(key), nodes);
     }
@@ -203,7 +265,8 @@ pub fn build_darcy(
             c[0] += mesh.nodes[n][0] / nodes.len() as f64;
             c[1] += mesh.nodes[n][1] / nodes.len() as f64;
         }
-        let found = crate::mould::preform_at(&deck.preform, &c).map_err(|(k, m)| d.invalid(&k, m))?;
+        let found =
+            crate::mould::preform_at(&deck.preform, &c).map_err(|(k, m)| d.invalid(&k, m))?;
         match found {
             Some(i) => {
                 permeability.push(tensors[i]);
@@ -226,7 +289,10 @@ pub fn build_darcy(
     }
     let viscosity = deck.fluid.viscosity;
     if !(viscosity.is_finite() && viscosity > 0.0) {
-        return Err(d.invalid("fluid.viscosity", format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}")));
+        return Err(d.invalid(
+            "fluid.viscosity",
+            format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}"),
+        ));
     }
     let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
     problem.permeability = permeability;
@@ -249,14 +315,23 @@ pub fn build_darcy(
         inlet.open_time = g.open;
         inlet.close_time = g.close.unwrap_or(f64::INFINITY);
         if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
-            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+            return Err(d.invalid(
+                &key,
+                format!(
+                    "expected 0 <= open < close in s, found open = {}, close = {:?}",
+                    g.open, g.close
+                ),
+            ));
         }
         inlet_names.push(g.name.clone());
     }
     for (i, v) in deck.vent.iter().enumerate() {
         let key = format!("vent[{i}] ({})", v.name);
         if !v.pressure.is_finite() {
-            return Err(d.invalid(&format!("{key}.pressure"), "expected a finite pressure in Pa"));
+            return Err(d.invalid(
+                &format!("{key}.pressure"),
+                "expected a finite pressure in Pa",
+            ));
         }
         problem
             .add_vent(&set_name(&key), v.pressure)

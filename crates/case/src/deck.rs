@@ -42,6 +42,19 @@ pub struct Deck {
     pub boundaries: BoundariesSection,
     #[serde(default)]
     pub output: OutputSection,
+    /// `[mould]`: the cavity of a filling case (see [`crate::mould`]).
+    pub mould: Option<crate::mould::MouldSection>,
+    /// `[[preform]]`: fibre preforms (porosity, permeability).
+    #[serde(default)]
+    pub preform: Vec<crate::mould::PreformSection>,
+    /// `[[inlet]]`: injection gates.
+    #[serde(default)]
+    pub inlet: Vec<crate::mould::InletSection>,
+    /// `[[vent]]`: air vents.
+    #[serde(default)]
+    pub vent: Vec<crate::mould::VentSection>,
+    /// `[darcy]`: controls of the Darcy CV/FE filling solver.
+    pub darcy: Option<crate::mould::DarcySection>,
 }
 
 /// `[case]`: what is simulated.
@@ -69,10 +82,22 @@ pub enum KernelName {
     WendlandC2,
 }
 
+/// The solver of a deck.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverMethod {
+    #[default]
+    Sph,
+    Darcy,
+}
+
 /// `[solver]`: numerical controls of the particle solver.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSection {
+    /// Which solver runs the deck: `sph` (particles, default) or `darcy` (Eulerian CV/FE filling;
+    /// needs the [mould] sections).
+    pub method: SolverMethod,
     /// Initial particle spacing, m (required).
     pub dp: Option<f64>,
     /// Smoothing length over spacing, h = h_factor * dp (dimensionless).
@@ -101,6 +126,7 @@ pub struct SolverSection {
 impl Default for SolverSection {
     fn default() -> Self {
         SolverSection {
+            method: SolverMethod::Sph,
             dp: None,
             h_factor: 1.3,
             kernel: KernelName::CubicSpline,
@@ -309,6 +335,9 @@ pub struct OutputSection {
     pub frame_interval: Option<f64>,
     /// Simulated time between history.csv lines, s. Default frame_interval / 10.
     pub history_interval: Option<f64>,
+    /// Spacing of the background grid of fill-time maps (filling decks), m. Default: the larger
+    /// mould side / 200.
+    pub fill_map_spacing: Option<f64>,
 }
 
 /// A deck read from a file, with the overrides applied, and its canonical text.
@@ -429,7 +458,7 @@ pub fn parse(path: &Path, text: &str, overrides: &[String]) -> Result<LoadedDeck
 
 /// Sections that must be tables when present. (serde fills a struct from an array too, in
 /// field order: `output = []` or `solver = [0.01]` would otherwise be accepted.)
-const TABLES: [&str; 8] = [
+const TABLES: [&str; 10] = [
     "case",
     "solver",
     "fluid",
@@ -438,10 +467,19 @@ const TABLES: [&str; 8] = [
     "boundaries",
     "boundaries.domain",
     "output",
+    "mould",
+    "darcy",
 ];
 
 /// Arrays whose elements must be tables.
-const TABLE_ARRAYS: [&str; 3] = ["region", "boundaries.periodic", "boundaries.mirror"];
+const TABLE_ARRAYS: [&str; 6] = [
+    "region",
+    "boundaries.periodic",
+    "boundaries.mirror",
+    "preform",
+    "inlet",
+    "vent",
+];
 
 fn type_name(v: &toml::Value) -> &'static str {
     match v {
@@ -540,13 +578,22 @@ fn schema_error(table: &toml::Table, e: &toml::de::Error) -> (String, String) {
         .to_string();
     let mut message = e.message().trim_end().to_string();
     type Check = fn(toml::Value) -> Result<(), toml::de::Error>;
-    let arrays: [(&str, Check); 3] = [
+    let arrays: [(&str, Check); 6] = [
         ("region", |v| RegionSection::deserialize(v).map(drop)),
         ("boundaries.periodic", |v| {
             PeriodicSection::deserialize(v).map(drop)
         }),
         ("boundaries.mirror", |v| {
             MirrorSection::deserialize(v).map(drop)
+        }),
+        ("preform", |v| {
+            crate::mould::PreformSection::deserialize(v).map(drop)
+        }),
+        ("inlet", |v| {
+            crate::mould::InletSection::deserialize(v).map(drop)
+        }),
+        ("vent", |v| {
+            crate::mould::VentSection::deserialize(v).map(drop)
         }),
     ];
     for (array_key, check) in arrays {

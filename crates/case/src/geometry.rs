@@ -442,4 +442,125 @@ mod tests {
         .validate(2)
         .is_err());
     }
+
+    #[test]
+    fn wrong_length_points_are_outside_not_a_panic() {
+        let shapes = [
+            Shape::Box {
+                min: vec![0.0, 0.0],
+                max: vec![1.0, 1.0],
+            },
+            Shape::Polygon {
+                points: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            },
+            Shape::Polygon { points: vec![] },
+            Shape::Circle {
+                center: [0.0, 0.0],
+                radius: 1.0,
+            },
+            Shape::Sphere {
+                center: [0.0, 0.0, 0.0],
+                radius: 1.0,
+            },
+            Shape::Cylinder {
+                start: [0.0, 0.0, 0.0],
+                end: [0.0, 0.0, 0.0],
+                radius: 1.0,
+            },
+            Shape::Intersection { shapes: vec![] },
+        ];
+        for s in &shapes {
+            for p in [&[][..], &[0.1][..], &[0.1, 0.1, 0.1, 0.1][..]] {
+                assert!(!s.contains(p), "{s:?} contains {p:?}");
+            }
+            // Bounding boxes always have the asked-for length.
+            for dim in 0..4 {
+                let (lo, hi) = s.bounding_box(dim);
+                assert_eq!((lo.len(), hi.len()), (dim, dim));
+            }
+        }
+        let (lo, hi) = Shape::Intersection { shapes: vec![] }.bounding_box(2);
+        assert!(lo[0] > hi[0], "an empty intersection has an empty box");
+    }
+
+    #[test]
+    fn degenerate_polygons_are_errors_and_good_ones_are_not() {
+        let poly = |p: &[[f64; 2]]| Shape::Polygon { points: p.to_vec() };
+        // Collinear (exactly and with round-off), repeated, self-cancelling bow tie.
+        for bad in [
+            poly(&[[0.0, 0.0], [1.0, 1.0], [3.0, 3.0]]),
+            poly(&[[0.1, 0.2], [0.3, 0.6], [0.7, 1.4]]),
+            poly(&[[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]),
+            poly(&[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]),
+            poly(&[[0.0, 0.0], [1.0, 0.0]]),
+        ] {
+            let e = bad.validate(2).unwrap_err();
+            assert_eq!(e.path, ".points", "{e}");
+        }
+        let e = poly(&[[0.0, 0.0], [1.0, 0.0], [f64::NAN, 1.0]])
+            .validate(2)
+            .unwrap_err();
+        assert_eq!(e.path, ".points[2]");
+        // A small triangle far from the origin keeps its area (shoelace about the first vertex).
+        let far = poly(&[[1e6, 1e6], [1e6 + 1e-3, 1e6], [1e6, 1e6 + 1e-3]]);
+        far.validate(2).unwrap();
+        assert!(
+            (polygon_area(&[[1e6, 1e6], [1e6 + 1e-3, 1e6], [1e6, 1e6 + 1e-3]]) - 5e-7).abs()
+                < 1e-12
+        );
+    }
+
+    #[test]
+    fn polygon_with_many_points_is_a_fine_circle() {
+        // 1e5 vertices on the unit circle: the even-odd test agrees with the disc.
+        let n = 100_000;
+        let points: Vec<[f64; 2]> = (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / n as f64;
+                [a.cos(), a.sin()]
+            })
+            .collect();
+        let area = polygon_area(&points);
+        assert!((area - std::f64::consts::PI).abs() < 1e-8, "{area}");
+        let p = Shape::Polygon { points };
+        p.validate(2).unwrap();
+        for (x, y, inside) in [
+            (0.0, 0.0, true),
+            (0.7, 0.7, true),
+            (0.71, 0.71, false),
+            (-0.999, 0.0, true),
+            (1.001, 0.0, false),
+        ] {
+            assert_eq!(p.contains(&[x, y]), inside, "({x}, {y})");
+        }
+    }
+
+    #[test]
+    fn nested_shape_errors_carry_their_path() {
+        let s = Shape::Difference {
+            base: Box::new(Shape::Box {
+                min: vec![0.0, 0.0],
+                max: vec![1.0, 1.0],
+            }),
+            minus: vec![Shape::Union {
+                shapes: vec![
+                    Shape::Circle {
+                        center: [0.0, 0.0],
+                        radius: 0.1,
+                    },
+                    Shape::Circle {
+                        center: [0.0, f64::INFINITY],
+                        radius: 0.1,
+                    },
+                ],
+            }],
+        };
+        let e = s.validate(2).unwrap_err();
+        assert_eq!(e.path, ".minus[0].shapes[1].center");
+        assert!(
+            e.to_string()
+                .starts_with("minus[0].shapes[1].center: expected finite"),
+            "{e}"
+        );
+    }
 }

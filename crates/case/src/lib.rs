@@ -5,8 +5,10 @@
 //! here panics on a bad deck: every problem is a [`DeckError`] naming the file and the key (or
 //! the line and column of a TOML syntax error).
 
+pub mod darcy_scene;
 pub mod deck;
 pub mod geometry;
+pub mod mould;
 pub mod scene;
 
 pub use deck::{load, parse, parse_bytes, DeckError, LoadedDeck};

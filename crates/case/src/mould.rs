@@ -52,7 +52,10 @@ fn one() -> f64 {
 /// counter-clockwise) and across it `{ k1 = 4e-9, k2 = 1e-9, angle = 30.0 }` (2D); components
 /// `{ kxx, kyy, kxy }` (2D) with `kzz, kxz, kyz` in 3D.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(untagged, expecting = "a permeability table: { k = .. } (isotropic), { k1 = .., k2 = .., angle = .. } (principal, degrees) or { kxx = .., kyy = .., kxy = .. } (components), all in m^2")]
+#[serde(
+    untagged,
+    expecting = "a permeability table: { k = .. } (isotropic), { k1 = .., k2 = .., angle = .. } (principal, degrees) or { kxx = .., kyy = .., kxy = .. } (components), all in m^2"
+)]
 pub enum PermeabilitySpec {
     Isotropic(IsotropicK),
     Principal(PrincipalK),
@@ -95,9 +98,11 @@ impl PermeabilitySpec {
     /// positive definite in `dim` dimensions.
     pub fn tensor(&self, dim: usize) -> Result<[[f64; 3]; 3], String> {
         let k = match *self {
-            PermeabilitySpec::Isotropic(IsotropicK { k }) => {
-                [[k, 0.0, 0.0], [0.0, k, 0.0], [0.0, 0.0, if dim == 3 { k } else { 0.0 }]]
-            }
+            PermeabilitySpec::Isotropic(IsotropicK { k }) => [
+                [k, 0.0, 0.0],
+                [0.0, k, 0.0],
+                [0.0, 0.0, if dim == 3 { k } else { 0.0 }],
+            ],
             PermeabilitySpec::Principal(PrincipalK { k1, k2, angle }) => {
                 if dim != 2 {
                     return Err("principal values with one angle are for 2D decks; give components kxx ... kyz in 3D".into());
@@ -124,7 +129,9 @@ impl PermeabilitySpec {
             }) => {
                 if dim == 2 {
                     if kzz.is_some() || kxz != 0.0 || kyz != 0.0 {
-                        return Err("kzz, kxz, kyz are 3D components; a 2D deck gives kxx, kyy, kxy".into());
+                        return Err(
+                            "kzz, kxz, kyz are 3D components; a 2D deck gives kxx, kyy, kxy".into(),
+                        );
                     }
                     [[kxx, kxy, 0.0], [kxy, kyy, 0.0], [0.0, 0.0, 0.0]]
                 } else {
@@ -141,7 +148,9 @@ impl PermeabilitySpec {
 /// Symmetric positive definite check by the eigenvalues of the leading `dim` block.
 pub fn check_spd(k: &[[f64; 3]; 3], dim: usize) -> Result<(), String> {
     if k.iter().flatten().any(|x| !x.is_finite()) {
-        return Err(format!("permeability components must be finite, found {k:?}"));
+        return Err(format!(
+            "permeability components must be finite, found {k:?}"
+        ));
     }
     let eig: Vec<f64> = if dim == 2 {
         let m = nalgebra::Matrix2::new(k[0][0], k[0][1], k[1][0], k[1][1]);
@@ -175,7 +184,10 @@ pub struct PreformSection {
 
 /// The preform containing `p`: the highest priority wins; two overlapping preforms of equal
 /// priority are an error naming both.
-pub fn preform_at(preforms: &[PreformSection], p: &[f64]) -> Result<Option<usize>, (String, String)> {
+pub fn preform_at(
+    preforms: &[PreformSection],
+    p: &[f64],
+) -> Result<Option<usize>, (String, String)> {
     let mut best: Option<(usize, i32)> = None;
     for (i, f) in preforms.iter().enumerate() {
         if !f.shape.contains(p) {
@@ -202,8 +214,10 @@ pub fn preform_at(preforms: &[PreformSection], p: &[f64]) -> Result<Option<usize
 #[serde(deny_unknown_fields)]
 pub struct InletSection {
     pub name: String,
-    /// The gate: a segment on the outline, m.
-    pub segment: [[f64; 2]; 2],
+    /// A gate on the outline: a segment, m.
+    pub segment: Option<[[f64; 2]; 2]>,
+    /// A central injection port: a circle of the cavity, m (its inside is not cavity).
+    pub port: Option<PortSection>,
     /// Inflow speed normal to the gate, m/s (superficial speed at the gate).
     pub velocity: Option<f64>,
     /// Volume flow rate, m^3/s (divided by the mould thickness in 2D).
@@ -217,6 +231,14 @@ pub struct InletSection {
     pub close: Option<f64>,
 }
 
+/// `port = { center = [x, y], radius = r0 }`: a circular injection port, m.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PortSection {
+    pub center: [f64; 2],
+    pub radius: f64,
+}
+
 /// What an inlet imposes, after validation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum InletDrive {
@@ -227,18 +249,48 @@ pub enum InletDrive {
 }
 
 impl InletSection {
-    /// Gate length, m.
+    /// Gate length (segment) or port circumference, m.
     pub fn width(&self) -> f64 {
-        let [a, b] = self.segment;
-        ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
+        match (self.segment, self.port) {
+            (Some([a, b]), _) => ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt(),
+            (None, Some(p)) => 2.0 * std::f64::consts::PI * p.radius,
+            (None, None) => 0.0,
+        }
+    }
+
+    /// Checks that exactly one of `segment` / `port` is given, with sane values.
+    pub fn validate_geometry(&self) -> Result<(), String> {
+        match (self.segment, self.port) {
+            (Some(seg), None) => {
+                if seg.iter().flatten().any(|x| !x.is_finite()) {
+                    return Err(format!("segment: expected finite coordinates in m, found {seg:?}"));
+                }
+                if self.width() <= 0.0 {
+                    return Err("segment: the two end points coincide".into());
+                }
+                Ok(())
+            }
+            (None, Some(p)) => {
+                if p.center.iter().any(|x| !x.is_finite()) || !(p.radius.is_finite() && p.radius > 0.0) {
+                    return Err(format!("port: expected a finite center and a positive radius in m, found {p:?}"));
+                }
+                Ok(())
+            }
+            _ => Err("expected exactly one of segment (a gate on the outline) or port (a circular injection port)".into()),
+        }
     }
 
     /// The drive as a flow rate (m^3/s) or pressure, given the mould thickness (m).
     pub fn drive(&self, thickness: f64) -> Result<InletDrive, String> {
-        let given = [self.velocity.is_some(), self.flow_rate.is_some(), self.pressure.is_some()]
-            .iter()
-            .filter(|x| **x)
-            .count();
+        self.validate_geometry()?;
+        let given = [
+            self.velocity.is_some(),
+            self.flow_rate.is_some(),
+            self.pressure.is_some(),
+        ]
+        .iter()
+        .filter(|x| **x)
+        .count();
         if given != 1 {
             return Err(format!(
                 "expected exactly one of velocity (m/s), flow_rate (m^3/s) or pressure (Pa), found {given}"
@@ -246,19 +298,25 @@ impl InletSection {
         }
         if let Some(v) = self.velocity {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("velocity: expected a positive speed in m/s, found {v}"));
+                return Err(format!(
+                    "velocity: expected a positive speed in m/s, found {v}"
+                ));
             }
             return Ok(InletDrive::FlowRate(v * self.width() * thickness));
         }
         if let Some(q) = self.flow_rate {
             if !(q.is_finite() && q > 0.0) {
-                return Err(format!("flow_rate: expected a positive rate in m^3/s, found {q}"));
+                return Err(format!(
+                    "flow_rate: expected a positive rate in m^3/s, found {q}"
+                ));
             }
             return Ok(InletDrive::FlowRate(q));
         }
         let p = self.pressure.unwrap_or(f64::NAN);
         if !(p.is_finite() && p > 0.0) {
-            return Err(format!("pressure: expected a positive gauge pressure in Pa, found {p}"));
+            return Err(format!(
+                "pressure: expected a positive gauge pressure in Pa, found {p}"
+            ));
         }
         Ok(InletDrive::Pressure(p))
     }
@@ -323,17 +381,23 @@ impl MouldSection {
         let outline = Shape::Polygon {
             points: self.outline.clone(),
         };
-        outline
-            .validate(2)
-            .map_err(|ShapeError(e)| ("mould.outline".to_string(), e))?;
+        outline.validate(2).map_err(|e: ShapeError| {
+            (
+                format!("mould.outline{}", e.path.trim_start_matches(".points")),
+                e.message,
+            )
+        })?;
         for (i, s) in self.inserts.iter().enumerate() {
             s.validate(2)
-                .map_err(|ShapeError(e)| (format!("mould.inserts[{i}]"), e))?;
+                .map_err(|e: ShapeError| (format!("mould.inserts[{i}]{}", e.path), e.message))?;
         }
         if !(self.thickness.is_finite() && self.thickness > 0.0) {
             return Err((
                 "mould.thickness".into(),
-                format!("expected a positive thickness in m, found {}", self.thickness),
+                format!(
+                    "expected a positive thickness in m, found {}",
+                    self.thickness
+                ),
             ));
         }
         if let Some(t) = self.wall_thickness {
@@ -450,7 +514,11 @@ mod tests {
         // The same tensor from its principal values.
         let m = nalgebra::Matrix2::new(a[0][0], a[0][1], a[1][0], a[1][1]);
         let e = m.symmetric_eigen();
-        let (i1, i2) = if e.eigenvalues[0] > e.eigenvalues[1] { (0, 1) } else { (1, 0) };
+        let (i1, i2) = if e.eigenvalues[0] > e.eigenvalues[1] {
+            (0, 1)
+        } else {
+            (1, 0)
+        };
         let v = e.eigenvectors.column(i1);
         let angle = v[1].atan2(v[0]).to_degrees();
         let b = PermeabilitySpec::Principal(PrincipalK {
@@ -480,21 +548,27 @@ mod tests {
         .tensor(2)
         .unwrap_err();
         assert!(e.contains("not positive definite"), "{e}");
-        assert!(PermeabilitySpec::Isotropic(IsotropicK { k: -1.0 }).tensor(2).is_err());
+        assert!(PermeabilitySpec::Isotropic(IsotropicK { k: -1.0 })
+            .tensor(2)
+            .is_err());
     }
 
     #[test]
     fn inlet_drive() {
         let i = InletSection {
             name: "g".into(),
-            segment: [[0.0, 0.0], [0.0, 0.02]],
+            segment: Some([[0.0, 0.0], [0.0, 0.02]]),
+            port: None,
             velocity: Some(0.05),
             flow_rate: None,
             pressure: None,
             open: 0.0,
             close: None,
         };
-        assert_eq!(i.drive(0.004).unwrap(), InletDrive::FlowRate(0.05 * 0.02 * 0.004));
+        assert_eq!(
+            i.drive(0.004).unwrap(),
+            InletDrive::FlowRate(0.05 * 0.02 * 0.004)
+        );
         let mut j = i.clone();
         j.pressure = Some(1e5);
         assert!(j.drive(1.0).is_err());

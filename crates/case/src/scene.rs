@@ -85,6 +85,7 @@ pub struct SphScene<const D: usize> {
 pub enum Scene {
     Sph2(SphScene<2>),
     Sph3(SphScene<3>),
+    Darcy(Box<crate::darcy_scene::DarcyScene>),
 }
 
 impl Scene {
@@ -92,6 +93,7 @@ impl Scene {
         match self {
             Scene::Sph2(s) => &s.name,
             Scene::Sph3(s) => &s.name,
+            Scene::Darcy(s) => &s.name,
         }
     }
 }
@@ -163,11 +165,95 @@ pub fn build(d: &LoadedDeck) -> Result<Scene, DeckError> {
 /// against [`MAX_LATTICE_POINTS`] and `opts.memory_limit_bytes` before any particle is
 /// allocated.
 pub fn build_with(d: &LoadedDeck, opts: &BuildOptions) -> Result<Scene, DeckError> {
+    if d.deck.solver.method == crate::deck::SolverMethod::Darcy {
+        return build_darcy_scene(d).map(|s| Scene::Darcy(Box::new(s)));
+    }
+    if d.deck.mould.is_some() {
+        return Err(d.invalid(
+            "solver.method",
+            "this build runs mould-filling decks ([mould], [[preform]], [[inlet]]) with the Darcy solver only: set solver.method = \"darcy\" (SPH filling is being added)",
+        ));
+    }
     match d.deck.case.dimension {
         2 => Ok(Scene::Sph2(build_sph::<2>(d, opts)?)),
         3 => Ok(Scene::Sph3(build_sph::<3>(d, opts)?)),
         n => Err(d.invalid("case.dimension", format!("expected 2 or 3, found {n}"))),
     }
+}
+
+/// Output folder, frame and history cadence of any deck.
+pub fn output_settings(d: &LoadedDeck) -> Result<OutputSettings, DeckError> {
+    let deck = &d.deck;
+    positive(d, "case.end_time", deck.case.end_time, "s")?;
+    let frame_interval = deck
+        .output
+        .frame_interval
+        .unwrap_or(deck.case.end_time / 50.0);
+    positive(d, "output.frame_interval", frame_interval, "s")?;
+    let history_interval = deck
+        .output
+        .history_interval
+        .unwrap_or(frame_interval / 10.0);
+    positive(d, "output.history_interval", history_interval, "s")?;
+    if let Some(dir) = &deck.output.dir {
+        if dir.trim().is_empty() || dir.contains('\0') {
+            return Err(d.invalid("output.dir", format!("expected a folder path, found {dir:?}")));
+        }
+    }
+    if !path_safe(&deck.case.name) {
+        return Err(d.invalid(
+            "case.name",
+            format!("expected a plain name usable as a folder, found {:?}", deck.case.name),
+        ));
+    }
+    let dir = deck
+        .output
+        .dir
+        .clone()
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::Path::new("out").join(&deck.case.name));
+    Ok(OutputSettings {
+        dir,
+        frame_interval,
+        history_interval,
+    })
+}
+
+/// The Darcy filling scene of a deck with `solver.method = "darcy"`.
+fn build_darcy_scene(d: &LoadedDeck) -> Result<crate::darcy_scene::DarcyScene, DeckError> {
+    let deck = &d.deck;
+    let output = output_settings(d)?;
+    let mould = deck.mould.as_ref().ok_or_else(|| {
+        d.invalid(
+            "mould",
+            "the Darcy solver needs a [mould] section (outline, inserts, thickness)",
+        )
+    })?;
+    mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
+    for (i, p) in deck.preform.iter().enumerate() {
+        let key = format!("preform[{i}] ({})", p.name);
+        p.shape
+            .validate(2)
+            .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
+        if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
+            return Err(d.invalid(
+                &format!("{key}.porosity"),
+                format!("expected a porosity in (0, 1], found {}", p.porosity),
+            ));
+        }
+    }
+    let (lo, hi) = crate::darcy_scene::bbox(&mould.outline);
+    let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let spacing = deck.output.fill_map_spacing.unwrap_or(scale / 200.0);
+    positive(d, "output.fill_map_spacing", spacing, "m")?;
+    if scale / spacing > 4000.0 {
+        return Err(d.invalid(
+            "output.fill_map_spacing",
+            format!("{spacing} m gives more than 4000 grid nodes along the mould: coarsen it"),
+        ));
+    }
+    let grid = crate::darcy_scene::FillGrid::over(&mould.outline, spacing);
+    crate::darcy_scene::build_darcy(d, mould, output, grid)
 }
 
 /// Number of lattice points in the bounding box of all regions (an upper bound on the particle

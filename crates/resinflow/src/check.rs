@@ -7,10 +7,7 @@ use std::process::ExitCode;
 
 /// Bytes of memory available on this machine (MemAvailable), if known.
 pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    case::scene::available_memory()
 }
 
 /// What `check` prints and `run` needs to decide whether to start.
@@ -88,6 +85,26 @@ pub fn summarise(scene: Scene) -> Result<(SceneSummary, Scene), String> {
     match scene {
         Scene::Sph2(s) => with_dt(s).map(|(a, b)| (a, Scene::Sph2(b))),
         Scene::Sph3(s) => with_dt(s).map(|(a, b)| (a, Scene::Sph3(b))),
+        Scene::Darcy(s) => {
+            let m = &s.problem.mesh;
+            let mut lines = vec![
+                format!("case        {} (2D Darcy CV/FE filling)", s.name),
+                format!("mesh        {} nodes, {} elements, size {:.4e} m", m.nodes.len(), m.elements.len(), s.mesh_size),
+            ];
+            for i in &s.problem.inlets {
+                lines.push(format!("  inlet     {:<20} {} nodes, {:?}, open {} s .. {} s", i.name, i.nodes.len(), i.condition, i.open_time, i.close_time));
+            }
+            for v in &s.problem.vents {
+                lines.push(format!("  vent      {:<20} {} nodes, {} Pa", v.name, v.nodes.len(), v.pressure));
+            }
+            lines.push(format!("fluid       mu = {} Pa s", s.problem.viscosity));
+            lines.push(format!("fill map    {} x {} nodes, spacing {:.4e} m", s.fill_grid.nx, s.fill_grid.ny, s.fill_grid.spacing));
+            lines.push(format!("end time    {} s; frames every {} s", s.end_time, s.output.frame_interval));
+            // CV/FE: sparse factor of at most the node count; a generous estimate.
+            let memory = m.nodes.len() as f64 * 2000.0;
+            lines.push(format!("memory      about {:.1} MiB", memory / 1048576.0));
+            Ok((SceneSummary { lines, memory_bytes: memory }, Scene::Darcy(s)))
+        }
     }
 }
 
@@ -113,7 +130,11 @@ pub fn main(deck: &Path, set: &[String], force: bool) -> ExitCode {
             return ExitCode::from(EXIT_INPUT);
         }
     };
-    let scene = match case::build(&loaded) {
+    let options = case::scene::BuildOptions {
+        force,
+        ..case::scene::BuildOptions::machine()
+    };
+    let scene = match case::scene::build_with(&loaded, &options) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

@@ -10,6 +10,9 @@ macro_rules! out {
 pub(crate) use out;
 
 mod check;
+mod compare;
+mod filling;
+mod run_darcy;
 mod run;
 mod validate;
 
@@ -63,6 +66,18 @@ enum Command {
         #[arg(long)]
         list: bool,
     },
+    /// Compare two filling runs of the same mould (e.g. SPH vs Darcy): fill-time maps, fronts,
+    /// injection pressure.
+    Compare {
+        run_a: PathBuf,
+        run_b: PathBuf,
+        /// Times (s) at which the fronts are overlaid, comma separated.
+        #[arg(long, value_delimiter = ',')]
+        times: Vec<f64>,
+        /// Fronts "disagree" where fill times differ by more than this fraction of the fill time.
+        #[arg(long, default_value_t = 0.05)]
+        threshold: f64,
+    },
     /// Throughput benchmarks on this machine.
     Bench {
         /// Smaller sizes only.
@@ -84,6 +99,12 @@ fn main() -> ExitCode {
         } => run::main(&deck, &set, force, out),
         Command::Check { deck, set, force } => check::main(&deck, &set, force),
         Command::Validate { quick, name, list } => validate::main(quick, name.as_deref(), list),
+        Command::Compare {
+            run_a,
+            run_b,
+            times,
+            threshold,
+        } => compare::main(&run_a, &run_b, &times, threshold),
         Command::Bench { quick, name } => validate::bench(quick, name.as_deref()),
     }
 }

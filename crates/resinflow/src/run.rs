@@ -29,7 +29,11 @@ pub fn main(deck: &Path, set: &[String], force: bool, out: Option<PathBuf>) -> E
             return ExitCode::from(EXIT_INPUT);
         }
     };
-    let scene = match case::build(&loaded) {
+    let options = case::scene::BuildOptions {
+        force,
+        ..case::scene::BuildOptions::machine()
+    };
+    let scene = match case::scene::build_with(&loaded, &options) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -53,6 +57,7 @@ pub fn main(deck: &Path, set: &[String], force: bool, out: Option<PathBuf>) -> E
     let result = match scene {
         Scene::Sph2(s) => run_sph(s, &loaded, out),
         Scene::Sph3(s) => run_sph(s, &loaded, out),
+        Scene::Darcy(s) => crate::run_darcy::run_darcy(*s, &loaded, out),
     };
     match result {
         Ok(dir) => {

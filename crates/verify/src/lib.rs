@@ -9,6 +9,7 @@ pub mod darcy_bench;
 mod contact_cases;
 mod darcy_cases;
 mod fem_cases;
+mod permeability_cases;
 mod porous_cases;
 mod sph_cases;
 pub mod sph_bench;
@@ -130,6 +131,7 @@ pub fn all_cases() -> Vec<Case> {
     cases.extend(darcy_cases::cases());
     cases.extend(fem_cases::cases());
     cases.extend(contact_cases::cases());
+    cases.extend(permeability_cases::cases());
     cases
 }
 

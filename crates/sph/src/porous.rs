@@ -1,0 +1,469 @@
+//! Porous media seen by the particles (paper sections 2.1, 3.3 and 4.2).
+//!
+//! A [`PorousMedium`] gives the porosity `phi` (fluid volume fraction, 0 < phi <= 1) and the
+//! inverse permeability tensor `K^-1` (1/m^2) at any point; open space is `phi = 1`,
+//! `K^-1 = 0`. The simulation samples the medium at every particle position each step
+//! (`Particles::porosity`, `Particles::inverse_permeability`) and uses them in the
+//! apparent-density equations 13-14 / 20-22.
+
+use crate::SphError;
+use nalgebra::{DMatrix, SMatrix, SVector};
+
+/// Porosity and inverse permeability at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PorousProperties<const D: usize> {
+    /// Porosity phi (fluid volume fraction), 0 < phi <= 1 (1 in open space).
+    pub porosity: f64,
+    /// Inverse permeability K^-1 (1/m^2), symmetric positive semi-definite; zero in open space.
+    pub inverse_permeability: SMatrix<f64, D, D>,
+}
+
+impl<const D: usize> PorousProperties<D> {
+    /// Open space: phi = 1, K^-1 = 0.
+    pub fn open() -> Self {
+        Self {
+            porosity: 1.0,
+            inverse_permeability: SMatrix::zeros(),
+        }
+    }
+
+    /// Properties from the porosity `phi` and the permeability tensor `K` (m^2), which must be
+    /// symmetric positive definite (the error lists its eigenvalues otherwise).
+    pub fn from_permeability(
+        porosity: f64,
+        permeability: SMatrix<f64, D, D>,
+    ) -> Result<Self, SphError> {
+        check_porosity(porosity)?;
+        if permeability.iter().any(|k| !k.is_finite()) {
+            return Err(SphError::InvalidConfig(format!(
+                "permeability must be finite, found {:?} m^2",
+                permeability.as_slice()
+            )));
+        }
+        let scale = permeability.abs().max();
+        let asym = (permeability - permeability.transpose()).abs().max();
+        if asym > 1e-12 * scale {
+            return Err(SphError::InvalidConfig(format!(
+                "permeability tensor must be symmetric, found K - K^T with largest entry {asym} m^2 (K = {:?} m^2, column-major)",
+                permeability.as_slice()
+            )));
+        }
+        let eig = eigenvalues(&permeability);
+        if eig.iter().any(|&l| l <= 0.0) || scale == 0.0 {
+            return Err(SphError::InvalidConfig(format!(
+                "permeability tensor must be positive definite, found eigenvalues {eig:?} m^2"
+            )));
+        }
+        let inverse = permeability.try_inverse().ok_or_else(|| {
+            SphError::InvalidConfig(format!(
+                "permeability tensor is singular (eigenvalues {eig:?} m^2)"
+            ))
+        })?;
+        Ok(Self {
+            porosity,
+            inverse_permeability: (inverse + inverse.transpose()) * 0.5,
+        })
+    }
+
+    /// Isotropic medium of permeability `k` (m^2).
+    pub fn isotropic(porosity: f64, permeability: f64) -> Result<Self, SphError> {
+        Self::from_permeability(porosity, SMatrix::identity() * permeability)
+    }
+
+    /// Properties from principal permeabilities `k_values` (m^2) and their orientation:
+    /// `K = R diag(k) R^T`. 2D: `angles = [theta]`, the angle (rad) of the first principal axis
+    /// from x, counter-clockwise. 3D: `angles = [a, b, c]`, intrinsic z-y-x Euler angles (rad),
+    /// `R = Rz(a) Ry(b) Rx(c)`; the columns of R are the principal axes.
+    pub fn principal(porosity: f64, k_values: [f64; D], angles: &[f64]) -> Result<Self, SphError> {
+        let r = rotation::<D>(angles)?;
+        let k = SMatrix::<f64, D, D>::from_diagonal(&SVector::from(k_values));
+        let kt = r * k * r.transpose();
+        Self::from_permeability(porosity, (kt + kt.transpose()) * 0.5)
+    }
+
+    /// Blend `(1 - t) self + t other` of porosity and inverse permeability (paper 4.2).
+    pub fn lerp(&self, other: &Self, t: f64) -> Self {
+        Self {
+            porosity: self.porosity + (other.porosity - self.porosity) * t,
+            inverse_permeability: self.inverse_permeability
+                + (other.inverse_permeability - self.inverse_permeability) * t,
+        }
+    }
+
+    /// Checks phi in (0, 1] and a finite K^-1.
+    pub fn validate(&self) -> Result<(), SphError> {
+        check_porosity(self.porosity)?;
+        if self.inverse_permeability.iter().any(|k| !k.is_finite()) {
+            return Err(SphError::InvalidConfig(format!(
+                "inverse permeability must be finite, found {:?} 1/m^2",
+                self.inverse_permeability.as_slice()
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn check_porosity(phi: f64) -> Result<(), SphError> {
+    if phi.is_finite() && phi > 0.0 && phi <= 1.0 {
+        Ok(())
+    } else {
+        Err(SphError::InvalidConfig(format!(
+            "porosity must be in (0, 1], found {phi}"
+        )))
+    }
+}
+
+/// Eigenvalues of a symmetric matrix (ascending).
+fn eigenvalues<const D: usize>(m: &SMatrix<f64, D, D>) -> Vec<f64> {
+    let dm = DMatrix::from_iterator(D, D, m.iter().copied());
+    let mut e: Vec<f64> = dm.symmetric_eigenvalues().iter().copied().collect();
+    e.sort_by(f64::total_cmp);
+    e
+}
+
+/// Rotation matrix of [`PorousProperties::principal`].
+fn rotation<const D: usize>(angles: &[f64]) -> Result<SMatrix<f64, D, D>, SphError> {
+    let want = match D {
+        1 => 0,
+        2 => 1,
+        _ => 3,
+    };
+    if angles.len() != want || angles.iter().any(|a| !a.is_finite()) {
+        return Err(SphError::InvalidConfig(format!(
+            "a {D}D principal orientation needs {want} finite angle(s), found {angles:?}"
+        )));
+    }
+    let mut r = SMatrix::<f64, D, D>::identity();
+    if D == 2 {
+        let (s, c) = angles[0].sin_cos();
+        r[(0, 0)] = c;
+        r[(0, 1)] = -s;
+        r[(1, 0)] = s;
+        r[(1, 1)] = c;
+    } else if D == 3 {
+        let rz = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), angles[0]);
+        let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), angles[1]);
+        let rx = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), angles[2]);
+        let m = (rz * ry * rx).into_inner();
+        for i in 0..3 {
+            for j in 0..3 {
+                r[(i, j)] = m[(i, j)];
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// A porous medium: porosity and inverse permeability as a function of position.
+///
+/// `Debug` is required so that [`crate::SphConfig`] stays printable.
+pub trait PorousMedium<const D: usize>: Send + Sync + std::fmt::Debug {
+    /// Properties at the point `x` (m).
+    fn properties(&self, x: &SVector<f64, D>) -> PorousProperties<D>;
+}
+
+/// The same properties everywhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Uniform<const D: usize>(pub PorousProperties<D>);
+
+impl<const D: usize> PorousMedium<D> for Uniform<D> {
+    fn properties(&self, _x: &SVector<f64, D>) -> PorousProperties<D> {
+        self.0
+    }
+}
+
+/// Properties sampled on a regular background grid (node `i` at `origin + i * spacing`),
+/// multilinearly interpolated; points outside the grid take the value of the nearest border
+/// (the coordinates are clamped).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PorousMap<const D: usize> {
+    origin: SVector<f64, D>,
+    spacing: f64,
+    dims: [usize; D],
+    porosity: Vec<f64>,
+    inverse_permeability: Vec<SMatrix<f64, D, D>>,
+}
+
+/// Internal label of open space in [`PorousMap::from_regions`].
+const OPEN: usize = usize::MAX;
+
+impl<const D: usize> PorousMap<D> {
+    /// A map from node values, node `(i0, i1, ..)` at flat index `i0 + dims0 (i1 + dims1 i2)`.
+    pub fn new(
+        origin: SVector<f64, D>,
+        spacing: f64,
+        dims: [usize; D],
+        porosity: Vec<f64>,
+        inverse_permeability: Vec<SMatrix<f64, D, D>>,
+    ) -> Result<Self, SphError> {
+        check_grid(&origin, spacing, &dims)?;
+        let n: usize = dims.iter().product();
+        if porosity.len() != n || inverse_permeability.len() != n {
+            return Err(SphError::InvalidConfig(format!(
+                "porous map of dims {dims:?} needs {n} node values, found {} porosities and {} inverse permeabilities",
+                porosity.len(),
+                inverse_permeability.len()
+            )));
+        }
+        for (i, (&phi, kinv)) in porosity.iter().zip(&inverse_permeability).enumerate() {
+            PorousProperties {
+                porosity: phi,
+                inverse_permeability: *kinv,
+            }
+            .validate()
+            .map_err(|e| SphError::InvalidConfig(format!("porous map node {i}: {e}")))?;
+        }
+        Ok(Self {
+            origin,
+            spacing,
+            dims,
+            porosity,
+            inverse_permeability,
+        })
+    }
+
+    /// A map of labelled regions with the linear transition of paper section 4.2.
+    ///
+    /// `label_at(x)` names the region at `x` (`Some(i)`: `regions[i]`; `None`: open space,
+    /// phi = 1, K^-1 = 0). Within `transition_width / 2` (m; one smoothing length recommended)
+    /// of a border, phi and K^-1 blend linearly across the border: a node at distance `d` from
+    /// the nearest border takes `f P_own + (1 - f) P_other`, `f = 1/2 + d / transition_width`
+    /// (`P_other` the region across that border). The border is located by bisection of
+    /// `label_at` between the node and the nearest node of another label within reach.
+    /// `transition_width = 0` gives a step (smeared over one grid spacing by the interpolation).
+    pub fn from_regions(
+        origin: SVector<f64, D>,
+        spacing: f64,
+        dims: [usize; D],
+        label_at: impl Fn(&SVector<f64, D>) -> Option<usize>,
+        regions: &[PorousProperties<D>],
+        transition_width: f64,
+    ) -> Result<Self, SphError> {
+        check_grid(&origin, spacing, &dims)?;
+        if !(transition_width.is_finite() && transition_width >= 0.0) {
+            return Err(SphError::InvalidConfig(format!(
+                "transition width must be finite and >= 0, found {transition_width} m"
+            )));
+        }
+        for (i, r) in regions.iter().enumerate() {
+            r.validate()
+                .map_err(|e| SphError::InvalidConfig(format!("porous region {i}: {e}")))?;
+        }
+        let n: usize = dims.iter().product();
+        let node = |flat: usize| -> SVector<f64, D> {
+            let mut x = origin;
+            let mut rest = flat;
+            for k in 0..D {
+                x[k] += (rest % dims[k]) as f64 * spacing;
+                rest /= dims[k];
+            }
+            x
+        };
+        let mut labels = Vec::with_capacity(n);
+        for i in 0..n {
+            let l = label_at(&node(i)).unwrap_or(OPEN);
+            if l != OPEN && l >= regions.len() {
+                return Err(SphError::InvalidConfig(format!(
+                    "label_at returned region {l} at {:?} m, but only {} regions are given",
+                    node(i).as_slice(),
+                    regions.len()
+                )));
+            }
+            labels.push(l);
+        }
+        let props = |l: usize| {
+            if l == OPEN {
+                PorousProperties::open()
+            } else {
+                regions[l]
+            }
+        };
+        let half = 0.5 * transition_width;
+        let reach = (half / spacing).ceil() as i64 + 1;
+        let mut porosity = Vec::with_capacity(n);
+        let mut kinv = Vec::with_capacity(n);
+        for i in 0..n {
+            let own = labels[i];
+            let x = node(i);
+            let mut value = props(own);
+            if half > 0.0 {
+                // nearest node of another label within reach
+                let mut best: Option<(f64, usize)> = None;
+                let mut idx = [0i64; D];
+                let mut rest = i;
+                for k in 0..D {
+                    idx[k] = (rest % dims[k]) as i64;
+                    rest /= dims[k];
+                }
+                let side = (2 * reach + 1) as usize;
+                let total = side.pow(D as u32);
+                for c in 0..total {
+                    let mut r = c;
+                    let mut flat = 0usize;
+                    let mut stride = 1usize;
+                    let mut inside = true;
+                    let mut d2 = 0.0;
+                    for k in 0..D {
+                        let o = (r % side) as i64 - reach;
+                        r /= side;
+                        let j = idx[k] + o;
+                        if j < 0 || j >= dims[k] as i64 {
+                            inside = false;
+                            break;
+                        }
+                        flat += j as usize * stride;
+                        stride *= dims[k];
+                        d2 += (o * o) as f64;
+                    }
+                    if inside && labels[flat] != own && best.is_none_or(|(b, _)| d2 < b) {
+                        best = Some((d2, flat));
+                    }
+                }
+                if let Some((_, j)) = best {
+                    let y = node(j);
+                    // bisection for the first label change on [x, y]
+                    let (mut a, mut b) = (0.0, 1.0);
+                    for _ in 0..40 {
+                        let m = 0.5 * (a + b);
+                        if label_at(&(x + (y - x) * m)).unwrap_or(OPEN) == own {
+                            a = m;
+                        } else {
+                            b = m;
+                        }
+                    }
+                    let d = (y - x).norm() * 0.5 * (a + b);
+                    if d < half {
+                        let mut other = label_at(&(x + (y - x) * b)).unwrap_or(OPEN);
+                        if other == own || (other != OPEN && other >= regions.len()) {
+                            other = labels[j];
+                        }
+                        let f = 0.5 + d / transition_width;
+                        value = props(other).lerp(&props(own), f);
+                    }
+                }
+            }
+            porosity.push(value.porosity);
+            kinv.push(value.inverse_permeability);
+        }
+        Self::new(origin, spacing, dims, porosity, kinv)
+    }
+
+    /// Node spacing (m).
+    pub fn spacing(&self) -> f64 {
+        self.spacing
+    }
+
+    /// Nodes per axis.
+    pub fn dims(&self) -> [usize; D] {
+        self.dims
+    }
+}
+
+fn check_grid<const D: usize>(
+    origin: &SVector<f64, D>,
+    spacing: f64,
+    dims: &[usize; D],
+) -> Result<(), SphError> {
+    if origin.iter().any(|x| !x.is_finite()) || !(spacing.is_finite() && spacing > 0.0) {
+        return Err(SphError::InvalidConfig(format!(
+            "porous map needs a finite origin and a positive spacing, found {:?} m and {spacing} m",
+            origin.as_slice()
+        )));
+    }
+    if dims.iter().any(|&d| d < 2) {
+        return Err(SphError::InvalidConfig(format!(
+            "porous map needs at least 2 nodes per axis, found {dims:?}"
+        )));
+    }
+    Ok(())
+}
+
+impl<const D: usize> PorousMedium<D> for PorousMap<D> {
+    fn properties(&self, x: &SVector<f64, D>) -> PorousProperties<D> {
+        let mut base = [0usize; D];
+        let mut frac = [0.0f64; D];
+        for k in 0..D {
+            let s = ((x[k] - self.origin[k]) / self.spacing).clamp(0.0, (self.dims[k] - 1) as f64);
+            let i = (s.floor() as usize).min(self.dims[k] - 2);
+            base[k] = i;
+            frac[k] = s - i as f64;
+        }
+        let mut phi = 0.0;
+        let mut kinv = SMatrix::<f64, D, D>::zeros();
+        for corner in 0..(1usize << D) {
+            let mut w = 1.0;
+            let mut flat = 0usize;
+            let mut stride = 1usize;
+            for k in 0..D {
+                let bit = (corner >> k) & 1;
+                w *= if bit == 1 { frac[k] } else { 1.0 - frac[k] };
+                flat += (base[k] + bit) * stride;
+                stride *= self.dims[k];
+            }
+            if w != 0.0 {
+                phi += w * self.porosity[flat];
+                kinv += self.inverse_permeability[flat] * w;
+            }
+        }
+        PorousProperties {
+            porosity: phi,
+            inverse_permeability: kinv,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix2, Vector2};
+
+    #[test]
+    fn principal_tensor_and_validation() {
+        let p = PorousProperties::<2>::principal(0.5, [4e-10, 1e-10], &[30f64.to_radians()])
+            .unwrap();
+        let k = p.inverse_permeability.try_inverse().unwrap();
+        let e1 = Vector2::new(30f64.to_radians().cos(), 30f64.to_radians().sin());
+        assert!(((k * e1) - e1 * 4e-10).norm() < 1e-20);
+        assert!(PorousProperties::<2>::from_permeability(1.5, Matrix2::identity()).is_err());
+        let err = PorousProperties::<2>::from_permeability(0.5, Matrix2::new(1.0, 2.0, 2.0, 1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("eigenvalues"), "{err}");
+        assert!(
+            PorousProperties::<2>::from_permeability(0.5, Matrix2::new(1.0, 0.5, 0.0, 1.0))
+                .is_err()
+        );
+        assert!(PorousProperties::<3>::principal(0.5, [1.0, 2.0, 3.0], &[0.1]).is_err());
+        let p3 = PorousProperties::<3>::principal(0.5, [1.0, 2.0, 3.0], &[0.1, 0.2, 0.3]).unwrap();
+        let k3 = p3.inverse_permeability.try_inverse().unwrap();
+        assert!((k3.trace() - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn region_map_blends_linearly_across_the_border() {
+        let porous = PorousProperties::<2>::isotropic(0.5, 1e-8).unwrap();
+        let w = 0.2;
+        let map = PorousMap::from_regions(
+            Vector2::new(0.0, 0.0),
+            0.01,
+            [101, 5],
+            |x| if x[0] >= 0.5 { Some(0) } else { None },
+            &[porous],
+            w,
+        )
+        .unwrap();
+        for &x in &[0.3, 0.42, 0.45, 0.5, 0.53, 0.58, 0.7] {
+            let phi = map.properties(&Vector2::new(x, 0.02)).porosity;
+            let t = ((x - 0.5) / w + 0.5).clamp(0.0, 1.0);
+            let want = 1.0 - 0.5 * t;
+            assert!((phi - want).abs() < 1e-9, "x = {x}: {phi} vs {want}");
+            let kinv = map.properties(&Vector2::new(x, 0.02)).inverse_permeability[(0, 0)];
+            assert!((kinv - t * 1e8).abs() < 1e-9 * 1e8);
+        }
+        let step =
+            PorousMap::from_regions(Vector2::zeros(), 0.01, [101, 5], |x| if x[0] >= 0.5 { Some(0) } else { None }, &[porous], 0.0)
+                .unwrap();
+        assert_eq!(step.properties(&Vector2::new(0.49, 0.0)).porosity, 1.0);
+        assert_eq!(step.properties(&Vector2::new(0.5, 0.0)).porosity, 0.5);
+    }
+}

@@ -1,0 +1,1 @@
+//! The `[cell]` section of a permeability deck.
