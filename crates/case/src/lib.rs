@@ -10,6 +10,7 @@ pub mod deck;
 pub mod geometry;
 pub mod mould;
 pub mod scene;
+pub mod sph_filling;
 
 pub use deck::{load, parse, parse_bytes, DeckError, LoadedDeck};
 pub use scene::{

@@ -79,6 +79,8 @@ pub struct SphScene<const D: usize> {
     pub regions: Vec<RegionCount>,
     /// Initial particle spacing, m.
     pub dp: f64,
+    /// Mould-filling data (fill-time grid, cavity, gates) of a `[mould]` deck.
+    pub filling: Option<crate::sph_filling::FillingInfo>,
 }
 
 /// A scene of either dimension.
@@ -169,10 +171,10 @@ pub fn build_with(d: &LoadedDeck, opts: &BuildOptions) -> Result<Scene, DeckErro
         return build_darcy_scene(d).map(|s| Scene::Darcy(Box::new(s)));
     }
     if d.deck.mould.is_some() {
-        return Err(d.invalid(
-            "solver.method",
-            "this build runs mould-filling decks ([mould], [[preform]], [[inlet]]) with the Darcy solver only: set solver.method = \"darcy\" (SPH filling is being added)",
-        ));
+        if d.deck.case.dimension != 2 {
+            return Err(d.invalid("case.dimension", "SPH mould-filling decks ([mould]) are 2D: set dimension = 2"));
+        }
+        return build_sph_mould(d, opts).map(Scene::Sph2);
     }
     match d.deck.case.dimension {
         2 => Ok(Scene::Sph2(build_sph::<2>(d, opts)?)),
@@ -216,6 +218,69 @@ pub fn output_settings(d: &LoadedDeck) -> Result<OutputSettings, DeckError> {
         dir,
         frame_interval,
         history_interval,
+    })
+}
+
+/// The SPH filling scene of a 2D deck with a `[mould]`.
+fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, DeckError> {
+    let deck = &d.deck;
+    if !deck.region.is_empty() {
+        return Err(d.invalid("region", "a [mould] deck builds its walls itself: remove the [[region]] sections"));
+    }
+    let gravity = check_scalars::<2>(d)?;
+    let output = output_settings(d)?;
+    let mould = deck.mould.as_ref().expect("checked by the caller");
+    mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
+    for (i, p) in deck.preform.iter().enumerate() {
+        let key = format!("preform[{i}] ({})", p.name);
+        p.shape
+            .validate(2)
+            .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
+        if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
+            return Err(d.invalid(
+                &format!("{key}.porosity"),
+                format!("expected a porosity in (0, 1], found {}", p.porosity),
+            ));
+        }
+    }
+    let s = &deck.solver;
+    let dp = s.dp.unwrap_or(f64::NAN);
+    let h = s.h_factor * dp;
+    let (lo, hi) = crate::darcy_scene::bbox(&mould.outline);
+    let cells = ((hi[0] - lo[0]) / dp + 10.0) * ((hi[1] - lo[1]) / dp + 10.0);
+    let bytes = Particles::<2>::bytes_per_particle() as f64;
+    if let (Some(limit), false) = (opts.memory_limit_bytes, opts.force) {
+        if cells * bytes > limit as f64 {
+            return Err(d.invalid("solver.dp", format!("spacing {dp} m fills the mould with about {cells:.3e} particles ({:.3} GiB), more than the memory limit of {:.3} GiB: coarsen solver.dp or pass --force", cells * bytes / GIB, limit as f64 / GIB)));
+        }
+    }
+    let f = &deck.fluid;
+    let b = bulk_modulus::<2>(d, gravity)?;
+    let eos = Murnaghan::new(f.density, f.eos.p0, b, f.eos.gamma)
+        .map_err(|err| d.invalid("fluid.eos", err.to_string()))?;
+    let mut config = make_config::<2>(d, eos, gravity)?;
+    let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let spacing = deck.output.fill_map_spacing.unwrap_or(scale / 200.0);
+    positive(d, "output.fill_map_spacing", spacing, "m")?;
+    let grid = crate::darcy_scene::FillGrid::over(&mould.outline, spacing);
+    let filling = crate::sph_filling::build_sph_filling(d, mould, dp, h, f.density, grid)?;
+    config.porous = Some(crate::sph_filling::medium(filling.porous));
+    config.drag_viscosity = Some(f.viscosity);
+    config.inlets = filling.inlets;
+    config.vents = filling.vents;
+    Ok(SphScene {
+        name: deck.case.name.clone(),
+        particles: filling.particles,
+        config,
+        end_time: deck.case.end_time,
+        output,
+        regions: vec![RegionCount {
+            name: "mould walls".into(),
+            kind: RegionKind::Wall,
+            particles: filling.wall_particles,
+        }],
+        dp,
+        filling: Some(filling.info),
     })
 }
 
@@ -501,8 +566,8 @@ fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, Deck
         ));
     }
 
-    if deck.region.is_empty() {
-        return Err(d.invalid("region", "expected at least one [[region]]"));
+    if deck.region.is_empty() && deck.mould.is_none() {
+        return Err(d.invalid("region", "expected at least one [[region]] (or a [mould] to fill)"));
     }
     let mut names = std::collections::HashMap::new();
     for (i, r) in deck.region.iter().enumerate() {
@@ -535,7 +600,7 @@ fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, Deck
             }
         }
     }
-    if !deck.region.iter().any(|r| r.kind == RegionKind::Fluid) {
+    if deck.mould.is_none() && !deck.region.iter().any(|r| r.kind == RegionKind::Fluid) {
         return Err(d.invalid("region", "expected at least one region of kind \"fluid\""));
     }
 
@@ -683,6 +748,64 @@ fn bulk_modulus<const D: usize>(
     Ok(b)
 }
 
+/// The solver configuration of a particle deck (everything but porous media and inlets).
+fn make_config<const D: usize>(
+    d: &LoadedDeck,
+    eos: Murnaghan,
+    gravity: SVector<f64, D>,
+) -> Result<SphConfig<D>, DeckError> {
+    let deck = &d.deck;
+    let s = &deck.solver;
+    let f = &deck.fluid;
+    let mut config = SphConfig::<D>::new(eos);
+    config.kernel = match s.kernel {
+        KernelName::CubicSpline => KernelKind::CubicSpline,
+        KernelName::WendlandC2 => KernelKind::WendlandC2,
+    };
+    config.viscosity = if f.viscosity > 0.0 {
+        sph::Viscosity::Newtonian { mu: f.viscosity }
+    } else {
+        sph::Viscosity::Inviscid
+    };
+    config.artificial_viscosity =
+        sph::ArtificialViscosity::new(f.artificial_viscosity.alpha, f.artificial_viscosity.beta);
+    config.xsph_epsilon = s.xsph;
+    config.gravity = gravity;
+    config.cfl_factor = s.cfl;
+    config.viscous_factor = s.viscous_factor;
+    config.force_factor = s.force_factor;
+    config.max_dt = s.max_dt;
+    config.variable_smoothing_length = s.variable_h;
+    config.reorder_interval = s.reorder_interval as u64;
+    if let Some(v) = s.max_speed {
+        config.max_speed = v;
+    }
+    for p in &deck.boundaries.periodic {
+        config.periodic[p.axis.index()] = Some((p.min, p.max));
+    }
+    for m in &deck.boundaries.mirror {
+        let a = m.axis.index();
+        let mut point = SVector::<f64, D>::zeros();
+        point[a] = m.position;
+        let mut normal = SVector::<f64, D>::zeros();
+        normal[a] = if m.fluid_side == Side::Above {
+            1.0
+        } else {
+            -1.0
+        };
+        config
+            .mirror_planes
+            .push(sph::MirrorPlane { point, normal });
+    }
+    if let Some(dom) = &deck.boundaries.domain {
+        let lo = vector::<D>(d, "boundaries.domain.min", &dom.min)?;
+        let hi = vector::<D>(d, "boundaries.domain.max", &dom.max)?;
+        config.domain = Some((lo, hi));
+    }
+
+    Ok(config)
+}
+
 fn build_sph<const D: usize>(
     d: &LoadedDeck,
     opts: &BuildOptions,
@@ -806,51 +929,7 @@ fn build_sph<const D: usize>(
         ));
     }
 
-    let mut config = SphConfig::<D>::new(eos);
-    config.kernel = match s.kernel {
-        KernelName::CubicSpline => KernelKind::CubicSpline,
-        KernelName::WendlandC2 => KernelKind::WendlandC2,
-    };
-    config.viscosity = if f.viscosity > 0.0 {
-        sph::Viscosity::Newtonian { mu: f.viscosity }
-    } else {
-        sph::Viscosity::Inviscid
-    };
-    config.artificial_viscosity =
-        sph::ArtificialViscosity::new(f.artificial_viscosity.alpha, f.artificial_viscosity.beta);
-    config.xsph_epsilon = s.xsph;
-    config.gravity = gravity;
-    config.cfl_factor = s.cfl;
-    config.viscous_factor = s.viscous_factor;
-    config.force_factor = s.force_factor;
-    config.max_dt = s.max_dt;
-    config.variable_smoothing_length = s.variable_h;
-    config.reorder_interval = s.reorder_interval as u64;
-    if let Some(v) = s.max_speed {
-        config.max_speed = v;
-    }
-    for p in &deck.boundaries.periodic {
-        config.periodic[p.axis.index()] = Some((p.min, p.max));
-    }
-    for m in &deck.boundaries.mirror {
-        let a = m.axis.index();
-        let mut point = SVector::<f64, D>::zeros();
-        point[a] = m.position;
-        let mut normal = SVector::<f64, D>::zeros();
-        normal[a] = if m.fluid_side == Side::Above {
-            1.0
-        } else {
-            -1.0
-        };
-        config
-            .mirror_planes
-            .push(sph::MirrorPlane { point, normal });
-    }
-    if let Some(dom) = &deck.boundaries.domain {
-        let lo = vector::<D>(d, "boundaries.domain.min", &dom.min)?;
-        let hi = vector::<D>(d, "boundaries.domain.max", &dom.max)?;
-        config.domain = Some((lo, hi));
-    }
+    let config = make_config::<D>(d, eos, gravity)?;
 
     let frame_interval = deck
         .output
@@ -888,6 +967,7 @@ fn build_sph<const D: usize>(
             })
             .collect(),
         dp,
+        filling: None,
     })
 }
 

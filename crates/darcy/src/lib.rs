@@ -27,6 +27,7 @@ pub mod permeability;
 pub mod problem;
 pub mod sample;
 pub mod solver;
+pub mod state;
 
 pub use error::DarcyError;
 pub use gmsh::{read_msh, read_msh_file};

@@ -94,18 +94,19 @@ pub struct DarcySolver {
     /// Share of each inlet's flow rate per inlet node (sums to 1).
     inlet_weights: Vec<Vec<f64>>,
     vent_pressure: Vec<Option<f64>>,
-    time: f64,
-    steps: usize,
-    fill: Vec<f64>,
-    filled: Vec<bool>,
-    trapped: Vec<bool>,
-    fill_time: Vec<f64>,
-    pressure: Vec<f64>,
-    activated: Vec<bool>,
-    dry_spots: Vec<DrySpot>,
-    completion: Option<Completion>,
-    stats: SolveStats,
-    system: Option<ReducedSystem>,
+    // The run state below is `pub(crate)` for `crate::state` (snapshot / restore).
+    pub(crate) time: f64,
+    pub(crate) steps: usize,
+    pub(crate) fill: Vec<f64>,
+    pub(crate) filled: Vec<bool>,
+    pub(crate) trapped: Vec<bool>,
+    pub(crate) fill_time: Vec<f64>,
+    pub(crate) pressure: Vec<f64>,
+    pub(crate) activated: Vec<bool>,
+    pub(crate) dry_spots: Vec<DrySpot>,
+    pub(crate) completion: Option<Completion>,
+    pub(crate) stats: SolveStats,
+    pub(crate) system: Option<ReducedSystem>,
     total_pore_volume: f64,
     parallel: bool,
 }
@@ -623,7 +624,9 @@ impl DarcySolver {
 /// boundary facets (edges x thickness for shells, faces for tets) lying entirely in the set;
 /// equal shares when no boundary facet lies in the set.
 fn boundary_weights(problem: &DarcyProblem, nodes: &[usize]) -> Vec<f64> {
-    use std::collections::HashMap;
+    // Ordered maps: the sums below must not depend on hash order, so that two runs of the
+    // same problem (and a restarted run) are bitwise identical.
+    use std::collections::BTreeMap as HashMap;
     let mesh = &problem.mesh;
     let in_set: std::collections::HashSet<usize> = nodes.iter().copied().collect();
     let mut facets: HashMap<Vec<usize>, (usize, f64, Vec<usize>)> = HashMap::new();

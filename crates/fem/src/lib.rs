@@ -56,6 +56,7 @@ pub mod material;
 pub mod mesh;
 pub mod model;
 pub mod solver;
+pub mod state;
 pub mod surface;
 
 pub use bench::fem_bench;

@@ -41,6 +41,7 @@
 //! ```
 
 pub mod atomic;
+pub mod checkpoint;
 pub mod compare;
 mod error;
 pub mod format;

@@ -49,38 +49,27 @@ fn summarise_sph<const D: usize>(s: &SphScene<D>) -> SceneSummary {
 
 /// Summary of any scene, with a dt estimate from the solver itself.
 pub fn summarise(scene: Scene) -> Result<(SceneSummary, Scene), String> {
-    fn with_dt<const D: usize>(s: SphScene<D>) -> Result<(SceneSummary, SphScene<D>), String> {
+    fn with_dt<const D: usize>(mut s: SphScene<D>) -> Result<(SceneSummary, SphScene<D>), String> {
         let mut summary = summarise_sph(&s);
-        let SphScene {
-            name,
-            particles,
-            config,
-            end_time,
-            output,
-            regions,
-            dp,
-        } = s;
-        let sim = sph::Simulation::new(particles, config).map_err(|e| e.to_string())?;
+        let particles = std::mem::replace(&mut s.particles, sph::Particles::new());
+        let sim = sph::Simulation::new(particles, s.config.clone()).map_err(|e| e.to_string())?;
         let dt = sim.stable_time_step();
         summary.lines.push(format!(
             "time step   dt = {dt:.4e} s at start, about {:.0} steps to the end time",
-            end_time / dt
+            s.end_time / dt
         ));
-        let sph::Simulation {
-            particles, config, ..
-        } = sim;
-        Ok((
-            summary,
-            SphScene {
-                name,
-                particles,
-                config,
-                end_time,
-                output,
-                regions,
-                dp,
-            },
-        ))
+        if let Some(f) = &s.filling {
+            summary.lines.push(format!(
+                "filling     {} inlet(s), {} vent(s), {} preform(s); fill map {} x {} nodes",
+                f.inlet_names.len(),
+                s.config.vents.len(),
+                f.preform_names.len(),
+                f.fill_grid.nx,
+                f.fill_grid.ny
+            ));
+        }
+        s.particles = sim.particles;
+        Ok((summary, s))
     }
     match scene {
         Scene::Sph2(s) => with_dt(s).map(|(a, b)| (a, Scene::Sph2(b))),

@@ -102,7 +102,7 @@ fn write_frame<const D: usize>(
         Field::int("kind", &kind),
         Field::int("id", &id),
     ];
-    output::vtk::write_points_vtu(&dir.join(&name), &points3(p), &fields)?;
+    output::vtk::write_points_vtu(dir.join(&name), &points3(p), &fields)?;
     pvd.add(time, &name)?;
     Ok(())
 }
@@ -120,7 +120,7 @@ fn run_sph<const D: usize>(
     let frame_interval = scene.output.frame_interval;
     let history_interval = scene.output.history_interval;
     let mut sim = sph::Simulation::new(scene.particles, scene.config)?;
-    let mut history = output::history::HistoryWriter::create(&dir.join("history.csv"), &SPH_HISTORY_COLUMNS)?;
+    let mut history = output::history::HistoryWriter::create(dir.join("history.csv"), &SPH_HISTORY_COLUMNS)?;
     let mut pvd = PvdSeries::new(&dir, "case")?;
     let mut frame = 0usize;
     write_frame(&dir, &mut pvd, frame, 0.0, &sim.particles)?;
@@ -203,7 +203,7 @@ fn run_sph<const D: usize>(
             "max_speed_m_per_s": d.max_speed,
         },
     });
-    output::summary::write_summary(&dir.join("summary.json"), &summary)?;
+    output::summary::write_summary(dir.join("summary.json"), &summary)?;
     eprintln!(
         "{}: {} steps, t = {:.6} s, wall {:.1} s ({:.1} steps/s), {} frames",
         scene.name,
@@ -257,7 +257,7 @@ fn plot_history(dir: &Path, rows: &[Vec<f64>]) -> anyhow::Result<()> {
         Series::line(name, rows.iter().map(|r| (r[0], r[col])).collect())
     };
     line_plot(
-        &dir.join("kinetic_energy.png"),
+        dir.join("kinetic_energy.png"),
         &LinePlot {
             title: "Kinetic energy".into(),
             x_label: "time (s)".into(),
@@ -267,7 +267,7 @@ fn plot_history(dir: &Path, rows: &[Vec<f64>]) -> anyhow::Result<()> {
         },
     )?;
     line_plot(
-        &dir.join("max_speed.png"),
+        dir.join("max_speed.png"),
         &LinePlot {
             title: "Maximum fluid speed".into(),
             x_label: "time (s)".into(),

@@ -176,6 +176,7 @@ pub fn run_darcy(
         "simulated_time_s": solver.time(),
         "fill_time_s": if solver.filled_fraction() >= 1.0 - 1e-9 { serde_json::json!(solver.time()) } else { serde_json::Value::Null },
         "filled_fraction": solver.filled_fraction(),
+        "fill_map_filled_fraction": map.filled_fraction(),
         "steps": solver.steps(),
         "wall_time_s": wall,
         "pressure_solves": stats.solves,

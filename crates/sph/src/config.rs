@@ -4,7 +4,10 @@ use crate::eos::Murnaghan;
 use crate::kernel::KernelKind;
 use crate::terms::{ArtificialViscosity, Viscosity};
 use crate::SphError;
+use crate::inlet::{Inlet, Vent};
+use crate::porous::PorousMedium;
 use nalgebra::SVector;
+use std::sync::Arc;
 
 /// A plane of symmetry treated with mirror particles (Morris 1997, paper section 4.3).
 ///
@@ -74,13 +77,24 @@ pub struct SphConfig<const D: usize> {
     pub domain: Option<(SVector<f64, D>, SVector<f64, D>)>,
     /// Parallel or sequential loops.
     pub execution: Execution,
+    /// Porous medium sampled at every particle each step (paper 3.3); `None`: no porous media
+    /// (phi = 1, K^-1 = 0 everywhere).
+    pub porous: Option<Arc<dyn PorousMedium<D>>>,
+    /// Viscosity of the Darcy drag `phi^2 mu K^-1 u / eta` (Pa s, eq 14); `None`: the
+    /// viscosity law at zero strain rate.
+    pub drag_viscosity: Option<f64>,
+    /// Inflow regions (paper 4.3).
+    pub inlets: Vec<Inlet<D>>,
+    /// Vents: fluid entering them is removed.
+    pub vents: Vec<Vent<D>>,
 }
 
 impl<const D: usize> SphConfig<D> {
     /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
     /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
     /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
-    /// 20 steps, grid cells of half the support, wall pressure clamped at p0, runaway speed = the reference sound speed, no domain box, parallel loops.
+    /// 20 steps, grid cells of half the support, wall pressure clamped at p0, runaway speed = the
+    /// reference sound speed, no domain box, parallel loops, no porous medium, inlet or vent.
     pub fn new(eos: Murnaghan) -> Self {
         Self {
             kernel: KernelKind::CubicSpline,
@@ -102,6 +116,10 @@ impl<const D: usize> SphConfig<D> {
             max_speed: eos.reference_sound_speed(),
             domain: None,
             execution: Execution::Parallel,
+            porous: None,
+            drag_viscosity: None,
+            inlets: Vec::new(),
+            vents: Vec::new(),
         }
     }
 
@@ -191,6 +209,27 @@ impl<const D: usize> SphConfig<D> {
                 }
             }
         }
+        if let Some(mu) = self.drag_viscosity {
+            if !(mu.is_finite() && mu >= 0.0) {
+                return bad(format!("drag viscosity must be finite and >= 0, found {mu} Pa s"));
+            }
+        }
+        for (i, inlet) in self.inlets.iter().enumerate() {
+            inlet
+                .validate()
+                .map_err(|e| SphError::InvalidConfig(format!("inlet {i}: {e}")))?;
+        }
+        for (i, v) in self.vents.iter().enumerate() {
+            v.validate()
+                .map_err(|e| SphError::InvalidConfig(format!("vent {i}: {e}")))?;
+        }
         Ok(())
+    }
+
+    /// Viscosity of the drag term (Pa s): `drag_viscosity`, else the law at zero strain rate.
+    pub fn drag_mu(&self) -> f64 {
+        use crate::terms::Rheology;
+        self.drag_viscosity
+            .unwrap_or_else(|| self.viscosity.viscosity(0.0))
     }
 }

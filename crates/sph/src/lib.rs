@@ -30,9 +30,12 @@
 pub mod config;
 pub mod eos;
 mod exec;
+pub mod fill;
 pub mod grid;
+pub mod inlet;
 pub mod kernel;
 pub mod particles;
+pub mod porous;
 pub mod simulation;
 pub mod terms;
 
@@ -40,7 +43,10 @@ pub use config::{Execution, MirrorPlane, SphConfig};
 pub use eos::Murnaghan;
 pub use grid::{GridLayout, Groups, NeighbourGrid};
 pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+pub use fill::{DrySpot, FillTracker};
+pub use inlet::{InflowRate, Inlet, InletGeometry, Vent};
 pub use particles::{ParticleKind, Particles};
+pub use porous::{PorousMap, PorousMedium, PorousProperties, Uniform};
 pub use simulation::{Diagnostics, Simulation, StepInfo};
 pub use terms::{viscous_stress, ArtificialViscosity, Continuity, Rheology, Viscosity, Xsph};
 

@@ -12,6 +12,11 @@ pub enum ParticleKind {
     /// A solid wall particle (Adami, Hu & Adams 2012): moves with its prescribed `velocity`;
     /// its pressure, density and no-slip velocity are extrapolated from the fluid every step.
     Wall = 1,
+    /// A particle of an inflow region ([`crate::Inlet`], paper 4.3): it moves with the inlet's
+    /// prescribed velocity, feels no force and, like a wall particle, shows the fluid an
+    /// Adami-extrapolated pressure (a moving piston); it becomes `Fluid` when it leaves the
+    /// region on the mould side.
+    Inflow = 2,
 }
 
 /// Particles of a `D`-dimensional simulation, one `Vec` per field (SI units).
@@ -25,7 +30,9 @@ pub struct Particles<const D: usize> {
     /// Velocity u_a (m/s). Fluid: the leapfrog half-step velocity u^(n-1/2) (paper eq 21);
     /// wall: the prescribed wall velocity (the wall moves with it).
     pub velocity: Vec<SVector<f64, D>>,
-    /// Density rho_a (kg/m^3). Wall particles: the value extrapolated at the last step.
+    /// Apparent density eta_a = rho_a phi_a (kg/m^3, paper eq 13; in open regions, phi = 1,
+    /// it is the density rho_a). Wall and inflow particles: the value extrapolated at the last
+    /// step, `rho(p_w) phi_w`.
     pub density: Vec<f64>,
     /// Pressure p_a (Pa), from the equation of state (eq 15) for fluid, extrapolated for walls.
     pub pressure: Vec<f64>,
@@ -33,8 +40,14 @@ pub struct Particles<const D: usize> {
     pub mass: Vec<f64>,
     /// Smoothing length h_a (m).
     pub smoothing_length: Vec<f64>,
-    /// Fluid or wall.
+    /// Fluid, wall or inflow.
     pub kind: Vec<ParticleKind>,
+    /// Porosity phi_a (0 < phi <= 1; 1 in open space), refreshed every step from
+    /// `SphConfig::porous`.
+    pub porosity: Vec<f64>,
+    /// Inverse permeability K_a^-1 (1/m^2; zero in open space), refreshed every step from
+    /// `SphConfig::porous`.
+    pub inverse_permeability: Vec<SMatrix<f64, D, D>>,
     /// Stable identifier (assigned by `push` in insertion order).
     pub id: Vec<u32>,
     next_id: u32,
@@ -51,6 +64,8 @@ impl<const D: usize> Particles<D> {
             mass: Vec::new(),
             smoothing_length: Vec::new(),
             kind: Vec::new(),
+            porosity: Vec::new(),
+            inverse_permeability: Vec::new(),
             id: Vec::new(),
             next_id: 0,
         }
@@ -66,6 +81,8 @@ impl<const D: usize> Particles<D> {
             mass: Vec::with_capacity(n),
             smoothing_length: Vec::with_capacity(n),
             kind: Vec::with_capacity(n),
+            porosity: Vec::with_capacity(n),
+            inverse_permeability: Vec::with_capacity(n),
             id: Vec::with_capacity(n),
             next_id: 0,
         }
@@ -112,6 +129,8 @@ impl<const D: usize> Particles<D> {
         self.mass.push(mass);
         self.smoothing_length.push(smoothing_length);
         self.kind.push(kind);
+        self.porosity.push(1.0);
+        self.inverse_permeability.push(SMatrix::zeros());
         self.id.push(id);
         self.next_id = self.next_id.max(id.saturating_add(1));
         self.position.len() - 1
@@ -145,6 +164,8 @@ impl<const D: usize> Particles<D> {
             ("mass", self.mass.len()),
             ("smoothing_length", self.smoothing_length.len()),
             ("kind", self.kind.len()),
+            ("porosity", self.porosity.len()),
+            ("inverse_permeability", self.inverse_permeability.len()),
             ("id", self.id.len()),
         ];
         for (name, l) in lens {
@@ -194,6 +215,8 @@ impl<const D: usize> Particles<D> {
         gather(&mut self.mass, perm);
         gather(&mut self.smoothing_length, perm);
         gather(&mut self.kind, perm);
+        gather(&mut self.porosity, perm);
+        gather(&mut self.inverse_permeability, perm);
         gather(&mut self.id, perm);
     }
 
@@ -206,18 +229,58 @@ impl<const D: usize> Particles<D> {
         self.mass.truncate(n);
         self.smoothing_length.truncate(n);
         self.kind.truncate(n);
+        self.porosity.truncate(n);
+        self.inverse_permeability.truncate(n);
         self.id.truncate(n);
+    }
+
+    /// Keeps the particles with `keep[i]` true, in their order (ids are not reused).
+    pub(crate) fn retain(&mut self, keep: &[bool]) {
+        fn filter<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = keep.iter();
+            v.retain(|_| *k.next().unwrap_or(&true));
+        }
+        filter(&mut self.position, keep);
+        filter(&mut self.velocity, keep);
+        filter(&mut self.density, keep);
+        filter(&mut self.pressure, keep);
+        filter(&mut self.mass, keep);
+        filter(&mut self.smoothing_length, keep);
+        filter(&mut self.kind, keep);
+        filter(&mut self.porosity, keep);
+        filter(&mut self.inverse_permeability, keep);
+        filter(&mut self.id, keep);
+    }
+
+    /// The next id `push` hands out.
+    pub fn next_id(&self) -> u32 {
+        self.next_id
+    }
+
+    /// Apparent-density start of a porous run (paper eq 13): multiplies the mass and density of
+    /// every particle by the porosity of `medium` at its position, so that particles laid out
+    /// with the open-space values `m = rho0 dp^D`, `rho = rho0` get `m = rho0 phi dp^D` and
+    /// `eta = rho0 phi`. Call it once, on particles built with open-space values (walls
+    /// included: their `m / eta` stays the lattice volume); `Simulation::new` does not.
+    pub fn apply_porosity(&mut self, medium: &dyn crate::PorousMedium<D>) {
+        for i in 0..self.len() {
+            let pr = medium.properties(&self.position[i]);
+            self.mass[i] *= pr.porosity;
+            self.density[i] *= pr.porosity;
+            self.porosity[i] = pr.porosity;
+            self.inverse_permeability[i] = pr.inverse_permeability;
+        }
     }
 
     /// Estimated memory per particle in bytes (f64 storage), counting the stored fields, the
     /// simulation's per-particle scratch (new position, velocity and density, sound speed,
     /// 1/rho^2, wall pressure, no-slip velocity; for viscous runs the velocity gradient and
     /// viscosity) and the neighbour grid (cell index, sorted index, single-precision position
-    /// and h). An upper estimate: inviscid runs do not allocate the viscous scratch
-    /// (3D: 293 bytes viscous, 213 inviscid).
+    /// and h), and the porous fields (porosity, K^-1). An upper estimate: inviscid runs do not
+    /// allocate the viscous scratch (3D: 373 bytes viscous, 293 inviscid).
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
-        let stored = 2 * v + 4 * 8 + 1 + 4;
+        let stored = 2 * v + 5 * 8 + D * D * 8 + 1 + 4;
         let scratch = 2 * v + 4 * 8 + v + D * D * 8 + 8;
         let grid = 4 + 4 + 16;
         stored + scratch + grid
@@ -291,7 +354,8 @@ mod tests {
 
     #[test]
     fn memory_estimate_is_within_budget() {
-        assert!(Particles::<3>::bytes_per_particle() <= 300);
+        // 293 bytes before the porous fields (porosity 8 + K^-1 72 bytes in 3D).
+        assert!(Particles::<3>::bytes_per_particle() <= 380);
         assert!(Particles::<2>::bytes_per_particle() < Particles::<3>::bytes_per_particle());
     }
 }

@@ -463,7 +463,7 @@ mod tests {
         let step =
             PorousMap::from_regions(Vector2::zeros(), 0.01, [101, 5], |x| if x[0] >= 0.5 { Some(0) } else { None }, &[porous], 0.0)
                 .unwrap();
-        assert_eq!(step.properties(&Vector2::new(0.49, 0.0)).porosity, 1.0);
-        assert_eq!(step.properties(&Vector2::new(0.5, 0.0)).porosity, 0.5);
+        assert!((step.properties(&Vector2::new(0.49, 0.0)).porosity - 1.0).abs() < 1e-9);
+        assert!((step.properties(&Vector2::new(0.5, 0.0)).porosity - 0.5).abs() < 1e-9);
     }
 }

@@ -22,6 +22,7 @@ use crate::config::{MirrorPlane, SphConfig};
 use crate::exec::{fill2_max, fill_max, min_over};
 use crate::grid::{GridLayout, Groups, NeighbourGrid};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
+use crate::inlet::Inlet;
 use crate::particles::{reflection, ParticleKind, Particles};
 use crate::terms::{
     pair_velocity_gradient, strain_rate, stress_with_viscosity, Continuity, Rheology, Xsph,
@@ -70,6 +71,36 @@ pub struct Diagnostics {
     pub max_density: f64,
     /// Fluid particles outside the configured domain box (0 without a box).
     pub escaped_particles: usize,
+    /// Particles currently inside inflow regions.
+    pub inflow_particles: usize,
+    /// Inflow particles turned into fluid since the start.
+    pub injected_particles: usize,
+    /// Their mass (kg; kg/m in 2D).
+    pub injected_mass: f64,
+    /// Fluid particles removed by vents since the start.
+    pub vented_particles: usize,
+    /// Their mass (kg; kg/m in 2D).
+    pub vented_mass: f64,
+}
+
+/// Running state of one inlet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InletState {
+    /// Signed exit coordinate of the newest (back-most) layer (m).
+    newest: f64,
+    /// Layers generated so far.
+    layers: u64,
+    /// Speed used by the current step (m/s; 0 when closed).
+    speed: f64,
+}
+
+/// Counters of particles created and removed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct FlowCounters {
+    injected: usize,
+    injected_mass: f64,
+    vented: usize,
+    vented_mass: f64,
 }
 
 /// Per-particle work arrays of a step (sized to particles + ghosts).
@@ -106,6 +137,8 @@ pub struct Simulation<const D: usize> {
     /// Largest fluid acceleration of the last momentum pass (m/s^2).
     last_max_acceleration: f64,
     escaped: usize,
+    inlet_state: Vec<InletState>,
+    counters: FlowCounters,
 }
 
 impl<const D: usize> Simulation<D> {
@@ -123,6 +156,10 @@ impl<const D: usize> Simulation<D> {
                     particles.id[i]
                 )))
             };
+            let phi = particles.porosity[i];
+            if !(phi.is_finite() && phi > 0.0 && phi <= 1.0) {
+                return bad("porosity", format!("in (0, 1], found {phi}"));
+            }
             if particles.position[i].iter().any(|x| !x.is_finite()) {
                 return bad("position", "finite".into());
             }
@@ -158,12 +195,21 @@ impl<const D: usize> Simulation<D> {
             previous_dt: 0.0,
             last_max_acceleration: 0.0,
             escaped: 0,
+            inlet_state: Vec::new(),
+            counters: FlowCounters::default(),
         };
         sim.wrap_periodic();
+        sim.fill_inlets();
+        sim.refresh_porous();
         let eos = sim.config.eos;
         for i in 0..sim.particles.len() {
-            if sim.particles.kind[i] == ParticleKind::Fluid {
-                sim.particles.pressure[i] = eos.pressure(sim.particles.density[i]);
+            match sim.particles.kind[i] {
+                ParticleKind::Fluid => {
+                    sim.particles.pressure[i] =
+                        eos.pressure(sim.particles.density[i] / sim.particles.porosity[i]);
+                }
+                ParticleKind::Inflow => sim.particles.pressure[i] = eos.p0,
+                ParticleKind::Wall => {}
             }
         }
         sim.escaped = sim.count_escaped();
@@ -207,7 +253,7 @@ impl<const D: usize> Simulation<D> {
                 return f64::INFINITY;
             }
             let h = p.smoothing_length[i];
-            let rho = p.density[i];
+            let rho = p.density[i] / p.porosity[i];
             let mut dt = c.cfl_factor * h / (eos.sound_speed(rho) + p.velocity[i].norm());
             if mu > 0.0 {
                 dt = dt.min(c.viscous_factor * h * h * rho / mu);
@@ -234,8 +280,16 @@ impl<const D: usize> Simulation<D> {
             min_density: f64::INFINITY,
             max_density: f64::NEG_INFINITY,
             escaped_particles: self.escaped,
+            inflow_particles: 0,
+            injected_particles: self.counters.injected,
+            injected_mass: self.counters.injected_mass,
+            vented_particles: self.counters.vented,
+            vented_mass: self.counters.vented_mass,
         };
         for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Inflow {
+                d.inflow_particles += 1;
+            }
             if p.kind[i] != ParticleKind::Fluid {
                 continue;
             }
@@ -319,6 +373,8 @@ impl<const D: usize> Simulation<D> {
                     );
                     let g = p.push_with_id(kind, x, u, rho, m, h, id);
                     p.pressure[g] = p.pressure[i];
+                    p.porosity[g] = p.porosity[i];
+                    p.inverse_permeability[g] = r * p.inverse_permeability[i] * r;
                     self.scratch.ghost_source.push((i as u32, k as u32));
                 }
             }
@@ -364,6 +420,9 @@ impl<const D: usize> Simulation<D> {
             let perm = self.grid.sorted().to_vec();
             self.particles.permute_unchecked(&perm);
         }
+        // porous fields and inflow velocities at t^n.
+        self.refresh_porous();
+        self.set_inflow_velocities();
         // 6 (computed first: it only needs the state at t^n).
         let dt = self.stable_time_step();
         if !(dt.is_finite() && dt > 0.0) {
@@ -405,7 +464,8 @@ impl<const D: usize> Simulation<D> {
         let eos = self.config.eos;
         {
             let p = &mut self.particles;
-            let (pressure, density, kind) = (&mut p.pressure, &p.density, &p.kind);
+            let (pressure, density, kind, phi) =
+                (&mut p.pressure, &p.density, &p.kind, &p.porosity);
             fill2_max(
                 exec,
                 pressure,
@@ -413,8 +473,9 @@ impl<const D: usize> Simulation<D> {
                 0.0,
                 |i, pr, c| {
                     if kind[i] == ParticleKind::Fluid {
-                        *pr = eos.pressure(density[i]);
-                        *c = eos.sound_speed(density[i]);
+                        let rho = density[i] / phi[i];
+                        *pr = eos.pressure(rho);
+                        *c = eos.sound_speed(rho);
                     }
                     0.0
                 },
@@ -434,7 +495,7 @@ impl<const D: usize> Simulation<D> {
                 &mut s.new_velocity[..n_real],
                 0.0,
                 |w, pw, uw| {
-                    if p.kind[w] != ParticleKind::Wall {
+                    if p.kind[w] == ParticleKind::Fluid {
                         return 0.0;
                     }
                     let xw = p.position[w];
@@ -453,7 +514,7 @@ impl<const D: usize> Simulation<D> {
                         let wgt = kernel.value_inv(r2.sqrt(), ih);
                         sum_w += wgt;
                         sum_p += p.pressure[f] * wgt;
-                        sum_rr += r_wf * (p.density[f] * wgt);
+                        sum_rr += r_wf * (p.density[f] / p.porosity[f] * wgt);
                         sum_u += p.velocity[f] * wgt;
                     });
                     if sum_w > 0.0 {
@@ -474,15 +535,16 @@ impl<const D: usize> Simulation<D> {
             let p = &mut self.particles;
             let s = &mut self.scratch;
             for w in 0..n_real {
-                if p.kind[w] == ParticleKind::Wall {
+                if p.kind[w] != ParticleKind::Fluid {
                     let pw = s.wall_pressure[w];
+                    let rho = eos.density(pw);
                     p.pressure[w] = pw;
-                    p.density[w] = eos.density(pw);
-                    s.sound_speed[w] = eos.sound_speed(p.density[w]);
+                    p.density[w] = rho * p.porosity[w];
+                    s.sound_speed[w] = eos.sound_speed(rho);
                 }
             }
             for i in 0..n_real {
-                s.noslip_velocity[i] = if p.kind[i] == ParticleKind::Wall {
+                s.noslip_velocity[i] = if p.kind[i] != ParticleKind::Fluid {
                     s.new_velocity[i]
                 } else {
                     p.velocity[i]
@@ -571,7 +633,7 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             let v = &s.new_velocity;
             fill_max(exec, &mut s.noslip_velocity[..n_real], 0.0, |w, out| {
-                if p.kind[w] != ParticleKind::Wall {
+                if p.kind[w] == ParticleKind::Fluid {
                     return 0.0;
                 }
                 let xw = p.position[w];
@@ -596,13 +658,13 @@ impl<const D: usize> Simulation<D> {
                 0.0
             });
             for w in 0..n_real {
-                if p.kind[w] == ParticleKind::Wall {
+                if p.kind[w] != ParticleKind::Fluid {
                     s.new_velocity[w] = s.noslip_velocity[w];
                 }
             }
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let src = src as usize;
-                if p.kind[src] == ParticleKind::Wall {
+                if p.kind[src] != ParticleKind::Fluid {
                     let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                     s.new_velocity[n_real + g] = r * s.new_velocity[src];
                 }
@@ -621,7 +683,7 @@ impl<const D: usize> Simulation<D> {
             let p = &self.particles;
             let s = &mut self.scratch;
             for w in 0..n_real {
-                if p.kind[w] == ParticleKind::Wall {
+                if p.kind[w] != ParticleKind::Fluid {
                     s.new_velocity[w] = p.velocity[w];
                 }
             }
@@ -685,12 +747,212 @@ impl<const D: usize> Simulation<D> {
         self.last_max_acceleration = max_acc;
         self.time += dt;
         self.step += 1;
+        self.advance_inlets(dt);
+        self.apply_vents();
         self.escaped = self.count_escaped();
         Ok(StepInfo {
             step: self.step,
             time: self.time,
             dt,
         })
+    }
+
+    /// Injection pressure of every inlet (Pa): the mean pressure of the fluid particles within
+    /// one kernel support (2h of the inlet) past the exit face (gate: laterally within the
+    /// face; radial: `r0 <= r <= r0 + 2h`); NaN when no fluid particle is there.
+    pub fn inlet_pressures(&self) -> Vec<f64> {
+        let p = &self.particles;
+        self.config
+            .inlets
+            .iter()
+            .map(|inlet| {
+                let reach = SUPPORT_FACTOR * inlet.smoothing_length;
+                let (mut sum, mut n) = (0.0, 0usize);
+                for i in 0..p.len() {
+                    if p.kind[i] != ParticleKind::Fluid {
+                        continue;
+                    }
+                    let (s, lateral) = inlet.exit_coordinate(&p.position[i]);
+                    if lateral && (0.0..=reach).contains(&s) {
+                        sum += p.pressure[i];
+                        n += 1;
+                    }
+                }
+                if n > 0 {
+                    sum / n as f64
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect()
+    }
+
+    /// Samples the porous medium at every particle (no-op without a medium).
+    fn refresh_porous(&mut self) {
+        let Some(medium) = self.config.porous.clone() else {
+            return;
+        };
+        let exec = self.config.execution;
+        let p = &mut self.particles;
+        let pos = &p.position;
+        let kinv = &mut p.inverse_permeability;
+        fill2_max(exec, &mut p.porosity, kinv, 0.0, |i, phi, k| {
+            let pr = medium.properties(&pos[i]);
+            *phi = pr.porosity.clamp(f64::MIN_POSITIVE, 1.0);
+            *k = pr.inverse_permeability;
+            0.0
+        });
+    }
+
+    /// Porosity of the medium at `x` (1 without a medium).
+    fn porosity_at(&self, x: &SVector<f64, D>) -> f64 {
+        self.config
+            .porous
+            .as_ref()
+            .map_or(1.0, |m| m.properties(x).porosity)
+    }
+
+    /// The inlet an inflow particle at `x` belongs to.
+    fn owner(inlets: &[Inlet<D>], x: &SVector<f64, D>) -> Option<usize> {
+        inlets.iter().position(|inlet| {
+            let (s, lateral) = inlet.exit_coordinate(x);
+            lateral && s >= -inlet.depth() - inlet.spacing && s < 2.0 * inlet.spacing
+        })
+    }
+
+    /// Fills every inlet region with its initial layers (at `-(k + 1/2) dp` behind the exit).
+    fn fill_inlets(&mut self) {
+        let inlets = self.config.inlets.clone();
+        self.inlet_state.clear();
+        for inlet in &inlets {
+            let dp = inlet.spacing;
+            let n = ((inlet.depth() / dp).round() as u64).max(1);
+            for k in 0..n {
+                self.spawn_layer(inlet, -(k as f64 + 0.5) * dp, k);
+            }
+            self.inlet_state.push(InletState {
+                newest: -(n as f64 - 0.5) * dp,
+                layers: n,
+                speed: 0.0,
+            });
+        }
+    }
+
+    /// Appends one layer of inflow particles at exit coordinate `s`.
+    fn spawn_layer(&mut self, inlet: &Inlet<D>, s: f64, layer: u64) {
+        let rho0 = self.config.eos.rho0;
+        let vol = inlet.spacing.powi(D as i32);
+        for x in inlet.layer(s, layer) {
+            let phi = self.porosity_at(&x);
+            let i = self.particles.push(
+                ParticleKind::Inflow,
+                x,
+                SVector::zeros(),
+                rho0 * phi,
+                rho0 * phi * vol,
+                inlet.smoothing_length,
+            );
+            self.particles.pressure[i] = self.config.eos.p0;
+            self.particles.porosity[i] = phi;
+        }
+    }
+
+    /// Sets the velocity of every inflow particle for this step (zero when its inlet is shut).
+    fn set_inflow_velocities(&mut self) {
+        if self.config.inlets.is_empty() {
+            return;
+        }
+        let t = self.time;
+        let speeds: Vec<f64> = self
+            .config
+            .inlets
+            .iter()
+            .map(|inlet| {
+                if inlet.is_open(t) {
+                    inlet.speed(self.porosity_at(&inlet.exit_point()))
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for (st, &v) in self.inlet_state.iter_mut().zip(&speeds) {
+            st.speed = v;
+        }
+        let inlets = &self.config.inlets;
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.kind[i] != ParticleKind::Inflow {
+                continue;
+            }
+            let x = p.position[i];
+            p.velocity[i] = match Self::owner(inlets, &x) {
+                Some(j) => inlets[j].direction_at(&x) * speeds[j],
+                None => SVector::zeros(),
+            };
+        }
+    }
+
+    /// After a step: inflow particles past their exit become fluid, new layers enter at the
+    /// back of every open inlet.
+    fn advance_inlets(&mut self, dt: f64) {
+        if self.config.inlets.is_empty() {
+            return;
+        }
+        let inlets = self.config.inlets.clone();
+        {
+            let p = &mut self.particles;
+            for i in 0..p.len() {
+                if p.kind[i] != ParticleKind::Inflow {
+                    continue;
+                }
+                let x = p.position[i];
+                let crossed = match Self::owner(&inlets, &x) {
+                    Some(j) => inlets[j].exit_coordinate(&x).0 >= 0.0,
+                    None => true,
+                };
+                if crossed {
+                    p.kind[i] = ParticleKind::Fluid;
+                    self.counters.injected += 1;
+                    self.counters.injected_mass += p.mass[i];
+                }
+            }
+        }
+        for (j, inlet) in inlets.iter().enumerate() {
+            let dp = inlet.spacing;
+            let n = ((inlet.depth() / dp).round() as f64).max(1.0);
+            let start = -(n - 0.5) * dp;
+            self.inlet_state[j].newest += self.inlet_state[j].speed * dt;
+            while self.inlet_state[j].newest - dp >= start - 1e-9 * dp {
+                let st = self.inlet_state[j];
+                self.spawn_layer(inlet, st.newest - dp, st.layers);
+                self.inlet_state[j].newest -= dp;
+                self.inlet_state[j].layers += 1;
+            }
+        }
+    }
+
+    /// Removes the fluid particles inside a vent.
+    fn apply_vents(&mut self) {
+        if self.config.vents.is_empty() {
+            return;
+        }
+        let p = &self.particles;
+        let keep: Vec<bool> = (0..p.len())
+            .map(|i| {
+                p.kind[i] != ParticleKind::Fluid
+                    || !self.config.vents.iter().any(|v| v.contains(&p.position[i]))
+            })
+            .collect();
+        if keep.iter().all(|&k| k) {
+            return;
+        }
+        for (i, &k) in keep.iter().enumerate() {
+            if !k {
+                self.counters.vented += 1;
+                self.counters.vented_mass += p.mass[i];
+            }
+        }
+        self.particles.retain(&keep);
     }
 
     fn unstable(&self, reason: String) -> SphError {
@@ -728,6 +990,7 @@ impl<const D: usize> Simulation<D> {
         let av = self.config.artificial_viscosity;
         let use_av = !av.is_off();
         let gravity = self.config.gravity;
+        let mu_drag = self.config.drag_mu();
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -775,9 +1038,25 @@ impl<const D: usize> Simulation<D> {
                         acc += tau * grad * (mb * (inv_rho_a2 + inv_rho2[b]));
                     }
                 });
-                acc += gravity;
-                *out = ua + acc * dt;
-                acc.norm()
+                // eq 21: the SPH sum scaled by phi_a, gravity, and the drag
+                // -phi_a^2 mu K_a^-1 u^(n+1/2) / eta_a taken implicitly: per particle
+                // (I + dt phi^2 mu K^-1 / eta) u^(n+1/2) = u^(n-1/2) + dt (phi_a sum + g).
+                let phi_a = p.porosity[a];
+                let rhs = ua + (acc * phi_a + gravity) * dt;
+                let kinv = &p.inverse_permeability[a];
+                let u_new = if mu_drag > 0.0 && kinv.iter().any(|&k| k != 0.0) {
+                    let m = SMatrix::<f64, D, D>::identity()
+                        + kinv * (dt * phi_a * phi_a * mu_drag / rho_a);
+                    match m.try_inverse() {
+                        Some(mi) => mi * rhs,
+                        None => rhs,
+                    }
+                } else {
+                    rhs
+                };
+                *out = u_new;
+                // net acceleration (drag included) for the body-force time-step limit
+                ((u_new - ua) / dt).norm()
             },
         )
     }

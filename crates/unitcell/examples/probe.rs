@@ -31,6 +31,10 @@ fn main() {
             let r = run_permeability::<2>(&c, &o).unwrap();
             let area = c.size[0] * c.size[1];
             let f = area / r.permeability;
+            if std::env::var("HIST").is_ok() {
+                for (i, (t, u)) in r.history.iter().enumerate() { if i % 25 == 0 { println!("  t={t:.4} u={u:.6e}"); } }
+                println!("dt={:.3e}", r.dt);
+            }
             let reference = if what == "sq" {
                 analytic::SANGANI_ACRIVOS_SQUARE.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1).unwrap_or(f64::NAN)
             } else {

@@ -1,1 +1,320 @@
-//! The `[cell]` section of a permeability deck.
+//! The `[cell]` section of a permeability deck (`resinflow permeability DECK`).
+//!
+//! Keys (SI units): `dimension` (2 or 3), `size` (m, one per axis), `periodic` (bools, default
+//! all true), `spacing` (m), `smoothing_ratio` (h/dp, default 1.3), `density` (kg/m^3),
+//! `viscosity` (Pa s), `characteristic_length` (m, optional), `drive` (`"body_force"` or
+//! `"flow_rate"`), `drive_axis` (0-based), `body_force` (m/s^2, body-force drive),
+//! `mean_velocity` (m/s, flow-rate drive), `tensor` (bool: run along every axis),
+//! `steady_tolerance` (-), `steady_window` (s), `max_time` (s), `sound_speed` (m/s), `kernel`
+//! (`"cubic_spline"` or `"wendland_c2"`), and `[[cell.obstacles]]` tables with a `type`:
+//! `box` (`min`, `max`), `sphere` (`center`, `radius`), `cylinder` (`center`, `radius`, `axis`),
+//! `cylinder_array` (`arrangement` = `"square"`/`"hexagonal"`, `solid_fraction`, `axis`),
+//! `stl` (`path`), `voxels` (`path`, `dims`, `solid_label`, `format` = `"raw"`/`"vtk"`).
+
+use crate::driver::{Drive, PermeabilityOptions};
+use crate::geometry::{Arrangement, CellSpec, Obstacle};
+use crate::stl::TriangleMesh;
+use crate::voxel::VoxelImage;
+use crate::UnitCellError;
+use serde::Deserialize;
+use sph::{Execution, KernelKind};
+
+fn default_smoothing_ratio() -> f64 {
+    1.3
+}
+fn default_tolerance() -> f64 {
+    1e-3
+}
+
+/// The `[cell]` section as written in the deck.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellDeck {
+    pub dimension: usize,
+    pub size: Vec<f64>,
+    #[serde(default)]
+    pub periodic: Option<Vec<bool>>,
+    pub spacing: f64,
+    #[serde(default = "default_smoothing_ratio")]
+    pub smoothing_ratio: f64,
+    pub density: f64,
+    pub viscosity: f64,
+    #[serde(default)]
+    pub characteristic_length: Option<f64>,
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleDeck>,
+    pub drive: String,
+    pub drive_axis: usize,
+    #[serde(default)]
+    pub body_force: Option<f64>,
+    #[serde(default)]
+    pub mean_velocity: Option<f64>,
+    #[serde(default)]
+    pub tensor: bool,
+    #[serde(default = "default_tolerance")]
+    pub steady_tolerance: f64,
+    #[serde(default)]
+    pub steady_window: Option<f64>,
+    #[serde(default)]
+    pub max_time: Option<f64>,
+    #[serde(default)]
+    pub sound_speed: Option<f64>,
+    #[serde(default)]
+    pub kernel: Option<String>,
+}
+
+/// One `[[cell.obstacles]]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObstacleDeck {
+    Box {
+        min: Vec<f64>,
+        max: Vec<f64>,
+    },
+    Sphere {
+        center: Vec<f64>,
+        radius: f64,
+    },
+    Cylinder {
+        center: Vec<f64>,
+        radius: f64,
+        axis: usize,
+    },
+    CylinderArray {
+        arrangement: String,
+        solid_fraction: f64,
+        axis: usize,
+    },
+    Stl {
+        path: String,
+    },
+    Voxels {
+        path: String,
+        dims: [usize; 3],
+        solid_label: u8,
+        #[serde(default)]
+        format: Option<String>,
+    },
+}
+
+/// Reads the `[cell]` section of a parsed deck.
+pub fn parse_cell_section(deck: &toml::Value) -> Result<CellDeck, UnitCellError> {
+    let cell = deck
+        .get("cell")
+        .ok_or_else(|| UnitCellError::Deck("the deck has no [cell] section".into()))?;
+    cell.clone()
+        .try_into::<CellDeck>()
+        .map_err(|e| UnitCellError::Deck(e.to_string().trim().to_string()))
+}
+
+impl CellDeck {
+    /// The cell; `read_file(path)` returns the bytes of an STL or voxel file named in the deck
+    /// (the caller resolves paths relative to the deck).
+    pub fn to_spec(
+        &self,
+        read_file: &mut dyn FnMut(&str) -> Result<Vec<u8>, String>,
+    ) -> Result<CellSpec, UnitCellError> {
+        let bad = |m: String| Err(UnitCellError::Deck(m));
+        if !(2..=3).contains(&self.dimension) {
+            return bad(format!("`dimension` must be 2 or 3, found {}", self.dimension));
+        }
+        if self.size.len() != self.dimension {
+            return bad(format!(
+                "`size` needs {} entries, found {}",
+                self.dimension,
+                self.size.len()
+            ));
+        }
+        let mut spec = CellSpec::new(
+            self.size.clone(),
+            self.spacing,
+            self.density,
+            self.viscosity,
+        );
+        if let Some(p) = &self.periodic {
+            if p.len() != self.dimension {
+                return bad(format!(
+                    "`periodic` needs {} entries, found {}",
+                    self.dimension,
+                    p.len()
+                ));
+            }
+            spec.periodic = p.clone();
+        }
+        spec.smoothing_ratio = self.smoothing_ratio;
+        spec.characteristic_length = self.characteristic_length;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let read = |path: &str, read_file: &mut dyn FnMut(&str) -> Result<Vec<u8>, String>| {
+                read_file(path).map_err(|e| {
+                    UnitCellError::Deck(format!("obstacles[{i}]: cannot read `path` {path}: {e}"))
+                })
+            };
+            spec.obstacles.push(match o {
+                ObstacleDeck::Box { min, max } => Obstacle::Box {
+                    min: min.clone(),
+                    max: max.clone(),
+                },
+                ObstacleDeck::Sphere { center, radius } => Obstacle::Sphere {
+                    center: center.clone(),
+                    radius: *radius,
+                },
+                ObstacleDeck::Cylinder {
+                    center,
+                    radius,
+                    axis,
+                } => Obstacle::Cylinder {
+                    center: center.clone(),
+                    radius: *radius,
+                    axis: *axis,
+                },
+                ObstacleDeck::CylinderArray {
+                    arrangement,
+                    solid_fraction,
+                    axis,
+                } => Obstacle::CylinderArray {
+                    arrangement: match arrangement.as_str() {
+                        "square" => Arrangement::Square,
+                        "hexagonal" => Arrangement::Hexagonal,
+                        other => {
+                            return bad(format!(
+                                "obstacles[{i}].arrangement must be \"square\" or \"hexagonal\", found \"{other}\""
+                            ))
+                        }
+                    },
+                    solid_fraction: *solid_fraction,
+                    axis: *axis,
+                },
+                ObstacleDeck::Stl { path } => {
+                    Obstacle::Mesh(TriangleMesh::from_stl(&read(path, read_file)?)?)
+                }
+                ObstacleDeck::Voxels {
+                    path,
+                    dims,
+                    solid_label,
+                    format,
+                } => {
+                    let bytes = read(path, read_file)?;
+                    match format.as_deref().unwrap_or("raw") {
+                        "raw" => Obstacle::Voxels(VoxelImage::from_raw(&bytes, *dims, *solid_label)?),
+                        "vtk" => {
+                            let text = String::from_utf8(bytes).map_err(|_| {
+                                UnitCellError::Deck(format!("obstacles[{i}]: VTK file {path} is not text"))
+                            })?;
+                            let v = VoxelImage::from_vtk_structured_points(&text, *solid_label)?;
+                            if v.dims != *dims {
+                                return bad(format!(
+                                    "obstacles[{i}].dims is {dims:?} but the VTK file has {:?}",
+                                    v.dims
+                                ));
+                            }
+                            Obstacle::Voxels(v)
+                        }
+                        other => {
+                            return bad(format!(
+                                "obstacles[{i}].format must be \"raw\" or \"vtk\", found \"{other}\""
+                            ))
+                        }
+                    }
+                }
+            });
+        }
+        spec.validate(self.dimension)?;
+        Ok(spec)
+    }
+
+    /// The run options of the section.
+    pub fn options(&self) -> Result<PermeabilityOptions, UnitCellError> {
+        let bad = |m: String| Err(UnitCellError::Deck(m));
+        let drive = match self.drive.as_str() {
+            "body_force" => match self.body_force {
+                Some(g) => Drive::BodyForce { acceleration: g },
+                None => return bad("drive = \"body_force\" needs `body_force` (m/s^2)".into()),
+            },
+            "flow_rate" => match self.mean_velocity {
+                Some(u) => Drive::FlowRate { mean_velocity: u },
+                None => return bad("drive = \"flow_rate\" needs `mean_velocity` (m/s)".into()),
+            },
+            other => {
+                return bad(format!(
+                    "`drive` must be \"body_force\" or \"flow_rate\", found \"{other}\""
+                ))
+            }
+        };
+        let kernel = match self.kernel.as_deref().unwrap_or("cubic_spline") {
+            "cubic_spline" => KernelKind::CubicSpline,
+            "wendland_c2" => KernelKind::WendlandC2,
+            other => {
+                return bad(format!(
+                    "`kernel` must be \"cubic_spline\" or \"wendland_c2\", found \"{other}\""
+                ))
+            }
+        };
+        if self.drive_axis >= self.dimension {
+            return bad(format!(
+                "`drive_axis` must be below `dimension` = {}, found {}",
+                self.dimension, self.drive_axis
+            ));
+        }
+        Ok(PermeabilityOptions {
+            axis: self.drive_axis,
+            drive,
+            steady_tolerance: self.steady_tolerance,
+            steady_window: self.steady_window,
+            max_time: self.max_time,
+            sound_speed: self.sound_speed,
+            kernel,
+            execution: Execution::Parallel,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deck(path: &str) -> toml::Value {
+        let text = std::fs::read_to_string(format!(
+            "{}/../../cases/{path}",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        toml::from_str(&text).unwrap()
+    }
+
+    #[test]
+    fn shipped_decks_parse() {
+        let d = parse_cell_section(&deck("paper_5_4_duct.toml")).unwrap();
+        let spec = d.to_spec(&mut |_| Err("no files".into())).unwrap();
+        assert_eq!(spec.periodic, vec![false, false, true]);
+        assert_eq!(d.options().unwrap().axis, 2);
+        let d = parse_cell_section(&deck("fibre_array_square.toml")).unwrap();
+        let spec = d.to_spec(&mut |_| Err("no files".into())).unwrap();
+        assert_eq!(spec.obstacles.len(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let v: toml::Value = toml::from_str(
+            "[cell]\ndimension = 2\nsize = [1.0, 1.0]\nspacing = 0.1\ndensity = 1.0\n\
+             viscosity = 1.0\ndrive = \"body_force\"\ndrive_axis = 0\nbody_forse = 1.0\n",
+        )
+        .unwrap();
+        let e = parse_cell_section(&v).unwrap_err().to_string();
+        assert!(e.contains("body_forse"), "{e}");
+        let v: toml::Value = toml::from_str(
+            "[cell]\ndimension = 2\nsize = [1.0, 1.0]\nspacing = 0.1\ndensity = 1.0\n\
+             viscosity = 1.0\ndrive = \"body_force\"\ndrive_axis = 0\n",
+        )
+        .unwrap();
+        let d = parse_cell_section(&v).unwrap();
+        assert!(d.options().unwrap_err().to_string().contains("body_force"));
+        let v: toml::Value = toml::from_str(
+            "[cell]\ndimension = 2\nsize = [1.0, 1.0]\nspacing = 0.1\ndensity = 1.0\n\
+             viscosity = 1.0\ndrive = \"body_force\"\ndrive_axis = 0\nbody_force = 1.0\n\
+             [[cell.obstacles]]\ntype = \"sphere\"\ncentre = [0.5, 0.5]\nradius = 0.1\n",
+        )
+        .unwrap();
+        let e = parse_cell_section(&v).unwrap_err().to_string();
+        assert!(e.contains("centre"), "{e}");
+    }
+}

@@ -157,6 +157,7 @@ pub fn run_permeability<const D: usize>(
             )))
         }
     };
+    let l_axis = cell.size[axis];
     let (mut g, u_est, target) = match options.drive {
         Drive::BodyForce { acceleration } => {
             let g = positive("body force (m/s^2)", acceleration)?;
@@ -175,7 +176,9 @@ pub fn run_permeability<const D: usize>(
     let max_time = positive("max_time (s)", options.max_time.unwrap_or(20.0 * l * l / nu))?;
     let c0 = positive(
         "sound speed (m/s)",
-        options.sound_speed.unwrap_or(10.0 * u_est),
+        options
+            .sound_speed
+            .unwrap_or(10.0 * u_est.max((g * l_axis).sqrt())),
     )?;
     let mut detector = SteadyStateDetector::new(window, options.steady_tolerance)?;
 
@@ -188,6 +191,9 @@ pub fn run_permeability<const D: usize>(
     config.periodic = built.periodic;
     config.max_speed = 5.0 * c0;
     config.execution = options.execution;
+    // A full periodic cell has no free surface: tension is physical (wake of an obstacle).
+    config.clamp_wall_pressure = false;
+    if let Ok(p) = std::env::var("P0") { config.eos.p0 = p.parse::<f64>().unwrap() * rho * g * l_axis; }
     let e_axis = SVector::<f64, D>::from_fn(|k, _| if k == axis { 1.0 } else { 0.0 });
     config.gravity = e_axis * g;
     let mut sim = Simulation::new(built.particles, config)?;

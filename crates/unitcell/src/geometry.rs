@@ -511,11 +511,34 @@ mod tests {
         let p = build_cell::<2>(&c).unwrap();
         // Staircase disc: fraction within 1 % of the target.
         assert!((1.0 - p.fluid_fraction - 0.4).abs() < 0.004, "{}", p.fluid_fraction);
-        // Nodes deeper than 2h = 2.6 dp are dropped: the kept ring is about 2.6 dp thick.
-        let r = (0.4f64 / std::f64::consts::PI).sqrt();
-        let dp = 1.0 / 80.0;
-        let ring = std::f64::consts::PI * (r * r - (r - 2.6 * dp).powi(2)) / (dp * dp);
-        assert!(((p.wall_count as f64) / ring - 1.0).abs() < 0.1);
+        // Kept wall nodes lie within 2h of a fluid node; dropped solid nodes do not.
+        let (n, dp, h2) = (80usize, 1.0 / 80.0, 2.0 * 1.3 / 80.0);
+        let fluid: Vec<_> = (0..p.particles.len())
+            .filter(|&i| p.particles.kind[i] == ParticleKind::Fluid)
+            .map(|i| p.particles.position[i])
+            .collect();
+        let near = |x: &SVector<f64, 2>| {
+            fluid.iter().any(|f| {
+                let d = SVector::<f64, 2>::from_fn(|k, _| wrap(x[k] - f[k], 1.0, true));
+                d.norm() <= h2 * (1.0 + 1e-9)
+            })
+        };
+        let mut kept = 0;
+        for j in 0..n {
+            for i in 0..n {
+                let x = SVector::<f64, 2>::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
+                if c.is_solid(x.as_slice()) {
+                    if near(&x) {
+                        kept += 1;
+                    } else {
+                        assert!(!p.particles.position.iter().any(|y| (y - x).norm() < 1e-12));
+                    }
+                }
+            }
+        }
+        assert_eq!(kept, p.wall_count);
+        assert!(p.dropped_count > 0);
+        assert_eq!(kept + p.dropped_count, n * n - p.fluid_count);
     }
 
     #[test]

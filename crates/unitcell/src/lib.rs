@@ -16,7 +16,7 @@
 //! Reference solutions used by the verification cases are in [`analytic`].
 
 pub mod analytic;
-mod deck;
+pub mod deck;
 pub mod driver;
 pub mod geometry;
 pub mod steady;
@@ -29,6 +29,7 @@ pub use driver::{
     PermeabilityTensor,
 };
 pub use geometry::{build_cell, Arrangement, CellParticles, CellSpec, Obstacle};
+pub use deck::{parse_cell_section, CellDeck, ObstacleDeck};
 pub use steady::SteadyStateDetector;
 pub use stl::TriangleMesh;
 pub use voxel::VoxelImage;

@@ -1,7 +1,233 @@
-//! Verification cases of virtual permeability (periodic unit cells).
+//! Verification cases of virtual permeability (periodic unit cells, paper section 5.4).
 
-use crate::Case;
+use crate::{Case, ErrorKind, Row};
+use unitcell::{
+    analytic, run_permeability, Arrangement, CellSpec, PermeabilityOptions, SteadyStateDetector,
+};
 
 pub fn cases() -> Vec<Case> {
-    Vec::new()
+    vec![
+        Case {
+            name: "permeability/duct_table1",
+            description: "paper Table 1: gravity-driven 1 x 2 duct, K vs the series solution",
+            run: duct_table1,
+        },
+        Case {
+            name: "permeability/cylinders_square",
+            description: "2D square array of cylinders: F/(mu U) vs Sangani & Acrivos (1982)",
+            run: cylinders_square,
+        },
+        Case {
+            name: "permeability/gebart_hexagonal",
+            description: "2D hexagonal array at Vf = 0.6: K vs Gebart (1992)",
+            run: gebart_hexagonal,
+        },
+        Case {
+            name: "permeability/steady_state",
+            description: "steady-state detector: stops once converged, never in the transient",
+            run: steady_state,
+        },
+    ]
+}
+
+fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
+    vec![Row::with_error(
+        case,
+        what,
+        0.0,
+        f64::NAN,
+        f64::NAN,
+        ErrorKind::Absolute,
+        0.0,
+    )
+    .note(err)]
+}
+
+/// The 1 x 2 duct with `n` particles across the unit side (the paper: n = 5, a 5 x 10 x 20
+/// lattice, periodic length 4); finer lattices use a periodic length of 8 spacings.
+fn duct(n: usize, mu: f64) -> Result<(f64, u64, usize, f64), String> {
+    let mut c = CellSpec::new(vec![1.0, 2.0, 4.0], 1.0 / n as f64, 1.0, mu);
+    c.periodic = vec![false, false, true];
+    if n > 5 {
+        c.size[2] = 8.0 / n as f64;
+    }
+    let r = run_permeability::<3>(&c, &PermeabilityOptions::body_force(2, 1.0))
+        .map_err(|e| e.to_string())?;
+    if !r.converged {
+        return Err(format!("n = {n}, mu = {mu}: {:?}", r.warnings));
+    }
+    let rate = (r.fluid_particles + r.wall_particles) as f64 * r.steps as f64 / r.wall_seconds;
+    Ok((r.permeability, r.steps, r.fluid_particles, rate))
+}
+
+/// Paper Table 1: K = u^ mu / (rho g) of a 1 x 2 duct (phi = 1 inside the duct) against the
+/// series solution (K = 0.057168..., summed to 1e-16). The paper's SPH: 0.055 (mu = 1) and
+/// 0.054 (mu = 10) on the 5 x 10 x 20 lattice. Required: < 3 % at the paper's resolution, < 1 %
+/// on the finest lattice (full run: 5, 10, 20 across).
+fn duct_table1(quick: bool) -> Vec<Row> {
+    let name = "permeability/duct_table1";
+    let k_ref = analytic::duct_permeability(1.0, 2.0);
+    let mut rows = Vec::new();
+    for (mu, paper) in [(1.0, 0.055), (10.0, 0.054)] {
+        match duct(5, mu) {
+            Ok((k, steps, nf, rate)) => rows.push(
+                Row::relative(
+                    name,
+                    &format!("K (m^2), mu = {mu} Pa s, 5 x 10 x 20 lattice"),
+                    k_ref,
+                    k,
+                    0.03,
+                )
+                .note(format!(
+                    "series K = {k_ref:.10}; paper K_SPH = {paper}; {nf} fluid particles, \
+                     {steps} steps to steady state, {rate:.3e} particle-steps/s"
+                )),
+            ),
+            Err(e) => return failed_row(name, "run", e),
+        }
+    }
+    if !quick {
+        let mut table = String::from("convergence (mu = 1): ");
+        let mut last = None;
+        for n in [5usize, 10, 20] {
+            match duct(n, 1.0) {
+                Ok((k, steps, _, rate)) => {
+                    table.push_str(&format!(
+                        "{n} x {} across: K = {k:.5} ({:+.2} %), {steps} steps, {rate:.3e} \
+                         particle-steps/s; ",
+                        2 * n,
+                        100.0 * (k / k_ref - 1.0)
+                    ));
+                    last = Some((n, k));
+                }
+                Err(e) => return failed_row(name, "run", e),
+            }
+        }
+        let (n, k) = last.expect("three resolutions");
+        rows.push(
+            Row::relative(
+                name,
+                &format!("K (m^2), mu = 1 Pa s, {n} x {} across", 2 * n),
+                k_ref,
+                k,
+                0.01,
+            )
+            .note(table),
+        );
+    }
+    rows
+}
+
+/// Transverse flow through a square array of cylinders (2D cell L x L, one cylinder).
+///
+/// At steady state the body force on the fluid balances the drag, and the body-force problem is
+/// the pressure-gradient problem with `G = dp/L = rho g`. Sangani & Acrivos' drag per unit
+/// length includes the mean-gradient force on the cylinder's own volume, so
+/// `F = G A_cell = rho g L^2` (not `rho g A_fluid`); `U = phi u^` is the superficial velocity
+/// and Darcy gives `U = K G / mu`, hence `F / (mu U) = L^2 / K` with `K = mu phi u^ / (rho g)`
+/// (eq 28). (Check: Hasimoto's dilute limit `F/(mu U) = 4 pi / (-0.5 ln c - 0.738 + c)` gives
+/// 15.52 at c = 0.05, the table's 15.56.)
+fn cylinders_square(quick: bool) -> Vec<Row> {
+    let name = "permeability/cylinders_square";
+    let n = if quick { 20 } else { 40 };
+    let mut rows = Vec::new();
+    for (c, reference) in analytic::SANGANI_ACRIVOS_SQUARE {
+        if ![0.1, 0.2, 0.4].iter().any(|x: &f64| (x - c).abs() < 1e-12) {
+            continue;
+        }
+        let cell = CellSpec::cylinder_array_2d(Arrangement::Square, c, 1.0, n, 1.0, 1.0);
+        let r = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
+            Ok(r) => r,
+            Err(e) => return failed_row(name, "run", e.to_string()),
+        };
+        let gap = (1.0 - 2.0 * (c / std::f64::consts::PI).sqrt()) * n as f64;
+        rows.push(
+            Row::relative(
+                name,
+                &format!("F/(mu U) at solid fraction {c} ({n} x {n} lattice)"),
+                reference,
+                1.0 / r.permeability,
+                0.05,
+            )
+            .note(format!(
+                "lattice solid fraction {:.4}; {gap:.1} particles across the gap; {} steps, \
+                 converged {}",
+                1.0 - r.fluid_fraction,
+                r.steps,
+                r.converged
+            )),
+        );
+    }
+    rows
+}
+
+/// Hexagonal array at Vf = 0.6 (2D cell a x a sqrt(3), two cylinders) against Gebart's
+/// transverse permeability `K = C1 (sqrt(Vf_max / Vf) - 1)^(5/2) r^2`.
+fn gebart_hexagonal(quick: bool) -> Vec<Row> {
+    let name = "permeability/gebart_hexagonal";
+    let vf = 0.6;
+    let n = if quick { 26 } else { 48 };
+    let cell = CellSpec::cylinder_array_2d(Arrangement::Hexagonal, vf, 1.0, n, 1.0, 1.0);
+    let area = cell.size[0] * cell.size[1];
+    let r = (vf * area / (2.0 * std::f64::consts::PI)).sqrt();
+    let k_ref = analytic::gebart_hexagonal(vf, r);
+    let run = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
+        Ok(x) => x,
+        Err(e) => return failed_row(name, "run", e.to_string()),
+    };
+    vec![Row::relative(
+        name,
+        &format!("K_perp (m^2), Vf = 0.6, r = {r:.4} m ({n} particles per a)"),
+        k_ref,
+        run.permeability,
+        0.10,
+    )
+    .note(format!(
+        "{:.1} particles across the gap; lattice Vf {:.4}; {} steps, converged {}",
+        (1.0 - 2.0 * r) * n as f64,
+        1.0 - run.fluid_fraction,
+        run.steps,
+        run.converged
+    ))]
+}
+
+/// The detector on exponential start-ups `u = 1 - exp(-t / tau)`: the stop time against the
+/// analytic first time the windowed spread `exp(-t/tau)(exp(w/tau) - 1)/(1 - exp(-t/tau))`
+/// falls below the tolerance (error in samples), and the number of premature stops.
+fn steady_state(_quick: bool) -> Vec<Row> {
+    let name = "permeability/steady_state";
+    let (w, tol, ds) = (0.5, 1e-3, 1e-3);
+    let mut worst: f64 = 0.0;
+    let mut premature = 0usize;
+    for tau in [0.05, 0.1, 0.3, 1.0, 3.0] {
+        let spread =
+            |t: f64| (-t / tau).exp() * ((w / tau).exp() - 1.0) / (1.0 - (-t / tau).exp());
+        let mut d = SteadyStateDetector::new(w, tol).expect("valid detector");
+        let mut stop = f64::NAN;
+        for i in 1..10_000_000 {
+            let t = i as f64 * ds;
+            if d.push(t, 1.0 - (-t / tau).exp()) {
+                stop = t;
+                break;
+            }
+        }
+        let mut t_star = w;
+        while spread(t_star) >= tol {
+            t_star += ds / 100.0;
+        }
+        if stop < t_star - ds {
+            premature += 1;
+        }
+        worst = worst.max((stop - t_star).abs() / ds);
+    }
+    vec![
+        Row::absolute(
+            name,
+            "stop time - analytic crossing (samples), tau = 0.05..3 s",
+            0.0,
+            worst,
+            1.5,
+        ),
+        Row::absolute(name, "stops during the transient", 0.0, premature as f64, 0.0),
+    ]
 }

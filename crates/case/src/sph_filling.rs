@@ -1,0 +1,277 @@
+//! Deck -> SPH mould-filling scene (2D): wall particles around the cavity and its inserts, the
+//! preform map with the linear transition of paper 4.2, gate and port inlets (4.3), vents.
+
+use crate::darcy_scene::{bbox, FillGrid};
+use crate::deck::{DeckError, LoadedDeck};
+use crate::mould::{preform_at, InletDrive, MouldSection};
+use nalgebra::{Matrix2, SVector, Vector2};
+use sph::{InflowRate, Inlet, InletGeometry, ParticleKind, Particles, PorousMap, PorousProperties, Vent};
+use std::sync::Arc;
+
+/// What a filling run needs besides the particles and the solver configuration.
+#[derive(Debug, Clone)]
+pub struct FillingInfo {
+    pub mould: MouldSection,
+    pub fill_grid: FillGrid,
+    /// Whether each fill-grid node (x fastest) lies in the cavity.
+    pub cavity: Vec<bool>,
+    /// Preform index of each fill-grid node (`None`: open space or outside).
+    pub preform_of_node: Vec<Option<usize>>,
+    pub preform_names: Vec<String>,
+    pub inlet_names: Vec<String>,
+}
+
+/// Particles and filling configuration of a 2D SPH filling deck.
+pub struct SphFilling {
+    pub particles: Particles<2>,
+    pub porous: PorousMap<2>,
+    pub inlets: Vec<Inlet<2>>,
+    pub vents: Vec<Vent<2>>,
+    pub info: FillingInfo,
+    pub wall_particles: usize,
+}
+
+fn segment_normal_into(mould: &MouldSection, a: [f64; 2], b: [f64; 2], dp: f64) -> Option<Vector2<f64>> {
+    let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
+    let n = Vector2::new(-t[1], t[0]).normalize();
+    let m = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+    let probe = |s: f64| [m[0] + s * n[0] * 0.5 * dp, m[1] + s * n[1] * 0.5 * dp];
+    if mould.in_cavity(probe(1.0)) {
+        Some(n)
+    } else if mould.in_cavity(probe(-1.0)) {
+        Some(-n)
+    } else {
+        None
+    }
+}
+
+/// A box region behind a segment, outside the cavity: (min, max) and a containment test.
+struct BehindBox {
+    exit: Vector2<f64>,
+    normal: Vector2<f64>,
+    tangent: Vector2<f64>,
+    half_width: f64,
+    depth: f64,
+}
+
+impl BehindBox {
+    fn contains(&self, p: [f64; 2], slack: f64) -> bool {
+        let r = Vector2::new(p[0], p[1]) - self.exit;
+        let along = r.dot(&self.tangent).abs();
+        let behind = -r.dot(&self.normal);
+        along <= self.half_width + slack && behind >= -slack && behind <= self.depth + slack
+    }
+
+    fn aabb(&self) -> (Vector2<f64>, Vector2<f64>) {
+        let corners = [
+            self.exit + self.tangent * self.half_width,
+            self.exit - self.tangent * self.half_width,
+            self.exit + self.tangent * self.half_width - self.normal * self.depth,
+            self.exit - self.tangent * self.half_width - self.normal * self.depth,
+        ];
+        let mut lo = corners[0];
+        let mut hi = corners[0];
+        for c in &corners[1..] {
+            lo = lo.inf(c);
+            hi = hi.sup(c);
+        }
+        (lo, hi)
+    }
+}
+
+/// Builds the filling particles and configuration pieces. `dp`, `h` in m, `rho0` in kg/m^3.
+pub fn build_sph_filling(
+    d: &LoadedDeck,
+    mould: &MouldSection,
+    dp: f64,
+    h: f64,
+    rho0: f64,
+    fill_grid: FillGrid,
+) -> Result<SphFilling, DeckError> {
+    let deck = &d.deck;
+    let wall = mould.wall_thickness.unwrap_or(3.0 * dp).max(2.0 * h);
+    let depth = (2.0 * h).max(3.0 * dp);
+    // Gates, ports, vents.
+    let mut gate_boxes: Vec<BehindBox> = Vec::new();
+    let mut ports: Vec<(Vector2<f64>, f64)> = Vec::new();
+    let mut inlets = Vec::new();
+    let mut inlet_names = Vec::new();
+    for (i, g) in deck.inlet.iter().enumerate() {
+        let key = format!("inlet[{i}] ({})", g.name);
+        let drive = g.drive(mould.thickness).map_err(|e| d.invalid(&key, e))?;
+        let rate = match drive {
+            // A 2D particle run carries flow rates per unit depth (m^2/s).
+            InletDrive::FlowRate(q) => InflowRate::FlowRate(q / mould.thickness),
+            InletDrive::Pressure(_) => {
+                return Err(d.invalid(&format!("{key}.pressure"), "SPH inlets prescribe a velocity or a flow rate; pressure inlets are for the Darcy solver"))
+            }
+        };
+        let close = g.close.unwrap_or(f64::INFINITY);
+        if !(g.open.is_finite() && g.open >= 0.0 && close > g.open) {
+            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+        }
+        let geometry = if let Some([a, b]) = g.segment {
+            let n = segment_normal_into(mould, a, b, dp)
+                .ok_or_else(|| d.invalid(&format!("{key}.segment"), "the segment is not on the cavity boundary (no cavity on either side)"))?;
+            let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
+            let exit = Vector2::new((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0);
+            gate_boxes.push(BehindBox {
+                exit,
+                normal: n,
+                tangent: t.normalize(),
+                half_width: t.norm() / 2.0,
+                depth,
+            });
+            InletGeometry::Gate {
+                exit_centre: exit,
+                direction: n,
+                face_half_axes: vec![t / 2.0],
+                depth,
+            }
+        } else if let Some(p) = g.port {
+            if p.radius <= depth {
+                return Err(d.invalid(&format!("{key}.port.radius"), format!("the port radius {} m must exceed the inflow depth {depth} m (2 h): enlarge it or refine solver.dp", p.radius)));
+            }
+            ports.push((Vector2::new(p.center[0], p.center[1]), p.radius));
+            InletGeometry::Radial {
+                centre: Vector2::new(p.center[0], p.center[1]),
+                radius: p.radius,
+                depth,
+            }
+        } else {
+            return Err(d.invalid(&key, "expected a segment or a port"));
+        };
+        inlets.push(Inlet {
+            geometry,
+            rate,
+            open_time: g.open,
+            close_time: close,
+            spacing: dp,
+            smoothing_length: h,
+        });
+        inlet_names.push(g.name.clone());
+    }
+    if inlets.is_empty() && !deck.region.iter().any(|r| r.kind == crate::deck::RegionKind::Fluid) {
+        return Err(d.invalid("inlet", "a filling needs at least one [[inlet]] (or a fluid region)"));
+    }
+    let mut vent_boxes = Vec::new();
+    let mut vents = Vec::new();
+    for (i, v) in deck.vent.iter().enumerate() {
+        let key = format!("vent[{i}] ({})", v.name);
+        let [a, b] = v.segment;
+        let n = segment_normal_into(mould, a, b, dp)
+            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "the segment is not on the cavity boundary"))?;
+        let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
+        let bb = BehindBox {
+            exit: Vector2::new((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0),
+            normal: n,
+            tangent: t.normalize(),
+            half_width: t.norm() / 2.0,
+            depth: wall,
+        };
+        let (lo, hi) = bb.aabb();
+        // Leave half a spacing of cavity-side margin so particles reaching the opening go.
+        vents.push(Vent {
+            min: lo - Vector2::repeat(0.25 * dp),
+            max: hi + Vector2::repeat(0.25 * dp),
+        });
+        vent_boxes.push(bb);
+    }
+    // Lattice over the cavity box grown by the wall band.
+    let (lo, hi) = bbox(&mould.outline);
+    let grow = wall + depth;
+    let origin = [lo[0] - grow, lo[1] - grow];
+    let nx = (((hi[0] - lo[0] + 2.0 * grow) / dp).ceil() as usize).max(1);
+    let ny = (((hi[1] - lo[1] + 2.0 * grow) / dp).ceil() as usize).max(1);
+    if (nx as f64) * (ny as f64) > crate::scene::MAX_LATTICE_POINTS {
+        return Err(d.invalid("solver.dp", format!("spacing {dp} m gives {} x {} lattice points: coarsen it", nx, ny)));
+    }
+    let mut particles = Particles::<2>::new();
+    let mut wall_particles = 0;
+    for j in 0..ny {
+        for i in 0..nx {
+            let p = [origin[0] + (i as f64 + 0.5) * dp, origin[1] + (j as f64 + 0.5) * dp];
+            if mould.in_cavity(p) {
+                continue;
+            }
+            if ports.iter().any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r) {
+                continue;
+            }
+            if gate_boxes.iter().any(|b| b.contains(p, 0.0)) || vent_boxes.iter().any(|b| b.contains(p, 0.0)) {
+                continue;
+            }
+            if mould.distance_to_cavity(p) <= wall {
+                particles.push(ParticleKind::Wall, Vector2::new(p[0], p[1]), SVector::zeros(), rho0, rho0 * dp * dp, h);
+                wall_particles += 1;
+            }
+        }
+    }
+    // Preform map on a grid of half the particle spacing, with the 4.2 transition over h.
+    let regions: Vec<PorousProperties<2>> = deck
+        .preform
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let key = format!("preform[{i}] ({})", p.name);
+            let k = p.permeability.tensor(2).map_err(|e| d.invalid(&format!("{key}.permeability"), e))?;
+            PorousProperties::from_permeability(p.porosity, Matrix2::new(k[0][0], k[0][1], k[1][0], k[1][1]))
+                .map_err(|e| d.invalid(&key, e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let spacing = 0.5 * dp;
+    let map_origin = Vector2::new(lo[0] - grow, lo[1] - grow);
+    let dims = [
+        (((hi[0] - lo[0] + 2.0 * grow) / spacing).ceil() as usize) + 1,
+        (((hi[1] - lo[1] + 2.0 * grow) / spacing).ceil() as usize) + 1,
+    ];
+    let overlap: std::cell::RefCell<Option<(String, String)>> = std::cell::RefCell::new(None);
+    let preforms = &deck.preform;
+    let porous = PorousMap::from_regions(
+        map_origin,
+        spacing,
+        dims,
+        |x| match preform_at(preforms, &[x[0], x[1]]) {
+            Ok(v) => v,
+            Err(e) => {
+                overlap.borrow_mut().get_or_insert(e);
+                None
+            }
+        },
+        &regions,
+        h,
+    )
+    .map_err(|e| d.invalid("preform", e.to_string()))?;
+    if let Some((k, m)) = overlap.into_inner() {
+        return Err(d.invalid(&k, m));
+    }
+    let mut cavity = Vec::with_capacity(fill_grid.nx * fill_grid.ny);
+    let mut preform_of_node = Vec::with_capacity(fill_grid.nx * fill_grid.ny);
+    for j in 0..fill_grid.ny {
+        for i in 0..fill_grid.nx {
+            let p = fill_grid.point(i, j);
+            let inside = mould.in_cavity(p) && !ports.iter().any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r);
+            cavity.push(inside);
+            preform_of_node.push(if inside { preform_at(preforms, &p).ok().flatten() } else { None });
+        }
+    }
+    Ok(SphFilling {
+        particles,
+        porous,
+        inlets,
+        vents,
+        info: FillingInfo {
+            mould: mould.clone(),
+            fill_grid,
+            cavity,
+            preform_of_node,
+            preform_names: deck.preform.iter().map(|p| p.name.clone()).collect(),
+            inlet_names,
+        },
+        wall_particles,
+    })
+}
+
+/// The porous map as the solver's medium.
+pub fn medium(map: PorousMap<2>) -> Arc<dyn sph::PorousMedium<2>> {
+    Arc::new(map)
+}
