@@ -210,6 +210,17 @@ pub struct EosSection {
     /// Ratio of sound speed to maximum velocity (paper 3.3: at least 10).
     #[serde(default = "default_sound_factor")]
     pub sound_speed_factor: f64,
+    /// Expected maximum gauge pressure, Pa: B is chosen so that this pressure compresses the
+    /// fluid by `density_variation` (drag-dominated filling, where the paper's velocity rule
+    /// gives a far too soft fluid): B = max_pressure / ((1 + density_variation)^gamma - 1).
+    pub max_pressure: Option<f64>,
+    /// Relative density change allowed at `max_pressure` (dimensionless). Default 0.01.
+    #[serde(default = "default_density_variation")]
+    pub density_variation: f64,
+}
+
+fn default_density_variation() -> f64 {
+    0.01
 }
 
 fn default_gamma() -> f64 {

@@ -708,6 +708,7 @@ fn bulk_modulus<const D: usize>(
         e.bulk_modulus.is_some(),
         e.sound_speed.is_some(),
         e.max_velocity.is_some(),
+        e.max_pressure.is_some(),
     ]
     .iter()
     .filter(|x| **x)
@@ -715,7 +716,7 @@ fn bulk_modulus<const D: usize>(
     if given != 1 {
         return Err(d.invalid(
             "fluid.eos",
-            format!("expected exactly one of bulk_modulus (Pa), sound_speed (m/s) or max_velocity (m/s or \"auto\"), found {given}"),
+            format!("expected exactly one of bulk_modulus (Pa), sound_speed (m/s), max_velocity (m/s or \"auto\") or max_pressure (Pa), found {given}"),
         ));
     }
     let rho0 = f.density;
@@ -725,6 +726,13 @@ fn bulk_modulus<const D: usize>(
     } else if let Some(c) = e.sound_speed {
         positive(d, "fluid.eos.sound_speed", c, "m/s")?;
         (rho0 * c * c / e.gamma, "fluid.eos.sound_speed")
+    } else if let Some(p) = e.max_pressure {
+        positive(d, "fluid.eos.max_pressure", p, "Pa")?;
+        let dv = e.density_variation;
+        if !(dv.is_finite() && dv > 0.0 && dv < 1.0) {
+            return Err(d.invalid("fluid.eos.density_variation", format!("expected a fraction in (0, 1), found {dv}")));
+        }
+        (p / ((1.0 + dv).powf(e.gamma) - 1.0), "fluid.eos.max_pressure")
     } else {
         let vmax = match &e.max_velocity {
             Some(MaxVelocity::Value(v)) => {

@@ -16,7 +16,16 @@ use crate::{DarcyError, Element, Mesh};
 /// `mesh.thickness` afterwards for shells.
 pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
     let names = physical_names(bytes)?;
-    let msh = mshio::parse_msh_bytes(bytes).map_err(|err| {
+    check_declared_counts(bytes)?;
+    // mshio is a third-party parser: a panic inside it (e.g. an arithmetic overflow on a
+    // corrupt header in a debug build) must still come back as an error.
+    let parsed = std::panic::catch_unwind(|| mshio::parse_msh_bytes(bytes)).map_err(|_| {
+        DarcyError::MeshFormat {
+            line: 0,
+            message: "the MSH parser failed on this file (corrupt or unsupported content)".into(),
+        }
+    })?;
+    let msh = parsed.map_err(|err| {
         let (line, what) = match err.backtrace.first() {
             Some((rest, kind)) => (line_of(bytes, rest), kind.to_string()),
             None => (0, "unknown parse error".to_string()),
@@ -26,10 +35,12 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
             .iter()
             .filter_map(|(_, k)| k.context().map(|c| c.to_string()))
             .collect();
-        DarcyError::MeshFormat {
-            line,
-            message: format!("{what} (in {})", context.join(" / ")),
-        }
+        let message = if context.is_empty() {
+            what
+        } else {
+            format!("{what} (in {})", context.join(" / "))
+        };
+        DarcyError::MeshFormat { line, message }
     })?;
     let last_line = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
     let nodes_section = msh
@@ -66,6 +77,33 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
         }
     }
 
+    let nodes_line = section_line(bytes, b"$Nodes");
+    let elements_line = section_line(bytes, b"$Elements");
+    let block_nodes: usize = nodes_section.node_blocks.iter().map(|b| b.nodes.len()).sum();
+    if block_nodes as u64 != nodes_section.num_nodes {
+        return Err(DarcyError::MeshFormat {
+            line: nodes_line,
+            message: format!(
+                "$Nodes header declares {} nodes, its blocks hold {block_nodes}",
+                nodes_section.num_nodes
+            ),
+        });
+    }
+    let block_elements: usize = elements_section
+        .element_blocks
+        .iter()
+        .map(|b| b.elements.len())
+        .sum();
+    if block_elements as u64 != elements_section.num_elements {
+        return Err(DarcyError::MeshFormat {
+            line: elements_line,
+            message: format!(
+                "$Elements header declares {} elements, its blocks hold {block_elements}",
+                elements_section.num_elements
+            ),
+        });
+    }
+
     // Nodes: tag -> index.
     let mut coords = Vec::new();
     let mut node_index: HashMap<u64, usize> = HashMap::new();
@@ -98,7 +136,7 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
             (None, None) => {
                 for t in tags.iter_mut() {
                     *t = next_tag;
-                    next_tag += 1;
+                    next_tag = next_tag.wrapping_add(1);
                 }
             }
         }
@@ -109,6 +147,15 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
             });
         }
         for (node, tag) in block.nodes.iter().zip(tags) {
+            if !(node.x.is_finite() && node.y.is_finite() && node.z.is_finite()) {
+                return Err(DarcyError::MeshFormat {
+                    line: nodes_line,
+                    message: format!(
+                        "node tag {tag} has coordinates ({}, {}, {}), expected finite values in m",
+                        node.x, node.y, node.z
+                    ),
+                });
+            }
             if node_index.insert(tag, coords.len()).is_some() {
                 return Err(DarcyError::MeshFormat {
                     line: 0,
@@ -261,12 +308,120 @@ fn ascii_node_tags(bytes: &[u8]) -> Option<Vec<Vec<u64>>> {
             .map(|_| next().map(|t| t as u64))
             .collect::<Option<_>>()?;
         let per_node = 3 + if parametric { dim } else { 0 };
-        for _ in 0..n * per_node {
+        for _ in 0..n.checked_mul(per_node)? {
             next()?;
         }
         out.push(tags);
     }
     Some(out)
+}
+
+/// 1-based line of the first `key` (a section name) in `bytes`, 0 if absent.
+fn section_line(bytes: &[u8], key: &[u8]) -> usize {
+    match bytes.windows(key.len()).position(|w| w == key) {
+        Some(p) => line_of(bytes, &bytes[p..]),
+        None => 0,
+    }
+}
+
+/// Checks the counts in the `$Nodes` and `$Elements` headers against the bytes that follow,
+/// before the parser sees them: a count that cannot fit in the rest of the file (a corrupt or
+/// hostile header) is refused here instead of driving allocations, and zero counts (which the
+/// parser does not expect) are refused with a clear message. Files whose header cannot be read
+/// are left to the parser, which reports them.
+fn check_declared_counts(bytes: &[u8]) -> Result<(), DarcyError> {
+    let Some((binary, size_t)) = mesh_format(bytes) else {
+        return Ok(());
+    };
+    for (key, what, item_ascii, item_binary) in [
+        (&b"$Nodes"[..], "nodes", 8usize, size_t + 24),
+        (&b"$Elements"[..], "elements", 4, 2 * size_t),
+    ] {
+        let Some(pos) = bytes.windows(key.len()).position(|w| w == key) else {
+            continue;
+        };
+        let line = line_of(bytes, &bytes[pos..]);
+        let mut start = pos + key.len();
+        while start < bytes.len() && (bytes[start] == b'\r' || bytes[start] == b'\n') {
+            start += 1;
+        }
+        let counts: Option<[u64; 4]> = if binary {
+            let mut c = [0u64; 4];
+            let mut ok = true;
+            for (k, ck) in c.iter_mut().enumerate() {
+                let a = start + k * size_t;
+                match bytes.get(a..a + size_t) {
+                    Some(raw) if size_t == 8 => {
+                        *ck = u64::from_le_bytes(raw.try_into().expect("8 bytes"))
+                    }
+                    Some(raw) if size_t == 4 => {
+                        *ck = u64::from(u32::from_le_bytes(raw.try_into().expect("4 bytes")))
+                    }
+                    _ => ok = false,
+                }
+            }
+            ok.then_some(c)
+        } else {
+            let end = bytes[start..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(bytes.len(), |p| start + p);
+            std::str::from_utf8(&bytes[start..end]).ok().and_then(|l| {
+                let v: Vec<u64> = l
+                    .split_ascii_whitespace()
+                    .map(|t| t.parse().ok())
+                    .collect::<Option<_>>()?;
+                <[u64; 4]>::try_from(v).ok()
+            })
+        };
+        let Some([blocks, items, _, _]) = counts else {
+            continue;
+        };
+        let remaining = (bytes.len() - start) as u64;
+        let (per_item, per_block) = if binary {
+            (item_binary as u64, 12 + size_t as u64)
+        } else {
+            (item_ascii as u64, 8)
+        };
+        let key = String::from_utf8_lossy(key);
+        if items == 0 || blocks == 0 {
+            return Err(DarcyError::MeshFormat {
+                line: line + 1,
+                message: format!(
+                    "{key} header declares {blocks} blocks and {items} {what}, expected at least one of each"
+                ),
+            });
+        }
+        for (count, each, name) in [(items, per_item, what), (blocks, per_block, "blocks")] {
+            if count.saturating_mul(each) > remaining {
+                return Err(DarcyError::MeshFormat {
+                    line: line + 1,
+                    message: format!(
+                        "{key} header declares {count} {name}, which need at least {each} bytes each, \
+                         but only {remaining} bytes follow (truncated or corrupt file)"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `$MeshFormat` file type (true: binary) and size_t size, None if unreadable.
+fn mesh_format(bytes: &[u8]) -> Option<(bool, usize)> {
+    let key = b"$MeshFormat";
+    let pos = bytes.windows(key.len()).position(|w| w == key)? + key.len();
+    let rest = &bytes[pos..bytes.len().min(pos + 64)];
+    let text = String::from_utf8_lossy(rest);
+    let mut it = text.split_ascii_whitespace();
+    let _version = it.next()?;
+    let binary = match it.next()? {
+        "0" => false,
+        "1" => true,
+        _ => return None,
+    };
+    let size_t: usize = it.next()?.parse().ok()?;
+    matches!(size_t, 4 | 8).then_some((binary, size_t))
 }
 
 /// 1-based line number of the position where `rest` starts inside `bytes`.

@@ -107,6 +107,67 @@ fn write_frame<const D: usize>(
     Ok(())
 }
 
+/// Fill tracking of a mould-filling run (2D decks with a `[mould]`).
+struct Filling<const D: usize> {
+    info: case::sph_filling::FillingInfo,
+    tracker: sph::FillTracker<D>,
+    /// Label of open (non-preform) cavity nodes in the tracker.
+    open_label: usize,
+}
+
+impl<const D: usize> Filling<D> {
+    fn new(info: case::sph_filling::FillingInfo, dp: f64) -> anyhow::Result<Self> {
+        let g = info.fill_grid;
+        let open_label = info.preform_names.len();
+        let labels = info.preform_of_node.iter().map(|l| l.unwrap_or(open_label)).collect();
+        let origin = nalgebra::SVector::<f64, D>::from_fn(|i, _| g.origin[i.min(1)]);
+        let dims: [usize; D] = std::array::from_fn(|i| if i == 0 { g.nx } else { g.ny });
+        let tracker = sph::FillTracker::new(origin, g.spacing, dims, info.cavity.clone(), labels, 0.75 * dp)?;
+        Ok(Filling {
+            info,
+            tracker,
+            open_label,
+        })
+    }
+
+    fn columns(&self) -> Vec<String> {
+        let mut c = vec!["filled_fraction".to_string()];
+        for n in &self.info.preform_names {
+            c.push(format!("filled_fraction_{n}"));
+        }
+        for n in &self.info.inlet_names {
+            c.push(format!("inlet_pressure_{n}_Pa"));
+        }
+        c
+    }
+
+    fn values(&self, sim: &sph::Simulation<D>) -> Vec<f64> {
+        let mut v = vec![self.tracker.total_filled_fraction()];
+        for k in 0..self.info.preform_names.len() {
+            v.push(self.tracker.filled_fraction(k));
+        }
+        v.extend(sim.inlet_pressures());
+        v
+    }
+
+    fn map(&self) -> crate::filling::FillTimeMap {
+        let g = self.info.fill_grid;
+        crate::filling::FillTimeMap {
+            origin: g.origin,
+            spacing: g.spacing,
+            nx: g.nx,
+            ny: g.ny,
+            fill_time: self
+                .tracker
+                .fill_times()
+                .iter()
+                .map(|t| if t.is_finite() { Some(*t) } else { None })
+                .collect(),
+            cavity: self.info.cavity.clone(),
+        }
+    }
+}
+
 fn run_sph<const D: usize>(
     scene: SphScene<D>,
     deck: &case::LoadedDeck,
@@ -119,16 +180,29 @@ fn run_sph<const D: usize>(
     let end_time = scene.end_time;
     let frame_interval = scene.output.frame_interval;
     let history_interval = scene.output.history_interval;
+    let mut filling = match scene.filling.clone() {
+        Some(info) if D == 2 => Some(Filling::<D>::new(info, scene.dp)?),
+        _ => None,
+    };
     let mut sim = sph::Simulation::new(scene.particles, scene.config)?;
-    let mut history = output::history::HistoryWriter::create(dir.join("history.csv"), &SPH_HISTORY_COLUMNS)?;
+    let mut columns: Vec<String> = SPH_HISTORY_COLUMNS.iter().map(|s| s.to_string()).collect();
+    if let Some(f) = &filling {
+        columns.extend(f.columns());
+    }
+    let col_refs: Vec<&str> = columns.iter().map(|c| c.as_str()).collect();
+    let mut history = output::history::HistoryWriter::create(dir.join("history.csv"), &col_refs)?;
     let mut pvd = PvdSeries::new(&dir, "case")?;
     let mut frame = 0usize;
     write_frame(&dir, &mut pvd, frame, 0.0, &sim.particles)?;
     frame += 1;
     let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut record = |sim: &sph::Simulation<D>, dt: f64, rows: &mut Vec<Vec<f64>>| -> anyhow::Result<()> {
+    let mut record = |sim: &sph::Simulation<D>,
+                      filling: &Option<Filling<D>>,
+                      dt: f64,
+                      rows: &mut Vec<Vec<f64>>|
+     -> anyhow::Result<()> {
         let d = sim.diagnostics();
-        let row = vec![
+        let mut row = vec![
             sim.time(),
             sim.step_count() as f64,
             dt,
@@ -139,22 +213,29 @@ fn run_sph<const D: usize>(
             d.min_density,
             d.max_density,
         ];
+        if let Some(f) = filling {
+            row.extend(f.values(sim));
+        }
         history.append(&row)?;
         rows.push(row);
         Ok(())
     };
-    record(&sim, 0.0, &mut rows)?;
+    record(&sim, &filling, 0.0, &mut rows)?;
     let mut next_frame = frame_interval;
     let mut next_history = history_interval;
     let mut progress = output::progress::Progress::new(end_time, &scene.name);
     let mut failure: Option<String> = None;
+    let mut filled_at: Option<f64> = None;
     let mut last_dt = 0.0;
     while sim.time() < end_time * (1.0 - 1e-12) {
         match sim.step() {
             Ok(info) => {
                 last_dt = info.dt;
+                if let Some(f) = &mut filling {
+                    f.tracker.update(info.time, &sim.particles);
+                }
                 if info.time >= next_history {
-                    record(&sim, info.dt, &mut rows)?;
+                    record(&sim, &filling, info.dt, &mut rows)?;
                     next_history += history_interval;
                 }
                 if info.time >= next_frame {
@@ -163,6 +244,12 @@ fn run_sph<const D: usize>(
                     next_frame += frame_interval;
                 }
                 progress.update(info.time, info.step);
+                if let Some(f) = &filling {
+                    if f.tracker.total_filled_fraction() >= 1.0 {
+                        filled_at = Some(info.time);
+                        break;
+                    }
+                }
             }
             Err(e) => {
                 // The particles still hold the last good state: keep it as a frame.
@@ -174,12 +261,61 @@ fn run_sph<const D: usize>(
     }
     progress.finish();
     if failure.is_none() {
-        record(&sim, last_dt, &mut rows)?;
+        record(&sim, &filling, last_dt, &mut rows)?;
         write_frame(&dir, &mut pvd, frame, sim.time(), &sim.particles)?;
     }
     let wall = started.elapsed().as_secs_f64();
     plot_history(&dir, &rows)?;
     plot_particles(&dir.join("final_pressure.png"), &sim.particles, sim.time())?;
+    let mut filling_summary = serde_json::Value::Null;
+    if let Some(f) = &filling {
+        f.map().write(&dir, &scene.name)?;
+        let base = SPH_HISTORY_COLUMNS.len() + 1 + f.info.preform_names.len();
+        let pressure_cols: Vec<(String, usize)> = f
+            .info
+            .inlet_names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (n.clone(), base + k))
+            .collect();
+        crate::filling::plot_inlet_pressure(&dir.join("inlet_pressure.png"), &rows, &pressure_cols)?;
+        let last = rows.last().cloned().unwrap_or_default();
+        let finals: serde_json::Map<String, serde_json::Value> = pressure_cols
+            .iter()
+            .map(|(n, c)| (n.clone(), serde_json::json!(last.get(*c).copied().unwrap_or(f64::NAN))))
+            .collect();
+        let fractions: serde_json::Map<String, serde_json::Value> = f
+            .info
+            .preform_names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (n.clone(), serde_json::json!(f.tracker.filled_fraction(k))))
+            .collect();
+        let dry: Vec<serde_json::Value> = f
+            .tracker
+            .dry_spots()
+            .iter()
+            .map(|s| serde_json::json!({"nodes": s.nodes, "area_m2": s.area, "centroid_m": s.centroid.as_slice()}))
+            .collect();
+        eprintln!(
+            "{}: filled {:.2} % of the cavity{}; {} dry spot(s)",
+            scene.name,
+            100.0 * f.tracker.total_filled_fraction(),
+            filled_at.map(|t| format!(" at t = {t:.4} s")).unwrap_or_default(),
+            dry.len()
+        );
+        for (n, p) in &finals {
+            eprintln!("  inlet {n}: final injection pressure {:.4e} Pa", p.as_f64().unwrap_or(f64::NAN));
+        }
+        let _ = f.open_label;
+        filling_summary = serde_json::json!({
+            "fill_time_s": filled_at,
+            "filled_fraction": f.tracker.total_filled_fraction(),
+            "filled_fraction_per_preform": fractions,
+            "final_inlet_pressure_Pa": finals,
+            "dry_spots": dry,
+        });
+    }
     let d = sim.diagnostics();
     let summary = serde_json::json!({
         "resinflow_version": env!("CARGO_PKG_VERSION"),
@@ -196,6 +332,7 @@ fn run_sph<const D: usize>(
         "wall_time_s": wall,
         "steps_per_second": sim.step_count() as f64 / wall.max(1e-9),
         "particles": sim.particles.len(),
+        "filling": filling_summary,
         "final": {
             "fluid_particles": d.fluid_particles,
             "fluid_mass_kg": d.fluid_mass,

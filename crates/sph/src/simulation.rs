@@ -234,7 +234,8 @@ impl<const D: usize> Simulation<D> {
             .fold(0.0, |a, &b| a.max(b))
     }
 
-    /// The stable time step (s) of the current state, a reduction over the fluid particles:
+    /// The stable time step (s) of the current state, a reduction over the fluid and inflow
+    /// particles:
     ///
     /// `dt = min_a [ C_cfl h_a / (c_a + |u_a|),  C_visc h_a^2 rho_a / mu_max,
     ///               C_force sqrt(h_a / |a|_max) ]`, capped by `max_dt`,
@@ -249,7 +250,8 @@ impl<const D: usize> Simulation<D> {
         let eos = c.eos;
         let n = p.len();
         let dt = min_over(c.execution, n, f64::INFINITY, |i| {
-            if p.kind[i] != ParticleKind::Fluid {
+            // fluid and inflow particles (an inflow region alone still sets a step)
+            if p.kind[i] == ParticleKind::Wall {
                 return f64::INFINITY;
             }
             let h = p.smoothing_length[i];

@@ -15,7 +15,9 @@ fn main() {
             }
             c.smoothing_ratio = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(1.3);
             let mut o = PermeabilityOptions::body_force(2, 1.0);
-            if args.get(5).map(String::as_str) == Some("w") { o.kernel = sph::KernelKind::WendlandC2; }
+            if args.get(5).map(String::as_str) == Some("w") {
+                o.kernel = sph::KernelKind::WendlandC2;
+            }
             let r = run_permeability::<3>(&c, &o).unwrap();
             let k = analytic::duct_permeability(1.0, 2.0);
             println!(
@@ -25,18 +27,30 @@ fn main() {
             );
         }
         "sq" | "hex" => {
-            let arr = if what == "sq" { Arrangement::Square } else { Arrangement::Hexagonal };
+            let arr = if what == "sq" {
+                Arrangement::Square
+            } else {
+                Arrangement::Hexagonal
+            };
             let c = CellSpec::cylinder_array_2d(arr, x, 1.0, n, 1.0, 1.0);
             let o = PermeabilityOptions::body_force(0, 1.0);
             let r = run_permeability::<2>(&c, &o).unwrap();
             let area = c.size[0] * c.size[1];
             let f = area / r.permeability;
             if std::env::var("HIST").is_ok() {
-                for (i, (t, u)) in r.history.iter().enumerate() { if i % 25 == 0 { println!("  t={t:.4} u={u:.6e}"); } }
+                for (i, (t, u)) in r.history.iter().enumerate() {
+                    if i % 25 == 0 {
+                        println!("  t={t:.4} u={u:.6e}");
+                    }
+                }
                 println!("dt={:.3e}", r.dt);
             }
             let reference = if what == "sq" {
-                analytic::SANGANI_ACRIVOS_SQUARE.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1).unwrap_or(f64::NAN)
+                analytic::SANGANI_ACRIVOS_SQUARE
+                    .iter()
+                    .find(|p| (p.0 - x).abs() < 1e-9)
+                    .map(|p| p.1)
+                    .unwrap_or(f64::NAN)
             } else {
                 let rr = (x * area / (2.0 * std::f64::consts::PI)).sqrt();
                 area / analytic::gebart_hexagonal(x, rr)
@@ -53,10 +67,22 @@ fn main() {
             let o = PermeabilityOptions::body_force(0, 1.0);
             let r = run_permeability::<2>(&c, &o).unwrap();
             let k = 1.0 / 12.0;
-            println!("plane n={n}: K={:.5} err={:.2}%", r.permeability, 100.0 * (r.permeability / k - 1.0));
-            let mut prof: Vec<(f64, f64)> = r.positions.iter().zip(&r.velocities).filter(|(p, _)| p[0] < 1.0 / n as f64).map(|(p, v)| (p[1], v[0])).collect();
+            println!(
+                "plane n={n}: K={:.5} err={:.2}%",
+                r.permeability,
+                100.0 * (r.permeability / k - 1.0)
+            );
+            let mut prof: Vec<(f64, f64)> = r
+                .positions
+                .iter()
+                .zip(&r.velocities)
+                .filter(|(p, _)| p[0] < 1.0 / n as f64)
+                .map(|(p, v)| (p[1], v[0]))
+                .collect();
             prof.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-            for (y, u) in prof { println!("  y={y:.3} u={u:.5} exact={:.5}", 0.5 * y * (1.0 - y)); }
+            for (y, u) in prof {
+                println!("  y={y:.3} u={u:.5} exact={:.5}", 0.5 * y * (1.0 - y));
+            }
         }
         _ => {}
     }

@@ -68,10 +68,9 @@ mod tests {
         // DESIGN.md: a 1 x 2 duct gives K = 0.0572.
         let k = duct_permeability(1.0, 2.0);
         assert!((k - 0.0572).abs() < 5e-5, "{k}");
-        // Square duct 2 x 2 (a = b = 1): u = 0.5623 rho g a^2 / (4 mu) ... classical
-        // 0.1406 rho g a^2 / mu for side 2a with a = 1 (f Re = 56.91).
+        // Square duct of side 2: Darcy friction factor f Re = 2 D_h^2 g / (nu u) = 56.91
+        // (Shah & London), D_h = 2.
         let u = duct_mean_velocity(2.0, 2.0, 1.0, 1.0, 1.0);
-        // f Re = 2 D_h^2 g / (nu u) with D_h = 2: 56.908.
         let fre = 2.0 * 4.0 / u;
         assert!((fre - 56.908).abs() < 5e-3, "{fre}");
         // Wide duct tends to plane Poiseuille mean g (2b)^2 / (12 nu).

@@ -116,7 +116,10 @@ impl CellDeck {
     ) -> Result<CellSpec, UnitCellError> {
         let bad = |m: String| Err(UnitCellError::Deck(m));
         if !(2..=3).contains(&self.dimension) {
-            return bad(format!("`dimension` must be 2 or 3, found {}", self.dimension));
+            return bad(format!(
+                "`dimension` must be 2 or 3, found {}",
+                self.dimension
+            ));
         }
         if self.size.len() != self.dimension {
             return bad(format!(
@@ -273,11 +276,9 @@ mod tests {
     use super::*;
 
     fn deck(path: &str) -> toml::Value {
-        let text = std::fs::read_to_string(format!(
-            "{}/../../cases/{path}",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap();
+        let text =
+            std::fs::read_to_string(format!("{}/../../cases/{path}", env!("CARGO_MANIFEST_DIR")))
+                .unwrap();
         toml::from_str(&text).unwrap()
     }
 

@@ -32,8 +32,14 @@ pub struct PermeabilityOptions {
     pub steady_window: Option<f64>,
     /// Largest simulated time (s); `None`: `20 L^2 / nu`. Reaching it gives a warning.
     pub max_time: Option<f64>,
-    /// Reference sound speed c0 (m/s); `None`: `10 u_max`, `u_max = g L^2 / (8 nu)` (body force,
-    /// the Poiseuille scale) or `3 u^ / phi` (flow rate).
+    /// Reference sound speed c0 (m/s); `None`: `10 max(u_max, sqrt(g L_axis))`, with
+    /// `u_max = g L^2 / (8 nu)` (body force, the Poiseuille scale) or `3 u^ / phi` (flow rate)
+    /// and `L_axis` the cell length along the drive. The second term keeps the density
+    /// variation of the pressure drop across the cell, `rho g L_axis / (rho c0^2)`, near 1 %:
+    /// in creeping flow through obstacles that pressure scale, not `rho u^2`, sets the
+    /// compressibility error (with `c0 = 10 u_max` alone a square array at Vf = 0.4 drifted for
+    /// about 20 viscous times `L^2 / nu` before settling, with density variations of order 1). Flow-rate drive: c0 is raised when the controller
+    /// raises g.
     pub sound_speed: Option<f64>,
     /// SPH kernel.
     pub kernel: KernelKind,
@@ -173,7 +179,10 @@ pub fn run_permeability<const D: usize>(
         "steady_window (s)",
         options.steady_window.unwrap_or(0.05 * l * l / nu),
     )?;
-    let max_time = positive("max_time (s)", options.max_time.unwrap_or(20.0 * l * l / nu))?;
+    let max_time = positive(
+        "max_time (s)",
+        options.max_time.unwrap_or(20.0 * l * l / nu),
+    )?;
     let c0 = positive(
         "sound speed (m/s)",
         options
@@ -193,7 +202,6 @@ pub fn run_permeability<const D: usize>(
     config.execution = options.execution;
     // A full periodic cell has no free surface: tension is physical (wake of an obstacle).
     config.clamp_wall_pressure = false;
-    if let Ok(p) = std::env::var("P0") { config.eos.p0 = p.parse::<f64>().unwrap() * rho * g * l_axis; }
     let e_axis = SVector::<f64, D>::from_fn(|k, _| if k == axis { 1.0 } else { 0.0 });
     config.gravity = e_axis * g;
     let mut sim = Simulation::new(built.particles, config)?;
@@ -221,6 +229,14 @@ pub fn run_permeability<const D: usize>(
                 let s = (ut / u).clamp(1e-3, 1e3);
                 g *= s;
                 sim.config.gravity = e_axis * g;
+                // Keep the density variations of the pressure drop rho g L below ~1 %.
+                let c_needed = 10.0 * (g * l_axis).sqrt();
+                if options.sound_speed.is_none()
+                    && c_needed > sim.config.eos.reference_sound_speed()
+                {
+                    sim.config.eos = Murnaghan::with_sound_speed(rho, 0.0, c_needed, 7.0)?;
+                    sim.config.max_speed = 5.0 * c_needed;
+                }
                 for (k, v) in sim
                     .particles
                     .kind

@@ -158,7 +158,9 @@ impl CellSpec {
         }
         if let Some(l) = self.characteristic_length {
             if !(l.is_finite() && l > 0.0) {
-                return bad(format!("characteristic_length must be positive, found {l} m"));
+                return bad(format!(
+                    "characteristic_length must be positive, found {l} m"
+                ));
             }
         }
         for (i, o) in self.obstacles.iter().enumerate() {
@@ -510,7 +512,11 @@ mod tests {
         let c = CellSpec::cylinder_array_2d(Arrangement::Square, 0.4, 1.0, 80, 1.0, 1.0);
         let p = build_cell::<2>(&c).unwrap();
         // Staircase disc: fraction within 1 % of the target.
-        assert!((1.0 - p.fluid_fraction - 0.4).abs() < 0.004, "{}", p.fluid_fraction);
+        assert!(
+            (1.0 - p.fluid_fraction - 0.4).abs() < 0.004,
+            "{}",
+            p.fluid_fraction
+        );
         // Kept wall nodes lie within 2h of a fluid node; dropped solid nodes do not.
         let (n, dp, h2) = (80usize, 1.0 / 80.0, 2.0 * 1.3 / 80.0);
         let fluid: Vec<_> = (0..p.particles.len())
@@ -545,7 +551,11 @@ mod tests {
     fn hexagonal_array_fraction() {
         let c = CellSpec::cylinder_array_2d(Arrangement::Hexagonal, 0.6, 1.0, 60, 1.0, 1.0);
         let p = build_cell::<2>(&c).unwrap();
-        assert!((1.0 - p.fluid_fraction - 0.6).abs() < 0.006, "{}", p.fluid_fraction);
+        assert!(
+            (1.0 - p.fluid_fraction - 0.6).abs() < 0.006,
+            "{}",
+            p.fluid_fraction
+        );
     }
 
     #[test]
@@ -563,6 +573,9 @@ mod tests {
             solid_fraction: 0.3,
             axis: 2,
         };
-        assert!(build_cell::<2>(&c).unwrap_err().to_string().contains("size[1]"));
+        assert!(build_cell::<2>(&c)
+            .unwrap_err()
+            .to_string()
+            .contains("size[1]"));
     }
 }

@@ -23,13 +23,12 @@ pub mod steady;
 pub mod stl;
 pub mod voxel;
 
-
+pub use deck::{parse_cell_section, CellDeck, ObstacleDeck};
 pub use driver::{
     run_permeability, run_permeability_tensor, Drive, PermeabilityOptions, PermeabilityResult,
     PermeabilityTensor,
 };
 pub use geometry::{build_cell, Arrangement, CellParticles, CellSpec, Obstacle};
-pub use deck::{parse_cell_section, CellDeck, ObstacleDeck};
 pub use steady::SteadyStateDetector;
 pub use stl::TriangleMesh;
 pub use voxel::VoxelImage;

@@ -97,7 +97,10 @@ mod tests {
         while spread(t_star) >= tol {
             t_star += ds / 10.0;
         }
-        assert!((stop - t_star).abs() <= 1.5 * ds, "stop {stop}, expected {t_star}");
+        assert!(
+            (stop - t_star).abs() <= 1.5 * ds,
+            "stop {stop}, expected {t_star}"
+        );
     }
 
     #[test]

@@ -32,9 +32,7 @@ impl TriangleMesh {
         let triangles = (0..n)
             .map(|t| {
                 let base = 50 * t + 12;
-                std::array::from_fn(|v| {
-                    std::array::from_fn(|k| f(base + 12 * v + 4 * k) as f64)
-                })
+                std::array::from_fn(|v| std::array::from_fn(|k| f(base + 12 * v + 4 * k) as f64))
             })
             .collect();
         Self { triangles }

@@ -14,7 +14,11 @@ pub struct VoxelImage {
 
 impl VoxelImage {
     /// An image from raw bytes (one u8 label per voxel, x fastest).
-    pub fn from_raw(bytes: &[u8], dims: [usize; 3], solid_label: u8) -> Result<Self, UnitCellError> {
+    pub fn from_raw(
+        bytes: &[u8],
+        dims: [usize; 3],
+        solid_label: u8,
+    ) -> Result<Self, UnitCellError> {
         let n: usize = dims.iter().product();
         if n == 0 || bytes.len() != n {
             return Err(UnitCellError::Geometry(format!(

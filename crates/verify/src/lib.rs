@@ -142,3 +142,22 @@ pub fn select(filter: &str) -> Vec<Case> {
         .filter(|c| filter.is_empty() || c.name.contains(filter))
         .collect()
 }
+
+/// Runs `sim` until `t_end` (s), calling `observe(sim, dt)` after every step; returns the error of
+/// the first failed step as a string.
+pub(crate) fn run_until<const D: usize>(
+    sim: &mut sph::Simulation<D>,
+    t_end: f64,
+    mut observe: impl FnMut(&sph::Simulation<D>, f64),
+) -> Result<(), String> {
+    while sim.time() < t_end {
+        let info = sim.step().map_err(|e| e.to_string())?;
+        observe(sim, info.dt);
+    }
+    Ok(())
+}
+
+/// The row of a case that could not run: NaN error, so it fails, with the reason in the note.
+pub(crate) fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
+    vec![Row::with_error(case, what, 0.0, f64::NAN, f64::NAN, ErrorKind::Absolute, 0.0).note(err)]
+}

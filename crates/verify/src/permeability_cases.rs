@@ -129,33 +129,45 @@ fn duct_table1(quick: bool) -> Vec<Row> {
 /// 15.52 at c = 0.05, the table's 15.56.)
 fn cylinders_square(quick: bool) -> Vec<Row> {
     let name = "permeability/cylinders_square";
-    let n = if quick { 20 } else { 40 };
+    // Quick: 40 particles per side (11.4 across the narrowest gap at c = 0.4); full: 80, with
+    // the 20 and 40 results in the note.
+    let resolutions: &[usize] = if quick { &[40] } else { &[20, 40, 80] };
     let mut rows = Vec::new();
     for (c, reference) in analytic::SANGANI_ACRIVOS_SQUARE {
         if ![0.1, 0.2, 0.4].iter().any(|x: &f64| (x - c).abs() < 1e-12) {
             continue;
         }
-        let cell = CellSpec::cylinder_array_2d(Arrangement::Square, c, 1.0, n, 1.0, 1.0);
-        let r = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
-            Ok(r) => r,
-            Err(e) => return failed_row(name, "run", e.to_string()),
-        };
-        let gap = (1.0 - 2.0 * (c / std::f64::consts::PI).sqrt()) * n as f64;
+        let mut note = String::new();
+        let mut last = None;
+        for &n in resolutions {
+            let cell = CellSpec::cylinder_array_2d(Arrangement::Square, c, 1.0, n, 1.0, 1.0);
+            let r = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
+                Ok(r) if r.converged => r,
+                Ok(r) => return failed_row(name, "steady state", format!("{:?}", r.warnings)),
+                Err(e) => return failed_row(name, "run", e.to_string()),
+            };
+            // F / (mu U) = L^2 / K with L = 1 m.
+            let drag = 1.0 / r.permeability;
+            let gap = (1.0 - 2.0 * (c / std::f64::consts::PI).sqrt()) * n as f64;
+            note.push_str(&format!(
+                "{n} x {n}: F/(mu U) = {drag:.2} ({:+.2} %), lattice solid fraction {:.4}, \
+                 {gap:.1} particles across the gap, {} steps; ",
+                100.0 * (drag / reference - 1.0),
+                1.0 - r.fluid_fraction,
+                r.steps
+            ));
+            last = Some((n, drag));
+        }
+        let (n, drag) = last.expect("one resolution");
         rows.push(
             Row::relative(
                 name,
                 &format!("F/(mu U) at solid fraction {c} ({n} x {n} lattice)"),
                 reference,
-                1.0 / r.permeability,
+                drag,
                 0.05,
             )
-            .note(format!(
-                "lattice solid fraction {:.4}; {gap:.1} particles across the gap; {} steps, \
-                 converged {}",
-                1.0 - r.fluid_fraction,
-                r.steps,
-                r.converged
-            )),
+            .note(note),
         );
     }
     rows
@@ -166,29 +178,40 @@ fn cylinders_square(quick: bool) -> Vec<Row> {
 fn gebart_hexagonal(quick: bool) -> Vec<Row> {
     let name = "permeability/gebart_hexagonal";
     let vf = 0.6;
-    let n = if quick { 26 } else { 48 };
-    let cell = CellSpec::cylinder_array_2d(Arrangement::Hexagonal, vf, 1.0, n, 1.0, 1.0);
-    let area = cell.size[0] * cell.size[1];
-    let r = (vf * area / (2.0 * std::f64::consts::PI)).sqrt();
-    let k_ref = analytic::gebart_hexagonal(vf, r);
-    let run = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
-        Ok(x) => x,
-        Err(e) => return failed_row(name, "run", e.to_string()),
-    };
+    // 48 particles per nearest-neighbour distance a: 9 across the narrowest gap (0.187 a).
+    let resolutions: &[usize] = if quick { &[48] } else { &[26, 48, 96] };
+    let mut note = String::new();
+    let mut last = None;
+    for &n in resolutions {
+        let cell = CellSpec::cylinder_array_2d(Arrangement::Hexagonal, vf, 1.0, n, 1.0, 1.0);
+        let area = cell.size[0] * cell.size[1];
+        let r = (vf * area / (2.0 * std::f64::consts::PI)).sqrt();
+        let k_ref = analytic::gebart_hexagonal(vf, r);
+        let run = match run_permeability::<2>(&cell, &PermeabilityOptions::body_force(0, 1.0)) {
+            Ok(x) if x.converged => x,
+            Ok(x) => return failed_row(name, "steady state", format!("{:?}", x.warnings)),
+            Err(e) => return failed_row(name, "run", e.to_string()),
+        };
+        note.push_str(&format!(
+            "{n} per a: K = {:.4e} ({:+.2} %), {:.1} particles across the gap, lattice Vf {:.4}, \
+             {} steps; ",
+            run.permeability,
+            100.0 * (run.permeability / k_ref - 1.0),
+            (1.0 - 2.0 * r) * n as f64,
+            1.0 - run.fluid_fraction,
+            run.steps
+        ));
+        last = Some((n, r, k_ref, run.permeability));
+    }
+    let (n, r, k_ref, k) = last.expect("one resolution");
     vec![Row::relative(
         name,
         &format!("K_perp (m^2), Vf = 0.6, r = {r:.4} m ({n} particles per a)"),
         k_ref,
-        run.permeability,
+        k,
         0.10,
     )
-    .note(format!(
-        "{:.1} particles across the gap; lattice Vf {:.4}; {} steps, converged {}",
-        (1.0 - 2.0 * r) * n as f64,
-        1.0 - run.fluid_fraction,
-        run.steps,
-        run.converged
-    ))]
+    .note(note)]
 }
 
 /// The detector on exponential start-ups `u = 1 - exp(-t / tau)`: the stop time against the
@@ -200,8 +223,7 @@ fn steady_state(_quick: bool) -> Vec<Row> {
     let mut worst: f64 = 0.0;
     let mut premature = 0usize;
     for tau in [0.05, 0.1, 0.3, 1.0, 3.0] {
-        let spread =
-            |t: f64| (-t / tau).exp() * ((w / tau).exp() - 1.0) / (1.0 - (-t / tau).exp());
+        let spread = |t: f64| (-t / tau).exp() * ((w / tau).exp() - 1.0) / (1.0 - (-t / tau).exp());
         let mut d = SteadyStateDetector::new(w, tol).expect("valid detector");
         let mut stop = f64::NAN;
         for i in 1..10_000_000 {
@@ -228,6 +250,12 @@ fn steady_state(_quick: bool) -> Vec<Row> {
             worst,
             1.5,
         ),
-        Row::absolute(name, "stops during the transient", 0.0, premature as f64, 0.0),
+        Row::absolute(
+            name,
+            "stops during the transient",
+            0.0,
+            premature as f64,
+            0.0,
+        ),
     ]
 }

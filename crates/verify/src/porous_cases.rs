@@ -134,13 +134,13 @@ struct RectRun {
 }
 
 /// 1D rectilinear filling at constant flow rate: a gate inlet at x = 0 injects resin into a
-/// porous strip periodic in y (width 6 dp); all of the strip and the inlet box are porous.
+/// porous strip periodic in y (width 16 dp: twice the support); all of the strip and the inlet box are porous.
 /// Front `x_f = Q t / (phi A)`; pressure at the sampled particles `p = mu Q (x_f - x) / (K A)`.
 fn rect_run(n_along: usize) -> Result<RectRun, String> {
     let length = 0.06;
     let dp = length / n_along as f64;
     let h = 2.0 * dp;
-    let ny = 6usize;
+    let ny = 16usize;
     let width = ny as f64 * dp;
     let (phi, k, mu) = (0.5, 3.0e-6, 0.1);
     let v = 0.01; // microscopic front speed (m/s)
