@@ -79,7 +79,11 @@ pub fn read_msh(bytes: &[u8]) -> Result<Mesh, DarcyError> {
 
     let nodes_line = section_line(bytes, b"$Nodes");
     let elements_line = section_line(bytes, b"$Elements");
-    let block_nodes: usize = nodes_section.node_blocks.iter().map(|b| b.nodes.len()).sum();
+    let block_nodes: usize = nodes_section
+        .node_blocks
+        .iter()
+        .map(|b| b.nodes.len())
+        .sum();
     if block_nodes as u64 != nodes_section.num_nodes {
         return Err(DarcyError::MeshFormat {
             line: nodes_line,

@@ -353,10 +353,7 @@ impl DarcyState {
             trapped: flags("darcy.trapped", exact("darcy.trapped", nn)?)?,
             fill_time: exact("darcy.fill_time", nn)?.to_vec(),
             pressure: exact("darcy.pressure", nn)?.to_vec(),
-            inlet_activated: flags(
-                "darcy.inlet_activated",
-                exact("darcy.inlet_activated", ni)?,
-            )?,
+            inlet_activated: flags("darcy.inlet_activated", exact("darcy.inlet_activated", ni)?)?,
             dry_spots,
         })
     }
@@ -397,7 +394,11 @@ mod tests {
     fn info_bits(h: &[StepInfo]) -> Vec<Vec<u64>> {
         h.iter()
             .map(|s| {
-                let mut v = vec![s.time.to_bits(), s.dt.to_bits(), s.filled_fraction.to_bits()];
+                let mut v = vec![
+                    s.time.to_bits(),
+                    s.dt.to_bits(),
+                    s.filled_fraction.to_bits(),
+                ];
                 v.extend(bits(&s.inlet_pressures));
                 v.extend(bits(&s.inlet_flow_rates));
                 v.push(s.newly_filled as u64);
@@ -462,11 +463,17 @@ mod tests {
         let mut short = sections.clone();
         short[1].1.pop();
         let e = DarcyState::from_sections(&short).unwrap_err().to_string();
-        assert!(e.contains("`darcy.fill_factor` has 168 values, expected 169"), "{e}");
+        assert!(
+            e.contains("`darcy.fill_factor` has 168 values, expected 169"),
+            "{e}"
+        );
         let mut flag = sections.clone();
         flag[2].1[0] = 0.5;
         let e = DarcyState::from_sections(&flag).unwrap_err().to_string();
-        assert!(e.contains("`darcy.filled` value 0 is 0.5, expected 0 or 1"), "{e}");
+        assert!(
+            e.contains("`darcy.filled` value 0 is 0.5, expected 0 or 1"),
+            "{e}"
+        );
         // A state of another mesh is refused by restore.
         let other = rectangle(1.0, 1.0, 4, 4, ElementKind::Quad4, 0.01).unwrap();
         let left = other.node_set("left").unwrap().to_vec();
@@ -474,6 +481,9 @@ mod tests {
         p.inlets
             .push(Inlet::new("west", left, InletCondition::Pressure(1e5)));
         let e = restore(p, &state).err().expect("refused").to_string();
-        assert!(e.contains("`fill_factor` has 169 values, expected 25"), "{e}");
+        assert!(
+            e.contains("`fill_factor` has 169 values, expected 25"),
+            "{e}"
+        );
     }
 }

@@ -54,7 +54,12 @@ fn spec(kind: Kind, n: usize) -> Spec {
     }
     for j in 0..n {
         for i in 0..n {
-            let (a, b, c, d) = (id(i, j, 0), id(i + 1, j, 0), id(i + 1, j + 1, 0), id(i, j + 1, 0));
+            let (a, b, c, d) = (
+                id(i, j, 0),
+                id(i + 1, j, 0),
+                id(i + 1, j + 1, 0),
+                id(i, j + 1, 0),
+            );
             match kind {
                 Kind::Tri => {
                     elements.push(vec![a, b, c]);
@@ -62,10 +67,21 @@ fn spec(kind: Kind, n: usize) -> Spec {
                 }
                 Kind::Quad => elements.push(vec![a, b, c, d]),
                 Kind::Tet => {
-                    let (e, f, g, h) =
-                        (id(i, j, 1), id(i + 1, j, 1), id(i + 1, j + 1, 1), id(i, j + 1, 1));
+                    let (e, f, g, h) = (
+                        id(i, j, 1),
+                        id(i + 1, j, 1),
+                        id(i + 1, j + 1, 1),
+                        id(i, j + 1, 1),
+                    );
                     // Six positive tetrahedra around the diagonal a-g of the cube.
-                    for [p, q, r] in [[b, c, g], [c, d, g], [d, h, g], [h, e, g], [e, f, g], [f, b, g]] {
+                    for [p, q, r] in [
+                        [b, c, g],
+                        [c, d, g],
+                        [d, h, g],
+                        [h, e, g],
+                        [e, f, g],
+                        [f, b, g],
+                    ] {
                         elements.push(vec![a, p, q, r]);
                     }
                 }
@@ -164,7 +180,10 @@ fn ascii(s: &Spec) -> Vec<String> {
 }
 
 fn join(v: &[u64]) -> String {
-    v.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(" ")
+    v.iter()
+        .map(|t| t.to_string())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn text(lines: &[String]) -> Vec<u8> {
@@ -325,7 +344,10 @@ fn valid_meshes_are_read() {
         let b = read("valid binary", &bin).unwrap();
         assert_eq!(a.nodes, b.nodes, "{kind:?}");
         assert_eq!(a.element_count(), s.elements.len());
-        assert_eq!(a.node_set("inlet").unwrap().len(), if kind == Kind::Tet { 7 } else { 4 });
+        assert_eq!(
+            a.node_set("inlet").unwrap().len(),
+            if kind == Kind::Tet { 7 } else { 4 }
+        );
         let measure = a.total_measure().unwrap();
         let expected = if kind == Kind::Tet { 0.5 } else { 1.0 };
         assert!((measure - expected).abs() < 1e-12, "{kind:?}: {measure}");
@@ -350,14 +372,22 @@ fn fuzzed_meshes_give_located_errors() {
         // 1. Truncations at many offsets (every one before the final `$EndElements` is invalid).
         let last_ascii = good.len() - "$EndElements\n".len();
         for k in 0..40 {
-            let cut = if k < 20 { k * last_ascii / 20 } else { rng.below(last_ascii) };
+            let cut = if k < 20 {
+                k * last_ascii / 20
+            } else {
+                rng.below(last_ascii)
+            };
             let case = format!("{kind:?} ascii truncated at byte {cut}");
             assert_located(&case, read(&case, &good[..cut]));
             cases += 1;
         }
         let last_bin = bin.len() - "$EndElements\n".len();
         for k in 0..40 {
-            let cut = if k < 20 { k * last_bin / 20 } else { rng.below(last_bin) };
+            let cut = if k < 20 {
+                k * last_bin / 20
+            } else {
+                rng.below(last_bin)
+            };
             let case = format!("{kind:?} binary truncated at byte {cut}");
             assert_located(&case, read(&case, &bin[..cut]));
             cases += 1;
@@ -398,7 +428,13 @@ fn fuzzed_meshes_give_located_errors() {
             ("elements", elements_line + 1, 1),
             ("elements in block", first_domain - 1, 3),
         ] {
-            for bad in ["-1", "-1000000", "1000000000000", "18446744073709551615", "0"] {
+            for bad in [
+                "-1",
+                "-1000000",
+                "1000000000000",
+                "18446744073709551615",
+                "0",
+            ] {
                 let mut l = lines.clone();
                 let mut f: Vec<String> = l[line].split(' ').map(String::from).collect();
                 f[field] = bad.into();
@@ -484,7 +520,13 @@ fn fuzzed_meshes_give_located_errors() {
         }
 
         // 6. Missing sections.
-        for section in ["MeshFormat", "Nodes", "Elements", "Entities", "PhysicalNames"] {
+        for section in [
+            "MeshFormat",
+            "Nodes",
+            "Elements",
+            "Entities",
+            "PhysicalNames",
+        ] {
             let start = find(&format!("${section}"));
             let end = find(&format!("$End{section}"));
             let mut l = lines.clone();
@@ -518,7 +560,11 @@ fn fuzzed_meshes_give_located_errors() {
         // 7. Garbage: random bytes overwritten (the result may still be a valid mesh), random
         //    bytes of random length, and a valid file followed by junk.
         for k in 0..30 {
-            let (src, label) = if k % 2 == 0 { (&good, "ascii") } else { (&bin, "binary") };
+            let (src, label) = if k % 2 == 0 {
+                (&good, "ascii")
+            } else {
+                (&bin, "binary")
+            };
             let mut v = src.clone();
             for _ in 0..1 + rng.below(6) {
                 let at = rng.below(v.len());

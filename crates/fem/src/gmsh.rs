@@ -157,7 +157,9 @@ impl<const D: usize> Mesh<D> {
         // mshio is a third-party parser: a panic inside it (e.g. an arithmetic overflow on a
         // corrupt header in a debug build) must still come back as an error.
         let parsed = std::panic::catch_unwind(|| mshio::parse_msh_bytes(bytes)).map_err(|_| {
-            FemError::Gmsh("the MSH parser failed on this file (corrupt or unsupported content)".into())
+            FemError::Gmsh(
+                "the MSH parser failed on this file (corrupt or unsupported content)".into(),
+            )
         })?;
         let msh = parsed.map_err(|err| {
             let (line, what) = match err.backtrace.first() {
@@ -196,7 +198,11 @@ impl<const D: usize> Mesh<D> {
                 nodes_sec.num_nodes
             )));
         }
-        let block_elements: usize = elems_sec.element_blocks.iter().map(|b| b.elements.len()).sum();
+        let block_elements: usize = elems_sec
+            .element_blocks
+            .iter()
+            .map(|b| b.elements.len())
+            .sum();
         if block_elements as u64 != elems_sec.num_elements {
             return Err(FemError::Gmsh(format!(
                 "line {elements_line}: $Elements header declares {} elements, its blocks hold \

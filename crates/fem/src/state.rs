@@ -341,7 +341,9 @@ mod tests {
     }
 
     fn bits(v: &[SVector<f64, 3>]) -> Vec<u64> {
-        v.iter().flat_map(|x| x.iter().map(|c| c.to_bits())).collect()
+        v.iter()
+            .flat_map(|x| x.iter().map(|c| c.to_bits()))
+            .collect()
     }
 
     fn energy_bits(e: Energies) -> [u64; 6] {
@@ -417,22 +419,32 @@ mod tests {
         let sections = snapshot(&s).to_sections();
         let back = FeState::<3>::from_sections(&sections).unwrap();
         assert_eq!(back, snapshot(&s));
-        let e = FeState::<2>::from_sections(&sections).unwrap_err().to_string();
+        let e = FeState::<2>::from_sections(&sections)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("expected dimension 2"), "{e}");
         let without: Vec<_> = sections[..3].to_vec();
-        let e = FeState::<3>::from_sections(&without).unwrap_err().to_string();
+        let e = FeState::<3>::from_sections(&without)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`fem.work_force_prev` is missing"), "{e}");
         let mut short = sections.clone();
         short[2].1.truncate(5);
         let e = FeState::<3>::from_sections(&short).unwrap_err().to_string();
-        assert!(e.contains("`fem.velocity` has 5 values, expected 288"), "{e}");
+        assert!(
+            e.contains("`fem.velocity` has 5 values, expected 288"),
+            "{e}"
+        );
         // A state of another mesh is refused by restore.
         let mut small = FeModel::new(Mesh::<3>::block([0.0; 3], [0.1; 3], [1, 1, 1]).unwrap());
         small
             .add_part("all", LinearElastic::new(5e7, 0.3, 100.0))
             .unwrap();
         let e = restore(small, &back).err().expect("refused").to_string();
-        assert!(e.contains("`displacement` has 96 values, expected 8"), "{e}");
+        assert!(
+            e.contains("`displacement` has 96 values, expected 8"),
+            "{e}"
+        );
         let mut nan = back.clone();
         nan.velocity[3].y = f64::NAN;
         let e = restore(model(), &nan).err().expect("refused").to_string();

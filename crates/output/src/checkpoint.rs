@@ -198,7 +198,11 @@ impl CheckpointWriter {
             u32::try_from(s.len()).map_err(|_| {
                 OutputError::invalid(
                     path,
-                    format!("{what} is {} bytes long, expected at most {}", s.len(), u32::MAX),
+                    format!(
+                        "{what} is {} bytes long, expected at most {}",
+                        s.len(),
+                        u32::MAX
+                    ),
                 )
             })
         };
@@ -215,9 +219,8 @@ impl CheckpointWriter {
         b.extend_from_slice(self.kind.as_bytes());
         b.extend_from_slice(&self.time.to_le_bytes());
         b.extend_from_slice(&self.step.to_le_bytes());
-        let count = u32::try_from(self.sections.len()).map_err(|_| {
-            OutputError::invalid(path, "more than u32::MAX checkpoint sections")
-        })?;
+        let count = u32::try_from(self.sections.len())
+            .map_err(|_| OutputError::invalid(path, "more than u32::MAX checkpoint sections"))?;
         b.extend_from_slice(&count.to_le_bytes());
         for (name, data) in &self.sections {
             b.extend_from_slice(&len32(name, "section name")?.to_le_bytes());
@@ -649,7 +652,10 @@ mod tests {
         let c = Checkpoint::from_bytes(&bytes, Path::new("c.bin"), "sph", 0x0123_4567_89ab_cdef)
             .unwrap();
         let e = c.f64s("velocity").unwrap_err().to_string();
-        assert!(e.contains("no section `velocity`") && e.contains("position"), "{e}");
+        assert!(
+            e.contains("no section `velocity`") && e.contains("position"),
+            "{e}"
+        );
         let e = c.u32s("position").unwrap_err().to_string();
         assert!(e.contains("holds f64 values, expected u32"), "{e}");
         let e = c.u32s_exact("cell", 4).unwrap_err().to_string();
@@ -690,12 +696,11 @@ mod tests {
             for bit in [0x01u8, 0x80] {
                 let mut b = bytes.clone();
                 b[i] ^= bit;
-                let r = Checkpoint::from_bytes(&b, Path::new("c.bin"), "sph", 0x0123_4567_89ab_cdef);
+                let r =
+                    Checkpoint::from_bytes(&b, Path::new("c.bin"), "sph", 0x0123_4567_89ab_cdef);
                 let e = r.expect_err("corrupted checkpoint accepted").to_string();
                 assert!(
-                    e.contains("corrupted")
-                        || e.contains("magic")
-                        || e.contains("format version"),
+                    e.contains("corrupted") || e.contains("magic") || e.contains("format version"),
                     "byte {i}: {e}"
                 );
             }
@@ -717,7 +722,10 @@ mod tests {
         let e = Checkpoint::from_bytes(&bytes, p, "darcy", 0x0123_4567_89ab_cdef)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("`sph` solver") && e.contains("`darcy` solver"), "{e}");
+        assert!(
+            e.contains("`sph` solver") && e.contains("`darcy` solver"),
+            "{e}"
+        );
         for version in [0u32, FORMAT_VERSION + 1] {
             // A well-formed file of another version (checksum recomputed).
             let mut b = bytes[..bytes.len() - 8].to_vec();

@@ -102,10 +102,8 @@ pub fn compare(a_dir: &Path, b_dir: &Path, times: &[f64], threshold: f64) -> any
         b_dir.join("compare_fronts.png"),
         &FieldMap {
             title: format!(
-                "fronts at t = {} s: {} (map, black) vs {} (colour)",
-                times.iter().map(|t| format!("{t:.3}")).collect::<Vec<_>>().join(", "),
-                a_dir.display(),
-                b_dir.display()
+                "fronts at t = {} s: A black, B colour",
+                times.iter().map(|t| format!("{t:.2}")).collect::<Vec<_>>().join(", ")
             ),
             origin: a.origin,
             spacing: [a.spacing, a.spacing],
@@ -115,7 +113,7 @@ pub fn compare(a_dir: &Path, b_dir: &Path, times: &[f64], threshold: f64) -> any
             colour_bar_label: "fill time (s)".into(),
             contour_levels: times.clone(),
             overlays: vec![LineOverlay {
-                name: format!("{} fronts", b_dir.display()),
+                name: format!("B = {}", b_dir.display()),
                 polylines,
             }],
             ..Default::default()

@@ -89,3 +89,41 @@ fn validate_lists_cases() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("sph/poiseuille"), "{s}");
 }
+
+#[test]
+fn darcy_fill_and_compare() {
+    let a = temp_dir("darcy-a");
+    let b = temp_dir("darcy-b");
+    for (dir, size) in [(&a, "0.006"), (&b, "0.01")] {
+        let o = bin()
+            .arg("run")
+            .arg(repo().join("cases/paper_5_1_isotropic.toml"))
+            .args(["--set", "solver.method=darcy", "--set"])
+            .arg(format!("darcy.mesh_size={size}"))
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for f in ["fill_time_grid.json", "fill_time.vti", "fill_time.png", "inlet_pressure.png", "summary.json", "case.pvd"] {
+            assert!(dir.join(f).is_file(), "missing {f}");
+        }
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        // The resin volume injected equals the pore volume: fill time = phi V / Q.
+        let filled = summary["filled_fraction"].as_f64().unwrap();
+        assert!(filled > 0.99, "filled fraction {filled}");
+    }
+    let o = bin().arg("compare").arg(&a).arg(&b).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("verdict") && out.contains("B/A"), "{out}");
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(b.join("compare.json")).unwrap()).unwrap();
+    // Two mesh sizes of the same mould agree closely.
+    assert!(c["mean_abs_difference"].as_f64().unwrap() < 0.02, "{c}");
+    let r = c["inlet_pressure_ratios"][0][3].as_f64().unwrap();
+    assert!((r - 1.0).abs() < 0.05, "{c}");
+    assert!(b.join("compare_fronts.png").is_file());
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}

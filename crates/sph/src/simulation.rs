@@ -22,7 +22,7 @@ use crate::config::{MirrorPlane, SphConfig};
 use crate::exec::{fill2_max, fill_max, min_over};
 use crate::grid::{GridLayout, Groups, NeighbourGrid};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
-use crate::inlet::Inlet;
+use crate::inlet::{Inlet, InletGeometry};
 use crate::particles::{reflection, ParticleKind, Particles};
 use crate::terms::{
     pair_velocity_gradient, strain_rate, stress_with_viscosity, Continuity, Rheology, Xsph,
@@ -387,6 +387,12 @@ impl<const D: usize> Simulation<D> {
         let n_real = self.particles.len();
         let result = self.step_inner(kernel, n_real);
         self.particles.truncate(n_real);
+        if let Ok(info) = &result {
+            // inflow -> fluid, new inflow layers, vents (after the ghosts are gone)
+            self.advance_inlets(info.dt);
+            self.apply_vents();
+            self.escaped = self.count_escaped();
+        }
         result
     }
 
@@ -749,8 +755,6 @@ impl<const D: usize> Simulation<D> {
         self.last_max_acceleration = max_acc;
         self.time += dt;
         self.step += 1;
-        self.advance_inlets(dt);
-        self.apply_vents();
         self.escaped = self.count_escaped();
         Ok(StepInfo {
             step: self.step,
@@ -881,16 +885,27 @@ impl<const D: usize> Simulation<D> {
             st.speed = v;
         }
         let inlets = &self.config.inlets;
+        let rho0 = self.config.eos.rho0;
         let p = &mut self.particles;
         for i in 0..p.len() {
             if p.kind[i] != ParticleKind::Inflow {
                 continue;
             }
             let x = p.position[i];
-            p.velocity[i] = match Self::owner(inlets, &x) {
+            let owner = Self::owner(inlets, &x);
+            p.velocity[i] = match owner {
                 Some(j) => inlets[j].direction_at(&x) * speeds[j],
                 None => SVector::zeros(),
             };
+            // radial shells: the particle volume grows with the shell area, (r / r0)^(D-1)
+            // dp^D, so that the shells tile the annulus and leave r0 with volume dp^D.
+            if let Some(j) = owner {
+                if let InletGeometry::Radial { centre, radius, .. } = &inlets[j].geometry {
+                    let r = (x - centre).norm();
+                    let vol = inlets[j].spacing.powi(D as i32) * (r / radius).powi(D as i32 - 1);
+                    p.mass[i] = rho0 * p.porosity[i] * vol;
+                }
+            }
         }
     }
 
