@@ -75,7 +75,12 @@ fn check_declared_counts(bytes: &[u8]) -> Result<(), FemError> {
         (&b"$Nodes"[..], "nodes", 8usize, size_t + 24),
         (&b"$Elements"[..], "elements", 4, 2 * size_t),
     ] {
-        let Some(pos) = bytes.windows(key.len()).position(|w| w == key) else {
+        // The section keyword on a line of its own (not bytes inside binary data).
+        let Some(pos) = (0..bytes.len().saturating_sub(key.len())).find(|&p| {
+            bytes[p..].starts_with(key)
+                && (p == 0 || bytes[p - 1] == b'\n')
+                && matches!(bytes.get(p + key.len()), Some(b'\n' | b'\r'))
+        }) else {
             continue;
         };
         let line = line_of(bytes, &bytes[pos..]) + 1;

@@ -227,6 +227,10 @@ fn run_sph<const D: usize>(
     let mut failure: Option<String> = None;
     let mut filled_at: Option<f64> = None;
     let mut last_dt = 0.0;
+    // Step counts of the last history row and the last frame, so the end state is not written
+    // twice.
+    let mut recorded_step = 0u64;
+    let mut framed_step = 0u64;
     while sim.time() < end_time * (1.0 - 1e-12) {
         match sim.step() {
             Ok(info) => {
@@ -236,11 +240,13 @@ fn run_sph<const D: usize>(
                 }
                 if info.time >= next_history {
                     record(&sim, &filling, info.dt, &mut rows)?;
+                    recorded_step = info.step;
                     next_history += history_interval;
                 }
                 if info.time >= next_frame {
                     write_frame(&dir, &mut pvd, frame, info.time, &sim.particles)?;
                     frame += 1;
+                    framed_step = info.step;
                     next_frame += frame_interval;
                 }
                 progress.update(info.time, info.step);
@@ -261,8 +267,14 @@ fn run_sph<const D: usize>(
     }
     progress.finish();
     if failure.is_none() {
-        record(&sim, &filling, last_dt, &mut rows)?;
-        write_frame(&dir, &mut pvd, frame, sim.time(), &sim.particles)?;
+        if recorded_step != sim.step_count() {
+            record(&sim, &filling, last_dt, &mut rows)?;
+        }
+        if framed_step != sim.step_count() {
+            write_frame(&dir, &mut pvd, frame, sim.time(), &sim.particles)?;
+        } else {
+            frame -= 1;
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     plot_history(&dir, &rows)?;
