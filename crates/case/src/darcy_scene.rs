@@ -47,8 +47,10 @@ pub struct DarcyScene {
     pub problem: DarcyProblem,
     pub end_time: f64,
     pub output: OutputSettings,
-    pub fill_grid: FillGrid,
-    pub mould: MouldSection,
+    /// The fill-time map grid; `None` for meshes that are not flat in the x-y plane.
+    pub fill_grid: Option<FillGrid>,
+    /// Whether each fill-grid node lies in the cavity.
+    pub cavity: Vec<bool>,
     pub inlet_names: Vec<String>,
     pub mesh_size: f64,
 }
@@ -153,7 +155,11 @@ pub fn build_darcy(
     }
     let mould = &mould;
     for (i, v) in deck.vent.iter().enumerate() {
-        segments.push((format!("vent[{i}] ({})", v.name), v.segment));
+        let key = format!("vent[{i}] ({})", v.name);
+        let seg = v
+            .segment
+            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "a vent of a [mould] deck needs a segment on the outline (m)"))?;
+        segments.push((key, seg));
     }
     let thickness = mould.thickness;
     let is_box = mould.outline.len() == 4
@@ -343,13 +349,163 @@ pub fn build_darcy(
     problem
         .validate()
         .map_err(|e| d.invalid("mould", e.to_string()))?;
+    let mut cavity = Vec::with_capacity(fill_grid.nx * fill_grid.ny);
+    for j in 0..fill_grid.ny {
+        for i in 0..fill_grid.nx {
+            cavity.push(mould.in_cavity(fill_grid.point(i, j)));
+        }
+    }
+    Ok(DarcyScene {
+        name: deck.case.name.clone(),
+        problem,
+        end_time: deck.case.end_time,
+        output,
+        fill_grid: Some(fill_grid),
+        cavity,
+        inlet_names,
+        mesh_size,
+    })
+}
+
+/// A Darcy scene on a Gmsh mesh: preforms, gates and vents by physical group.
+pub fn build_darcy_mesh(
+    d: &LoadedDeck,
+    output: OutputSettings,
+    fill_map_spacing: Option<f64>,
+) -> Result<DarcyScene, DeckError> {
+    let deck = &d.deck;
+    let default_section = DarcySection::default();
+    let ds = deck.darcy.as_ref().unwrap_or(&default_section);
+    let file = ds.mesh_file.as_deref().unwrap_or_default();
+    let path = d
+        .file
+        .parent()
+        .unwrap_or_else(|| std::path::Path::new("."))
+        .join(file);
+    let mut mesh = darcy::read_msh_file(&path)
+        .map_err(|e| d.invalid("darcy.mesh_file", format!("{}: {e}", path.display())))?;
+    let thickness = ds
+        .thickness
+        .or(deck.mould.as_ref().map(|m| m.thickness))
+        .unwrap_or(1.0);
+    if !(thickness.is_finite() && thickness > 0.0) {
+        return Err(d.invalid("darcy.thickness", format!("expected a positive thickness in m, found {thickness}")));
+    }
+    let volume = mesh.elements.iter().any(|e| e.kind == ElementKind::Tet4);
+    for t in &mut mesh.thickness {
+        *t = thickness;
+    }
+    let dim = if volume { 3 } else { 2 };
+    let ne = mesh.elements.len();
+    let mut permeability: Vec<Option<[[f64; 3]; 3]>> = vec![None; ne];
+    let mut porosity = vec![1.0; ne];
+    for (i, p) in deck.preform.iter().enumerate() {
+        let key = format!("preform[{i}] ({})", p.name);
+        let group = p.group.as_ref().ok_or_else(|| {
+            d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a preform names the physical group of its elements")
+        })?;
+        if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
+            return Err(d.invalid(&format!("{key}.porosity"), format!("expected a porosity in (0, 1], found {}", p.porosity)));
+        }
+        let k = p
+            .permeability
+            .tensor(dim)
+            .map_err(|e| d.invalid(&format!("{key}.permeability"), e))?;
+        let set = mesh
+            .element_set(group)
+            .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?
+            .to_vec();
+        for e in set {
+            if e < ne {
+                permeability[e] = Some(k);
+                porosity[e] = p.porosity;
+            }
+        }
+    }
+    let open = ds.open_permeability;
+    let permeability: Vec<[[f64; 3]; 3]> = permeability
+        .into_iter()
+        .enumerate()
+        .map(|(e, k)| match (k, open) {
+            (Some(k), _) => Ok(k),
+            (None, Some(k)) if k.is_finite() && k > 0.0 => Ok([[k, 0.0, 0.0], [0.0, k, 0.0], [0.0, 0.0, if volume { k } else { 0.0 }]]),
+            _ => Err(d.invalid("preform", format!("element {e} of the mesh is in no preform group: name its group in a [[preform]] or set darcy.open_permeability (m^2)"))),
+        })
+        .collect::<Result<_, _>>()?;
+    let viscosity = deck.fluid.viscosity;
+    if !(viscosity.is_finite() && viscosity > 0.0) {
+        return Err(d.invalid("fluid.viscosity", format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}")));
+    }
+    let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
+    problem.permeability = permeability;
+    problem.porosity = porosity;
+    problem.fill_tolerance = ds.fill_tolerance;
+    problem.front_courant = ds.front_courant;
+    problem.end_time = deck.case.end_time;
+    let mut inlet_names = Vec::new();
+    for (i, g) in deck.inlet.iter().enumerate() {
+        let key = format!("inlet[{i}] ({})", g.name);
+        let group = g.group.as_ref().ok_or_else(|| d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a gate names the physical group of its nodes"))?;
+        let condition = match (g.flow_rate, g.pressure, g.velocity) {
+            (Some(q), None, None) if q.is_finite() && q > 0.0 => InletCondition::FlowRate(q),
+            (None, Some(p), None) if p.is_finite() && p > 0.0 => InletCondition::Pressure(p),
+            (None, None, Some(_)) => return Err(d.invalid(&format!("{key}.velocity"), "a mesh-file gate has no known width: give flow_rate (m^3/s) or pressure (Pa)")),
+            _ => return Err(d.invalid(&key, "expected exactly one positive flow_rate (m^3/s) or pressure (Pa)")),
+        };
+        let inlet = problem
+            .add_inlet(group, condition)
+            .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?;
+        inlet.name = g.name.clone();
+        inlet.open_time = g.open;
+        inlet.close_time = g.close.unwrap_or(f64::INFINITY);
+        if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
+            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+        }
+        inlet_names.push(g.name.clone());
+    }
+    if inlet_names.is_empty() {
+        return Err(d.invalid("inlet", "a filling needs at least one [[inlet]]"));
+    }
+    for (i, v) in deck.vent.iter().enumerate() {
+        let key = format!("vent[{i}] ({})", v.name);
+        let group = v.group.as_ref().ok_or_else(|| d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a vent names the physical group of its nodes"))?;
+        problem
+            .add_vent(group, v.pressure)
+            .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?;
+    }
+    problem
+        .validate()
+        .map_err(|e| d.invalid("darcy.mesh_file", e.to_string()))?;
+    // A fill-time map for flat meshes in the x-y plane.
+    let nodes = &problem.mesh.nodes;
+    let z0 = nodes.first().map(|n| n[2]).unwrap_or(0.0);
+    let flat = !volume && nodes.iter().all(|n| (n[2] - z0).abs() <= 1e-12 * (1.0 + z0.abs()));
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for n in nodes {
+        for k in 0..2 {
+            lo[k] = lo[k].min(n[k]);
+            hi[k] = hi[k].max(n[k]);
+        }
+    }
+    let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let mesh_size = (problem.mesh.total_measure().unwrap_or(0.0) / ne.max(1) as f64).sqrt();
+    let (fill_grid, cavity) = if flat && scale > 0.0 {
+        let spacing = fill_map_spacing.unwrap_or(scale / 200.0);
+        let grid = FillGrid::over(&[lo, hi], spacing);
+        let ones = vec![1.0; nodes.len()];
+        let inside = darcy::sample_on_grid(&problem.mesh, &ones, [grid.origin[0], grid.origin[1], z0], [spacing, spacing], grid.nx, grid.ny)
+            .map_err(|e| d.invalid("darcy.mesh_file", e.to_string()))?;
+        (Some(grid), inside.iter().map(|v| v.is_finite()).collect())
+    } else {
+        (None, Vec::new())
+    };
     Ok(DarcyScene {
         name: deck.case.name.clone(),
         problem,
         end_time: deck.case.end_time,
         output,
         fill_grid,
-        mould: mould.clone(),
+        cavity,
         inlet_names,
         mesh_size,
     })

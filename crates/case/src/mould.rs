@@ -172,7 +172,10 @@ pub fn check_spd(k: &[[f64; 3]; 3], dim: usize) -> Result<(), String> {
 #[serde(deny_unknown_fields)]
 pub struct PreformSection {
     pub name: String,
-    pub shape: Shape,
+    /// Where the reinforcement lies (built-in geometry), m.
+    pub shape: Option<Shape>,
+    /// Or: the physical group (element set) of a `darcy.mesh_file` mesh.
+    pub group: Option<String>,
     /// Fluid volume fraction phi in (0, 1] (1 - fibre volume fraction).
     pub porosity: f64,
     /// Permeability tensor, m^2.
@@ -190,7 +193,7 @@ pub fn preform_at(
 ) -> Result<Option<usize>, (String, String)> {
     let mut best: Option<(usize, i32)> = None;
     for (i, f) in preforms.iter().enumerate() {
-        if !f.shape.contains(p) {
+        if !f.shape.as_ref().is_some_and(|s| s.contains(p)) {
             continue;
         }
         let pr = f.priority.unwrap_or(0);
@@ -218,6 +221,8 @@ pub struct InletSection {
     pub segment: Option<[[f64; 2]; 2]>,
     /// A central injection port: a circle of the cavity, m (its inside is not cavity).
     pub port: Option<PortSection>,
+    /// Or: the physical group (node set) of a `darcy.mesh_file` mesh.
+    pub group: Option<String>,
     /// Inflow speed normal to the gate, m/s (superficial speed at the gate).
     pub velocity: Option<f64>,
     /// Volume flow rate, m^3/s (divided by the mould thickness in 2D).
@@ -276,7 +281,7 @@ impl InletSection {
                 }
                 Ok(())
             }
-            _ => Err("expected exactly one of segment (a gate on the outline) or port (a circular injection port)".into()),
+            _ => Err("expected exactly one of segment (a gate on the outline) or port (a circular injection port); `group` names a mesh-file group instead".into()),
         }
     }
 
@@ -328,7 +333,9 @@ impl InletSection {
 pub struct VentSection {
     pub name: String,
     /// A segment on the outline, m.
-    pub segment: [[f64; 2]; 2],
+    pub segment: Option<[[f64; 2]; 2]>,
+    /// Or: the physical group (node set) of a `darcy.mesh_file` mesh.
+    pub group: Option<String>,
     /// Vent pressure, Pa (gauge). Default 0.
     #[serde(default)]
     pub pressure: f64,
@@ -348,6 +355,12 @@ pub struct DarcySection {
     pub front_courant: f64,
     /// Permeability given to open (non-preform) parts of the cavity, m^2: Darcy needs one.
     pub open_permeability: Option<f64>,
+    /// Cavity thickness of 2D and shell meshes read from `mesh_file`, m. Default: `mould.thickness`
+    /// or 1.
+    pub thickness: Option<f64>,
+    /// A Gmsh MSH 4.1 mesh (path relative to the deck): triangles, quadrilaterals (also shells
+    /// in 3D) or tetrahedra, with physical groups naming the preform zones, gates and vents.
+    pub mesh_file: Option<String>,
 }
 
 impl Default for DarcySection {
@@ -358,6 +371,8 @@ impl Default for DarcySection {
             fill_tolerance: 0.01,
             front_courant: 0.5,
             open_permeability: None,
+            mesh_file: None,
+            thickness: None,
         }
     }
 }
@@ -559,6 +574,7 @@ mod tests {
             name: "g".into(),
             segment: Some([[0.0, 0.0], [0.0, 0.02]]),
             port: None,
+            group: None,
             velocity: Some(0.05),
             flow_rate: None,
             pressure: None,

@@ -233,7 +233,10 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
     mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
     for (i, p) in deck.preform.iter().enumerate() {
         let key = format!("preform[{i}] ({})", p.name);
-        p.shape
+        let shape = p.shape.as_ref().ok_or_else(|| {
+            d.invalid(&format!("{key}.shape"), "a preform of a [mould] deck needs a shape (m)")
+        })?;
+        shape
             .validate(2)
             .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
         if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
@@ -263,8 +266,11 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
     let spacing = deck.output.fill_map_spacing.unwrap_or(scale / 200.0);
     positive(d, "output.fill_map_spacing", spacing, "m")?;
     let grid = crate::darcy_scene::FillGrid::over(&mould.outline, spacing);
-    let filling = crate::sph_filling::build_sph_filling(d, mould, dp, h, f.density, grid)?;
-    config.porous = Some(crate::sph_filling::medium(filling.porous));
+    let mut filling = crate::sph_filling::build_sph_filling(d, mould, dp, h, f.density, grid)?;
+    let medium = crate::sph_filling::medium(filling.porous);
+    // Particles carry the apparent density eta = rho phi and mass rho0 phi dp^2 (eq 13-14).
+    filling.particles.apply_porosity(medium.as_ref());
+    config.porous = Some(medium);
     config.drag_viscosity = Some(f.viscosity);
     config.inlets = filling.inlets;
     config.vents = filling.vents;
@@ -288,6 +294,12 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
 fn build_darcy_scene(d: &LoadedDeck) -> Result<crate::darcy_scene::DarcyScene, DeckError> {
     let deck = &d.deck;
     let output = output_settings(d)?;
+    if deck.darcy.as_ref().is_some_and(|s| s.mesh_file.is_some()) {
+        if let Some(s) = deck.output.fill_map_spacing {
+            positive(d, "output.fill_map_spacing", s, "m")?;
+        }
+        return crate::darcy_scene::build_darcy_mesh(d, output, deck.output.fill_map_spacing);
+    }
     let mould = deck.mould.as_ref().ok_or_else(|| {
         d.invalid(
             "mould",
@@ -297,7 +309,10 @@ fn build_darcy_scene(d: &LoadedDeck) -> Result<crate::darcy_scene::DarcyScene, D
     mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
     for (i, p) in deck.preform.iter().enumerate() {
         let key = format!("preform[{i}] ({})", p.name);
-        p.shape
+        let shape = p.shape.as_ref().ok_or_else(|| {
+            d.invalid(&format!("{key}.shape"), "a preform of a [mould] deck needs a shape (m)")
+        })?;
+        shape
             .validate(2)
             .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
         if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {

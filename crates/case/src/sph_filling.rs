@@ -158,7 +158,9 @@ pub fn build_sph_filling(
     let mut vents = Vec::new();
     for (i, v) in deck.vent.iter().enumerate() {
         let key = format!("vent[{i}] ({})", v.name);
-        let [a, b] = v.segment;
+        let [a, b] = v
+            .segment
+            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "an SPH vent needs a segment on the outline (m)"))?;
         let n = segment_normal_into(mould, a, b, dp)
             .ok_or_else(|| d.invalid(&format!("{key}.segment"), "the segment is not on the cavity boundary"))?;
         let t = Vector2::new(b[0] - a[0], b[1] - a[1]);

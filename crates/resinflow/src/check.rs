@@ -87,7 +87,9 @@ pub fn summarise(scene: Scene) -> Result<(SceneSummary, Scene), String> {
                 lines.push(format!("  vent      {:<20} {} nodes, {} Pa", v.name, v.nodes.len(), v.pressure));
             }
             lines.push(format!("fluid       mu = {} Pa s", s.problem.viscosity));
-            lines.push(format!("fill map    {} x {} nodes, spacing {:.4e} m", s.fill_grid.nx, s.fill_grid.ny, s.fill_grid.spacing));
+            if let Some(g) = &s.fill_grid {
+                lines.push(format!("fill map    {} x {} nodes, spacing {:.4e} m", g.nx, g.ny, g.spacing));
+            }
             lines.push(format!("end time    {} s; frames every {} s", s.end_time, s.output.frame_interval));
             // CV/FE: sparse factor of at most the node count; a generous estimate.
             let memory = m.nodes.len() as f64 * 2000.0;

@@ -53,24 +53,22 @@ fn write_frame(
     Ok(())
 }
 
-/// The Darcy fill-time map on the scene's background grid.
-fn fill_time_map(scene: &DarcyScene, solver: &DarcySolver) -> anyhow::Result<FillTimeMap> {
-    let g = scene.fill_grid;
+/// The Darcy fill-time map on the scene's background grid (flat meshes only).
+fn fill_time_map(scene: &DarcyScene, solver: &DarcySolver) -> anyhow::Result<Option<FillTimeMap>> {
+    let Some(g) = scene.fill_grid else {
+        return Ok(None);
+    };
+    let z0 = solver.problem().mesh.nodes.first().map(|n| n[2]).unwrap_or(0.0);
     let values = darcy::sample_on_grid(
         &solver.problem().mesh,
         solver.fill_time(),
-        [g.origin[0], g.origin[1], 0.0],
+        [g.origin[0], g.origin[1], z0],
         [g.spacing, g.spacing],
         g.nx,
         g.ny,
     )?;
-    let mut cavity = Vec::with_capacity(g.nx * g.ny);
-    for j in 0..g.ny {
-        for i in 0..g.nx {
-            cavity.push(scene.mould.in_cavity(g.point(i, j)));
-        }
-    }
-    Ok(FillTimeMap {
+    let cavity = scene.cavity.clone();
+    Ok(Some(FillTimeMap {
         origin: g.origin,
         spacing: g.spacing,
         nx: g.nx,
@@ -81,7 +79,7 @@ fn fill_time_map(scene: &DarcyScene, solver: &DarcySolver) -> anyhow::Result<Fil
             .map(|(v, c)| if *c && v.is_finite() { Some(*v) } else { None })
             .collect(),
         cavity,
-    })
+    }))
 }
 
 pub fn run_darcy(
@@ -134,7 +132,9 @@ pub fn run_darcy(
     write_frame(&dir, &mut pvd, frame, &solver, &cells)?;
     let wall = started.elapsed().as_secs_f64();
     let map = fill_time_map(&scene, &solver)?;
-    map.write(&dir, &scene.name)?;
+    if let Some(m) = &map {
+        m.write(&dir, &scene.name)?;
+    }
     let pressure_cols: Vec<(String, usize)> = scene
         .inlet_names
         .iter()
@@ -176,7 +176,7 @@ pub fn run_darcy(
         "simulated_time_s": solver.time(),
         "fill_time_s": if solver.filled_fraction() >= 1.0 - 1e-9 { serde_json::json!(solver.time()) } else { serde_json::Value::Null },
         "filled_fraction": solver.filled_fraction(),
-        "fill_map_filled_fraction": map.filled_fraction(),
+        "fill_map_filled_fraction": map.as_ref().map(|m| m.filled_fraction()),
         "steps": solver.steps(),
         "wall_time_s": wall,
         "pressure_solves": stats.solves,

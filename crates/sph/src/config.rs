@@ -1,11 +1,11 @@
 //! Simulation configuration: a plain struct with public fields.
 
 use crate::eos::Murnaghan;
+use crate::inlet::{Inlet, Vent};
 use crate::kernel::KernelKind;
+use crate::porous::PorousMedium;
 use crate::terms::{ArtificialViscosity, Viscosity};
 use crate::SphError;
-use crate::inlet::{Inlet, Vent};
-use crate::porous::PorousMedium;
 use nalgebra::SVector;
 use std::sync::Arc;
 
@@ -211,7 +211,9 @@ impl<const D: usize> SphConfig<D> {
         }
         if let Some(mu) = self.drag_viscosity {
             if !(mu.is_finite() && mu >= 0.0) {
-                return bad(format!("drag viscosity must be finite and >= 0, found {mu} Pa s"));
+                return bad(format!(
+                    "drag viscosity must be finite and >= 0, found {mu} Pa s"
+                ));
             }
         }
         for (i, inlet) in self.inlets.iter().enumerate() {

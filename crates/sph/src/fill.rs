@@ -270,8 +270,22 @@ mod tests {
         assert!((spots[1].area - 0.02).abs() < 1e-12);
         assert!((t.filled_fraction(0) - 65.0 / 66.0).abs() < 1e-12);
         assert!((t.filled_fraction(1) - 53.0 / 55.0).abs() < 1e-12);
-        p.push(ParticleKind::Fluid, Vector2::new(0.2, 0.2), Vector2::zeros(), 1.0, 1.0, 0.1);
-        p.push(ParticleKind::Fluid, Vector2::new(0.8, 0.85), Vector2::zeros(), 1.0, 1.0, 0.1);
+        p.push(
+            ParticleKind::Fluid,
+            Vector2::new(0.2, 0.2),
+            Vector2::zeros(),
+            1.0,
+            1.0,
+            0.1,
+        );
+        p.push(
+            ParticleKind::Fluid,
+            Vector2::new(0.8, 0.85),
+            Vector2::zeros(),
+            1.0,
+            1.0,
+            0.1,
+        );
         t.update(2.5, &p);
         assert_eq!(t.fill_time(), 2.5);
         assert!(t.dry_spots().is_empty());

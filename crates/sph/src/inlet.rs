@@ -46,7 +46,10 @@ pub enum InletGeometry<const D: usize> {
     /// inflow particles fill the shell `radius - depth .. radius` (depth at least 2h and less
     /// than `radius`) on rings (2D) / shells (3D) of `round(2 pi r0 / dp)` (3D
     /// `round(4 pi r0^2 / dp^2)`, Fibonacci points) particles, spaced `dp` radially, and move
-    /// radially outward; particles crossing `radius` become fluid.
+    /// radially outward at the inlet speed; a shell particle at radius r has the volume
+    /// `(r / r0)^(D-1) dp^D` (mass `rho0 phi` times it, updated as it moves), so the shells
+    /// tile the annulus and every particle leaves r0 with volume dp^D; particles crossing
+    /// `radius` become fluid.
     Radial {
         centre: SVector<f64, D>,
         radius: f64,
@@ -196,7 +199,7 @@ impl<const D: usize> Inlet<D> {
                 let pi = std::f64::consts::PI;
                 if D == 2 {
                     let n = ((2.0 * pi * radius / dp).round() as usize).max(3);
-                    let shift = if layer % 2 == 0 { 0.0 } else { 0.5 };
+                    let shift = if layer.is_multiple_of(2) { 0.0 } else { 0.5 };
                     for i in 0..n {
                         let a = 2.0 * pi * (i as f64 + shift) / n as f64;
                         let mut x = *centre;
@@ -243,8 +246,7 @@ impl<const D: usize> Inlet<D> {
             InflowRate::Velocity(v) | InflowRate::FlowRate(v) if v.is_finite() && v >= 0.0 => {}
             r => return bad(format!("inflow rate must be finite and >= 0, found {r:?}")),
         }
-        if self.open_time.is_nan() || self.close_time.is_nan() || self.close_time < self.open_time
-        {
+        if self.open_time.is_nan() || self.close_time.is_nan() || self.close_time < self.open_time {
             return bad(format!(
                 "inlet needs open_time <= close_time, found {} s and {} s",
                 self.open_time, self.close_time
@@ -296,8 +298,7 @@ impl<const D: usize> Inlet<D> {
                 }
             }
             InletGeometry::Radial { centre, radius, .. } => {
-                if centre.iter().any(|x| !x.is_finite()) || !(radius.is_finite() && *radius > 0.0)
-                {
+                if centre.iter().any(|x| !x.is_finite()) || !(radius.is_finite() && *radius > 0.0) {
                     return bad(format!(
                         "radial inlet needs a finite centre and a positive radius, found {radius} m"
                     ));
@@ -330,7 +331,9 @@ impl<const D: usize> Vent<D> {
     }
 
     pub(crate) fn validate(&self) -> Result<(), SphError> {
-        if (0..D).all(|k| self.min[k].is_finite() && self.max[k].is_finite() && self.min[k] < self.max[k]) {
+        if (0..D).all(|k| {
+            self.min[k].is_finite() && self.max[k].is_finite() && self.min[k] < self.max[k]
+        }) {
             Ok(())
         } else {
             Err(SphError::InvalidConfig(format!(

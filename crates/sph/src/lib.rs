@@ -11,6 +11,16 @@
 //! (eq 26), variable smoothing length, solid walls (Adami, Hu & Adams 2012), mirror planes
 //! (Morris 1997), periodic axes and body forces.
 //!
+//! Porous resin filling (paper 3.3, 4.1-4.3): a [`PorousMedium`] ([`Uniform`], [`PorousMap`]
+//! with the linear transition of 4.2) sets per-particle porosity phi and K^-1 each step; fluid
+//! particles carry the apparent density `eta = rho phi` in `Particles::density` (eta = rho in
+//! open space) and move with the microscopic velocity; the EOS is evaluated on `eta / phi`, the
+//! SPH force sum is scaled by phi_a (eq 14/21) and the Darcy drag
+//! `-phi^2 mu K^-1 u / eta` is integrated implicitly with `u~ = u^(n+1/2)` (a D x D solve per
+//! particle), so it never limits the time step. [`Inlet`]s (gate boxes, radial sources) feed
+//! non-interacting [`ParticleKind::Inflow`] particles that the fluid sees as moving walls;
+//! [`Vent`]s remove fluid; [`FillTracker`] records fill times and dry spots on a background grid.
+//!
 //! Choices worth knowing:
 //! - The viscous stress of the momentum equation is eq 6 evaluated with a *pair* velocity
 //!   gradient: the mean of the two particles' eq 19 (Libersky) gradients with its component along
@@ -41,10 +51,10 @@ pub mod terms;
 
 pub use config::{Execution, MirrorPlane, SphConfig};
 pub use eos::Murnaghan;
-pub use grid::{GridLayout, Groups, NeighbourGrid};
-pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 pub use fill::{DrySpot, FillTracker};
+pub use grid::{GridLayout, Groups, NeighbourGrid};
 pub use inlet::{InflowRate, Inlet, InletGeometry, Vent};
+pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 pub use particles::{ParticleKind, Particles};
 pub use porous::{PorousMap, PorousMedium, PorousProperties, Uniform};
 pub use simulation::{Diagnostics, Simulation, StepInfo};

@@ -419,8 +419,8 @@ mod tests {
 
     #[test]
     fn principal_tensor_and_validation() {
-        let p = PorousProperties::<2>::principal(0.5, [4e-10, 1e-10], &[30f64.to_radians()])
-            .unwrap();
+        let p =
+            PorousProperties::<2>::principal(0.5, [4e-10, 1e-10], &[30f64.to_radians()]).unwrap();
         let k = p.inverse_permeability.try_inverse().unwrap();
         let e1 = Vector2::new(30f64.to_radians().cos(), 30f64.to_radians().sin());
         assert!(((k * e1) - e1 * 4e-10).norm() < 1e-20);
@@ -460,9 +460,15 @@ mod tests {
             let kinv = map.properties(&Vector2::new(x, 0.02)).inverse_permeability[(0, 0)];
             assert!((kinv - t * 1e8).abs() < 1e-9 * 1e8);
         }
-        let step =
-            PorousMap::from_regions(Vector2::zeros(), 0.01, [101, 5], |x| if x[0] >= 0.5 { Some(0) } else { None }, &[porous], 0.0)
-                .unwrap();
+        let step = PorousMap::from_regions(
+            Vector2::zeros(),
+            0.01,
+            [101, 5],
+            |x| if x[0] >= 0.5 { Some(0) } else { None },
+            &[porous],
+            0.0,
+        )
+        .unwrap();
         assert!((step.properties(&Vector2::new(0.49, 0.0)).porosity - 1.0).abs() < 1e-9);
         assert!((step.properties(&Vector2::new(0.5, 0.0)).porosity - 0.5).abs() < 1e-9);
     }

@@ -21,8 +21,8 @@
 use crate::config::{MirrorPlane, SphConfig};
 use crate::exec::{fill2_max, fill_max, min_over};
 use crate::grid::{GridLayout, Groups, NeighbourGrid};
-use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::inlet::{Inlet, InletGeometry};
+use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
 use crate::terms::{
     pair_velocity_gradient, strain_rate, stress_with_viscosity, Continuity, Rheology, Xsph,
@@ -936,7 +936,7 @@ impl<const D: usize> Simulation<D> {
         }
         for (j, inlet) in inlets.iter().enumerate() {
             let dp = inlet.spacing;
-            let n = ((inlet.depth() / dp).round() as f64).max(1.0);
+            let n = (inlet.depth() / dp).round().max(1.0);
             let start = -(n - 0.5) * dp;
             self.inlet_state[j].newest += self.inlet_state[j].speed * dt;
             while self.inlet_state[j].newest - dp >= start - 1e-9 * dp {

@@ -336,3 +336,107 @@ fn mirror_plane_reproduces_the_symmetric_full_run() {
         "the column did not collapse: max speed {moved}"
     );
 }
+
+/// A gate inlet feeding a periodic strip that ends in a vent: ids stay unique, the store stays
+/// consistent and the mass balance injected = fluid + vented is exact.
+#[test]
+fn inlet_and_vent_keep_the_store_consistent() {
+    use sph::{InflowRate, Inlet, InletGeometry, Vent};
+    let dp = 1.0e-3;
+    let h = 1.3 * dp;
+    let w = 8.0 * dp;
+    let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 1.0, 7.0).unwrap();
+    let mut c = SphConfig::<2>::new(eos);
+    c.periodic = [None, Some((0.0, w))];
+    c.viscosity = sph::Viscosity::Newtonian { mu: 1.0 };
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Gate {
+            exit_centre: Vector2::new(0.0, 0.5 * w),
+            direction: Vector2::new(1.0, 0.0),
+            face_half_axes: vec![Vector2::new(0.0, 0.5 * w)],
+            depth: 3.0 * dp,
+        },
+        rate: InflowRate::Velocity(0.05),
+        open_time: 0.0,
+        close_time: 0.25,
+        spacing: dp,
+        smoothing_length: h,
+    });
+    c.vents.push(Vent {
+        min: Vector2::new(6.0 * dp, -1.0),
+        max: Vector2::new(1.0, 1.0),
+    });
+    let mut sim = Simulation::new(Particles::new(), c).unwrap();
+    assert_eq!(sim.diagnostics().inflow_particles, 24);
+    while sim.time() < 0.3 {
+        sim.step().unwrap();
+    }
+    let d = sim.diagnostics();
+    assert!(d.injected_particles > 50, "{d:?}");
+    assert!(d.vented_particles > 0, "{d:?}");
+    assert_eq!(d.injected_particles, d.fluid_particles + d.vented_particles);
+    assert!((d.injected_mass - d.fluid_mass - d.vented_mass).abs() < 1e-12 * d.injected_mass);
+    sim.particles.check_consistent().unwrap();
+    let mut ids = sim.particles.id.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), sim.particles.len());
+    // closed after 0.25 s: the inflow particles stand still
+    assert!(sim
+        .particles
+        .kind
+        .iter()
+        .zip(&sim.particles.velocity)
+        .all(|(k, v)| *k != ParticleKind::Inflow || v.norm() == 0.0));
+}
+
+/// A 3D radial source: shells of round(4 pi r0^2 / dp^2) particles move outward at Q / (phi 4
+/// pi r0^2) and become fluid at r0 with volume dp^3 (mass rho0 phi dp^3).
+#[test]
+fn radial_source_3d_emits_shells() {
+    use nalgebra::{Matrix3, Vector3};
+    use sph::{InflowRate, Inlet, InletGeometry, PorousProperties, Uniform};
+    use std::sync::Arc;
+    let dp = 1.0e-3;
+    let r0 = 3.0 * dp;
+    let phi = 0.5;
+    let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 1.0, 7.0).unwrap();
+    let mut c = SphConfig::<3>::new(eos);
+    let props = PorousProperties::from_permeability(phi, Matrix3::identity() * 1e-8).unwrap();
+    c.porous = Some(Arc::new(Uniform(props)));
+    c.drag_viscosity = Some(0.1);
+    let q = 1.0e-7;
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Radial {
+            centre: Vector3::zeros(),
+            radius: r0,
+            depth: 2.0 * dp,
+        },
+        rate: InflowRate::FlowRate(q),
+        open_time: 0.0,
+        close_time: f64::INFINITY,
+        spacing: dp,
+        smoothing_length: 1.3 * dp,
+    });
+    let mut sim = Simulation::new(Particles::new(), c).unwrap();
+    let shell = (4.0 * std::f64::consts::PI * r0 * r0 / (dp * dp)).round() as usize;
+    assert_eq!(sim.diagnostics().inflow_particles, 2 * shell);
+    let speed = q / (phi * 4.0 * std::f64::consts::PI * r0 * r0);
+    while sim.time() < 1.2 * dp / speed {
+        sim.step().unwrap();
+    }
+    let d = sim.diagnostics();
+    assert!(d.injected_particles >= shell, "{d:?}");
+    let m = 1000.0 * phi * dp.powi(3);
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            assert!(p.position[i].norm() >= r0 * 0.999);
+            assert!(
+                (p.mass[i] / m - 1.0).abs() < 0.05,
+                "mass {} vs {m}",
+                p.mass[i]
+            );
+        }
+    }
+}

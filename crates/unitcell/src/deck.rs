@@ -271,6 +271,112 @@ impl CellDeck {
     }
 }
 
+/// One driven run of a deck, without the dimension in its type (vectors hold D entries).
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    /// Drive axis.
+    pub axis: usize,
+    /// K along the drive (m^2).
+    pub permeability: f64,
+    /// `K_i,axis` for every i (m^2).
+    pub permeability_column: Vec<f64>,
+    /// Steady mean fluid velocity (m/s).
+    pub mean_velocity: Vec<f64>,
+    /// Body force at the end (m/s^2).
+    pub body_force: f64,
+    /// Fluid volume fraction phi (-).
+    pub fluid_fraction: f64,
+    /// Reynolds number (-).
+    pub reynolds: f64,
+    pub converged: bool,
+    pub steps: u64,
+    /// Simulated time (s) and wall-clock time of the loop (s).
+    pub time: f64,
+    pub wall_seconds: f64,
+    pub fluid_particles: usize,
+    pub wall_particles: usize,
+    /// `(time (s), mean velocity along the axis (m/s))`.
+    pub history: Vec<(f64, f64)>,
+    /// Final fluid positions (m) and velocities (m/s).
+    pub positions: Vec<Vec<f64>>,
+    pub velocities: Vec<Vec<f64>>,
+    pub warnings: Vec<String>,
+}
+
+impl<const D: usize> From<crate::driver::PermeabilityResult<D>> for RunSummary {
+    fn from(r: crate::driver::PermeabilityResult<D>) -> Self {
+        Self {
+            axis: r.axis,
+            permeability: r.permeability,
+            permeability_column: r.permeability_column.to_vec(),
+            mean_velocity: r.mean_velocity.to_vec(),
+            body_force: r.body_force,
+            fluid_fraction: r.fluid_fraction,
+            reynolds: r.reynolds,
+            converged: r.converged,
+            steps: r.steps,
+            time: r.time,
+            wall_seconds: r.wall_seconds,
+            fluid_particles: r.fluid_particles,
+            wall_particles: r.wall_particles,
+            history: r.history,
+            positions: r.positions.iter().map(|x| x.as_slice().to_vec()).collect(),
+            velocities: r.velocities.iter().map(|x| x.as_slice().to_vec()).collect(),
+            warnings: r.warnings,
+        }
+    }
+}
+
+/// What a deck run produced: one run (or one per axis with `tensor = true`).
+#[derive(Debug, Clone)]
+pub struct DeckOutcome {
+    pub dimension: usize,
+    /// `K_ij` (m^2), row i, column j, with `tensor = true`.
+    pub tensor: Option<Vec<Vec<f64>>>,
+    pub runs: Vec<RunSummary>,
+}
+
+/// Runs the `[cell]` section of `deck` (2D or 3D as its `dimension` says); `read_file` as in
+/// [`CellDeck::to_spec`]. This is what `resinflow permeability DECK` calls.
+pub fn run_cell_deck(
+    deck: &toml::Value,
+    read_file: &mut dyn FnMut(&str) -> Result<Vec<u8>, String>,
+) -> Result<DeckOutcome, UnitCellError> {
+    let d = parse_cell_section(deck)?;
+    let spec = d.to_spec(read_file)?;
+    let options = d.options()?;
+    fn go<const D: usize>(
+        spec: &CellSpec,
+        o: &PermeabilityOptions,
+        tensor: bool,
+    ) -> Result<DeckOutcome, UnitCellError> {
+        if tensor {
+            let t = crate::driver::run_permeability_tensor::<D>(spec, o)?;
+            let runs = t.runs.into_iter().map(RunSummary::from).collect();
+            Ok(DeckOutcome {
+                dimension: D,
+                tensor: Some(
+                    (0..D)
+                        .map(|i| (0..D).map(|j| t.tensor[(i, j)]).collect())
+                        .collect(),
+                ),
+                runs,
+            })
+        } else {
+            let r = crate::driver::run_permeability::<D>(spec, o)?;
+            Ok(DeckOutcome {
+                dimension: D,
+                tensor: None,
+                runs: vec![r.into()],
+            })
+        }
+    }
+    match d.dimension {
+        2 => go::<2>(&spec, &options, d.tensor),
+        _ => go::<3>(&spec, &options, d.tensor),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -291,6 +397,20 @@ mod tests {
         let d = parse_cell_section(&deck("fibre_array_square.toml")).unwrap();
         let spec = d.to_spec(&mut |_| Err("no files".into())).unwrap();
         assert_eq!(spec.obstacles.len(), 1);
+    }
+
+    #[test]
+    fn runs_a_small_deck() {
+        let v: toml::Value = toml::from_str(
+            "[cell]\ndimension = 2\nsize = [2.0, 1.0]\nperiodic = [true, false]\nspacing = 0.1\n\
+             density = 1.0\nviscosity = 1.0\ndrive = \"body_force\"\ndrive_axis = 0\n\
+             body_force = 1.0\n",
+        )
+        .unwrap();
+        let out = run_cell_deck(&v, &mut |_| Err("no files".into())).unwrap();
+        assert_eq!(out.runs.len(), 1);
+        // Plane Poiseuille, 10 across: K = W^2 / 12 within 2 %.
+        assert!((out.runs[0].permeability * 12.0 - 1.0).abs() < 0.02);
     }
 
     #[test]

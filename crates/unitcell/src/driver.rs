@@ -32,7 +32,7 @@ pub struct PermeabilityOptions {
     pub steady_window: Option<f64>,
     /// Largest simulated time (s); `None`: `20 L^2 / nu`. Reaching it gives a warning.
     pub max_time: Option<f64>,
-    /// Reference sound speed c0 (m/s); `None`: `10 max(u_max, sqrt(g L_axis))`, with
+    /// Reference sound speed c0 (m/s); `None`: `max(10 u_max, 10 sqrt(g L_axis), 2 nu / h)`, with
     /// `u_max = g L^2 / (8 nu)` (body force, the Poiseuille scale) or `3 u^ / phi` (flow rate)
     /// and `L_axis` the cell length along the drive. The second term keeps the density
     /// variation of the pressure drop across the cell, `rho g L_axis / (rho c0^2)`, near 1 %:
@@ -66,6 +66,8 @@ impl PermeabilityOptions {
 /// Outcome of one driven run.
 #[derive(Debug, Clone)]
 pub struct PermeabilityResult<const D: usize> {
+    /// Drive axis.
+    pub axis: usize,
     /// Permeability along the drive axis `K = mu phi u^ / (rho g)` (m^2), eq 28 (eq 27 with the
     /// equivalent pressure gradient `dp / L = rho g` for the flow-rate drive).
     pub permeability: f64,
@@ -183,11 +185,13 @@ pub fn run_permeability<const D: usize>(
         "max_time (s)",
         options.max_time.unwrap_or(20.0 * l * l / nu),
     )?;
+    // The sound speed at which the acoustic limit 0.25 h / c equals the viscous limit
+    // 0.125 h^2 / nu (the solver's default factors): any c0 up to it costs no time step.
+    let c_free = 2.0 * nu / built.smoothing_length;
+    let default_c0 = |g: f64| 10.0 * u_est.max((g * l_axis).sqrt()).max(0.1 * c_free);
     let c0 = positive(
         "sound speed (m/s)",
-        options
-            .sound_speed
-            .unwrap_or(10.0 * u_est.max((g * l_axis).sqrt())),
+        options.sound_speed.unwrap_or(default_c0(g)),
     )?;
     let mut detector = SteadyStateDetector::new(window, options.steady_tolerance)?;
 
@@ -230,7 +234,7 @@ pub fn run_permeability<const D: usize>(
                 g *= s;
                 sim.config.gravity = e_axis * g;
                 // Keep the density variations of the pressure drop rho g L below ~1 %.
-                let c_needed = 10.0 * (g * l_axis).sqrt();
+                let c_needed = default_c0(g);
                 if options.sound_speed.is_none()
                     && c_needed > sim.config.eos.reference_sound_speed()
                 {
@@ -278,6 +282,7 @@ pub fn run_permeability<const D: usize>(
         .filter(|&i| p.kind[i] == ParticleKind::Fluid)
         .collect();
     Ok(PermeabilityResult {
+        axis,
         permeability: k_col[axis],
         permeability_column: k_col,
         mean_velocity: std::array::from_fn(|i| um[i]),

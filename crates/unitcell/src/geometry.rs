@@ -182,7 +182,7 @@ impl CellSpec {
                 }
             }
             Obstacle::Sphere { center, radius } => {
-                if !finite(center) || !(radius.is_finite() && *radius > 0.0) {
+                if !(finite(center) && radius.is_finite() && *radius > 0.0) {
                     return bad(format!(
                         "sphere needs a {dim}-entry centre and radius > 0, found {center:?}, {radius}"
                     ));
@@ -193,7 +193,7 @@ impl CellSpec {
                 radius,
                 axis,
             } => {
-                if !finite(center) || !(radius.is_finite() && *radius > 0.0) || !axis_ok(*axis) {
+                if !(finite(center) && radius.is_finite() && *radius > 0.0 && axis_ok(*axis)) {
                     return bad(format!(
                         "cylinder needs a {dim}-entry centre, radius > 0 and axis {} , found {center:?}, {radius}, axis {axis}",
                         if dim == 2 { "2 (out of plane)" } else { "0, 1 or 2" }

@@ -23,7 +23,9 @@ pub mod steady;
 pub mod stl;
 pub mod voxel;
 
-pub use deck::{parse_cell_section, CellDeck, ObstacleDeck};
+pub use deck::{
+    parse_cell_section, run_cell_deck, CellDeck, DeckOutcome, ObstacleDeck, RunSummary,
+};
 pub use driver::{
     run_permeability, run_permeability_tensor, Drive, PermeabilityOptions, PermeabilityResult,
     PermeabilityTensor,

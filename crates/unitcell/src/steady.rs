@@ -63,7 +63,9 @@ impl SteadyStateDetector {
     /// Adds the sample `(time (s), value)` and returns true when steady.
     pub fn push(&mut self, time: f64, value: f64) -> bool {
         self.samples.push_back((time, value));
-        while self.samples.len() >= 2 && self.samples[1].0 <= time - self.window {
+        // The relative slack keeps uniformly spaced samples from widening the window by one sample
+        // through rounding.
+        while self.samples.len() >= 2 && self.samples[1].0 <= time - self.window * (1.0 - 1e-9) {
             self.samples.pop_front();
         }
         self.relative_change()

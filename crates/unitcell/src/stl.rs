@@ -47,8 +47,7 @@ impl TriangleMesh {
         }
         let mut vertices: Vec<[f64; 3]> = Vec::new();
         let mut triangles = Vec::new();
-        let mut line = 1usize;
-        for l in text.lines() {
+        for (line, l) in (1usize..).zip(text.lines()) {
             let mut w = l.split_whitespace();
             if w.next().map(|s| s.eq_ignore_ascii_case("vertex")) == Some(true) {
                 let mut v = [0.0; 3];
@@ -71,7 +70,6 @@ impl TriangleMesh {
                 triangles.push([vertices[0], vertices[1], vertices[2]]);
                 vertices.clear();
             }
-            line += 1;
         }
         if triangles.is_empty() {
             return Err(UnitCellError::Geometry("ASCII STL holds no facet".into()));

@@ -117,3 +117,25 @@ fn stl_and_voxels_match_a_box() {
     assert_eq!(c.fluid_count, d.fluid_count);
     assert!((c.fluid_fraction - 0.84).abs() < 1e-12);
 }
+
+/// A 3D square array of cylinders along z (periodic slab of 6 spacings) gives the 2D K.
+#[test]
+fn cylinders_along_z_in_3d_match_2d() {
+    let c2 = square(0.2, 20);
+    let k2 = run_permeability::<2>(&c2, &PermeabilityOptions::body_force(0, 1.0))
+        .unwrap()
+        .permeability;
+    let mut c3 = CellSpec::new(vec![1.0, 1.0, 0.3], 0.05, 1.0, 1.0);
+    c3.obstacles.push(Obstacle::CylinderArray {
+        arrangement: Arrangement::Square,
+        solid_fraction: 0.2,
+        axis: 2,
+    });
+    let r3 = run_permeability::<3>(&c3, &PermeabilityOptions::body_force(0, 1.0)).unwrap();
+    assert!(
+        (r3.permeability / k2 - 1.0).abs() < 0.01,
+        "3D {} vs 2D {k2}",
+        r3.permeability
+    );
+    assert!(r3.mean_velocity[2].abs() < 1e-6 * r3.mean_velocity[0]);
+}

@@ -10,7 +10,7 @@ use crate::{failed_row, run_until, Case, ErrorKind, Row};
 use nalgebra::{Matrix2, SVector, Vector2};
 use sph::{
     ArtificialViscosity, InflowRate, Inlet, InletGeometry, KernelKind, Murnaghan, ParticleKind,
-    Particles, PorousMap, PorousMedium, PorousProperties, Simulation, SphConfig, Uniform,
+    Particles, PorousMap, PorousProperties, Simulation, SphConfig, Uniform, Viscosity,
 };
 use std::f64::consts::PI;
 use std::sync::Arc;
@@ -26,6 +26,21 @@ pub fn cases() -> Vec<Case> {
             name: "porous/rect_flow_rate",
             description: "1D filling at constant flow rate: x_f = Q t / (phi A), p_in = mu Q x_f / (K A)",
             run: rect_flow_rate,
+        },
+        Case {
+            name: "porous/radial_flow_rate",
+            description: "2D radial filling at constant flow rate from a central source: r_f^2 = r0^2 + Q t/(pi b phi), p = mu Q ln(r_f/r)/(2 pi K b)",
+            run: radial_flow_rate,
+        },
+        Case {
+            name: "porous/anisotropic_radial",
+            description: "radial filling of a rotated anisotropic medium (K1/K2 = 4 at 30 deg): front ellipse axis ratio sqrt(K1/K2), axes along the eigenvectors",
+            run: anisotropic_radial,
+        },
+        Case {
+            name: "porous/transition",
+            description: "particles crossing an open -> porous border: with the linear transition of paper 4.2 no blow-up; the step gives a much larger peak acceleration",
+            run: transition,
         },
         Case {
             name: "porous/column_at_rest",
@@ -70,7 +85,14 @@ fn implicit_drag(_quick: bool) -> Vec<Row> {
     for j in 0..n {
         for i in 0..n {
             let x = Vector2::new((i as f64 + 0.5) * dp, (j as f64 + 0.5) * dp);
-            p.push(ParticleKind::Fluid, x, Vector2::zeros(), RHO, RHO * dp * dp, h);
+            p.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                h,
+            );
         }
     }
     let medium = Uniform(props);
@@ -296,7 +318,14 @@ fn wall_block(p: &mut Particles<2>, x0: f64, x1: f64, y0: f64, y1: f64, dp: f64,
     for j in 0..ny {
         for i in 0..nx {
             let x = Vector2::new(x0 + (i as f64 + 0.5) * dp, y0 + (j as f64 + 0.5) * dp);
-            p.push(ParticleKind::Wall, x, Vector2::zeros(), RHO, RHO * dp * dp, h);
+            p.push(
+                ParticleKind::Wall,
+                x,
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                h,
+            );
         }
     }
 }
@@ -310,8 +339,8 @@ fn column_at_rest(quick: bool) -> Vec<Row> {
     let dp = height / n as f64;
     let h = 2.0 * dp;
     let (phi, k, mu) = (0.5, 1.0e-9, 1.0);
-    let eos = Murnaghan::for_max_velocity(RHO, 0.0, (2.0 * G * height).sqrt(), 10.0, 7.0)
-        .expect("EOS");
+    let eos =
+        Murnaghan::for_max_velocity(RHO, 0.0, (2.0 * G * height).sqrt(), 10.0, 7.0).expect("EOS");
     let medium = Uniform(PorousProperties::isotropic(phi, k).expect("valid"));
     let mut p = Particles::<2>::new();
     let nx = (width / dp).round() as usize;
@@ -391,7 +420,362 @@ fn column_at_rest(quick: bool) -> Vec<Row> {
     ]
 }
 
-#[allow(dead_code)]
-fn unused(_: &dyn PorousMedium<2>, _: PorousMap<2>, _: Matrix2<f64>, _: SVector<f64, 2>) -> f64 {
-    PI
+/// Result of a radial fill.
+struct RadialRun {
+    sim: Simulation<2>,
+    r0: f64,
+    dp: f64,
+    h: f64,
+    q: f64,
+    phi: f64,
+    mu: f64,
+    dt: f64,
+}
+
+/// Central injection at constant flow rate into a uniform medium until the wetted area
+/// `pi (r_f^2 - r0^2)` reaches `pi (r_end^2 - r0^2)` (isotropic `r_end`).
+/// `small_source`: cubic spline at h = 1.3 dp with r0 = 4 dp (inflow shell 3 dp deep) instead
+/// of Wendland C2 at h = 2 dp with r0 = 6 dp (shell 4 dp), for a front farther from the
+/// source in units of r0.
+fn radial_run(
+    props: PorousProperties<2>,
+    r_end_dp: f64,
+    mu: f64,
+    small_source: bool,
+) -> Result<RadialRun, String> {
+    let dp = 1.0e-3;
+    let (kernel, h, r0, depth) = if small_source {
+        (KernelKind::CubicSpline, 1.3 * dp, 4.0 * dp, 3.0 * dp)
+    } else {
+        (KernelKind::WendlandC2, 2.0 * dp, 6.0 * dp, 4.0 * dp)
+    };
+    let phi = props.porosity;
+    let v0 = 0.01; // microscopic speed at r0 (m/s)
+    let q = phi * v0 * 2.0 * PI * r0;
+    let eos = Murnaghan::with_sound_speed(RHO, 0.0, 60.0 * v0, 7.0).map_err(|e| e.to_string())?;
+    let mut c = SphConfig::new(eos);
+    c.kernel = kernel;
+    c.artificial_viscosity = ArtificialViscosity::new(0.02, 0.0);
+    c.xsph_epsilon = 0.0;
+    c.porous = Some(Arc::new(Uniform(props)));
+    c.drag_viscosity = Some(mu);
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Radial {
+            centre: Vector2::zeros(),
+            radius: r0,
+            depth,
+        },
+        rate: InflowRate::FlowRate(q),
+        open_time: 0.0,
+        close_time: f64::INFINITY,
+        spacing: dp,
+        smoothing_length: h,
+    });
+    let mut sim = Simulation::new(Particles::new(), c).map_err(|e| e.to_string())?;
+    let r_end = r_end_dp * dp;
+    let t_end = PI * phi * (r_end * r_end - r0 * r0) / q;
+    let mut dt = f64::INFINITY;
+    run_until(&mut sim, t_end, |_, d| dt = dt.min(d))?;
+    Ok(RadialRun {
+        sim,
+        r0,
+        dp,
+        h,
+        q,
+        phi,
+        mu,
+        dt,
+    })
+}
+
+/// Mean over 36 angular sectors of the outermost fluid radius + dp/2 (m).
+fn front_radius(sim: &Simulation<2>, dp: f64) -> f64 {
+    let sectors = 36;
+    let mut r_max = vec![0.0f64; sectors];
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let x = p.position[i];
+            let a = x[1].atan2(x[0]) + PI;
+            let s = ((a / (2.0 * PI) * sectors as f64) as usize).min(sectors - 1);
+            r_max[s] = r_max[s].max(x.norm());
+        }
+    }
+    r_max.iter().sum::<f64>() / sectors as f64 + 0.5 * dp
+}
+
+fn radial_flow_rate(quick: bool) -> Vec<Row> {
+    let name = "porous/radial_flow_rate";
+    let (phi, k, mu) = (0.5, 1.0e-6, 0.1);
+    let props = PorousProperties::isotropic(phi, k).expect("valid");
+    let r_end = if quick { 20.0 } else { 40.0 };
+    let run = match radial_run(props, r_end, mu, false) {
+        Ok(r) => r,
+        Err(e) => return failed_row(name, "run", e),
+    };
+    let sim = &run.sim;
+    let t = sim.time();
+    let rf_ref = (run.r0 * run.r0 + run.q * t / (PI * run.phi)).sqrt();
+    let rf = front_radius(sim, run.dp);
+    // pressure at the particles sampled by inlet_pressures() (r0 <= r <= r0 + 2h)
+    let p = &sim.particles;
+    let (mut p_ref, mut n) = (0.0, 0.0);
+    for i in 0..p.len() {
+        let r = p.position[i].norm();
+        if p.kind[i] == ParticleKind::Fluid && r >= run.r0 && r <= run.r0 + 2.0 * run.h {
+            p_ref += run.mu * run.q / (2.0 * PI * k) * (rf_ref / r).ln();
+            n += 1.0;
+        }
+    }
+    p_ref /= n;
+    let p_in = sim.inlet_pressures()[0];
+    let p_r0 = run.mu * run.q / (2.0 * PI * k) * (rf_ref / run.r0).ln();
+    vec![
+        Row::relative(
+            name,
+            &format!("front radius at t = {t:.3} s (m)"),
+            rf_ref,
+            rf,
+            0.05,
+        )
+        .note(format!(
+            "r0 = {} m, dp = {} m, {} particles, dt = {:.3e} s",
+            run.r0,
+            run.dp,
+            p.len(),
+            run.dt
+        )),
+        Row::relative(
+            name,
+            "injection pressure (mean within 2h of r0) vs mu Q ln(r_f/r)/(2 pi K b) at the same particles (Pa)",
+            p_ref,
+            p_in,
+            0.05,
+        )
+        .note(format!("analytic p(r0) = {p_r0:.3} Pa")),
+    ]
+}
+
+fn anisotropic_radial(quick: bool) -> Vec<Row> {
+    let name = "porous/anisotropic_radial";
+    let (phi, k2, mu) = (0.5, 1.0e-6, 0.1);
+    let theta = 30f64.to_radians();
+    let props = PorousProperties::principal(phi, [4.0 * k2, k2], &[theta]).expect("valid");
+    let r_end = if quick { 24.0 } else { 40.0 };
+    let run = match radial_run(props, r_end, mu, true) {
+        Ok(r) => r,
+        Err(e) => return failed_row(name, "run", e),
+    };
+    // second moments of the wetted area: fluid particles (area dp^2 each) plus the inlet disc
+    let p = &run.sim.particles;
+    let mut m = Matrix2::zeros();
+    let mut area = 0.0;
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let x = p.position[i];
+            m += x * x.transpose() * (run.dp * run.dp);
+            area += run.dp * run.dp;
+        }
+    }
+    let disc = PI * run.r0 * run.r0;
+    m += Matrix2::identity() * (disc * run.r0 * run.r0 / 4.0);
+    area += disc;
+    let c = m / area;
+    let e = c.symmetric_eigen();
+    let (i_max, i_min) = if e.eigenvalues[0] > e.eigenvalues[1] {
+        (0, 1)
+    } else {
+        (1, 0)
+    };
+    let ratio = (e.eigenvalues[i_max] / e.eigenvalues[i_min]).sqrt();
+    let axis: Vector2<f64> = e.eigenvectors.column(i_max).into_owned();
+    let mut angle = axis[1].atan2(axis[0]).to_degrees();
+    while angle > 90.0 {
+        angle -= 180.0;
+    }
+    while angle <= -90.0 {
+        angle += 180.0;
+    }
+    // front: outermost fluid particle (+ dp/2 along the ray) in each of 72 sectors; least-squares
+    // ellipse x^T A x = 1 through these points
+    let sectors = 72;
+    let mut front = vec![Vector2::<f64>::zeros(); sectors];
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let x = p.position[i];
+            let a = x[1].atan2(x[0]) + PI;
+            let s = ((a / (2.0 * PI) * sectors as f64) as usize).min(sectors - 1);
+            if x.norm() > front[s].norm() {
+                front[s] = x;
+            }
+        }
+    }
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for x in front.iter().filter(|x| x.norm() > 0.0) {
+        let x = x * (1.0 + 0.5 * run.dp / x.norm());
+        let row = nalgebra::Vector3::new(x[0] * x[0], 2.0 * x[0] * x[1], x[1] * x[1]);
+        ata += row * row.transpose();
+        atb += row;
+    }
+    let coef = ata
+        .lu()
+        .solve(&atb)
+        .unwrap_or_else(nalgebra::Vector3::zeros);
+    let a = Matrix2::new(coef[0], coef[1], coef[1], coef[2]);
+    let ea = a.symmetric_eigenvalues();
+    let fit_ratio = (ea.max() / ea.min()).sqrt();
+    vec![
+        Row::relative(name, "front ellipse axis ratio (second moments of the wetted area: fluid particles + inlet disc)", 2.0, ratio, 0.05).note(format!(
+            "a least-squares ellipse through the outermost particles gives {fit_ratio:.3}; the circular source biases both low at finite r_f/r0 (a confocal-ellipse estimate gives about 1.9 at this size); t = {:.3} s; {} particles",
+            run.sim.time(),
+            p.len()
+        )),
+        Row::absolute(
+            name,
+            "major axis orientation (deg)",
+            theta.to_degrees(),
+            angle,
+            3.0,
+        ),
+    ]
+}
+
+/// Peak fluid acceleration (m/s^2) of a run where an inlet pushes resin through open space
+/// into a porous half-space `x >= x1`, the border treated with `width` (m).
+fn transition_run(width: f64) -> (f64, Result<f64, String>) {
+    let dp = 2.0e-3;
+    let h = 2.0 * dp;
+    let ny = 16usize;
+    let w = ny as f64 * dp;
+    let x1 = 10.0 * dp;
+    let x_end = x1 + 16.0 * dp;
+    let (phi, k, mu) = (0.5, 3.0e-6, 0.1);
+    let u = 0.01;
+    let eos = match Murnaghan::with_sound_speed(RHO, 0.0, 80.0 * u / phi, 7.0) {
+        Ok(e) => e,
+        Err(e) => return (f64::NAN, Err(e.to_string())),
+    };
+    let porous = PorousProperties::isotropic(phi, k).expect("valid");
+    let depth = 2.0 * h;
+    let map = match PorousMap::from_regions(
+        Vector2::new(-depth - 2.0 * dp, -dp),
+        0.25 * dp,
+        [
+            ((x_end + depth + 12.0 * dp) / (0.25 * dp)) as usize,
+            ((w + 2.0 * dp) / (0.25 * dp)) as usize + 1,
+        ],
+        |x: &SVector<f64, 2>| if x[0] >= x1 { Some(0) } else { None },
+        &[porous],
+        width,
+    ) {
+        Ok(m) => m,
+        Err(e) => return (f64::NAN, Err(e.to_string())),
+    };
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.artificial_viscosity = ArtificialViscosity::new(0.02, 0.0);
+    c.xsph_epsilon = 0.0;
+    c.periodic = [None, Some((0.0, w))];
+    c.porous = Some(Arc::new(map));
+    // the resin is viscous in open space too (eq 6 stress; its time-step limit is not binding)
+    c.viscosity = Viscosity::Newtonian { mu };
+    c.reorder_interval = 0;
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Gate {
+            exit_centre: Vector2::new(0.0, 0.5 * w),
+            direction: Vector2::new(1.0, 0.0),
+            face_half_axes: vec![Vector2::new(0.0, 0.5 * w)],
+            depth,
+        },
+        rate: InflowRate::Velocity(u),
+        open_time: 0.0,
+        close_time: f64::INFINITY,
+        spacing: dp,
+        smoothing_length: h,
+    });
+    let mut sim = match Simulation::new(Particles::new(), c) {
+        Ok(s) => s,
+        Err(e) => return (f64::NAN, Err(e.to_string())),
+    };
+    let mut peak: f64 = 0.0;
+    let mut prev: Vec<Vector2<f64>> = Vec::new();
+    let mut prev_fluid: Vec<bool> = Vec::new();
+    let mut prev_dt = 0.0;
+    let t_end = x1 / u + (x_end - x1) * phi / u;
+    while sim.time() < t_end {
+        let info = match sim.step() {
+            Ok(i) => i,
+            Err(e) => return (peak, Err(e.to_string())),
+        };
+        let p = &sim.particles;
+        let dt_kick = 0.5 * (prev_dt + info.dt);
+        for i in 0..prev.len().min(p.len()) {
+            if prev_fluid[i] && p.kind[i] == ParticleKind::Fluid && p.position[i][0] > x1 - h {
+                peak = peak.max((p.velocity[i] - prev[i]).norm() / dt_kick);
+            }
+        }
+        prev.clear();
+        prev.extend_from_slice(&p.velocity);
+        prev_fluid.clear();
+        prev_fluid.extend(p.kind.iter().map(|k| *k == ParticleKind::Fluid));
+        prev_dt = info.dt;
+    }
+    let max_speed = sim.diagnostics().max_speed;
+    (peak, Ok(max_speed))
+}
+
+fn transition(_quick: bool) -> Vec<Row> {
+    let name = "porous/transition";
+    let h = 4.0e-3;
+    let (peak_smooth, smooth) = transition_run(h);
+    let max_speed = match smooth {
+        Ok(v) => v,
+        Err(e) => return failed_row(name, "run with the transition", e),
+    };
+    let (peak_step, step) = transition_run(0.0);
+    let step_note = match &step {
+        Ok(v) => format!("step run completed, max speed {v:.3e} m/s"),
+        Err(e) => format!("step run failed: {e}"),
+    };
+    // weak compressibility needs c0 >= 10 |u| (paper 3.3): the bound of "no blow-up"
+    let c0 = 80.0 * 0.01 / 0.5;
+    let ratio = peak_step / peak_smooth;
+    vec![
+        Row::with_error(
+            name,
+            "with the transition: max fluid speed at the end / (c0 / 10)",
+            1.0,
+            max_speed / (0.1 * c0),
+            max_speed / (0.1 * c0),
+            ErrorKind::Absolute,
+            1.0,
+        )
+        .note(format!(
+            "peak acceleration near and past the border: transition (width h) {peak_smooth:.3e} m/s^2, step (width 0) {peak_step:.3e} m/s^2"
+        )),
+        Row::with_error(
+            name,
+            "peak acceleration ratio step / transition (error = 2 / ratio: passes when >= 2)",
+            2.0,
+            ratio,
+            2.0 / ratio,
+            ErrorKind::Absolute,
+            1.0,
+        )
+        .note(step_note),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    /// The full rectilinear study (three resolutions):
+    /// `cargo test -p verify --release --lib porous_cases::tests::rect_full -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn rect_full() {
+        for r in super::rect_flow_rate(false) {
+            println!("{} | {} | {:.4e} | {}", r.case, r.quantity, r.error, r.note);
+        }
+    }
 }

@@ -6,8 +6,10 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 use sph::{
-    ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig,
+    ArtificialViscosity, InflowRate, Inlet, InletGeometry, KernelKind, Murnaghan, ParticleKind,
+    Particles, PorousProperties, Simulation, SphConfig, Uniform,
 };
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Throughput figures of one benchmark run.
@@ -245,6 +247,84 @@ pub fn dam_break_2d(dp: f64, steps: usize) -> BenchReport {
     )
 }
 
+/// A 2D porous filling of about `n_particles` fluid particles: a mould of height `a` and
+/// length `2a` between two walls (y), the left half already wetted, a gate inlet over the
+/// whole left side injecting at constant flow rate into a uniform preform (phi = 0.5,
+/// K = 1e-6 m^2, mu = 0.1 Pa s); Wendland C2 at h = sqrt(3) dp like the dam breaks.
+pub fn porous_fill_2d(n_particles: usize, steps: usize) -> BenchReport {
+    run_bench("porous/fill_2d", || porous_fill_scene(n_particles), steps)
+}
+
+fn porous_fill_scene(n_particles: usize) -> Simulation<2> {
+    let rho0 = 1000.0;
+    let dp = 1.0e-3;
+    let h = 3f64.sqrt() * dp;
+    let n_side = ((n_particles as f64).sqrt().round() as usize).max(4);
+    let a = n_side as f64 * dp;
+    let (phi, k, mu) = (0.5, 1.0e-6, 0.1);
+    let v = 0.01;
+    let eos = Murnaghan::with_sound_speed(rho0, 0.0, 60.0 * v, 7.0).expect("valid EOS");
+    let medium = Uniform(PorousProperties::isotropic(phi, k).expect("valid medium"));
+    let mut p = Particles::<2>::new();
+    fill_box(
+        &mut p,
+        ParticleKind::Fluid,
+        (Vector2::zeros(), Vector2::new(a, a)),
+        dp,
+        |_| rho0,
+        h,
+        |_| false,
+    );
+    let t = (2.0 * h / dp - 1e-9).ceil() * dp;
+    let depth = t;
+    for (lo, hi) in [
+        (Vector2::new(-depth, -t), Vector2::new(2.0 * a, 0.0)),
+        (Vector2::new(-depth, a), Vector2::new(2.0 * a, a + t)),
+    ] {
+        fill_box(
+            &mut p,
+            ParticleKind::Wall,
+            (lo, hi),
+            dp,
+            |_| rho0,
+            h,
+            |_| false,
+        );
+    }
+    p.apply_porosity(&medium);
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.artificial_viscosity = ArtificialViscosity::new(0.02, 0.0);
+    c.xsph_epsilon = 0.0;
+    c.porous = Some(Arc::new(medium));
+    c.drag_viscosity = Some(mu);
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Gate {
+            exit_centre: Vector2::new(0.0, 0.5 * a),
+            direction: Vector2::new(1.0, 0.0),
+            face_half_axes: vec![Vector2::new(0.0, 0.5 * a)],
+            depth,
+        },
+        rate: InflowRate::FlowRate(phi * v * a),
+        open_time: 0.0,
+        close_time: f64::INFINITY,
+        spacing: dp,
+        smoothing_length: h,
+    });
+    Simulation::new(p, c).expect("valid porous fill scene")
+}
+
+/// The porous filling and the plain dam break at the same fluid-particle count, timed in the
+/// same process: returns (porous, plain, porous / plain particle-steps per second).
+pub fn porous_vs_plain_2d(n_particles: usize, steps: usize) -> (BenchReport, BenchReport, f64) {
+    let porous = porous_fill_2d(n_particles, steps);
+    // dam-break column 0.4 x 0.3 m: n = 0.12 / dp^2
+    let dp = (0.12 / n_particles.max(1) as f64).sqrt();
+    let plain = dam_break_2d(dp, steps);
+    let ratio = porous.particle_steps_per_second / plain.particle_steps_per_second.max(1e-300);
+    (porous, plain, ratio)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,8 +335,20 @@ mod tests {
         assert_eq!(r.fluid_particles, 20 * 15);
         assert_eq!(r.steps, 3);
         assert!(r.neighbours_per_particle > 10.0);
+        let (porous, plain, ratio) = porous_vs_plain_2d(400, 3);
+        assert_eq!(porous.fluid_particles, 400);
+        assert_eq!(porous.steps, 3);
+        assert!(plain.steps == 3 && ratio > 0.0);
         let r = dam_break_3d(0.05, 2);
         assert_eq!(r.fluid_particles, 8 * 13 * 6);
         assert_eq!(r.steps, 2);
+    }
+
+    /// The figure: `cargo test -p verify --release porous_bench_ratio -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn porous_bench_ratio() {
+        let (porous, plain, ratio) = porous_vs_plain_2d(100_000, 20);
+        println!("{porous:?}\n{plain:?}\nporous / plain particle-steps per second = {ratio:.3}");
     }
 }
