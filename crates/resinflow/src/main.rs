@@ -12,6 +12,7 @@ pub(crate) use out;
 mod check;
 mod compare;
 mod filling;
+mod permeability;
 mod run_darcy;
 mod run;
 mod validate;
@@ -66,6 +67,13 @@ enum Command {
         #[arg(long)]
         list: bool,
     },
+    /// Virtual permeability of a periodic unit cell ([cell] deck, paper 5.4 / eq 27-28).
+    Permeability {
+        deck: PathBuf,
+        /// Output folder (default out/<deck name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Compare two filling runs of the same mould (e.g. SPH vs Darcy): fill-time maps, fronts,
     /// injection pressure.
     Compare {
@@ -99,6 +107,7 @@ fn main() -> ExitCode {
         } => run::main(&deck, &set, force, out),
         Command::Check { deck, set, force } => check::main(&deck, &set, force),
         Command::Validate { quick, name, list } => validate::main(quick, name.as_deref(), list),
+        Command::Permeability { deck, out } => permeability::main(&deck, out),
         Command::Compare {
             run_a,
             run_b,
