@@ -32,14 +32,16 @@ pub struct PermeabilityOptions {
     pub steady_window: Option<f64>,
     /// Largest simulated time (s); `None`: `20 L^2 / nu`. Reaching it gives a warning.
     pub max_time: Option<f64>,
-    /// Reference sound speed c0 (m/s); `None`: `max(10 u_max, 10 sqrt(g L_axis), 2 nu / h)`, with
+    /// Reference sound speed c0 (m/s); `None`: `10 max(u_max, sqrt(g L_axis))`, with
     /// `u_max = g L^2 / (8 nu)` (body force, the Poiseuille scale) or `3 u^ / phi` (flow rate)
     /// and `L_axis` the cell length along the drive. The second term keeps the density
     /// variation of the pressure drop across the cell, `rho g L_axis / (rho c0^2)`, near 1 %:
     /// in creeping flow through obstacles that pressure scale, not `rho u^2`, sets the
     /// compressibility error (with `c0 = 10 u_max` alone a square array at Vf = 0.4 drifted for
-    /// about 20 viscous times `L^2 / nu` before settling, with density variations of order 1). Flow-rate drive: c0 is raised when the controller
-    /// raises g.
+    /// about 20 viscous times `L^2 / nu` before settling, with density variations of order 1).
+    /// A much larger c0 is not better: with p0 = 0 the pressure noise grows as c0^2 and the
+    /// lattice degrades (square array Vf = 0.1, 40 x 40: F/(mu U) = 25.67 at c0 = 10 m/s,
+    /// 25.97 and drifting at 60 m/s, 114 at 200 m/s). Flow-rate drive: c0 is raised with g.
     pub sound_speed: Option<f64>,
     /// SPH kernel.
     pub kernel: KernelKind,
@@ -185,10 +187,7 @@ pub fn run_permeability<const D: usize>(
         "max_time (s)",
         options.max_time.unwrap_or(20.0 * l * l / nu),
     )?;
-    // The sound speed at which the acoustic limit 0.25 h / c equals the viscous limit
-    // 0.125 h^2 / nu (the solver's default factors): any c0 up to it costs no time step.
-    let c_free = 2.0 * nu / built.smoothing_length;
-    let default_c0 = |g: f64| 10.0 * u_est.max((g * l_axis).sqrt()).max(0.1 * c_free);
+    let default_c0 = |g: f64| 10.0 * u_est.max((g * l_axis).sqrt());
     let c0 = positive(
         "sound speed (m/s)",
         options.sound_speed.unwrap_or(default_c0(g)),
