@@ -32,6 +32,25 @@ pub enum Execution {
     Sequential,
 }
 
+/// Velocity given to the wall particles in the viscous stress (the no-slip condition).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WallVelocity {
+    /// Adami, Hu & Adams 2012: every wall particle takes `2 u_w - u~`, `u~` the kernel
+    /// (Shepard) average of the fluid velocities around it. One value per wall particle.
+    Adami,
+    /// Morris, Fox & Zhu 1997 (Takeda et al. 1994): for each fluid particle `a` the wall
+    /// particle `b` it sees takes `u_b = u_w - min(d_b / d_a, max_ratio) (u_a - u_w)`, the
+    /// linear extrapolation of the fluid velocity through the wall surface. `d_b` (m) is the
+    /// distance of the wall particle to the wall surface (its distance to the nearest fluid
+    /// particle minus `dp/2`), `d_a` (m) that of the fluid particle (its distance to the
+    /// nearest wall particle minus `dp/2`), `dp = (m / rho)^(1/D)` the particle spacing.
+    /// `max_ratio` (> 0, dimensionless) bounds the extrapolation for particles close to the
+    /// wall (Morris uses 1 + d_b/d_a <= 1.5; the brief's variant is d_b/d_a <= 1.5).
+    /// Used in the velocity gradient (eq 19) and the pair gradient of the momentum equation;
+    /// the continuity equation keeps the Adami velocity.
+    Morris { max_ratio: f64 },
+}
+
 /// Everything a [`crate::Simulation`] needs besides the particles (SI units).
 #[derive(Debug, Clone)]
 pub struct SphConfig<const D: usize> {
@@ -41,6 +60,8 @@ pub struct SphConfig<const D: usize> {
     pub eos: Murnaghan,
     /// Physical viscosity law for the stress of eq 6 / 18 (inviscid: `-p I` only).
     pub viscosity: Viscosity,
+    /// Wall velocity of the no-slip condition in the viscous stress (default Adami).
+    pub wall_velocity: WallVelocity,
     /// Monaghan artificial viscosity `alpha`, `beta`.
     pub artificial_viscosity: ArtificialViscosity,
     /// XSPH `epsilon` (eq 26); 0 disables.
@@ -93,13 +114,14 @@ impl<const D: usize> SphConfig<D> {
     /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
     /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
     /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
-    /// 20 steps, grid cells of half the support, wall pressure clamped at p0, runaway speed = the
+    /// 20 steps, Adami wall velocity, grid cells of half the support, wall pressure clamped at p0, runaway speed = the
     /// reference sound speed, no domain box, parallel loops, no porous medium, inlet or vent.
     pub fn new(eos: Murnaghan) -> Self {
         Self {
             kernel: KernelKind::CubicSpline,
             eos,
             viscosity: Viscosity::Inviscid,
+            wall_velocity: WallVelocity::Adami,
             artificial_viscosity: ArtificialViscosity::new(0.01, 0.0),
             xsph_epsilon: 0.3,
             gravity: SVector::zeros(),
@@ -131,6 +153,13 @@ impl<const D: usize> SphConfig<D> {
         }
         self.eos.validate()?;
         self.viscosity.validate()?;
+        if let WallVelocity::Morris { max_ratio } = self.wall_velocity {
+            if !(max_ratio.is_finite() && max_ratio > 0.0) {
+                return bad(format!(
+                    "Morris wall velocity needs a finite max_ratio > 0, found {max_ratio}"
+                ));
+            }
+        }
         let av = &self.artificial_viscosity;
         if !(av.alpha.is_finite() && av.alpha >= 0.0 && av.beta.is_finite() && av.beta >= 0.0) {
             return bad(format!(

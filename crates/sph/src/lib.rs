@@ -49,7 +49,7 @@ pub mod porous;
 pub mod simulation;
 pub mod terms;
 
-pub use config::{Execution, MirrorPlane, SphConfig};
+pub use config::{Execution, MirrorPlane, SphConfig, WallVelocity};
 pub use eos::Murnaghan;
 pub use fill::{DrySpot, FillTracker};
 pub use grid::{GridLayout, Groups, NeighbourGrid};

@@ -18,7 +18,7 @@
 //! Start-up: the initial velocities are taken as `u^0` and the first kick uses half a step,
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
-use crate::config::{MirrorPlane, SphConfig};
+use crate::config::{MirrorPlane, SphConfig, WallVelocity};
 use crate::exec::{fill2_max, fill_max, min_over};
 use crate::grid::{GridLayout, Groups, NeighbourGrid};
 use crate::inlet::{Inlet, InletGeometry};
@@ -32,6 +32,27 @@ use nalgebra::{SMatrix, SVector};
 
 /// Squared support radius in units of h.
 const SUPPORT2: f64 = SUPPORT_FACTOR * SUPPORT_FACTOR;
+
+/// Morris, Fox & Zhu (1997) velocity of wall particle `b` seen by fluid particle `a`:
+/// `u_b = u_w - min(d_b / d_a, max_ratio) (u_a - u_w)` (m/s), `d` the distances to the wall
+/// surface (m).
+#[inline(always)]
+fn morris_wall_velocity<const D: usize>(
+    u_a: &SVector<f64, D>,
+    u_w: &SVector<f64, D>,
+    d_a: f64,
+    d_b: f64,
+    max_ratio: f64,
+) -> SVector<f64, D> {
+    let ratio = (d_b / d_a).min(max_ratio);
+    u_w - (u_a - u_w) * ratio
+}
+
+/// Spacing `dp = (m / rho)^(1/D)` (m) of a particle from its volume.
+#[inline(always)]
+fn particle_spacing<const D: usize>(mass: f64, density: f64) -> f64 {
+    (mass / density).powf(1.0 / D as f64)
+}
 
 /// Mean smoothing length `h_ab = (h_a + h_b)/2` of a pair and its inverse (`uniform_ih` > 0:
 /// every particle has the smoothing length `1/uniform_ih`, no division needed).
@@ -115,6 +136,9 @@ struct Scratch<const D: usize> {
     wall_pressure: Vec<f64>,
     /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
     noslip_velocity: Vec<SVector<f64, D>>,
+    /// Distance to the wall surface (m) of each particle (Morris wall velocity only): fluid,
+    /// to the nearest wall particle minus dp/2; wall, to the nearest fluid particle minus dp/2.
+    wall_distance: Vec<f64>,
     /// Velocity gradient L (eq 19) of each particle (viscous runs only).
     velocity_gradient: Vec<SMatrix<f64, D, D>>,
     /// Viscosity mu(E_a) of each particle (Pa s; viscous runs only).
@@ -463,6 +487,13 @@ impl<const D: usize> Simulation<D> {
         s.inv_rho2.resize(n_total, 0.0);
         s.wall_pressure.resize(n_total, 0.0);
         s.noslip_velocity.resize(n_total, SVector::zeros());
+        let morris = match self.config.wall_velocity {
+            WallVelocity::Morris { max_ratio } if viscous => Some(max_ratio),
+            _ => None,
+        };
+        if morris.is_some() {
+            s.wall_distance.resize(n_total, 0.0);
+        }
         if viscous {
             s.velocity_gradient.resize(n_total, SMatrix::zeros());
             s.viscosity.resize(n_total, 0.0);
@@ -569,6 +600,34 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        // 4b. (Morris wall velocity) distances to the wall surface.
+        if morris.is_some() {
+            let p = &self.particles;
+            let grid = &self.grid;
+            let s = &mut self.scratch;
+            fill_max(exec, &mut s.wall_distance[..n_real], 0.0, |i, out| {
+                let xi = p.position[i];
+                let hi = p.smoothing_length[i];
+                let fluid = p.kind[i] == ParticleKind::Fluid;
+                let others = if fluid { Groups::Wall } else { Groups::Fluid };
+                let mut d2 = f64::INFINITY;
+                grid.for_each_neighbour(&xi, hi, others, |j| {
+                    d2 = d2.min(grid.separation(&xi, &p.position[j]).norm_squared());
+                });
+                let dp = particle_spacing::<D>(p.mass[i], p.density[i]);
+                *out = if fluid {
+                    // a fluid particle on the wall face still gets a finite distance
+                    (d2.sqrt() - 0.5 * dp).max(1e-3 * dp)
+                } else {
+                    (d2.sqrt() - 0.5 * dp).max(0.0)
+                };
+                0.0
+            });
+            for (g, &(src, _)) in s.ghost_source.iter().enumerate() {
+                s.wall_distance[n_real + g] = s.wall_distance[src as usize];
+            }
+        }
+
         {
             let rho = &self.particles.density;
             fill_max(exec, &mut self.scratch.inv_rho2, 0.0, |i, out| {
@@ -584,6 +643,7 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             let law = self.config.viscosity;
             let vel = &s.noslip_velocity;
+            let dist = &s.wall_distance;
             fill2_max(
                 exec,
                 &mut s.velocity_gradient[..n_real],
@@ -593,6 +653,7 @@ impl<const D: usize> Simulation<D> {
                     let xa = p.position[a];
                     let ha = p.smoothing_length[a];
                     let ua = vel[a];
+                    let fluid_a = p.kind[a] == ParticleKind::Fluid;
                     let mut l = SMatrix::<f64, D, D>::zeros();
                     grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
                         let r_ab = grid.separation(&xa, &p.position[b]);
@@ -603,7 +664,19 @@ impl<const D: usize> Simulation<D> {
                         }
                         let f =
                             kernel.gradient_factor_inv(r2.sqrt(), ih) * p.mass[b] / p.density[b];
-                        let du = vel[b] - ua;
+                        let ub = match morris {
+                            Some(max_ratio) if fluid_a && p.kind[b] != ParticleKind::Fluid => {
+                                morris_wall_velocity(
+                                    &ua,
+                                    &p.velocity[b],
+                                    dist[a],
+                                    dist[b],
+                                    max_ratio,
+                                )
+                            }
+                            _ => vel[b],
+                        };
+                        let du = ub - ua;
                         l += du * (r_ab * f).transpose();
                     });
                     *mu_out = law.viscosity(strain_rate(&l));
@@ -1008,6 +1081,11 @@ impl<const D: usize> Simulation<D> {
         let use_av = !av.is_off();
         let gravity = self.config.gravity;
         let mu_drag = self.config.drag_mu();
+        let morris = match self.config.wall_velocity {
+            WallVelocity::Morris { max_ratio } => Some(max_ratio),
+            WallVelocity::Adami => None,
+        };
+        let dist = &s.wall_distance;
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1044,10 +1122,23 @@ impl<const D: usize> Simulation<D> {
                     }
                     acc -= grad * (mb * coef);
                     if VISCOUS {
+                        let (ub, l_b) = match morris {
+                            Some(max_ratio) if p.kind[b] != ParticleKind::Fluid => (
+                                morris_wall_velocity(
+                                    &uv[a],
+                                    &p.velocity[b],
+                                    dist[a],
+                                    dist[b],
+                                    max_ratio,
+                                ),
+                                &grad_u[b],
+                            ),
+                            _ => (uv[b], &grad_u[b]),
+                        };
                         let l_ab = pair_velocity_gradient(
                             &grad_u[a],
-                            &grad_u[b],
-                            &(uv[a] - uv[b]),
+                            l_b,
+                            &(uv[a] - ub),
                             &r_ab,
                             r2,
                         );
