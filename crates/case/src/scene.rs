@@ -221,17 +221,9 @@ pub fn output_settings(d: &LoadedDeck) -> Result<OutputSettings, DeckError> {
     })
 }
 
-/// The SPH filling scene of a 2D deck with a `[mould]`.
-fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, DeckError> {
-    let deck = &d.deck;
-    if !deck.region.is_empty() {
-        return Err(d.invalid("region", "a [mould] deck builds its walls itself: remove the [[region]] sections"));
-    }
-    let gravity = check_scalars::<2>(d)?;
-    let output = output_settings(d)?;
-    let mould = deck.mould.as_ref().expect("checked by the caller");
-    mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
-    for (i, p) in deck.preform.iter().enumerate() {
+/// Shapes and porosities of the `[[preform]]`s of a `[mould]` deck.
+fn validate_preforms(d: &LoadedDeck) -> Result<(), DeckError> {
+    for (i, p) in d.deck.preform.iter().enumerate() {
         let key = format!("preform[{i}] ({})", p.name);
         let shape = p.shape.as_ref().ok_or_else(|| {
             d.invalid(&format!("{key}.shape"), "a preform of a [mould] deck needs a shape (m)")
@@ -246,6 +238,20 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
             ));
         }
     }
+    Ok(())
+}
+
+/// The SPH filling scene of a 2D deck with a `[mould]`.
+fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, DeckError> {
+    let deck = &d.deck;
+    if !deck.region.is_empty() {
+        return Err(d.invalid("region", "a [mould] deck builds its walls itself: remove the [[region]] sections"));
+    }
+    let gravity = check_scalars::<2>(d)?;
+    let output = output_settings(d)?;
+    let mould = deck.mould.as_ref().expect("checked by the caller");
+    mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
+    validate_preforms(d)?;
     let s = &deck.solver;
     let dp = s.dp.unwrap_or(f64::NAN);
     let h = s.h_factor * dp;
@@ -307,21 +313,7 @@ fn build_darcy_scene(d: &LoadedDeck) -> Result<crate::darcy_scene::DarcyScene, D
         )
     })?;
     mould.validate().map_err(|(k, m)| d.invalid(&k, m))?;
-    for (i, p) in deck.preform.iter().enumerate() {
-        let key = format!("preform[{i}] ({})", p.name);
-        let shape = p.shape.as_ref().ok_or_else(|| {
-            d.invalid(&format!("{key}.shape"), "a preform of a [mould] deck needs a shape (m)")
-        })?;
-        shape
-            .validate(2)
-            .map_err(|e| d.invalid(&format!("{key}.shape{}", e.path), e.message))?;
-        if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
-            return Err(d.invalid(
-                &format!("{key}.porosity"),
-                format!("expected a porosity in (0, 1], found {}", p.porosity),
-            ));
-        }
-    }
+    validate_preforms(d)?;
     let (lo, hi) = crate::darcy_scene::bbox(&mould.outline);
     let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     let spacing = deck.output.fill_map_spacing.unwrap_or(scale / 200.0);

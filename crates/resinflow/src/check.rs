@@ -113,38 +113,35 @@ pub fn memory_check(summary: &SceneSummary, force: bool) -> Result<(), String> {
     Ok(())
 }
 
-pub fn main(deck: &Path, set: &[String], force: bool) -> ExitCode {
-    let loaded = match case::load(deck, set) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INPUT);
-        }
+/// Loads, validates and summarises a deck: what `check` prints and `run` starts from. Errors
+/// are printed; the exit code for bad input is returned.
+pub fn prepare(
+    deck: &Path,
+    set: &[String],
+    force: bool,
+) -> Result<(case::LoadedDeck, SceneSummary, Scene), ExitCode> {
+    let fail = |msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(EXIT_INPUT)
     };
+    let loaded = case::load(deck, set).map_err(|e| fail(e.to_string()))?;
     let options = case::scene::BuildOptions {
         force,
         ..case::scene::BuildOptions::machine()
     };
-    let scene = match case::scene::build_with(&loaded, &options) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INPUT);
-        }
-    };
-    let (summary, _) = match summarise(scene) {
+    let scene = case::scene::build_with(&loaded, &options).map_err(|e| fail(e.to_string()))?;
+    let (summary, scene) = summarise(scene).map_err(|e| fail(format!("{}: {e}", deck.display())))?;
+    memory_check(&summary, force).map_err(|e| fail(format!("{}: {e}", deck.display())))?;
+    Ok((loaded, summary, scene))
+}
+
+pub fn main(deck: &Path, set: &[String], force: bool) -> ExitCode {
+    let (_, summary, _) = match prepare(deck, set, force) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {}: {e}", deck.display());
-            return ExitCode::from(EXIT_INPUT);
-        }
+        Err(code) => return code,
     };
     for l in &summary.lines {
         crate::out!("{l}");
-    }
-    if let Err(e) = memory_check(&summary, force) {
-        eprintln!("error: {}: {e}", deck.display());
-        return ExitCode::from(EXIT_INPUT);
     }
     crate::out!("deck OK");
     ExitCode::SUCCESS

@@ -1,7 +1,6 @@
 //! `resinflow run`: deck -> scene -> solver -> writers.
 
-use crate::check::{memory_check, summarise};
-use crate::{EXIT_INPUT, EXIT_RUNTIME};
+use crate::EXIT_RUNTIME;
 use case::{Scene, SphScene};
 use output::vtk::{Field, PvdSeries};
 use std::path::{Path, PathBuf};
@@ -22,35 +21,10 @@ pub const SPH_HISTORY_COLUMNS: [&str; 9] = [
 ];
 
 pub fn main(deck: &Path, set: &[String], force: bool, out: Option<PathBuf>) -> ExitCode {
-    let loaded = match case::load(deck, set) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INPUT);
-        }
-    };
-    let options = case::scene::BuildOptions {
-        force,
-        ..case::scene::BuildOptions::machine()
-    };
-    let scene = match case::scene::build_with(&loaded, &options) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INPUT);
-        }
-    };
-    let (summary, scene) = match summarise(scene) {
+    let (loaded, summary, scene) = match crate::check::prepare(deck, set, force) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {}: {e}", deck.display());
-            return ExitCode::from(EXIT_INPUT);
-        }
+        Err(code) => return code,
     };
-    if let Err(e) = memory_check(&summary, force) {
-        eprintln!("error: {}: {e}", deck.display());
-        return ExitCode::from(EXIT_INPUT);
-    }
     for l in &summary.lines {
         eprintln!("{l}");
     }

@@ -36,14 +36,20 @@ const SUPPORT2: f64 = SUPPORT_FACTOR * SUPPORT_FACTOR;
 /// Morris, Fox & Zhu (1997) velocity of wall particle `b` seen by fluid particle `a`:
 /// `u_b = u_w - min(d_b / d_a, max_ratio) (u_a - u_w)` (m/s), `d` the distances to the wall
 /// surface (m).
+/// `d_a` is the distance of `a` to the wall plane of `b`, `r_ab . n_b - d_b` (`n_b` the unit
+/// normal of `b` towards the fluid), floored at `1e-3 h` so that a particle on the wall face
+/// gets the capped ratio.
 #[inline(always)]
 fn morris_wall_velocity<const D: usize>(
     u_a: &SVector<f64, D>,
     u_w: &SVector<f64, D>,
-    d_a: f64,
+    r_ab: &SVector<f64, D>,
+    n_b: &SVector<f64, D>,
     d_b: f64,
+    h: f64,
     max_ratio: f64,
 ) -> SVector<f64, D> {
+    let d_a = (r_ab.dot(n_b) - d_b).max(1e-3 * h);
     let ratio = (d_b / d_a).min(max_ratio);
     u_w - (u_a - u_w) * ratio
 }
@@ -136,9 +142,12 @@ struct Scratch<const D: usize> {
     wall_pressure: Vec<f64>,
     /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
     noslip_velocity: Vec<SVector<f64, D>>,
-    /// Distance to the wall surface (m) of each particle (Morris wall velocity only): fluid,
-    /// to the nearest wall particle minus dp/2; wall, to the nearest fluid particle minus dp/2.
+    /// Distance `d_b` (m) of each wall particle to the wall surface (Morris wall velocity only):
+    /// its distance to the nearest fluid particle minus dp/2.
     wall_distance: Vec<f64>,
+    /// Unit normal of each wall particle towards the fluid (Morris wall velocity only): the
+    /// normalised kernel-weighted sum of `r_f - r_b` over the fluid neighbours.
+    wall_normal: Vec<SVector<f64, D>>,
     /// Velocity gradient L (eq 19) of each particle (viscous runs only).
     velocity_gradient: Vec<SMatrix<f64, D, D>>,
     /// Viscosity mu(E_a) of each particle (Pa s; viscous runs only).
@@ -493,6 +502,7 @@ impl<const D: usize> Simulation<D> {
         };
         if morris.is_some() {
             s.wall_distance.resize(n_total, 0.0);
+            s.wall_normal.resize(n_total, SVector::zeros());
         }
         if viscous {
             s.velocity_gradient.resize(n_total, SMatrix::zeros());
@@ -600,31 +610,50 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
-        // 4b. (Morris wall velocity) distances to the wall surface.
+        // 4b. (Morris wall velocity) wall normals and distances to the wall surface.
         if morris.is_some() {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
-            fill_max(exec, &mut s.wall_distance[..n_real], 0.0, |i, out| {
-                let xi = p.position[i];
-                let hi = p.smoothing_length[i];
-                let fluid = p.kind[i] == ParticleKind::Fluid;
-                let others = if fluid { Groups::Wall } else { Groups::Fluid };
-                let mut d2 = f64::INFINITY;
-                grid.for_each_neighbour(&xi, hi, others, |j| {
-                    d2 = d2.min(grid.separation(&xi, &p.position[j]).norm_squared());
-                });
-                let dp = particle_spacing::<D>(p.mass[i], p.density[i]);
-                *out = if fluid {
-                    // a fluid particle on the wall face still gets a finite distance
-                    (d2.sqrt() - 0.5 * dp).max(1e-3 * dp)
-                } else {
-                    (d2.sqrt() - 0.5 * dp).max(0.0)
-                };
-                0.0
-            });
-            for (g, &(src, _)) in s.ghost_source.iter().enumerate() {
+            fill2_max(
+                exec,
+                &mut s.wall_distance[..n_real],
+                &mut s.wall_normal[..n_real],
+                0.0,
+                |w, d_out, n_out| {
+                    if p.kind[w] == ParticleKind::Fluid {
+                        return 0.0;
+                    }
+                    let xw = p.position[w];
+                    let hw = p.smoothing_length[w];
+                    let mut d2 = f64::INFINITY;
+                    let mut towards_fluid = SVector::<f64, D>::zeros();
+                    grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
+                        let r_fw = grid.separation(&p.position[f], &xw);
+                        let r2 = r_fw.norm_squared();
+                        let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
+                        if r2 * ih * ih >= SUPPORT2 {
+                            return;
+                        }
+                        d2 = d2.min(r2);
+                        towards_fluid += r_fw * kernel.value_inv(r2.sqrt(), ih);
+                    });
+                    let norm = towards_fluid.norm();
+                    if d2.is_finite() && norm > 0.0 {
+                        let dp = particle_spacing::<D>(p.mass[w], p.density[w]);
+                        *d_out = (d2.sqrt() - 0.5 * dp).max(0.0);
+                        *n_out = towards_fluid / norm;
+                    } else {
+                        *d_out = 0.0;
+                        *n_out = SVector::zeros();
+                    }
+                    0.0
+                },
+            );
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                 s.wall_distance[n_real + g] = s.wall_distance[src as usize];
+                s.wall_normal[n_real + g] = r * s.wall_normal[src as usize];
             }
         }
 
@@ -643,7 +672,7 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             let law = self.config.viscosity;
             let vel = &s.noslip_velocity;
-            let dist = &s.wall_distance;
+            let (dist, normal) = (&s.wall_distance, &s.wall_normal);
             fill2_max(
                 exec,
                 &mut s.velocity_gradient[..n_real],
@@ -658,7 +687,7 @@ impl<const D: usize> Simulation<D> {
                     grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
                         let r_ab = grid.separation(&xa, &p.position[b]);
                         let r2 = r_ab.norm_squared();
-                        let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                        let (h, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
                         if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
                             return;
                         }
@@ -669,8 +698,10 @@ impl<const D: usize> Simulation<D> {
                                 morris_wall_velocity(
                                     &ua,
                                     &p.velocity[b],
-                                    dist[a],
+                                    &r_ab,
+                                    &normal[b],
                                     dist[b],
+                                    h,
                                     max_ratio,
                                 )
                             }
@@ -1085,7 +1116,7 @@ impl<const D: usize> Simulation<D> {
             WallVelocity::Morris { max_ratio } => Some(max_ratio),
             WallVelocity::Adami => None,
         };
-        let dist = &s.wall_distance;
+        let (dist, normal) = (&s.wall_distance, &s.wall_normal);
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1127,21 +1158,18 @@ impl<const D: usize> Simulation<D> {
                                 morris_wall_velocity(
                                     &uv[a],
                                     &p.velocity[b],
-                                    dist[a],
+                                    &r_ab,
+                                    &normal[b],
                                     dist[b],
+                                    h,
                                     max_ratio,
                                 ),
                                 &grad_u[b],
                             ),
                             _ => (uv[b], &grad_u[b]),
                         };
-                        let l_ab = pair_velocity_gradient(
-                            &grad_u[a],
-                            l_b,
-                            &(uv[a] - ub),
-                            &r_ab,
-                            r2,
-                        );
+                        let l_ab =
+                            pair_velocity_gradient(&grad_u[a], l_b, &(uv[a] - ub), &r_ab, r2);
                         let tau = stress_with_viscosity(0.5 * (visc[a] + visc[b]), &l_ab);
                         acc += tau * grad * (mb * (inv_rho_a2 + inv_rho2[b]));
                     }

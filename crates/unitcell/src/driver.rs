@@ -6,7 +6,7 @@ use crate::UnitCellError;
 use nalgebra::{SMatrix, SVector};
 use sph::{
     ArtificialViscosity, Execution, KernelKind, Murnaghan, ParticleKind, Simulation, SphConfig,
-    Viscosity, WallVelocity,
+    Viscosity,
 };
 
 /// What drives the flow along the drive axis.
@@ -198,7 +198,6 @@ pub fn run_permeability<const D: usize>(
     let mut config = SphConfig::new(eos);
     config.kernel = options.kernel;
     config.viscosity = Viscosity::Newtonian { mu };
-    config.wall_velocity = WallVelocity::Morris { max_ratio: 3.0 };
     config.artificial_viscosity = ArtificialViscosity::none();
     config.xsph_epsilon = 0.0;
     config.periodic = built.periodic;
