@@ -156,9 +156,12 @@ pub fn build_darcy(
     let mould = &mould;
     for (i, v) in deck.vent.iter().enumerate() {
         let key = format!("vent[{i}] ({})", v.name);
-        let seg = v
-            .segment
-            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "a vent of a [mould] deck needs a segment on the outline (m)"))?;
+        let seg = v.segment.ok_or_else(|| {
+            d.invalid(
+                &format!("{key}.segment"),
+                "a vent of a [mould] deck needs a segment on the outline (m)",
+            )
+        })?;
         segments.push((key, seg));
     }
     let thickness = mould.thickness;
@@ -389,7 +392,10 @@ pub fn build_darcy_mesh(
         .or(deck.mould.as_ref().map(|m| m.thickness))
         .unwrap_or(1.0);
     if !(thickness.is_finite() && thickness > 0.0) {
-        return Err(d.invalid("darcy.thickness", format!("expected a positive thickness in m, found {thickness}")));
+        return Err(d.invalid(
+            "darcy.thickness",
+            format!("expected a positive thickness in m, found {thickness}"),
+        ));
     }
     let volume = mesh.elements.iter().any(|e| e.kind == ElementKind::Tet4);
     for t in &mut mesh.thickness {
@@ -402,10 +408,16 @@ pub fn build_darcy_mesh(
     for (i, p) in deck.preform.iter().enumerate() {
         let key = format!("preform[{i}] ({})", p.name);
         let group = p.group.as_ref().ok_or_else(|| {
-            d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a preform names the physical group of its elements")
+            d.invalid(
+                &format!("{key}.group"),
+                "with darcy.mesh_file, a preform names the physical group of its elements",
+            )
         })?;
         if !(p.porosity.is_finite() && p.porosity > 0.0 && p.porosity <= 1.0) {
-            return Err(d.invalid(&format!("{key}.porosity"), format!("expected a porosity in (0, 1], found {}", p.porosity)));
+            return Err(d.invalid(
+                &format!("{key}.porosity"),
+                format!("expected a porosity in (0, 1], found {}", p.porosity),
+            ));
         }
         let k = p
             .permeability
@@ -434,7 +446,10 @@ pub fn build_darcy_mesh(
         .collect::<Result<_, _>>()?;
     let viscosity = deck.fluid.viscosity;
     if !(viscosity.is_finite() && viscosity > 0.0) {
-        return Err(d.invalid("fluid.viscosity", format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}")));
+        return Err(d.invalid(
+            "fluid.viscosity",
+            format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}"),
+        ));
     }
     let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
     problem.permeability = permeability;
@@ -445,13 +460,27 @@ pub fn build_darcy_mesh(
     let mut inlet_names = Vec::new();
     for (i, g) in deck.inlet.iter().enumerate() {
         let key = format!("inlet[{i}] ({})", g.name);
-        let group = g.group.as_ref().ok_or_else(|| d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a gate names the physical group of its nodes"))?;
-        let condition = match (g.flow_rate, g.pressure, g.velocity) {
-            (Some(q), None, None) if q.is_finite() && q > 0.0 => InletCondition::FlowRate(q),
-            (None, Some(p), None) if p.is_finite() && p > 0.0 => InletCondition::Pressure(p),
-            (None, None, Some(_)) => return Err(d.invalid(&format!("{key}.velocity"), "a mesh-file gate has no known width: give flow_rate (m^3/s) or pressure (Pa)")),
-            _ => return Err(d.invalid(&key, "expected exactly one positive flow_rate (m^3/s) or pressure (Pa)")),
-        };
+        let group = g.group.as_ref().ok_or_else(|| {
+            d.invalid(
+                &format!("{key}.group"),
+                "with darcy.mesh_file, a gate names the physical group of its nodes",
+            )
+        })?;
+        let condition =
+            match (g.flow_rate, g.pressure, g.velocity) {
+                (Some(q), None, None) if q.is_finite() && q > 0.0 => InletCondition::FlowRate(q),
+                (None, Some(p), None) if p.is_finite() && p > 0.0 => InletCondition::Pressure(p),
+                (None, None, Some(_)) => return Err(d.invalid(
+                    &format!("{key}.velocity"),
+                    "a mesh-file gate has no known width: give flow_rate (m^3/s) or pressure (Pa)",
+                )),
+                _ => {
+                    return Err(d.invalid(
+                        &key,
+                        "expected exactly one positive flow_rate (m^3/s) or pressure (Pa)",
+                    ))
+                }
+            };
         let inlet = problem
             .add_inlet(group, condition)
             .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?;
@@ -459,7 +488,13 @@ pub fn build_darcy_mesh(
         inlet.open_time = g.open;
         inlet.close_time = g.close.unwrap_or(f64::INFINITY);
         if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
-            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+            return Err(d.invalid(
+                &key,
+                format!(
+                    "expected 0 <= open < close in s, found open = {}, close = {:?}",
+                    g.open, g.close
+                ),
+            ));
         }
         inlet_names.push(g.name.clone());
     }
@@ -468,7 +503,12 @@ pub fn build_darcy_mesh(
     }
     for (i, v) in deck.vent.iter().enumerate() {
         let key = format!("vent[{i}] ({})", v.name);
-        let group = v.group.as_ref().ok_or_else(|| d.invalid(&format!("{key}.group"), "with darcy.mesh_file, a vent names the physical group of its nodes"))?;
+        let group = v.group.as_ref().ok_or_else(|| {
+            d.invalid(
+                &format!("{key}.group"),
+                "with darcy.mesh_file, a vent names the physical group of its nodes",
+            )
+        })?;
         problem
             .add_vent(group, v.pressure)
             .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?;
@@ -479,7 +519,10 @@ pub fn build_darcy_mesh(
     // A fill-time map for flat meshes in the x-y plane.
     let nodes = &problem.mesh.nodes;
     let z0 = nodes.first().map(|n| n[2]).unwrap_or(0.0);
-    let flat = !volume && nodes.iter().all(|n| (n[2] - z0).abs() <= 1e-12 * (1.0 + z0.abs()));
+    let flat = !volume
+        && nodes
+            .iter()
+            .all(|n| (n[2] - z0).abs() <= 1e-12 * (1.0 + z0.abs()));
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for n in nodes {
         for k in 0..2 {
@@ -493,8 +536,15 @@ pub fn build_darcy_mesh(
         let spacing = fill_map_spacing.unwrap_or(scale / 200.0);
         let grid = FillGrid::over(&[lo, hi], spacing);
         let ones = vec![1.0; nodes.len()];
-        let inside = darcy::sample_on_grid(&problem.mesh, &ones, [grid.origin[0], grid.origin[1], z0], [spacing, spacing], grid.nx, grid.ny)
-            .map_err(|e| d.invalid("darcy.mesh_file", e.to_string()))?;
+        let inside = darcy::sample_on_grid(
+            &problem.mesh,
+            &ones,
+            [grid.origin[0], grid.origin[1], z0],
+            [spacing, spacing],
+            grid.nx,
+            grid.ny,
+        )
+        .map_err(|e| d.invalid("darcy.mesh_file", e.to_string()))?;
         (Some(grid), inside.iter().map(|v| v.is_finite()).collect())
     } else {
         (None, Vec::new())

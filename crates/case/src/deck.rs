@@ -349,6 +349,11 @@ pub struct OutputSection {
     /// Spacing of the background grid of fill-time maps (filling decks), m. Default: the larger
     /// mould side / 200.
     pub fill_map_spacing: Option<f64>,
+    /// Simulated time between restart files (checkpoint.bin), s. Default: none (only the
+    /// wall-clock cadence, on SIGINT/SIGTERM and at the end).
+    pub checkpoint_interval: Option<f64>,
+    /// Wall-clock time between restart files, s. Default 600.
+    pub checkpoint_wall_interval: Option<f64>,
 }
 
 /// A deck read from a file, with the overrides applied, and its canonical text.

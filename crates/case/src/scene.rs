@@ -58,6 +58,10 @@ pub struct OutputSettings {
     pub frame_interval: f64,
     /// s
     pub history_interval: f64,
+    /// Simulated time between restart files, s.
+    pub checkpoint_interval: Option<f64>,
+    /// Wall-clock time between restart files, s.
+    pub checkpoint_wall_interval: f64,
 }
 
 /// Particle counts of one region.
@@ -172,7 +176,10 @@ pub fn build_with(d: &LoadedDeck, opts: &BuildOptions) -> Result<Scene, DeckErro
     }
     if d.deck.mould.is_some() {
         if d.deck.case.dimension != 2 {
-            return Err(d.invalid("case.dimension", "SPH mould-filling decks ([mould]) are 2D: set dimension = 2"));
+            return Err(d.invalid(
+                "case.dimension",
+                "SPH mould-filling decks ([mould]) are 2D: set dimension = 2",
+            ));
         }
         return build_sph_mould(d, opts).map(Scene::Sph2);
     }
@@ -199,13 +206,19 @@ pub fn output_settings(d: &LoadedDeck) -> Result<OutputSettings, DeckError> {
     positive(d, "output.history_interval", history_interval, "s")?;
     if let Some(dir) = &deck.output.dir {
         if dir.trim().is_empty() || dir.contains('\0') {
-            return Err(d.invalid("output.dir", format!("expected a folder path, found {dir:?}")));
+            return Err(d.invalid(
+                "output.dir",
+                format!("expected a folder path, found {dir:?}"),
+            ));
         }
     }
     if !path_safe(&deck.case.name) {
         return Err(d.invalid(
             "case.name",
-            format!("expected a plain name usable as a folder, found {:?}", deck.case.name),
+            format!(
+                "expected a plain name usable as a folder, found {:?}",
+                deck.case.name
+            ),
         ));
     }
     let dir = deck
@@ -214,10 +227,22 @@ pub fn output_settings(d: &LoadedDeck) -> Result<OutputSettings, DeckError> {
         .clone()
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| std::path::Path::new("out").join(&deck.case.name));
+    if let Some(c) = deck.output.checkpoint_interval {
+        positive(d, "output.checkpoint_interval", c, "s")?;
+    }
+    let checkpoint_wall_interval = deck.output.checkpoint_wall_interval.unwrap_or(600.0);
+    positive(
+        d,
+        "output.checkpoint_wall_interval",
+        checkpoint_wall_interval,
+        "s",
+    )?;
     Ok(OutputSettings {
         dir,
         frame_interval,
         history_interval,
+        checkpoint_interval: deck.output.checkpoint_interval,
+        checkpoint_wall_interval,
     })
 }
 
@@ -226,7 +251,10 @@ fn validate_preforms(d: &LoadedDeck) -> Result<(), DeckError> {
     for (i, p) in d.deck.preform.iter().enumerate() {
         let key = format!("preform[{i}] ({})", p.name);
         let shape = p.shape.as_ref().ok_or_else(|| {
-            d.invalid(&format!("{key}.shape"), "a preform of a [mould] deck needs a shape (m)")
+            d.invalid(
+                &format!("{key}.shape"),
+                "a preform of a [mould] deck needs a shape (m)",
+            )
         })?;
         shape
             .validate(2)
@@ -245,7 +273,10 @@ fn validate_preforms(d: &LoadedDeck) -> Result<(), DeckError> {
 fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, DeckError> {
     let deck = &d.deck;
     if !deck.region.is_empty() {
-        return Err(d.invalid("region", "a [mould] deck builds its walls itself: remove the [[region]] sections"));
+        return Err(d.invalid(
+            "region",
+            "a [mould] deck builds its walls itself: remove the [[region]] sections",
+        ));
     }
     let gravity = check_scalars::<2>(d)?;
     let output = output_settings(d)?;
@@ -574,7 +605,10 @@ fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, Deck
     }
 
     if deck.region.is_empty() && deck.mould.is_none() {
-        return Err(d.invalid("region", "expected at least one [[region]] (or a [mould] to fill)"));
+        return Err(d.invalid(
+            "region",
+            "expected at least one [[region]] (or a [mould] to fill)",
+        ));
     }
     let mut names = std::collections::HashMap::new();
     for (i, r) in deck.region.iter().enumerate() {
@@ -737,9 +771,15 @@ fn bulk_modulus<const D: usize>(
         positive(d, "fluid.eos.max_pressure", p, "Pa")?;
         let dv = e.density_variation;
         if !(dv.is_finite() && dv > 0.0 && dv < 1.0) {
-            return Err(d.invalid("fluid.eos.density_variation", format!("expected a fraction in (0, 1), found {dv}")));
+            return Err(d.invalid(
+                "fluid.eos.density_variation",
+                format!("expected a fraction in (0, 1), found {dv}"),
+            ));
         }
-        (p / ((1.0 + dv).powf(e.gamma) - 1.0), "fluid.eos.max_pressure")
+        (
+            p / ((1.0 + dv).powf(e.gamma) - 1.0),
+            "fluid.eos.max_pressure",
+        )
     } else {
         let vmax = match &e.max_velocity {
             Some(MaxVelocity::Value(v)) => {
@@ -946,31 +986,14 @@ fn build_sph<const D: usize>(
 
     let config = make_config::<D>(d, eos, gravity)?;
 
-    let frame_interval = deck
-        .output
-        .frame_interval
-        .unwrap_or(deck.case.end_time / 50.0);
-    let history_interval = deck
-        .output
-        .history_interval
-        .unwrap_or(frame_interval / 10.0);
-    let dir = deck
-        .output
-        .dir
-        .clone()
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::Path::new("out").join(&deck.case.name));
+    let output = output_settings(d)?;
 
     Ok(SphScene {
         name: deck.case.name.clone(),
         particles,
         config,
         end_time: deck.case.end_time,
-        output: OutputSettings {
-            dir,
-            frame_interval,
-            history_interval,
-        },
+        output,
         regions: deck
             .region
             .iter()

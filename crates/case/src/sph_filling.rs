@@ -5,7 +5,9 @@ use crate::darcy_scene::{bbox, FillGrid};
 use crate::deck::{DeckError, LoadedDeck};
 use crate::mould::{preform_at, InletDrive, MouldSection};
 use nalgebra::{Matrix2, SVector, Vector2};
-use sph::{InflowRate, Inlet, InletGeometry, ParticleKind, Particles, PorousMap, PorousProperties, Vent};
+use sph::{
+    InflowRate, Inlet, InletGeometry, ParticleKind, Particles, PorousMap, PorousProperties, Vent,
+};
 use std::sync::Arc;
 
 /// What a filling run needs besides the particles and the solver configuration.
@@ -31,7 +33,12 @@ pub struct SphFilling {
     pub wall_particles: usize,
 }
 
-fn segment_normal_into(mould: &MouldSection, a: [f64; 2], b: [f64; 2], dp: f64) -> Option<Vector2<f64>> {
+fn segment_normal_into(
+    mould: &MouldSection,
+    a: [f64; 2],
+    b: [f64; 2],
+    dp: f64,
+) -> Option<Vector2<f64>> {
     let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
     let n = Vector2::new(-t[1], t[0]).normalize();
     let m = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
@@ -108,11 +115,21 @@ pub fn build_sph_filling(
         };
         let close = g.close.unwrap_or(f64::INFINITY);
         if !(g.open.is_finite() && g.open >= 0.0 && close > g.open) {
-            return Err(d.invalid(&key, format!("expected 0 <= open < close in s, found open = {}, close = {:?}", g.open, g.close)));
+            return Err(d.invalid(
+                &key,
+                format!(
+                    "expected 0 <= open < close in s, found open = {}, close = {:?}",
+                    g.open, g.close
+                ),
+            ));
         }
         let geometry = if let Some([a, b]) = g.segment {
-            let n = segment_normal_into(mould, a, b, dp)
-                .ok_or_else(|| d.invalid(&format!("{key}.segment"), "the segment is not on the cavity boundary (no cavity on either side)"))?;
+            let n = segment_normal_into(mould, a, b, dp).ok_or_else(|| {
+                d.invalid(
+                    &format!("{key}.segment"),
+                    "the segment is not on the cavity boundary (no cavity on either side)",
+                )
+            })?;
             let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
             let exit = Vector2::new((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0);
             gate_boxes.push(BehindBox {
@@ -151,18 +168,33 @@ pub fn build_sph_filling(
         });
         inlet_names.push(g.name.clone());
     }
-    if inlets.is_empty() && !deck.region.iter().any(|r| r.kind == crate::deck::RegionKind::Fluid) {
-        return Err(d.invalid("inlet", "a filling needs at least one [[inlet]] (or a fluid region)"));
+    if inlets.is_empty()
+        && !deck
+            .region
+            .iter()
+            .any(|r| r.kind == crate::deck::RegionKind::Fluid)
+    {
+        return Err(d.invalid(
+            "inlet",
+            "a filling needs at least one [[inlet]] (or a fluid region)",
+        ));
     }
     let mut vent_boxes = Vec::new();
     let mut vents = Vec::new();
     for (i, v) in deck.vent.iter().enumerate() {
         let key = format!("vent[{i}] ({})", v.name);
-        let [a, b] = v
-            .segment
-            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "an SPH vent needs a segment on the outline (m)"))?;
-        let n = segment_normal_into(mould, a, b, dp)
-            .ok_or_else(|| d.invalid(&format!("{key}.segment"), "the segment is not on the cavity boundary"))?;
+        let [a, b] = v.segment.ok_or_else(|| {
+            d.invalid(
+                &format!("{key}.segment"),
+                "an SPH vent needs a segment on the outline (m)",
+            )
+        })?;
+        let n = segment_normal_into(mould, a, b, dp).ok_or_else(|| {
+            d.invalid(
+                &format!("{key}.segment"),
+                "the segment is not on the cavity boundary",
+            )
+        })?;
         let t = Vector2::new(b[0] - a[0], b[1] - a[1]);
         let bb = BehindBox {
             exit: Vector2::new((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0),
@@ -186,24 +218,45 @@ pub fn build_sph_filling(
     let nx = (((hi[0] - lo[0] + 2.0 * grow) / dp).ceil() as usize).max(1);
     let ny = (((hi[1] - lo[1] + 2.0 * grow) / dp).ceil() as usize).max(1);
     if (nx as f64) * (ny as f64) > crate::scene::MAX_LATTICE_POINTS {
-        return Err(d.invalid("solver.dp", format!("spacing {dp} m gives {} x {} lattice points: coarsen it", nx, ny)));
+        return Err(d.invalid(
+            "solver.dp",
+            format!(
+                "spacing {dp} m gives {} x {} lattice points: coarsen it",
+                nx, ny
+            ),
+        ));
     }
     let mut particles = Particles::<2>::new();
     let mut wall_particles = 0;
     for j in 0..ny {
         for i in 0..nx {
-            let p = [origin[0] + (i as f64 + 0.5) * dp, origin[1] + (j as f64 + 0.5) * dp];
+            let p = [
+                origin[0] + (i as f64 + 0.5) * dp,
+                origin[1] + (j as f64 + 0.5) * dp,
+            ];
             if mould.in_cavity(p) {
                 continue;
             }
-            if ports.iter().any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r) {
+            if ports
+                .iter()
+                .any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r)
+            {
                 continue;
             }
-            if gate_boxes.iter().any(|b| b.contains(p, 0.0)) || vent_boxes.iter().any(|b| b.contains(p, 0.0)) {
+            if gate_boxes.iter().any(|b| b.contains(p, 0.0))
+                || vent_boxes.iter().any(|b| b.contains(p, 0.0))
+            {
                 continue;
             }
             if mould.distance_to_cavity(p) <= wall {
-                particles.push(ParticleKind::Wall, Vector2::new(p[0], p[1]), SVector::zeros(), rho0, rho0 * dp * dp, h);
+                particles.push(
+                    ParticleKind::Wall,
+                    Vector2::new(p[0], p[1]),
+                    SVector::zeros(),
+                    rho0,
+                    rho0 * dp * dp,
+                    h,
+                );
                 wall_particles += 1;
             }
         }
@@ -215,9 +268,15 @@ pub fn build_sph_filling(
         .enumerate()
         .map(|(i, p)| {
             let key = format!("preform[{i}] ({})", p.name);
-            let k = p.permeability.tensor(2).map_err(|e| d.invalid(&format!("{key}.permeability"), e))?;
-            PorousProperties::from_permeability(p.porosity, Matrix2::new(k[0][0], k[0][1], k[1][0], k[1][1]))
-                .map_err(|e| d.invalid(&key, e.to_string()))
+            let k = p
+                .permeability
+                .tensor(2)
+                .map_err(|e| d.invalid(&format!("{key}.permeability"), e))?;
+            PorousProperties::from_permeability(
+                p.porosity,
+                Matrix2::new(k[0][0], k[0][1], k[1][0], k[1][1]),
+            )
+            .map_err(|e| d.invalid(&key, e.to_string()))
         })
         .collect::<Result<_, _>>()?;
     let spacing = 0.5 * dp;
@@ -251,9 +310,16 @@ pub fn build_sph_filling(
     for j in 0..fill_grid.ny {
         for i in 0..fill_grid.nx {
             let p = fill_grid.point(i, j);
-            let inside = mould.in_cavity(p) && !ports.iter().any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r);
+            let inside = mould.in_cavity(p)
+                && !ports
+                    .iter()
+                    .any(|(c, r)| (Vector2::new(p[0], p[1]) - c).norm() <= *r);
             cavity.push(inside);
-            preform_of_node.push(if inside { preform_at(preforms, &p).ok().flatten() } else { None });
+            preform_of_node.push(if inside {
+                preform_at(preforms, &p).ok().flatten()
+            } else {
+                None
+            });
         }
     }
     Ok(SphFilling {

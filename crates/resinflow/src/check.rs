@@ -30,17 +30,30 @@ fn summarise_sph<const D: usize>(s: &SphScene<D>) -> SceneSummary {
         format!("particles   {n} ({fluid} fluid, {} wall)", n - fluid),
     ];
     for r in &s.regions {
-        lines.push(format!("  region    {:<20} {:?} {} particles", r.name, r.kind, r.particles));
+        lines.push(format!(
+            "  region    {:<20} {:?} {} particles",
+            r.name, r.kind, r.particles
+        ));
     }
     let h = s.particles.smoothing_length.first().copied().unwrap_or(0.0);
-    lines.push(format!("spacing     dp = {:.4e} m, h = {:.4e} m ({:?})", s.dp, h, s.config.kernel));
+    lines.push(format!(
+        "spacing     dp = {:.4e} m, h = {:.4e} m ({:?})",
+        s.dp, h, s.config.kernel
+    ));
     let c0 = s.config.eos.sound_speed(s.config.eos.rho0);
     lines.push(format!(
         "fluid       rho0 = {} kg/m^3, c0 = {:.4} m/s, B = {:.4e} Pa, gamma = {}",
         s.config.eos.rho0, c0, s.config.eos.b, s.config.eos.gamma
     ));
-    lines.push(format!("end time    {} s; frames every {} s", s.end_time, s.output.frame_interval));
-    lines.push(format!("memory      about {:.1} MiB ({} B/particle)", memory / 1048576.0, sph::Particles::<D>::bytes_per_particle()));
+    lines.push(format!(
+        "end time    {} s; frames every {} s",
+        s.end_time, s.output.frame_interval
+    ));
+    lines.push(format!(
+        "memory      about {:.1} MiB ({} B/particle)",
+        memory / 1048576.0,
+        sph::Particles::<D>::bytes_per_particle()
+    ));
     SceneSummary {
         lines,
         memory_bytes: memory,
@@ -78,23 +91,52 @@ pub fn summarise(scene: Scene) -> Result<(SceneSummary, Scene), String> {
             let m = &s.problem.mesh;
             let mut lines = vec![
                 format!("case        {} (2D Darcy CV/FE filling)", s.name),
-                format!("mesh        {} nodes, {} elements, size {:.4e} m", m.nodes.len(), m.elements.len(), s.mesh_size),
+                format!(
+                    "mesh        {} nodes, {} elements, size {:.4e} m",
+                    m.nodes.len(),
+                    m.elements.len(),
+                    s.mesh_size
+                ),
             ];
             for i in &s.problem.inlets {
-                lines.push(format!("  inlet     {:<20} {} nodes, {:?}, open {} s .. {} s", i.name, i.nodes.len(), i.condition, i.open_time, i.close_time));
+                lines.push(format!(
+                    "  inlet     {:<20} {} nodes, {:?}, open {} s .. {} s",
+                    i.name,
+                    i.nodes.len(),
+                    i.condition,
+                    i.open_time,
+                    i.close_time
+                ));
             }
             for v in &s.problem.vents {
-                lines.push(format!("  vent      {:<20} {} nodes, {} Pa", v.name, v.nodes.len(), v.pressure));
+                lines.push(format!(
+                    "  vent      {:<20} {} nodes, {} Pa",
+                    v.name,
+                    v.nodes.len(),
+                    v.pressure
+                ));
             }
             lines.push(format!("fluid       mu = {} Pa s", s.problem.viscosity));
             if let Some(g) = &s.fill_grid {
-                lines.push(format!("fill map    {} x {} nodes, spacing {:.4e} m", g.nx, g.ny, g.spacing));
+                lines.push(format!(
+                    "fill map    {} x {} nodes, spacing {:.4e} m",
+                    g.nx, g.ny, g.spacing
+                ));
             }
-            lines.push(format!("end time    {} s; frames every {} s", s.end_time, s.output.frame_interval));
+            lines.push(format!(
+                "end time    {} s; frames every {} s",
+                s.end_time, s.output.frame_interval
+            ));
             // CV/FE: sparse factor of at most the node count; a generous estimate.
             let memory = m.nodes.len() as f64 * 2000.0;
             lines.push(format!("memory      about {:.1} MiB", memory / 1048576.0));
-            Ok((SceneSummary { lines, memory_bytes: memory }, Scene::Darcy(s)))
+            Ok((
+                SceneSummary {
+                    lines,
+                    memory_bytes: memory,
+                },
+                Scene::Darcy(s),
+            ))
         }
     }
 }
@@ -130,7 +172,8 @@ pub fn prepare(
         ..case::scene::BuildOptions::machine()
     };
     let scene = case::scene::build_with(&loaded, &options).map_err(|e| fail(e.to_string()))?;
-    let (summary, scene) = summarise(scene).map_err(|e| fail(format!("{}: {e}", deck.display())))?;
+    let (summary, scene) =
+        summarise(scene).map_err(|e| fail(format!("{}: {e}", deck.display())))?;
     memory_check(&summary, force).map_err(|e| fail(format!("{}: {e}", deck.display())))?;
     Ok((loaded, summary, scene))
 }

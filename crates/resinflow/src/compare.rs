@@ -25,7 +25,10 @@ fn final_inlet_pressures(dir: &Path) -> anyhow::Result<Vec<(String, f64)>> {
     let (cols, rows) = output::history::read_history(dir.join("history.csv"))?;
     let mut out = Vec::new();
     for (c, name) in cols.iter().enumerate() {
-        if let Some(inlet) = name.strip_prefix("inlet_pressure_").and_then(|s| s.strip_suffix("_Pa")) {
+        if let Some(inlet) = name
+            .strip_prefix("inlet_pressure_")
+            .and_then(|s| s.strip_suffix("_Pa"))
+        {
             let last = rows
                 .iter()
                 .rev()
@@ -49,7 +52,10 @@ fn on_grid_of(a: &FillTimeMap, b: &FillTimeMap) -> anyhow::Result<Vec<f64>> {
         for i in 0..b.nx {
             let k = i + b.nx * j;
             if let Some(t) = b.fill_time[k] {
-                points.push([b.origin[0] + i as f64 * b.spacing, b.origin[1] + j as f64 * b.spacing]);
+                points.push([
+                    b.origin[0] + i as f64 * b.spacing,
+                    b.origin[1] + j as f64 * b.spacing,
+                ]);
                 values.push(t);
             }
         }
@@ -60,10 +66,20 @@ fn on_grid_of(a: &FillTimeMap, b: &FillTimeMap) -> anyhow::Result<Vec<f64>> {
         nx: a.nx,
         ny: a.ny,
     };
-    Ok(resample_nearest(&points, &values, &grid, 1.5 * b.spacing.max(a.spacing))?)
+    Ok(resample_nearest(
+        &points,
+        &values,
+        &grid,
+        1.5 * b.spacing.max(a.spacing),
+    )?)
 }
 
-pub fn compare(a_dir: &Path, b_dir: &Path, times: &[f64], threshold: f64) -> anyhow::Result<Comparison> {
+pub fn compare(
+    a_dir: &Path,
+    b_dir: &Path,
+    times: &[f64],
+    threshold: f64,
+) -> anyhow::Result<Comparison> {
     let a = FillTimeMap::read(a_dir)?;
     let b = FillTimeMap::read(b_dir)?;
     let av = a.values();
@@ -103,7 +119,11 @@ pub fn compare(a_dir: &Path, b_dir: &Path, times: &[f64], threshold: f64) -> any
         &FieldMap {
             title: format!(
                 "fronts at t = {} s: A black, B colour",
-                times.iter().map(|t| format!("{t:.2}")).collect::<Vec<_>>().join(", ")
+                times
+                    .iter()
+                    .map(|t| format!("{t:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
             origin: a.origin,
             spacing: [a.spacing, a.spacing],
@@ -135,11 +155,22 @@ pub fn main(a: &Path, b: &Path, times: &[f64], threshold: f64) -> ExitCode {
     match compare(a, b, times, threshold) {
         Ok(c) => {
             crate::out!("compare {} (A) with {} (B)", a.display(), b.display());
-            crate::out!("fill time             A {:.4} s, B {:.4} s (B/A = {:.3})", c.fill_time_a_s, c.fill_time_b_s, c.fill_time_b_s / c.fill_time_a_s);
-            crate::out!("fill-time difference  mean {:.2} %, max {:.2} % of the fill time", 100.0 * c.mean_abs_difference, 100.0 * c.max_abs_difference);
+            crate::out!(
+                "fill time             A {:.4} s, B {:.4} s (B/A = {:.3})",
+                c.fill_time_a_s,
+                c.fill_time_b_s,
+                c.fill_time_b_s / c.fill_time_a_s
+            );
+            crate::out!(
+                "fill-time difference  mean {:.2} %, max {:.2} % of the fill time",
+                100.0 * c.mean_abs_difference,
+                100.0 * c.max_abs_difference
+            );
             crate::out!("fronts disagree       on {:.2} % of the filled area (by more than {:.0} % of the fill time)", 100.0 * c.disagreeing_area_fraction, 100.0 * threshold);
             for (n, pa, pb, r) in &c.inlet_pressure_ratios {
-                crate::out!("inlet {n:<14} final pressure A {pa:.4e} Pa, B {pb:.4e} Pa, B/A = {r:.3}");
+                crate::out!(
+                    "inlet {n:<14} final pressure A {pa:.4e} Pa, B {pb:.4e} Pa, B/A = {r:.3}"
+                );
             }
             crate::out!(
                 "\n{:<12} {:>10} {:>10} {:>12} {:>12}\n{:<12} {:>10.3} {:>10.3} {:>11.2}% {:>11.2}%",

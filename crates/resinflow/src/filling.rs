@@ -26,7 +26,10 @@ pub const FILL_TIME_FILE: &str = "fill_time_grid.json";
 
 impl FillTimeMap {
     pub fn values(&self) -> Vec<f64> {
-        self.fill_time.iter().map(|v| v.unwrap_or(f64::NAN)).collect()
+        self.fill_time
+            .iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect()
     }
 
     /// Latest wetting time over the cavity (the fill time if everything filled), s.
@@ -52,8 +55,12 @@ impl FillTimeMap {
 
     pub fn read(dir: &Path) -> anyhow::Result<FillTimeMap> {
         let path = dir.join(FILL_TIME_FILE);
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| anyhow::anyhow!("{}: {e} (is this a filling run's output folder?)", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: {e} (is this a filling run's output folder?)",
+                path.display()
+            )
+        })?;
         serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
     }
 
@@ -68,7 +75,10 @@ impl FillTimeMap {
             [self.origin[0], self.origin[1], 0.0],
             [self.spacing, self.spacing, self.spacing],
             [self.nx, self.ny, 1],
-            &[Field::scalar("fill_time", &values), Field::int("cavity", &cavity)],
+            &[
+                Field::scalar("fill_time", &values),
+                Field::int("cavity", &cavity),
+            ],
         )?;
         let t_end = self.last_fill_time();
         let levels: Vec<f64> = if t_end > 0.0 {

@@ -12,9 +12,10 @@ pub(crate) use out;
 mod check;
 mod compare;
 mod filling;
+mod interrupt;
 mod permeability;
-mod run_darcy;
 mod run;
+mod run_darcy;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -27,7 +28,11 @@ pub const EXIT_INPUT: u8 = 2;
 pub const EXIT_RUNTIME: u8 = 1;
 
 #[derive(Parser)]
-#[command(name = "resinflow", version, about = "Liquid Composite Molding simulator (SPH, Darcy CV/FE, explicit FE)")]
+#[command(
+    name = "resinflow",
+    version,
+    about = "Liquid Composite Molding simulator (SPH, Darcy CV/FE, explicit FE)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -47,6 +52,10 @@ enum Command {
         /// Output folder (overrides [output] dir).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Continue from a restart file (out/<case>/checkpoint.bin) written by this same deck
+        /// (with the same --set overrides).
+        #[arg(long)]
+        restart: Option<PathBuf>,
     },
     /// Parse and validate a deck, print the scene summary (counts, h, dt, memory).
     Check {
@@ -104,7 +113,8 @@ fn main() -> ExitCode {
             set,
             force,
             out,
-        } => run::main(&deck, &set, force, out),
+            restart,
+        } => run::main(&deck, &set, force, out, restart),
         Command::Check { deck, set, force } => check::main(&deck, &set, force),
         Command::Validate { quick, name, list } => validate::main(quick, name.as_deref(), list),
         Command::Permeability { deck, out } => permeability::main(&deck, out),

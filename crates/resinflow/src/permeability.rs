@@ -83,10 +83,14 @@ fn run<const D: usize>(
         }
         crate::out!("permeability tensor K (m^2):");
         for i in 0..D {
-            let row: Vec<String> = (0..D).map(|j| format!("{:>13.5e}", t.tensor[(i, j)])).collect();
+            let row: Vec<String> = (0..D)
+                .map(|j| format!("{:>13.5e}", t.tensor[(i, j)]))
+                .collect();
             crate::out!("  [{}]", row.join(" "));
         }
-        let rows: Vec<Vec<f64>> = (0..D).map(|i| (0..D).map(|j| t.tensor[(i, j)]).collect()).collect();
+        let rows: Vec<Vec<f64>> = (0..D)
+            .map(|i| (0..D).map(|j| t.tensor[(i, j)]).collect())
+            .collect();
         Ok(serde_json::json!({ "tensor_m2": rows, "runs": runs }))
     } else {
         let r = unitcell::run_permeability::<D>(spec, options)?;
@@ -130,7 +134,10 @@ pub fn main(deck: &Path, out: Option<PathBuf>) -> ExitCode {
             return ExitCode::from(EXIT_INPUT);
         }
     };
-    let base = deck.parent().unwrap_or_else(|| Path::new(".")).to_path_buf();
+    let base = deck
+        .parent()
+        .unwrap_or_else(|| Path::new("."))
+        .to_path_buf();
     let mut read = |f: &str| std::fs::read(base.join(f)).map_err(|e| format!("{f}: {e}"));
     let spec = match cell.to_spec(&mut read) {
         Ok(s) => s,
@@ -146,7 +153,10 @@ pub fn main(deck: &Path, out: Option<PathBuf>) -> ExitCode {
             return ExitCode::from(EXIT_INPUT);
         }
     };
-    let stem = deck.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "cell".into());
+    let stem = deck
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "cell".into());
     let dir = out.unwrap_or_else(|| Path::new("out").join(&stem));
     let lock = match output::lock::OutputDir::lock(&dir) {
         Ok(l) => l,

@@ -20,7 +20,13 @@ pub const SPH_HISTORY_COLUMNS: [&str; 9] = [
     "max_density_kg_per_m3",
 ];
 
-pub fn main(deck: &Path, set: &[String], force: bool, out: Option<PathBuf>) -> ExitCode {
+pub fn main(
+    deck: &Path,
+    set: &[String],
+    force: bool,
+    out: Option<PathBuf>,
+    restart: Option<PathBuf>,
+) -> ExitCode {
     let (loaded, summary, scene) = match crate::check::prepare(deck, set, force) {
         Ok(x) => x,
         Err(code) => return code,
@@ -28,10 +34,14 @@ pub fn main(deck: &Path, set: &[String], force: bool, out: Option<PathBuf>) -> E
     for l in &summary.lines {
         eprintln!("{l}");
     }
+    let interrupt = crate::interrupt::Interrupt::install();
     let result = match scene {
-        Scene::Sph2(s) => run_sph(s, &loaded, out),
-        Scene::Sph3(s) => run_sph(s, &loaded, out),
-        Scene::Darcy(s) => crate::run_darcy::run_darcy(*s, &loaded, out),
+        Scene::Darcy(s) => crate::run_darcy::run_darcy(*s, &loaded, out, restart.as_deref(), &interrupt),
+        _ if restart.is_some() => Err(anyhow::anyhow!(
+            "--restart: restart files are written and read for Darcy runs only in this version; SPH runs stop cleanly on SIGINT/SIGTERM but restart from t = 0"
+        )),
+        Scene::Sph2(s) => run_sph(s, &loaded, out, &interrupt),
+        Scene::Sph3(s) => run_sph(s, &loaded, out, &interrupt),
     };
     match result {
         Ok(dir) => {
@@ -93,10 +103,21 @@ impl<const D: usize> Filling<D> {
     fn new(info: case::sph_filling::FillingInfo, dp: f64) -> anyhow::Result<Self> {
         let g = info.fill_grid;
         let open_label = info.preform_names.len();
-        let labels = info.preform_of_node.iter().map(|l| l.unwrap_or(open_label)).collect();
+        let labels = info
+            .preform_of_node
+            .iter()
+            .map(|l| l.unwrap_or(open_label))
+            .collect();
         let origin = nalgebra::SVector::<f64, D>::from_fn(|i, _| g.origin[i.min(1)]);
         let dims: [usize; D] = std::array::from_fn(|i| if i == 0 { g.nx } else { g.ny });
-        let tracker = sph::FillTracker::new(origin, g.spacing, dims, info.cavity.clone(), labels, 0.75 * dp)?;
+        let tracker = sph::FillTracker::new(
+            origin,
+            g.spacing,
+            dims,
+            info.cavity.clone(),
+            labels,
+            0.75 * dp,
+        )?;
         Ok(Filling {
             info,
             tracker,
@@ -146,6 +167,7 @@ fn run_sph<const D: usize>(
     scene: SphScene<D>,
     deck: &case::LoadedDeck,
     out: Option<PathBuf>,
+    interrupt: &crate::interrupt::Interrupt,
 ) -> anyhow::Result<PathBuf> {
     let dir = out.unwrap_or(scene.output.dir.clone());
     let lock = output::lock::OutputDir::lock(&dir)?;
@@ -224,6 +246,17 @@ fn run_sph<const D: usize>(
                     next_frame += frame_interval;
                 }
                 progress.update(info.time, info.step);
+                if interrupt.requested() {
+                    failure = Some(format!(
+                        "interrupted by a signal at step {} (t = {} s); outputs up to this step are written",
+                        info.step, info.time
+                    ));
+                    record(&sim, &filling, info.dt, &mut rows)?;
+                    recorded_step = info.step;
+                    write_frame(&dir, &mut pvd, frame, info.time, &sim.particles)?;
+                    framed_step = info.step;
+                    break;
+                }
                 if let Some(f) = &filling {
                     if f.tracker.total_filled_fraction() >= 1.0 {
                         filled_at = Some(info.time);
@@ -264,11 +297,20 @@ fn run_sph<const D: usize>(
             .enumerate()
             .map(|(k, n)| (n.clone(), base + k))
             .collect();
-        crate::filling::plot_inlet_pressure(&dir.join("inlet_pressure.png"), &rows, &pressure_cols)?;
+        crate::filling::plot_inlet_pressure(
+            &dir.join("inlet_pressure.png"),
+            &rows,
+            &pressure_cols,
+        )?;
         let last = rows.last().cloned().unwrap_or_default();
         let finals: serde_json::Map<String, serde_json::Value> = pressure_cols
             .iter()
-            .map(|(n, c)| (n.clone(), serde_json::json!(last.get(*c).copied().unwrap_or(f64::NAN))))
+            .map(|(n, c)| {
+                (
+                    n.clone(),
+                    serde_json::json!(last.get(*c).copied().unwrap_or(f64::NAN)),
+                )
+            })
             .collect();
         let fractions: serde_json::Map<String, serde_json::Value> = f
             .info
@@ -287,11 +329,16 @@ fn run_sph<const D: usize>(
             "{}: filled {:.2} % of the cavity{}; {} dry spot(s)",
             scene.name,
             100.0 * f.tracker.total_filled_fraction(),
-            filled_at.map(|t| format!(" at t = {t:.4} s")).unwrap_or_default(),
+            filled_at
+                .map(|t| format!(" at t = {t:.4} s"))
+                .unwrap_or_default(),
             dry.len()
         );
         for (n, p) in &finals {
-            eprintln!("  inlet {n}: final injection pressure {:.4e} Pa", p.as_f64().unwrap_or(f64::NAN));
+            eprintln!(
+                "  inlet {n}: final injection pressure {:.4e} Pa",
+                p.as_f64().unwrap_or(f64::NAN)
+            );
         }
         let _ = f.open_label;
         filling_summary = serde_json::json!({
@@ -310,7 +357,11 @@ fn run_sph<const D: usize>(
         "deck_hash": format!("{:016x}", deck.hash()),
         "deck": deck.canonical,
         "solver": format!("sph {D}D"),
-        "status": if failure.is_some() { "failed" } else { "completed" },
+        "status": match &failure {
+            None => "completed",
+            Some(f) if f.starts_with("interrupted") => "interrupted",
+            Some(_) => "failed",
+        },
         "failure": failure,
         "simulated_time_s": sim.time(),
         "end_time_s": end_time,
@@ -347,7 +398,11 @@ fn run_sph<const D: usize>(
 }
 
 /// PNG snapshot of the particles coloured by pressure (2D: x-y; 3D: projected on x-z).
-fn plot_particles<const D: usize>(path: &Path, p: &sph::Particles<D>, time: f64) -> anyhow::Result<()> {
+fn plot_particles<const D: usize>(
+    path: &Path,
+    p: &sph::Particles<D>,
+    time: f64,
+) -> anyhow::Result<()> {
     let (a, b) = if D == 3 { (0, 2) } else { (0, 1) };
     let mut points = Vec::with_capacity(p.len());
     let mut values = Vec::with_capacity(p.len());
@@ -363,7 +418,11 @@ fn plot_particles<const D: usize>(path: &Path, p: &sph::Particles<D>, time: f64)
         path,
         &output::plot::ScatterPlot {
             title: format!("Particles at t = {time:.4} s (walls grey)"),
-            y_label: if D == 3 { "z (m)".into() } else { "y (m)".into() },
+            y_label: if D == 3 {
+                "z (m)".into()
+            } else {
+                "y (m)".into()
+            },
             points,
             values,
             colour_bar_label: "pressure (Pa)".into(),
@@ -376,9 +435,8 @@ fn plot_particles<const D: usize>(path: &Path, p: &sph::Particles<D>, time: f64)
 /// PNG plots of the history: kinetic energy and maximum speed over time.
 fn plot_history(dir: &Path, rows: &[Vec<f64>]) -> anyhow::Result<()> {
     use output::plot::{line_plot, LinePlot, Series};
-    let series = |col: usize, name: &str| {
-        Series::line(name, rows.iter().map(|r| (r[0], r[col])).collect())
-    };
+    let series =
+        |col: usize, name: &str| Series::line(name, rows.iter().map(|r| (r[0], r[col])).collect());
     line_plot(
         dir.join("kinetic_energy.png"),
         &LinePlot {

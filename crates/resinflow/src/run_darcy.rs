@@ -58,7 +58,13 @@ fn fill_time_map(scene: &DarcyScene, solver: &DarcySolver) -> anyhow::Result<Opt
     let Some(g) = scene.fill_grid else {
         return Ok(None);
     };
-    let z0 = solver.problem().mesh.nodes.first().map(|n| n[2]).unwrap_or(0.0);
+    let z0 = solver
+        .problem()
+        .mesh
+        .nodes
+        .first()
+        .map(|n| n[2])
+        .unwrap_or(0.0);
     let values = darcy::sample_on_grid(
         &solver.problem().mesh,
         solver.fill_time(),
@@ -82,10 +88,33 @@ fn fill_time_map(scene: &DarcyScene, solver: &DarcySolver) -> anyhow::Result<Opt
     }))
 }
 
+/// Solver kind recorded in Darcy restart files.
+const CHECKPOINT_KIND: &str = "darcy";
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+
+fn write_checkpoint(
+    dir: &Path,
+    deck: &case::LoadedDeck,
+    solver: &DarcySolver,
+) -> anyhow::Result<()> {
+    let state = darcy::state::snapshot(solver);
+    output::checkpoint::CheckpointWriter::new(
+        CHECKPOINT_KIND,
+        deck.hash(),
+        solver.time(),
+        solver.steps() as u64,
+    )
+    .f64_sections(state.to_sections())
+    .write_atomic(dir.join(CHECKPOINT_FILE))?;
+    Ok(())
+}
+
 pub fn run_darcy(
     scene: DarcyScene,
     deck: &case::LoadedDeck,
     out: Option<PathBuf>,
+    restart: Option<&Path>,
+    interrupt: &crate::interrupt::Interrupt,
 ) -> anyhow::Result<PathBuf> {
     let dir = out.unwrap_or(scene.output.dir.clone());
     let lock = output::lock::OutputDir::lock(&dir)?;
@@ -93,9 +122,30 @@ pub fn run_darcy(
     let started = Instant::now();
     let nodes = scene.problem.mesh.nodes.len();
     let elements = scene.problem.mesh.elements.len();
-    let mut solver = DarcySolver::new(scene.problem.clone())?;
+    let mut solver = match restart {
+        None => DarcySolver::new(scene.problem.clone())?,
+        Some(path) => {
+            let ckpt = output::checkpoint::Checkpoint::read(path, CHECKPOINT_KIND, deck.hash())?;
+            let state = darcy::state::DarcyState::from_sections(&ckpt.f64_sections())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let s = darcy::state::restore(scene.problem.clone(), &state)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            eprintln!(
+                "restarting from {} at t = {} s, step {}",
+                path.display(),
+                s.time(),
+                s.steps()
+            );
+            s
+        }
+    };
     let cells = cells(&solver.problem().mesh)?;
-    let mut columns: Vec<String> = vec!["time_s".into(), "step".into(), "dt_s".into(), "filled_fraction".into()];
+    let mut columns: Vec<String> = vec![
+        "time_s".into(),
+        "step".into(),
+        "dt_s".into(),
+        "filled_fraction".into(),
+    ];
     for n in &scene.inlet_names {
         columns.push(format!("inlet_pressure_{n}_Pa"));
     }
@@ -103,20 +153,54 @@ pub fn run_darcy(
         columns.push(format!("inlet_flow_rate_{n}_m3_per_s"));
     }
     let col_refs: Vec<&str> = columns.iter().map(|s| s.as_str()).collect();
-    let mut history = output::history::HistoryWriter::create(dir.join("history.csv"), &col_refs)?;
-    let mut pvd = PvdSeries::new(&dir, "case")?;
-    let mut frame = 0usize;
-    write_frame(&dir, &mut pvd, frame, &solver, &cells)?;
-    frame += 1;
+    let (mut history, mut pvd, mut frame) = if restart.is_some() {
+        // Continue the series: rows and frames after the restart time are dropped.
+        let h = output::history::HistoryWriter::resume(
+            dir.join("history.csv"),
+            &col_refs,
+            solver.time(),
+        )?;
+        let p = PvdSeries::resume(&dir, "case", solver.time())?;
+        let n = p.entries().len();
+        (h, p, n)
+    } else {
+        let h = output::history::HistoryWriter::create(dir.join("history.csv"), &col_refs)?;
+        let mut p = PvdSeries::new(&dir, "case")?;
+        write_frame(&dir, &mut p, 0, &solver, &cells)?;
+        (h, p, 1)
+    };
+    let mut next_checkpoint = scene.output.checkpoint_interval.map(|c| solver.time() + c);
+    let mut last_checkpoint_wall = Instant::now();
+    let mut interrupted = false;
     let ni = scene.inlet_names.len();
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut next_frame = scene.output.frame_interval;
+    while next_frame <= solver.time() {
+        next_frame += scene.output.frame_interval;
+    }
     let mut progress = output::progress::Progress::new(scene.end_time, &scene.name);
     while !solver.is_complete() {
         let info = solver.step()?;
-        let mut row = vec![info.time, solver.steps() as f64, info.dt, info.filled_fraction];
-        row.extend(info.inlet_pressures.iter().copied().chain(std::iter::repeat(f64::NAN)).take(ni));
-        row.extend(info.inlet_flow_rates.iter().copied().chain(std::iter::repeat(f64::NAN)).take(ni));
+        let mut row = vec![
+            info.time,
+            solver.steps() as f64,
+            info.dt,
+            info.filled_fraction,
+        ];
+        row.extend(
+            info.inlet_pressures
+                .iter()
+                .copied()
+                .chain(std::iter::repeat(f64::NAN))
+                .take(ni),
+        );
+        row.extend(
+            info.inlet_flow_rates
+                .iter()
+                .copied()
+                .chain(std::iter::repeat(f64::NAN))
+                .take(ni),
+        );
         history.append(&row)?;
         rows.push(row);
         if info.time >= next_frame {
@@ -127,8 +211,26 @@ pub fn run_darcy(
             }
         }
         progress.update(info.time.min(scene.end_time), solver.steps() as u64);
+        let due_sim = next_checkpoint.is_some_and(|t| info.time >= t);
+        let due_wall =
+            last_checkpoint_wall.elapsed().as_secs_f64() >= scene.output.checkpoint_wall_interval;
+        if interrupt.requested() || due_sim || due_wall {
+            write_checkpoint(&dir, deck, &solver)?;
+            last_checkpoint_wall = Instant::now();
+            if let (Some(t), Some(c)) = (next_checkpoint.as_mut(), scene.output.checkpoint_interval)
+            {
+                while *t <= info.time {
+                    *t += c;
+                }
+            }
+            if interrupt.requested() {
+                interrupted = true;
+                break;
+            }
+        }
     }
     progress.finish();
+    write_checkpoint(&dir, deck, &solver)?;
     write_frame(&dir, &mut pvd, frame, &solver, &cells)?;
     let wall = started.elapsed().as_secs_f64();
     let map = fill_time_map(&scene, &solver)?;
@@ -160,7 +262,12 @@ pub fn run_darcy(
         .inlet_names
         .iter()
         .enumerate()
-        .map(|(k, n)| (n.clone(), serde_json::json!(last.get(4 + k).copied().unwrap_or(f64::NAN))))
+        .map(|(k, n)| {
+            (
+                n.clone(),
+                serde_json::json!(last.get(4 + k).copied().unwrap_or(f64::NAN)),
+            )
+        })
         .collect();
     let completion = format!("{:?}", solver.completion());
     let summary = serde_json::json!({
@@ -169,8 +276,9 @@ pub fn run_darcy(
         "deck_file": deck.file.display().to_string(),
         "deck_hash": format!("{:016x}", deck.hash()),
         "deck": deck.canonical,
-        "solver": "darcy cv/fe 2D",
-        "status": "completed",
+        "solver": "darcy cv/fe",
+        "status": if interrupted { "interrupted" } else { "completed" },
+        "restarted_from": restart.map(|p| p.display().to_string()),
         "completion": completion,
         "mesh": { "nodes": nodes, "elements": elements, "mesh_size_m": scene.mesh_size },
         "simulated_time_s": solver.time(),
@@ -197,8 +305,19 @@ pub fn run_darcy(
         dry.len()
     );
     for (n, p) in &final_pressures {
-        eprintln!("  inlet {n}: final injection pressure {:.4e} Pa", p.as_f64().unwrap_or(f64::NAN));
+        eprintln!(
+            "  inlet {n}: final injection pressure {:.4e} Pa",
+            p.as_f64().unwrap_or(f64::NAN)
+        );
     }
     drop(lock);
+    if interrupted {
+        return Err(anyhow::anyhow!(
+            "interrupted at t = {} s; continue with `resinflow run {} --restart {}`",
+            solver.time(),
+            deck.file.display(),
+            dir.join(CHECKPOINT_FILE).display()
+        ));
+    }
     Ok(dir)
 }

@@ -54,7 +54,10 @@ pub fn main(quick: bool, name: Option<&str>, list: bool) -> ExitCode {
         return ExitCode::SUCCESS;
     }
     if cases.is_empty() {
-        eprintln!("error: no verification case matches {:?} (see `resinflow validate --list`)", name.unwrap_or(""));
+        eprintln!(
+            "error: no verification case matches {:?} (see `resinflow validate --list`)",
+            name.unwrap_or("")
+        );
         return ExitCode::from(crate::EXIT_INPUT);
     }
     let mut rows = Vec::new();
@@ -85,9 +88,21 @@ pub fn bench(quick: bool, name: Option<&str>) -> ExitCode {
     if wanted("sph") {
         crate::out!(
             "\n{:<22} {:>10} {:>10} {:>7} {:>9} {:>16} {:>11} {:>10}",
-            "sph case", "particles", "fluid", "steps", "wall s", "fluid p-steps/s", "neighbours", "B/particle"
+            "sph case",
+            "particles",
+            "fluid",
+            "steps",
+            "wall s",
+            "fluid p-steps/s",
+            "neighbours",
+            "B/particle"
         );
-        let mut runs: Vec<(&str, f64, usize)> = vec![("2d", 0.01, 200), ("2d", 0.005, 100), ("3d", 0.02, 50), ("3d", 0.01, 30)];
+        let mut runs: Vec<(&str, f64, usize)> = vec![
+            ("2d", 0.01, 200),
+            ("2d", 0.005, 100),
+            ("3d", 0.02, 50),
+            ("3d", 0.01, 30),
+        ];
         if !quick {
             runs.push(("2d", 0.0025, 50));
             runs.push(("3d", 0.005, 10));
@@ -115,9 +130,19 @@ pub fn bench(quick: bool, name: Option<&str>) -> ExitCode {
     if wanted("darcy") {
         crate::out!(
             "\n{:<22} {:>10} {:>8} {:>9} {:>8} {:>14} {:>14}",
-            "darcy case", "nodes", "steps", "wall s", "solves", "s per solve", "fill-time err"
+            "darcy case",
+            "nodes",
+            "steps",
+            "wall s",
+            "solves",
+            "s per solve",
+            "fill-time err"
         );
-        let sizes: &[usize] = if quick { &[10_000, 30_000] } else { &[10_000, 30_000, 100_000] };
+        let sizes: &[usize] = if quick {
+            &[10_000, 30_000]
+        } else {
+            &[10_000, 30_000, 100_000]
+        };
         for &n in sizes {
             let r = verify::darcy_bench::radial_fill_bench(n);
             crate::out!(
@@ -133,11 +158,29 @@ pub fn bench(quick: bool, name: Option<&str>) -> ExitCode {
         }
     }
     if wanted("fem") {
-        crate::out!("\n{:<22} {:>10} {:>8} {:>9} {:>18}", "fem case", "elements", "steps", "wall s", "element-steps/s");
-        let sizes: &[usize] = if quick { &[8_000] } else { &[8_000, 64_000, 216_000] };
+        crate::out!(
+            "\n{:<22} {:>10} {:>8} {:>9} {:>18}",
+            "fem case",
+            "elements",
+            "steps",
+            "wall s",
+            "element-steps/s"
+        );
+        let sizes: &[usize] = if quick {
+            &[8_000]
+        } else {
+            &[8_000, 64_000, 216_000]
+        };
         for &n in sizes {
             let (elements, steps, wall, rate) = fem::bench::fem_bench(n);
-            crate::out!("{:<22} {:>10} {:>8} {:>9.2} {:>18.3e}", "hex8 block", elements, steps, wall, rate);
+            crate::out!(
+                "{:<22} {:>10} {:>8} {:>9.2} {:>18.3e}",
+                "hex8 block",
+                elements,
+                steps,
+                wall,
+                rate
+            );
         }
     }
     ExitCode::SUCCESS

@@ -31,7 +31,13 @@ fn dam_break_2d_runs_and_writes_outputs() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&status.stderr);
     assert!(status.status.success(), "run failed: {stderr}");
-    for f in ["case.pvd", "history.csv", "summary.json", "kinetic_energy.png", "final_pressure.png"] {
+    for f in [
+        "case.pvd",
+        "history.csv",
+        "summary.json",
+        "kinetic_energy.png",
+        "final_pressure.png",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     let (cols, rows) = output::history::read_history(out.join("history.csv")).unwrap();
@@ -105,20 +111,33 @@ fn darcy_fill_and_compare() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        for f in ["fill_time_grid.json", "fill_time.vti", "fill_time.png", "inlet_pressure.png", "summary.json", "case.pvd"] {
+        for f in [
+            "fill_time_grid.json",
+            "fill_time.vti",
+            "fill_time.png",
+            "inlet_pressure.png",
+            "summary.json",
+            "case.pvd",
+        ] {
             assert!(dir.join(f).is_file(), "missing {f}");
         }
         let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
         // The resin volume injected equals the pore volume: fill time = phi V / Q.
         let filled = summary["filled_fraction"].as_f64().unwrap();
         assert!(filled > 0.99, "filled fraction {filled}");
     }
     let o = bin().arg("compare").arg(&a).arg(&b).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{out} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(out.contains("verdict") && out.contains("B/A"), "{out}");
-    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(b.join("compare.json")).unwrap()).unwrap();
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("compare.json")).unwrap()).unwrap();
     // Two mesh sizes of the same mould agree closely.
     assert!(c["mean_abs_difference"].as_f64().unwrap() < 0.02, "{c}");
     let r = c["inlet_pressure_ratios"][0][3].as_f64().unwrap();

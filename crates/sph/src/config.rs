@@ -42,12 +42,13 @@ pub enum WallVelocity {
     /// particle `b` it sees takes `u_b = u_w - min(d_b / d_a, max_ratio) (u_a - u_w)`, the
     /// linear extrapolation of the fluid velocity through the wall surface. `d_b` (m) is the
     /// distance of the wall particle to the wall surface (its distance to the nearest fluid
-    /// particle minus `dp/2`), `d_a` (m) that of the fluid particle (its distance to the
-    /// nearest wall particle minus `dp/2`), `dp = (m / rho)^(1/D)` the particle spacing.
-    /// `max_ratio` (> 0, dimensionless) bounds the extrapolation for particles close to the
-    /// wall (Morris uses 1 + d_b/d_a <= 1.5; the brief's variant is d_b/d_a <= 1.5).
-    /// Used in the velocity gradient (eq 19) and the pair gradient of the momentum equation;
-    /// the continuity equation keeps the Adami velocity.
+    /// particle minus `dp/2`, `dp = (m / rho)^(1/D)`), `d_a = r_ab . n_b - d_b` (m) that of the
+    /// fluid particle to the wall plane of `b` (`n_b`: the kernel-weighted direction from `b`
+    /// to its fluid neighbours), floored at `1e-3 h`. `max_ratio` (> 0, dimensionless) bounds
+    /// the extrapolation (Morris: 1 + d_b/d_a <= 1.5; the second wall layer seen by the first
+    /// fluid layer has d_b/d_a = 3, so 3 is the unbounded lattice value). Used in the velocity
+    /// gradient (eq 19) and the pair gradient of the momentum equation; the continuity
+    /// equation keeps the Adami velocity, and wall particles' own eq 19 gradients use it too.
     Morris { max_ratio: f64 },
 }
 
@@ -114,8 +115,9 @@ impl<const D: usize> SphConfig<D> {
     /// Defaults around an equation of state: cubic spline, inviscid, artificial viscosity
     /// `alpha = 0.01, beta = 0`, XSPH 0.3, no body force, time-step factors 0.25 (acoustic),
     /// 0.125 (viscous), 0.25 (body force), no periodic axis or mirror, fixed h, reordering every
-    /// 20 steps, Adami wall velocity, grid cells of half the support, wall pressure clamped at p0, runaway speed = the
-    /// reference sound speed, no domain box, parallel loops, no porous medium, inlet or vent.
+    /// 20 steps, Adami wall velocity, grid cells of half the support, wall pressure clamped at
+    /// p0, runaway speed = the reference sound speed, no domain box, parallel loops, no porous
+    /// medium, inlet or vent.
     pub fn new(eos: Murnaghan) -> Self {
         Self {
             kernel: KernelKind::CubicSpline,

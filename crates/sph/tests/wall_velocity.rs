@@ -68,10 +68,10 @@ fn steady_channel(n: usize, wall_velocity: WallVelocity) -> Result<(f64, f64), S
 }
 
 /// Steady channel at 5 and 10 particles across. Reached (L2 profile error / u_max):
-/// Adami 0.0417 and 0.0057, Morris (max_ratio 3) 0.0361 and 0.0034; mean velocity vs
+/// Adami 0.0417 and 0.0057, Morris (max_ratio 3) 0.0353 and 0.0032; mean velocity vs
 /// F L^2/(12 nu) (the midpoint sampling of the parabola alone gives +2.0 % and +0.5 %): Adami
-/// +8.2 % and +1.2 %, Morris +7.4 % and +0.85 %. With Morris's tighter clamp (max_ratio 1.5,
-/// d_b/d_a of the second wall layer is 3) the result is worse than Adami: +9.8 % and +2.0 %.
+/// +8.2 % and +1.2 %, Morris +7.3 % and +0.79 %. With Morris's tighter clamp (max_ratio 1.5,
+/// d_b/d_a of the second wall layer is 3) the result was worse than Adami.
 #[test]
 fn morris_wall_velocity_reduces_the_coarse_wall_slip() {
     let morris = WallVelocity::Morris { max_ratio: 3.0 };

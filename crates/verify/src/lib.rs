@@ -5,14 +5,14 @@
 //! returns one [`Row`] per compared quantity; `resinflow validate` prints them as a table and the
 //! test suite asserts `passed` on the `--quick` versions.
 
-pub mod darcy_bench;
 mod contact_cases;
+pub mod darcy_bench;
 mod darcy_cases;
 mod fem_cases;
 mod permeability_cases;
 mod porous_cases;
-mod sph_cases;
 pub mod sph_bench;
+mod sph_cases;
 
 /// How the error of a row is measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,5 +159,14 @@ pub(crate) fn run_until<const D: usize>(
 
 /// The row of a case that could not run: NaN error, so it fails, with the reason in the note.
 pub(crate) fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
-    vec![Row::with_error(case, what, 0.0, f64::NAN, f64::NAN, ErrorKind::Absolute, 0.0).note(err)]
+    vec![Row::with_error(
+        case,
+        what,
+        0.0,
+        f64::NAN,
+        f64::NAN,
+        ErrorKind::Absolute,
+        0.0,
+    )
+    .note(err)]
 }
