@@ -1158,8 +1158,11 @@ fn names_key_or_line(d: &BadDeck, message: &str) -> bool {
         return false;
     };
     let line = rest.contains("line ");
+    // Inside a shape (an internally tagged enum: region/preform `shape`, `mould.inserts`) serde
+    // loses the inner key: the message names the shape's key path and the line instead.
+    let names_shape = rest.contains(".shape") || rest.contains("mould.inserts");
     d.tokens.iter().any(|t| rest.contains(t.as_str()))
-        || (line && (d.tokens.is_empty() || d.tokens.iter().any(|t| t == "shape")))
+        || (line && (d.tokens.is_empty() || d.tokens.iter().any(|t| t == "shape") || names_shape))
 }
 
 #[test]
