@@ -296,19 +296,7 @@ pub fn build_darcy(
             },
         }
     }
-    let viscosity = deck.fluid.viscosity;
-    if !(viscosity.is_finite() && viscosity > 0.0) {
-        return Err(d.invalid(
-            "fluid.viscosity",
-            format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}"),
-        ));
-    }
-    let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
-    problem.permeability = permeability;
-    problem.porosity = porosity;
-    problem.fill_tolerance = ds.fill_tolerance;
-    problem.front_courant = ds.front_courant;
-    problem.end_time = deck.case.end_time;
+    let mut problem = darcy_problem(d, ds, mesh, permeability, porosity)?;
     let mut inlet_names = Vec::new();
     for (i, g) in deck.inlet.iter().enumerate() {
         let key = format!("inlet[{i}] ({})", g.name);
@@ -320,18 +308,7 @@ pub fn build_darcy(
         let inlet = problem
             .add_inlet(&set_name(&key), condition)
             .map_err(|e| d.invalid(&key, e.to_string()))?;
-        inlet.name = g.name.clone();
-        inlet.open_time = g.open;
-        inlet.close_time = g.close.unwrap_or(f64::INFINITY);
-        if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
-            return Err(d.invalid(
-                &key,
-                format!(
-                    "expected 0 <= open < close in s, found open = {}, close = {:?}",
-                    g.open, g.close
-                ),
-            ));
-        }
+        set_gate(d, &key, g, inlet)?;
         inlet_names.push(g.name.clone());
     }
     for (i, v) in deck.vent.iter().enumerate() {
@@ -444,19 +421,7 @@ pub fn build_darcy_mesh(
             _ => Err(d.invalid("preform", format!("element {e} of the mesh is in no preform group: name its group in a [[preform]] or set darcy.open_permeability (m^2)"))),
         })
         .collect::<Result<_, _>>()?;
-    let viscosity = deck.fluid.viscosity;
-    if !(viscosity.is_finite() && viscosity > 0.0) {
-        return Err(d.invalid(
-            "fluid.viscosity",
-            format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}"),
-        ));
-    }
-    let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
-    problem.permeability = permeability;
-    problem.porosity = porosity;
-    problem.fill_tolerance = ds.fill_tolerance;
-    problem.front_courant = ds.front_courant;
-    problem.end_time = deck.case.end_time;
+    let mut problem = darcy_problem(d, ds, mesh, permeability, porosity)?;
     let mut inlet_names = Vec::new();
     for (i, g) in deck.inlet.iter().enumerate() {
         let key = format!("inlet[{i}] ({})", g.name);
@@ -484,18 +449,7 @@ pub fn build_darcy_mesh(
         let inlet = problem
             .add_inlet(group, condition)
             .map_err(|e| d.invalid(&format!("{key}.group"), e.to_string()))?;
-        inlet.name = g.name.clone();
-        inlet.open_time = g.open;
-        inlet.close_time = g.close.unwrap_or(f64::INFINITY);
-        if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
-            return Err(d.invalid(
-                &key,
-                format!(
-                    "expected 0 <= open < close in s, found open = {}, close = {:?}",
-                    g.open, g.close
-                ),
-            ));
-        }
+        set_gate(d, &key, g, inlet)?;
         inlet_names.push(g.name.clone());
     }
     if inlet_names.is_empty() {
@@ -574,4 +528,51 @@ pub(crate) fn bbox(points: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
         }
     }
     (lo, hi)
+}
+
+/// The Darcy problem on `mesh` with per-element data and the deck's solver controls.
+fn darcy_problem(
+    d: &LoadedDeck,
+    ds: &DarcySection,
+    mesh: Mesh,
+    permeability: Vec<[[f64; 3]; 3]>,
+    porosity: Vec<f64>,
+) -> Result<DarcyProblem, DeckError> {
+    let deck = &d.deck;
+    let viscosity = deck.fluid.viscosity;
+    if !(viscosity.is_finite() && viscosity > 0.0) {
+        return Err(d.invalid(
+            "fluid.viscosity",
+            format!("the Darcy solver needs a positive viscosity in Pa s, found {viscosity}"),
+        ));
+    }
+    let mut problem = DarcyProblem::uniform(mesh, [[0.0; 3]; 3], 1.0, viscosity);
+    problem.permeability = permeability;
+    problem.porosity = porosity;
+    problem.fill_tolerance = ds.fill_tolerance;
+    problem.front_courant = ds.front_courant;
+    problem.end_time = deck.case.end_time;
+    Ok(problem)
+}
+
+/// Name and open/close times (s) of a gate.
+fn set_gate(
+    d: &LoadedDeck,
+    key: &str,
+    g: &crate::mould::InletSection,
+    inlet: &mut darcy::Inlet,
+) -> Result<(), DeckError> {
+    inlet.name = g.name.clone();
+    inlet.open_time = g.open;
+    inlet.close_time = g.close.unwrap_or(f64::INFINITY);
+    if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
+        return Err(d.invalid(
+            &key,
+            format!(
+                "expected 0 <= open < close in s, found open = {}, close = {:?}",
+                g.open, g.close
+            ),
+        ));
+    }
+    Ok(())
 }
