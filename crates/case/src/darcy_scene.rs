@@ -567,7 +567,7 @@ fn set_gate(
     inlet.close_time = g.close.unwrap_or(f64::INFINITY);
     if !(g.open.is_finite() && g.open >= 0.0 && inlet.close_time > g.open) {
         return Err(d.invalid(
-            &key,
+            key,
             format!(
                 "expected 0 <= open < close in s, found open = {}, close = {:?}",
                 g.open, g.close
