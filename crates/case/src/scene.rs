@@ -717,24 +717,8 @@ fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, Deck
             ));
         }
     }
-    let frame_interval = deck
-        .output
-        .frame_interval
-        .unwrap_or(deck.case.end_time / 50.0);
-    positive(d, "output.frame_interval", frame_interval, "s")?;
-    let history_interval = deck
-        .output
-        .history_interval
-        .unwrap_or(frame_interval / 10.0);
-    positive(d, "output.history_interval", history_interval, "s")?;
-    if let Some(dir) = &deck.output.dir {
-        if dir.trim().is_empty() || dir.contains('\0') {
-            return Err(d.invalid(
-                "output.dir",
-                format!("expected a folder path, found {dir:?}"),
-            ));
-        }
-    }
+    // Output keys are checked with the rest of the scalars, before any lattice is built.
+    output_settings(d)?;
     Ok(gravity)
 }
 

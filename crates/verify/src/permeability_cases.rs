@@ -1,6 +1,6 @@
 //! Verification cases of virtual permeability (periodic unit cells, paper section 5.4).
 
-use crate::{Case, ErrorKind, Row};
+use crate::{failed_row, Case, Row};
 use unitcell::{
     analytic, run_permeability, Arrangement, CellSpec, PermeabilityOptions, SteadyStateDetector,
 };
@@ -28,19 +28,6 @@ pub fn cases() -> Vec<Case> {
             run: steady_state,
         },
     ]
-}
-
-fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
-    vec![Row::with_error(
-        case,
-        what,
-        0.0,
-        f64::NAN,
-        f64::NAN,
-        ErrorKind::Absolute,
-        0.0,
-    )
-    .note(err)]
 }
 
 /// The 1 x 2 duct with `n` particles across the unit side (the paper: n = 5, a 5 x 10 x 20

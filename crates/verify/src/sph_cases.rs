@@ -1,7 +1,7 @@
 //! Verification cases of the `sph` crate: hydrostatics, Poiseuille and Couette start-up (Morris,
 //! Fox & Zhu 1997), the Martin & Moyce dam break, mass conservation and mirror symmetry.
 
-use crate::{Case, ErrorKind, Row};
+use crate::{failed_row, run_until, Case, ErrorKind, Row};
 use nalgebra::{Vector2, Vector3};
 use sph::{
     ArtificialViscosity, KernelKind, MirrorPlane, Murnaghan, ParticleKind, Particles, Simulation,
@@ -76,33 +76,6 @@ fn wall_block_2d(
 /// Number of wall layers covering the kernel support `2h`.
 fn wall_layers(h: f64, dp: f64) -> usize {
     (2.0 * h / dp - 1e-9).ceil() as usize
-}
-
-/// Runs until `t_end`, calling `observe` after every step; returns the error of the first failed
-/// step as a string.
-fn run_until<const D: usize>(
-    sim: &mut Simulation<D>,
-    t_end: f64,
-    mut observe: impl FnMut(&Simulation<D>, f64),
-) -> Result<(), String> {
-    while sim.time() < t_end {
-        let info = sim.step().map_err(|e| e.to_string())?;
-        observe(sim, info.dt);
-    }
-    Ok(())
-}
-
-fn failed_row(case: &str, what: &str, err: String) -> Vec<Row> {
-    vec![Row::with_error(
-        case,
-        what,
-        0.0,
-        f64::NAN,
-        f64::NAN,
-        ErrorKind::Absolute,
-        0.0,
-    )
-    .note(err)]
 }
 
 // ---------------------------------------------------------------------------------------------
