@@ -172,6 +172,7 @@ pub fn run_darcy(
     let mut next_checkpoint = scene.output.checkpoint_interval.map(|c| solver.time() + c);
     let mut last_checkpoint_wall = Instant::now();
     let mut interrupted = false;
+    let mut failure: Option<String> = None;
     let ni = scene.inlet_names.len();
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut next_frame = scene.output.frame_interval;
@@ -180,7 +181,18 @@ pub fn run_darcy(
     }
     let mut progress = output::progress::Progress::new(scene.end_time, &scene.name);
     while !solver.is_complete() {
-        let info = solver.step()?;
+        let info = match solver.step() {
+            Ok(info) => info,
+            Err(e) => {
+                // Keep what was computed: the last good state goes to the outputs below.
+                failure = Some(format!(
+                    "Darcy step {} failed at t = {} s: {e}",
+                    solver.steps(),
+                    solver.time()
+                ));
+                break;
+            }
+        };
         let mut row = vec![
             info.time,
             solver.steps() as f64,
@@ -277,7 +289,8 @@ pub fn run_darcy(
         "deck_hash": format!("{:016x}", deck.hash()),
         "deck": deck.canonical,
         "solver": "darcy cv/fe",
-        "status": if interrupted { "interrupted" } else { "completed" },
+        "status": if failure.is_some() { "failed" } else if interrupted { "interrupted" } else { "completed" },
+        "failure": failure,
         "restarted_from": restart.map(|p| p.display().to_string()),
         "completion": completion,
         "mesh": { "nodes": nodes, "elements": elements, "mesh_size_m": scene.mesh_size },
@@ -311,6 +324,12 @@ pub fn run_darcy(
         );
     }
     drop(lock);
+    if let Some(f) = failure {
+        return Err(anyhow::anyhow!(
+            "{f}; outputs up to the last good step are in {}",
+            dir.display()
+        ));
+    }
     if interrupted {
         return Err(anyhow::anyhow!(
             "interrupted at t = {} s; continue with `resinflow run {} --restart {}`",
