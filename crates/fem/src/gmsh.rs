@@ -1,148 +1,22 @@
-//! Reading Gmsh MSH 4.1 files (ASCII or binary, through the `mshio` crate): 4-node
+//! Reading Gmsh MSH 4.1 files (ASCII or binary, through the shared `gmsh` crate): 4-node
 //! quadrilaterals (D = 2) or 8-node hexahedra (D = 3); physical groups become named sets.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
-use mshio::mshfile::ElementType;
+use gmsh::{ElementType, GmshError};
 use nalgebra::SVector;
 
 use crate::element::{corner_jacobians, nodes_per_element};
 use crate::mesh::Mesh;
 use crate::FemError;
 
-/// `$PhysicalNames` (not parsed by mshio; always ASCII in MSH 4.1): (dim, tag) -> name.
-fn physical_names(bytes: &[u8]) -> HashMap<(i32, i32), String> {
-    let mut out = HashMap::new();
-    let text = String::from_utf8_lossy(bytes);
-    let Some(start) = text.find("$PhysicalNames") else {
-        return out;
-    };
-    let body = &text[start..];
-    let end = body.find("$EndPhysicalNames").unwrap_or(body.len());
-    for line in body[..end].lines().skip(2) {
-        let mut parts = line.trim().splitn(3, char::is_whitespace);
-        let (Some(d), Some(t), Some(name)) = (parts.next(), parts.next(), parts.next()) else {
-            continue;
-        };
-        if let (Ok(d), Ok(t)) = (d.parse::<i32>(), t.parse::<i32>()) {
-            out.insert((d, t), name.trim().trim_matches('"').to_string());
-        }
+impl From<GmshError> for FemError {
+    fn from(e: GmshError) -> Self {
+        FemError::Gmsh(match e {
+            GmshError::Format { line: 0, message } => message,
+            other => other.to_string(),
+        })
     }
-    out
-}
-
-/// 1-based line number of the position where `rest` starts inside `bytes`.
-fn line_of(bytes: &[u8], rest: &[u8]) -> usize {
-    let offset = bytes.len().saturating_sub(rest.len());
-    bytes[..offset].iter().filter(|&&b| b == b'\n').count() + 1
-}
-
-/// 1-based line of the first `key` (a section name) in `bytes`, 0 if absent.
-fn section_line(bytes: &[u8], key: &[u8]) -> usize {
-    match bytes.windows(key.len()).position(|w| w == key) {
-        Some(p) => line_of(bytes, &bytes[p..]),
-        None => 0,
-    }
-}
-
-/// `$MeshFormat` file type (true: binary) and size_t size, None if unreadable.
-fn mesh_format(bytes: &[u8]) -> Option<(bool, usize)> {
-    let key = b"$MeshFormat";
-    let pos = bytes.windows(key.len()).position(|w| w == key)? + key.len();
-    let rest = &bytes[pos..bytes.len().min(pos + 64)];
-    let text = String::from_utf8_lossy(rest);
-    let mut it = text.split_ascii_whitespace();
-    let _version = it.next()?;
-    let binary = match it.next()? {
-        "0" => false,
-        "1" => true,
-        _ => return None,
-    };
-    let size_t: usize = it.next()?.parse().ok()?;
-    matches!(size_t, 4 | 8).then_some((binary, size_t))
-}
-
-/// Checks the counts in the `$Nodes` and `$Elements` headers against the bytes that follow,
-/// before the parser sees them: a count that cannot fit in the rest of the file (a corrupt or
-/// hostile header) is refused here instead of driving allocations, and zero counts (which the
-/// parser does not expect) are refused with a clear message. Headers that cannot be read are
-/// left to the parser, which reports them.
-fn check_declared_counts(bytes: &[u8]) -> Result<(), FemError> {
-    let Some((binary, size_t)) = mesh_format(bytes) else {
-        return Ok(());
-    };
-    for (key, what, item_ascii, item_binary) in [
-        (&b"$Nodes"[..], "nodes", 8usize, size_t + 24),
-        (&b"$Elements"[..], "elements", 4, 2 * size_t),
-    ] {
-        // The section keyword on a line of its own (not bytes inside binary data).
-        let Some(pos) = (0..bytes.len().saturating_sub(key.len())).find(|&p| {
-            bytes[p..].starts_with(key)
-                && (p == 0 || bytes[p - 1] == b'\n')
-                && matches!(bytes.get(p + key.len()), Some(b'\n' | b'\r'))
-        }) else {
-            continue;
-        };
-        let line = line_of(bytes, &bytes[pos..]) + 1;
-        let mut start = pos + key.len();
-        while start < bytes.len() && (bytes[start] == b'\r' || bytes[start] == b'\n') {
-            start += 1;
-        }
-        let counts: Option<[u64; 4]> = if binary {
-            let mut c = [0u64; 4];
-            let mut ok = true;
-            for (k, ck) in c.iter_mut().enumerate() {
-                let a = start + k * size_t;
-                match bytes.get(a..a + size_t) {
-                    Some(raw) if size_t == 8 => {
-                        *ck = u64::from_le_bytes(raw.try_into().expect("8 bytes"))
-                    }
-                    Some(raw) if size_t == 4 => {
-                        *ck = u64::from(u32::from_le_bytes(raw.try_into().expect("4 bytes")))
-                    }
-                    _ => ok = false,
-                }
-            }
-            ok.then_some(c)
-        } else {
-            let end = bytes[start..]
-                .iter()
-                .position(|&b| b == b'\n')
-                .map_or(bytes.len(), |p| start + p);
-            std::str::from_utf8(&bytes[start..end]).ok().and_then(|l| {
-                let v: Vec<u64> = l
-                    .split_ascii_whitespace()
-                    .map(|t| t.parse().ok())
-                    .collect::<Option<_>>()?;
-                <[u64; 4]>::try_from(v).ok()
-            })
-        };
-        let Some([blocks, items, _, _]) = counts else {
-            continue;
-        };
-        let remaining = (bytes.len() - start) as u64;
-        let (per_item, per_block) = if binary {
-            (item_binary as u64, 12 + size_t as u64)
-        } else {
-            (item_ascii as u64, 8)
-        };
-        let key = String::from_utf8_lossy(key);
-        if items == 0 || blocks == 0 {
-            return Err(FemError::Gmsh(format!(
-                "line {line}: {key} header declares {blocks} blocks and {items} {what}, expected \
-                 at least one of each"
-            )));
-        }
-        for (count, each, name) in [(items, per_item, what), (blocks, per_block, "blocks")] {
-            if count.saturating_mul(each) > remaining {
-                return Err(FemError::Gmsh(format!(
-                    "line {line}: {key} header declares {count} {name}, which need at least {each} \
-                     bytes each, but only {remaining} bytes follow (truncated or corrupt file)"
-                )));
-            }
-        }
-    }
-    Ok(())
 }
 
 impl<const D: usize> Mesh<D> {
@@ -158,126 +32,15 @@ impl<const D: usize> Mesh<D> {
     /// explicit sparse map are taken as consecutive from the section's smallest tag.
     pub fn from_msh_bytes(bytes: &[u8]) -> Result<Self, FemError> {
         crate::element::check_dimension::<D>()?;
-        check_declared_counts(bytes)?;
-        // mshio is a third-party parser: a panic inside it (e.g. an arithmetic overflow on a
-        // corrupt header in a debug build) must still come back as an error.
-        let parsed = std::panic::catch_unwind(|| mshio::parse_msh_bytes(bytes)).map_err(|_| {
-            FemError::Gmsh(
-                "the MSH parser failed on this file (corrupt or unsupported content)".into(),
-            )
-        })?;
-        let msh = parsed.map_err(|err| {
-            let (line, what) = match err.backtrace.first() {
-                Some((rest, kind)) => (line_of(bytes, rest), kind.to_string()),
-                None => (0, "unknown parse error".to_string()),
-            };
-            let context: Vec<String> = err
-                .backtrace
-                .iter()
-                .filter_map(|(_, k)| k.context().map(|c| c.to_string()))
-                .collect();
-            if context.is_empty() {
-                FemError::Gmsh(format!("line {line}: {what}"))
-            } else {
-                FemError::Gmsh(format!("line {line}: {what} (in {})", context.join(" / ")))
-            }
-        })?;
-        let names = physical_names(bytes);
-        let nodes_sec = msh
-            .data
+        let msh = gmsh::read_msh(bytes)?;
+        let nodes: Vec<SVector<f64, D>> = msh
             .nodes
-            .as_ref()
-            .ok_or_else(|| FemError::Gmsh("no $Nodes section, expected one".into()))?;
-        let elems_sec = msh
-            .data
-            .elements
-            .as_ref()
-            .ok_or_else(|| FemError::Gmsh("no $Elements section, expected one".into()))?;
-
-        let nodes_line = section_line(bytes, b"$Nodes");
-        let elements_line = section_line(bytes, b"$Elements");
-        let block_nodes: usize = nodes_sec.node_blocks.iter().map(|b| b.nodes.len()).sum();
-        if block_nodes as u64 != nodes_sec.num_nodes {
-            return Err(FemError::Gmsh(format!(
-                "line {nodes_line}: $Nodes header declares {} nodes, its blocks hold {block_nodes}",
-                nodes_sec.num_nodes
-            )));
-        }
-        let block_elements: usize = elems_sec
-            .element_blocks
             .iter()
-            .map(|b| b.elements.len())
-            .sum();
-        if block_elements as u64 != elems_sec.num_elements {
-            return Err(FemError::Gmsh(format!(
-                "line {elements_line}: $Elements header declares {} elements, its blocks hold \
-                 {block_elements}",
-                elems_sec.num_elements
-            )));
-        }
-
-        // nodes and tag map
-        let mut nodes = Vec::new();
-        let mut tag_to_index: HashMap<u64, usize> = HashMap::new();
-        let mut next_tag = nodes_sec.min_node_tag;
-        for block in &nodes_sec.node_blocks {
-            let base = nodes.len();
-            let mut tags = vec![0u64; block.nodes.len()];
-            match &block.node_tags {
-                Some(map) => {
-                    for (&tag, &i) in map {
-                        tags[i] = tag;
-                    }
-                }
-                None => {
-                    for t in tags.iter_mut() {
-                        *t = next_tag;
-                        next_tag = next_tag.wrapping_add(1);
-                    }
-                }
-            }
-            for (i, &tag) in tags.iter().enumerate() {
-                if tag_to_index.insert(tag, base + i).is_some() {
-                    return Err(FemError::Gmsh(format!(
-                        "line {nodes_line}: node tag {tag} is defined twice, expected unique tags"
-                    )));
-                }
-                let n = &block.nodes[i];
-                if !(n.x.is_finite() && n.y.is_finite() && n.z.is_finite()) {
-                    return Err(FemError::Gmsh(format!(
-                        "line {nodes_line}: node tag {tag} has coordinates ({}, {}, {}), expected \
-                         finite values in m",
-                        n.x, n.y, n.z
-                    )));
-                }
-            }
-            for n in &block.nodes {
-                let xyz = [n.x, n.y, n.z];
-                nodes.push(SVector::<f64, D>::from_fn(|i, _| xyz[i]));
-            }
-        }
-
-        // physical tags of entities
-        let mut entity_physicals: HashMap<(i32, i32), Vec<i32>> = HashMap::new();
-        if let Some(ent) = &msh.data.entities {
-            for p in &ent.points {
-                entity_physicals.insert((0, p.tag), p.physical_tags.clone());
-            }
-            for c in &ent.curves {
-                entity_physicals.insert((1, c.tag), c.physical_tags.clone());
-            }
-            for s in &ent.surfaces {
-                entity_physicals.insert((2, s.tag), s.physical_tags.clone());
-            }
-            for v in &ent.volumes {
-                entity_physicals.insert((3, v.tag), v.physical_tags.clone());
-            }
-        }
+            .map(|xyz| SVector::<f64, D>::from_fn(|i, _| xyz[i]))
+            .collect();
         let set_name = |dim: i32, tag: i32| {
-            names
-                .get(&(dim, tag))
-                .cloned()
-                .unwrap_or_else(|| format!("physical_{dim}_{tag}"))
+            msh.physical_name(dim, tag)
+                .map_or_else(|| format!("physical_{dim}_{tag}"), str::to_string)
         };
 
         let npe = nodes_per_element::<D>();
@@ -290,19 +53,8 @@ impl<const D: usize> Mesh<D> {
         let mut element_sets: BTreeMap<String, Vec<usize>> = BTreeMap::new();
         let mut node_sets: BTreeMap<String, Vec<usize>> = BTreeMap::new();
         let mut element_tags: Vec<u64> = Vec::new();
-        let lookup = |element_tag: u64, tag: u64| {
-            tag_to_index.get(&tag).copied().ok_or_else(|| {
-                FemError::Gmsh(format!(
-                    "element tag {element_tag} refers to node tag {tag}, which is not in $Nodes"
-                ))
-            })
-        };
-        for block in &elems_sec.element_blocks {
-            let dim = block.entity_dim;
-            let physicals = entity_physicals
-                .get(&(dim, block.entity_tag))
-                .cloned()
-                .unwrap_or_default();
+        for block in &msh.blocks {
+            let dim = block.dim;
             if dim as usize > D {
                 return Err(FemError::Gmsh(format!(
                     "elements of dimension {dim} (entity {}), expected a mesh of dimension {D}",
@@ -318,14 +70,11 @@ impl<const D: usize> Mesh<D> {
                 }
                 for el in &block.elements {
                     let e = connectivity.len() / npe;
-                    let mut conn = Vec::with_capacity(npe);
-                    for &t in &el.nodes {
-                        conn.push(lookup(el.element_tag, t)?);
-                    }
+                    let mut conn = el.nodes.clone();
                     if conn.len() != npe {
                         return Err(FemError::Gmsh(format!(
                             "element tag {} has {} nodes, expected {npe}",
-                            el.element_tag,
+                            el.tag,
                             conn.len()
                         )));
                     }
@@ -342,20 +91,19 @@ impl<const D: usize> Mesh<D> {
                         };
                     }
                     connectivity.extend_from_slice(&conn);
-                    element_tags.push(el.element_tag);
-                    for &p in &physicals {
+                    element_tags.push(el.tag);
+                    for &p in &block.physical_tags {
                         element_sets.entry(set_name(dim, p)).or_default().push(e);
                         node_sets.entry(set_name(dim, p)).or_default().extend(&conn);
                     }
                 }
-            } else if !physicals.is_empty() {
+            } else {
                 for el in &block.elements {
-                    let mut conn = Vec::with_capacity(el.nodes.len());
-                    for &t in &el.nodes {
-                        conn.push(lookup(el.element_tag, t)?);
-                    }
-                    for &p in &physicals {
-                        node_sets.entry(set_name(dim, p)).or_default().extend(&conn);
+                    for &p in &block.physical_tags {
+                        node_sets
+                            .entry(set_name(dim, p))
+                            .or_default()
+                            .extend(&el.nodes);
                     }
                 }
             }
