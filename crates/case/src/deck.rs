@@ -473,10 +473,27 @@ pub struct LoadedDeck {
 }
 
 impl LoadedDeck {
-    /// 64-bit FNV-1a hash of the canonical text (identifies the deck in checkpoints).
+    /// 64-bit FNV-1a hash of the canonical text without the [`RUN_CONTROL_KEYS`] (identifies
+    /// the deck in checkpoints: a run can be restarted with a later end time, other runaway
+    /// guards or other checkpoint cadences, but not with other physics, geometry or outputs).
     pub fn hash(&self) -> u64 {
+        let text = match self.canonical.parse::<toml::Table>() {
+            Ok(mut table) => {
+                for key in RUN_CONTROL_KEYS {
+                    let (section, name) = key.split_once('.').expect("section.key");
+                    if let Some(toml::Value::Table(t)) = table.get_mut(section) {
+                        t.remove(name);
+                        if t.is_empty() {
+                            table.remove(section);
+                        }
+                    }
+                }
+                toml::to_string(&table).unwrap_or_else(|_| self.canonical.clone())
+            }
+            Err(_) => self.canonical.clone(),
+        };
         let mut h: u64 = 0xcbf29ce484222325;
-        for b in self.canonical.as_bytes() {
+        for b in text.as_bytes() {
             h ^= *b as u64;
             h = h.wrapping_mul(0x100000001b3);
         }
@@ -491,6 +508,19 @@ impl LoadedDeck {
         }
     }
 }
+
+/// Keys that control how far and how safely a run goes, not what it computes: left out of
+/// [`LoadedDeck::hash`], so that a checkpoint can be continued after changing them (run
+/// longer, relax a runaway guard that stopped the run, checkpoint more or less often).
+pub const RUN_CONTROL_KEYS: [&str; 7] = [
+    "case.end_time",
+    "solver.min_dt",
+    "solver.min_dt_fraction",
+    "solver.mass_tolerance",
+    "solver.on_mass_drift",
+    "output.checkpoint_interval",
+    "output.checkpoint_wall_interval",
+];
 
 /// Most `.`-separated segments an override key may have (the deepest deck key has 7).
 pub const MAX_OVERRIDE_SEGMENTS: usize = 32;
@@ -941,6 +971,24 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
             a.hash(),
             parse(Path::new("t.toml"), DECK, &[]).unwrap().hash()
         );
+        // Run-control keys do not change it; a physics or output key does.
+        for set in [
+            "case.end_time=9.0",
+            "solver.mass_tolerance=1e-6",
+            "solver.on_mass_drift=\"warn\"",
+            "output.checkpoint_interval=0.5",
+        ] {
+            let c = parse(Path::new("t.toml"), DECK, &[set.into()]).unwrap();
+            assert_ne!(a.canonical, c.canonical, "{set}");
+            assert_eq!(a.hash(), c.hash(), "{set}");
+        }
+        let d = parse(
+            Path::new("t.toml"),
+            DECK,
+            &["output.frame_interval=0.5".into()],
+        )
+        .unwrap();
+        assert_ne!(a.hash(), d.hash());
     }
 
     #[test]

@@ -411,3 +411,56 @@ fn checkpointing_every_step_does_not_change_the_results() {
     let _ = std::fs::remove_dir_all(&plain);
     let _ = std::fs::remove_dir_all(&every);
 }
+
+/// A finished run continues to a later end time from its end-of-run checkpoint, with a relaxed
+/// runaway guard and another checkpoint cadence (run-control keys are not in the deck hash),
+/// to the same result as a run made to the later end time at once; a changed physics key is
+/// still refused.
+#[test]
+fn a_finished_run_continues_to_a_later_end_time() {
+    let sets = |end: &str, extra: &[&str]| {
+        let mut v = vec![
+            "solver.dp=0.02".to_string(),
+            "output.frame_interval=0.05".to_string(),
+            "output.history_interval=0.005".to_string(),
+            format!("case.end_time={end}"),
+        ];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    fn refs(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
+    let full = temp_dir("sph-longer-full");
+    let _ = std::fs::remove_dir_all(&full);
+    let o = sph_run(DAM, &refs(&sets("0.5", &[])), &full)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let part = temp_dir("sph-longer-part");
+    let _ = std::fs::remove_dir_all(&part);
+    let o = sph_run(DAM, &refs(&sets("0.25", &[])), &part)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ckpt = part.join("checkpoint.bin");
+    let changed_physics = sets("0.5", &["fluid.density=999.0"]);
+    refused(
+        sph_run(DAM, &refs(&changed_physics), &part),
+        &ckpt,
+        "different deck",
+    );
+    let longer = sets(
+        "0.5",
+        &[
+            "solver.mass_tolerance=1e-6",
+            "output.checkpoint_interval=0.1",
+        ],
+    );
+    let err = restart(sph_run(DAM, &refs(&longer), &part), &ckpt);
+    assert!(err.contains("at t = 0.25"), "{err}");
+    assert_same_outputs(&full, &part, false);
+    for d in ["sph-longer-full", "sph-longer-part"] {
+        let _ = std::fs::remove_dir_all(temp_dir(d));
+    }
+}
