@@ -29,6 +29,7 @@
 //! model.add_pressure(&top, 1e4, TimeCurve::Ramp { duration: 1e-3 })?;
 //! let mut solver = FeSolver::new(model)?;
 //! let dt = solver.stable_time_step();
+//! let mut e0 = None;
 //! for _ in 0..100 {
 //!     // coupling: a penalty force on the face nodes of a point near the top face
 //!     let p = Vector3::new(0.03, 0.04, 0.2005);
@@ -38,9 +39,11 @@
 //!         solver.external_force_mut()[n] -= force * w;
 //!     }
 //!     solver.step(dt)?;
+//!     e0.get_or_insert(solver.energies().total());
 //! }
+//! // the balance is constant from the first step on (see `solver` for its O(dt^2) start)
 //! let e = solver.energies();
-//! assert!(e.total().abs() <= 1e-9 * e.external_work.abs().max(1e-30));
+//! assert!((e.total() - e0.unwrap()).abs() <= 1e-9 * e.external_work.abs().max(1e-30));
 //! # Ok::<(), fem::FemError>(())
 //! ```
 

@@ -91,6 +91,12 @@ pub enum Motion {
     Fixed,
     /// Velocity `value * curve.factor(t)`, m/s.
     Velocity { value: f64, curve: TimeCurve },
+    /// Unilateral rigid support at the reference position: the displacement component may
+    /// only have the sign of `direction` (+1 or -1), i.e. the node may leave the support but
+    /// not pass through it. Enforced in the step before the velocity update (a node that
+    /// would cross gets the velocity that brings it exactly onto the support); the reaction,
+    /// which only pushes, enters [`crate::FeSolver::reaction_forces`] and the external work.
+    Support { direction: f64 },
 }
 
 /// A constraint on component `component` (0 = x, 1 = y, 2 = z) of the nodes `nodes`.
@@ -230,6 +236,25 @@ impl<const D: usize> FeModel<D> {
                 motion: Motion::Fixed,
             });
         }
+        Ok(())
+    }
+
+    /// A unilateral support of component `component` of the named node set (see
+    /// [`Motion::Support`]): displacements along it may only have the sign of `direction`
+    /// (+1 or -1).
+    pub fn support(
+        &mut self,
+        node_set: &str,
+        component: usize,
+        direction: f64,
+    ) -> Result<(), FemError> {
+        check_component::<D>("support component", component)?;
+        let nodes = self.mesh.node_set(node_set)?.to_vec();
+        self.constraints.push(Constraint {
+            nodes,
+            component,
+            motion: Motion::Support { direction },
+        });
         Ok(())
     }
 

@@ -14,17 +14,31 @@
 //!
 //! # Time integration (central difference: the explicit scheme of the paper's section 4.1, whose
 //! eq. 20-23 give its SPH form)
-//! With forces evaluated at the positions of time `t^n`:
-//! `m (v^{n+1/2} - v^{n-1/2}) / dt = f_ext^n - f_int^n - alpha m (v^{n+1/2} + v^{n-1/2}) / 2`,
-//! `u^{n+1} = u^n + dt v^{n+1/2}`. Fixed and prescribed-velocity components override the
-//! velocity; their reaction forces follow from the same equation and enter the external work.
+//! With forces evaluated at the positions of time `t^n` and a step length that may change from
+//! step to step (`dt_{n+1/2} = t^{n+1} - t^n`, the coupled driver's `min(dt_sph, dt_fem,
+//! dt_contact)`):
+//! `m (v^{n+1/2} - v^{n-1/2}) / dt_n = f_ext^n - f_int^n - alpha m v^n`,
+//! `dt_n = (dt_{n-1/2} + dt_{n+1/2}) / 2`, `v^n = (dt_{n+1/2} v^{n-1/2} + dt_{n-1/2} v^{n+1/2})
+//! / (2 dt_n)`, `u^{n+1} = u^n + dt_{n+1/2} v^{n+1/2}`: second order for any step sequence (the
+//! kick spans the two half steps around `t^n`, as the SPH leapfrog's eq. 21). At the first step
+//! `dt_{-1/2} = 0`: the initial velocities are `v^0` and the first kick is half a step. Fixed
+//! and prescribed-velocity components override the velocity; their reaction forces follow from
+//! the same equation and enter the external work. A unilateral support ([`Motion::Support`])
+//! acts in the same place: a component that would cross its support at `t^{n+1}` gets the
+//! velocity that puts it exactly on it, and the (pushing) reaction follows from the equation.
 //!
 //! # Energy bookkeeping
 //! At `t^n`: internal (strain) energy `sum_e V (sigma_0 : eps + eps : C : eps / 2)`, hourglass
-//! energy `sum_e K |q|^2 / 2`, kinetic energy `sum m v^{n-1/2} . v^{n+1/2} / 2` (the quantity
-//! the central difference conserves exactly for linear systems), external work (loads, coupling
-//! forces and support reactions, trapezoidal in the displacement increments) and the energy
-//! dissipated by mass damping.
+//! energy `sum_e K |q|^2 / 2`, kinetic energy `sum m (|v^n|^2 - dt_{n-1/2} dt_{n+1/2} |a^n|^2
+//! / 4) / 2` with `a^n = (v^{n+1/2} - v^{n-1/2}) / dt_n` (for a constant step
+//! `sum m v^{n-1/2} . v^{n+1/2} / 2`, the quantity the central difference conserves exactly for
+//! linear systems; with a varying step the balance holds to second order), external work
+//! (loads, coupling forces and support reactions, trapezoidal in the displacement increments)
+//! and the energy dissipated by mass damping. The kinetic term of the first step uses
+//! `dt_{-1/2} dt_{1/2} = dt^2`, so that [`Energies::total`] is constant from the first step on
+//! for a constant step; it then starts at `-sum m dt^2 |a^0|^2 / 8` (zero when the initial
+//! forces balance), the O(dt^2) difference between the discrete conserved energy and the
+//! physical one after a half-step start.
 
 use nalgebra::{SMatrix, SVector};
 use rayon::prelude::*;
@@ -80,6 +94,8 @@ enum Dof {
     Free,
     Fixed,
     Velocity(usize),
+    /// Unilateral stop at the reference position: `u direction >= 0` (direction +1 or -1).
+    Support(f64),
 }
 
 /// Nodes per chunk of the node update (fixed, so that sums do not depend on the thread count).
@@ -220,6 +236,16 @@ impl<const D: usize> FeSolver<D> {
                     velocity_bcs.push((*value, curve.clone()));
                     Dof::Velocity(velocity_bcs.len() - 1)
                 }
+                Motion::Support { direction } => {
+                    if !(*direction == 1.0 || *direction == -1.0) {
+                        return Err(FemError::InvalidParameter {
+                            what: "support direction",
+                            expected: "+1 or -1 (the sign the displacement may have)",
+                            found: *direction,
+                        });
+                    }
+                    Dof::Support(*direction)
+                }
             };
             for &n in &c.nodes {
                 if n >= n_nodes {
@@ -231,7 +257,7 @@ impl<const D: usize> FeSolver<D> {
                     });
                 }
                 let existing = dofs[n][c.component];
-                if existing == Dof::Fixed && kind == Dof::Fixed {
+                if existing == kind && matches!(kind, Dof::Fixed | Dof::Support(_)) {
                     continue;
                 }
                 if existing != Dof::Free {
@@ -315,8 +341,8 @@ impl<const D: usize> FeSolver<D> {
         self.stable_dt
     }
 
-    /// Advances one central-difference step of `dt` seconds, using the forces at the current
-    /// positions: internal forces, loads at the current time, and whatever was accumulated in
+    /// Advances one central-difference step of `dt` seconds (any length; the kick spans
+    /// `(dt_prev + dt) / 2`, see the module docs), using the forces at the current positions: internal forces, loads at the current time, and whatever was accumulated in
     /// [`FeSolver::external_force_mut`] (zeroed afterwards). Fails on a non-positive `dt` or
     /// when the solution becomes non-finite.
     pub fn step(&mut self, dt: f64) -> Result<(), FemError> {
@@ -347,6 +373,16 @@ impl<const D: usize> FeSolver<D> {
 
         let alpha = self.controls.mass_damping;
         let dt_prev = self.dt_prev;
+        // the kick of time level n spans the two half steps around it (dt/2 at the first)
+        let kick = 0.5 * (dt_prev + dt);
+        // v^n = w_old v^{n-1/2} + w_new v^{n+1/2} (velocity at time level n, for damping)
+        let (w_old, w_new) = if dt_prev == dt {
+            (0.5, 0.5)
+        } else {
+            (dt / (dt_prev + dt), dt_prev / (dt_prev + dt))
+        };
+        // the factor dt_{n-1/2} dt_{n+1/2} of the kinetic-energy correction (dt^2 at the first)
+        let dt_before = if dt_prev > 0.0 { dt_prev } else { dt };
         let mass = &self.mass;
         let dofs = &self.dofs;
         let f_int = &self.internal_force;
@@ -370,10 +406,12 @@ impl<const D: usize> FeSolver<D> {
                 let v_old = v[k];
                 let mut v_new = SVector::<f64, D>::zeros();
                 let mut reaction = SVector::<f64, D>::zeros();
+                let mut held = [false; D];
                 for i in 0..D {
+                    // m (v+ - v-) / kick = f - alpha m (w_old v- + w_new v+)
                     let free = if m > 0.0 {
-                        ((1.0 - 0.5 * alpha * dt) * v_old[i] + dt * f[i] / m)
-                            / (1.0 + 0.5 * alpha * dt)
+                        ((1.0 - 0.5 * alpha * dt) * v_old[i] + kick * f[i] / m)
+                            / (1.0 + 0.5 * alpha * dt_prev)
                     } else {
                         0.0
                     };
@@ -381,17 +419,37 @@ impl<const D: usize> FeSolver<D> {
                         Dof::Free => free,
                         Dof::Fixed => 0.0,
                         Dof::Velocity(b) => prescribed[b],
+                        Dof::Support(direction) => {
+                            // unilateral stop at u = 0: u^{n+1} direction >= 0
+                            if (u[k][i] + dt * free) * direction < 0.0 {
+                                held[i] = true;
+                                -u[k][i] / dt
+                            } else {
+                                free
+                            }
+                        }
                     };
                     if dofs[n][i] != Dof::Free {
-                        // m (v+ - v-) / dt = f + r - alpha m (v+ + v-) / 2
-                        reaction[i] = m * (v_new[i] - v_old[i]) / dt - f[i]
-                            + 0.5 * alpha * m * (v_new[i] + v_old[i]);
+                        // the force that makes the component follow v+: m (v+ - v-) / kick
+                        // = f + r - alpha m v^n (zero on a support that is not in contact)
+                        reaction[i] = m * (v_new[i] - v_old[i]) / kick - f[i]
+                            + alpha * m * (w_old * v_old[i] + w_new * v_new[i]);
+                        if matches!(dofs[n][i], Dof::Support(_)) && !held[i] {
+                            reaction[i] = 0.0;
+                        }
                     }
                 }
-                let f_damp = (v_old + v_new) * (-0.5 * alpha * m);
+                let f_damp = (v_old * w_old + v_new * w_new) * (-alpha * m);
                 let f_work = f_ext + reaction;
                 let du_prev = v_old * dt_prev;
-                sums[0] += 0.5 * m * v_old.dot(&v_new);
+                sums[0] += if dt_prev == dt {
+                    0.5 * m * v_old.dot(&v_new)
+                } else {
+                    // 0.5 m (|v^n|^2 - dt_{n-1/2} dt_{n+1/2} |a^n|^2 / 4)
+                    let v_n = v_old * w_old + v_new * w_new;
+                    let a_n = (v_new - v_old) / kick;
+                    0.5 * m * (v_n.norm_squared() - 0.25 * dt_before * dt * a_n.norm_squared())
+                };
                 sums[1] += 0.5 * (wp[k] + f_work).dot(&du_prev);
                 sums[2] -= 0.5 * (dp[k] + f_damp).dot(&du_prev);
                 wp[k] = f_work;
@@ -399,6 +457,11 @@ impl<const D: usize> FeSolver<D> {
                 rf[k] = reaction;
                 v[k] = v_new;
                 u[k] += v_new * dt;
+                for i in 0..D {
+                    if held[i] {
+                        u[k][i] = 0.0;
+                    }
+                }
                 x[k] = reference[n] + u[k];
             }
             sums
@@ -595,7 +658,8 @@ impl<const D: usize> FeSolver<D> {
         Ok(())
     }
 
-    /// Sets the velocities (m/s) of all nodes, taken as `v^{-1/2}`; call before the first step.
+    /// Sets the velocities (m/s) of all nodes, taken as the initial velocities `v^0` (the first
+    /// step kicks half a step from them); call before the first step.
     pub fn set_velocities(&mut self, velocities: &[SVector<f64, D>]) -> Result<(), FemError> {
         if velocities.len() != self.velocity.len() {
             return Err(FemError::LengthMismatch {

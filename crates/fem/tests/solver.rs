@@ -179,7 +179,8 @@ fn stable_time_step_bounds_the_spectrum() {
 }
 
 /// A free block pushed through `external_force_mut`: the force is used once and zeroed, and the
-/// kinetic energy equals the work done; momentum equals the impulse.
+/// kinetic energy equals the work done; momentum equals the impulse (the first kick is half a
+/// step).
 #[test]
 fn coupling_force_is_used_once_and_does_work() {
     let mesh = Mesh::<3>::block([0.0; 3], [0.1; 3], [2, 2, 2]).unwrap();
@@ -190,6 +191,7 @@ fn coupling_force_is_used_once_and_does_work() {
     let mut s = FeSolver::new(model).unwrap();
     let dt = s.stable_time_step();
     let n = s.mesh().n_nodes();
+    let mut e0 = 0.0;
     for step in 0..200 {
         if step < 100 {
             for f in s.external_force_mut().iter_mut() {
@@ -197,6 +199,11 @@ fn coupling_force_is_used_once_and_does_work() {
             }
         }
         s.step(dt).unwrap();
+        if step == 0 {
+            // the discrete energy the central difference conserves starts at
+            // -sum m dt^2 |a^0|^2 / 8 (half-step start from rest with a force)
+            e0 = s.energies().total();
+        }
         assert!(s.external_force_mut().iter().all(|f| f.norm() == 0.0));
     }
     let total_mass: f64 = s.masses().iter().sum();
@@ -207,10 +214,14 @@ fn coupling_force_is_used_once_and_does_work() {
         .zip(s.masses())
         .map(|(v, m)| v * *m)
         .sum();
-    assert!((momentum.z - 100.0 * dt).abs() < 1e-12);
+    // impulse: the force of steps 0..100 times their kicks, dt / 2 for the first
+    assert!((momentum.z - 99.5 * dt).abs() < 1e-12);
     let e = s.energies();
+    assert!(e0 < 0.0 && e0.abs() < 1e-3 * e.external_work, "{e0}");
     assert!(
-        ((e.kinetic + e.internal + e.hourglass) - e.external_work).abs() < 1e-12 * e.external_work
+        (e.kinetic + e.internal + e.hourglass - e.external_work - e0).abs()
+            < 1e-12 * e.external_work,
+        "{e:?}"
     );
 }
 
