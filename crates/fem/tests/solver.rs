@@ -373,3 +373,202 @@ fn balanced_initial_stress_stays_at_rest() {
     let stress = s.element_stress();
     assert!(stress.iter().all(|t| (t - sigma0).norm() < 1e-6));
 }
+
+/// One hexahedron under 1D strain whose top nodes are the only free degrees of freedom: an
+/// undamped oscillator `u'' = -omega^2 u` with `omega = sqrt(2) c / L`, released from `u0` at
+/// rest. Returns the solver and the top node numbers.
+fn column_oscillator() -> (FeSolver<3>, Vec<usize>, f64) {
+    let l = 0.1;
+    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1]).unwrap();
+    let mat = steel::<3>();
+    let omega = 2.0_f64.sqrt() * mat.dilatational_wave_speed() / l;
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat).unwrap();
+    for (set, comp) in [
+        ("xmin", 0),
+        ("xmax", 0),
+        ("ymin", 1),
+        ("ymax", 1),
+        ("zmin", 2),
+    ] {
+        model.fix(set, &[comp]).unwrap();
+    }
+    let solver = FeSolver::new(model).unwrap();
+    let top = solver.mesh().node_set("zmax").unwrap().to_vec();
+    (solver, top, omega)
+}
+
+/// The central difference with a deliberately varying step (alternately 1 and 1/2 of a base
+/// step, as the coupled driver's `min(dt_sph, dt_fem, dt_contact)` varies) is second order:
+/// released from `u0` at rest, the oscillator's displacement over one period matches
+/// `u0 cos(omega t)` (largest error over the period, i.e. the phase error) with an error
+/// falling as `dt^2`, and the energy balance (reaction work included) holds to `O(dt^2)` as
+/// well.
+#[test]
+fn variable_step_is_second_order_with_energy_balance() {
+    let u0 = 1e-6;
+    let run = |pairs: usize| {
+        let (mut s, top, omega) = column_oscillator();
+        let mut init = vec![Vector3::zeros(); s.mesh().n_nodes()];
+        for &n in &top {
+            init[n].z = u0;
+        }
+        s.set_displacements(&init).unwrap();
+        let t_end = 2.0 * std::f64::consts::PI / omega;
+        let base = t_end / (1.5 * pairs as f64);
+        assert!(base <= s.stable_time_step());
+        let mut drift: f64 = 0.0;
+        let mut e_first = None;
+        let mut u_max: f64 = 0.0;
+        let mut err: f64 = 0.0;
+        for k in 0..2 * pairs {
+            let dt = if k % 2 == 0 { base } else { 0.5 * base };
+            s.step(dt).unwrap();
+            let e = s.energies();
+            let e0 = *e_first.get_or_insert(e.internal + e.hourglass);
+            drift = drift.max((e.total() - e0).abs() / e0);
+            let z = s.displacements()[top[0]].z;
+            u_max = u_max.max(z.abs());
+            err = err.max((z - u0 * (omega * s.time()).cos()).abs() / u0);
+        }
+        assert!((s.time() - t_end).abs() < 1e-12 * t_end);
+        assert!(u_max <= 1.01 * u0);
+        (err, drift)
+    };
+    let levels = [10, 20, 40, 80];
+    let results: Vec<(f64, f64)> = levels.iter().map(|&p| run(p)).collect();
+    for w in results.windows(2).zip(levels.windows(2)) {
+        let ((a, b), l) = ((w.0[0], w.0[1]), w.1);
+        let order = (a.0 / b.0).log2();
+        let energy_order = (a.1 / b.1).log2();
+        println!(
+            "variable step {} -> {} steps per period: displacement error {:.3e} -> {:.3e} (order {order:.3}), energy balance error {:.3e} -> {:.3e} (order {energy_order:.3})",
+            3 * l[0], 3 * l[1], a.0, b.0, a.1, b.1
+        );
+        assert!(order > 1.9 && order < 2.2, "displacement order {order}");
+        assert!(energy_order > 1.8, "energy order {energy_order}");
+    }
+    let finest = results[results.len() - 1];
+    assert!(
+        finest.0 < 5e-3,
+        "error {:e} at 240 steps per period",
+        finest.0
+    );
+    assert!(finest.1 < 5e-3, "energy error {:e}", finest.1);
+}
+
+/// A column (1D strain: both sides on rollers) pressed by a pressure `p` onto a unilateral
+/// support at its base and released at `t_r`. While pressed the support holds the base exactly
+/// at `u = 0` and its reaction balances the load; after the release the unloading wave reaches
+/// the base at `L / c` and the column leaves the support with the rigid velocity
+/// `v = p / (rho c)` (all the strain energy `p^2 L / (2 E_oed)` becomes kinetic: momentum
+/// `M v` = the support's impulse `p L / c`). The energy balance, support reaction included,
+/// holds throughout. On the lumped-mass chain the released step front spreads as
+/// `(h^2 c t)^(1/3)` (the Airy front of a discrete lattice), so the velocity and separation-time
+/// errors fall as `h^(2/3)`: ratio `2^(2/3) = 1.59` per mesh halving.
+/// Returns the errors of (rigid velocity, separation time, energy balance).
+fn pressed_column(n: usize) -> (f64, f64, f64) {
+    let (length, width) = (0.1, 0.1 / n as f64);
+    let mesh = Mesh::<2>::block([0.0; 2], [width, length], [1, n]).unwrap();
+    let top = mesh.outer_faces_on_node_set("ymax").unwrap();
+    let mat = LinearElastic::<2>::new(1.0e7, 0.3, 100.0);
+    let (e_oed, rho, c) = (
+        mat.oedometric_modulus(),
+        mat.density,
+        mat.dilatational_wave_speed(),
+    );
+    let p = 1.0e4;
+    let t_release = 2.0 * length / c;
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat).unwrap();
+    model.fix("xmin", &[0]).unwrap();
+    model.fix("xmax", &[0]).unwrap();
+    model.support("ymin", 1, 1.0).unwrap();
+    model
+        .add_pressure(
+            &top,
+            p,
+            TimeCurve::Table(vec![(0.0, 1.0), (t_release, 1.0), (t_release, 0.0)]),
+        )
+        .unwrap();
+    let mut s = FeSolver::new(model).unwrap();
+    let base = s.mesh().node_set("ymin").unwrap().to_vec();
+    // the static state under p: eps_yy = -p / E_oed, u_y = eps_yy y
+    let u: Vec<_> = s
+        .mesh()
+        .nodes()
+        .iter()
+        .map(|x| Vector2::new(0.0, -p / e_oed * x.y))
+        .collect();
+    s.set_displacements(&u).unwrap();
+    let strain_energy = p * p / (2.0 * e_oed) * width * length;
+    let total_mass: f64 = s.masses().iter().sum();
+    let dt = s.stable_time_step();
+    let mut e0 = None;
+    let mut drift: f64 = 0.0;
+    let mut separation = None;
+    while s.time() < t_release + 2.0 * length / c {
+        let pressed = s.time() + dt <= t_release;
+        s.step(dt).unwrap();
+        let e = s.energies();
+        let e0 = *e0.get_or_insert(e.total());
+        drift = drift.max((e.total() - e0).abs() / strain_energy);
+        let reaction: f64 = base.iter().map(|&n| s.reaction_forces()[n].y).sum();
+        assert!(base.iter().all(|&n| s.displacements()[n].y >= 0.0));
+        if pressed {
+            assert!(base.iter().all(|&n| s.displacements()[n].y == 0.0));
+            assert!(
+                (reaction - p * width).abs() < 1e-9 * p * width,
+                "reaction {reaction} N/m vs the load {} N/m",
+                p * width
+            );
+        } else if separation.is_none() && base.iter().all(|&n| s.displacements()[n].y > 0.0) {
+            separation = Some(s.time() - t_release);
+        }
+    }
+    let momentum: f64 = s
+        .velocities()
+        .iter()
+        .zip(s.masses())
+        .map(|(v, m)| v.y * m)
+        .sum();
+    let v_rigid = momentum / total_mass;
+    let expected = p / (rho * c);
+    let err_v = (v_rigid - expected).abs() / expected;
+    let t_sep = separation.expect("the column must leave the support");
+    let err_t = (t_sep - length / c).abs() / (length / c);
+    let reaction: f64 = base.iter().map(|&n| s.reaction_forces()[n].y).sum();
+    println!(
+        "support release, {n} elements: rigid velocity {v_rigid:.5e} m/s vs p/(rho c) = {expected:.5e} (error {err_v:.2e}); separation after {t_sep:.4e} s vs L/c = {:.4e} s (error {err_t:.2e}); energy balance error {drift:.2e} of the strain energy",
+        length / c
+    );
+    assert_eq!(reaction, 0.0, "the column has left the support");
+    (err_v, err_t, drift)
+}
+
+#[test]
+fn block_pressed_onto_a_support_and_released() {
+    let mut prev: Option<(f64, f64, f64)> = None;
+    for n in [20, 40, 80, 160] {
+        let r = pressed_column(n);
+        assert!(r.2 < 1e-12, "energy balance error {:e}", r.2);
+        if let Some(q) = prev {
+            let (ratio_v, ratio_t) = (q.0 / r.0, q.1 / r.1);
+            println!(
+                "  ratios to the coarser mesh: velocity error {ratio_v:.2}, separation error {ratio_t:.2} (h^(2/3): 1.59)"
+            );
+            assert!(
+                (1.45..1.8).contains(&ratio_v),
+                "velocity error ratio {ratio_v}"
+            );
+            assert!(
+                (1.45..2.0).contains(&ratio_t),
+                "separation error ratio {ratio_t}"
+            );
+        }
+        prev = Some(r);
+    }
+    let finest = prev.unwrap();
+    assert!(finest.0 < 0.01, "rigid velocity error {:e}", finest.0);
+    assert!(finest.1 < 0.02, "separation time error {:e}", finest.1);
+}
