@@ -116,16 +116,18 @@ pub struct CoupledStepInfo {
 /// Particles (`sph::Simulation`), elements (`fem::FeSolver`) and the penalty contact between
 /// them, advanced together with one time step; optional gap-dependent porous media.
 pub struct CoupledSimulation<const D: usize> {
-    sph: Simulation<D>,
-    fem: FeSolver<D>,
-    fem_model: FeModel<D>,
+    pub(crate) sph: Simulation<D>,
+    pub(crate) fem: FeSolver<D>,
+    pub(crate) fem_model: FeModel<D>,
     contact: PenaltyContact<D>,
     settings: CoupledSettings,
-    gap: Option<GapPorousMedium<D>>,
+    pub(crate) gap: Option<GapPorousMedium<D>>,
+    /// FE node positions of the last gap refresh (empty without gap media), m.
+    pub(crate) gap_positions: Vec<SVector<f64, D>>,
     /// The SPH configuration's porous medium before any gap binding (the gap media's fallback).
     base_porous: Option<Arc<dyn PorousMedium<D>>>,
-    previous_dt: f64,
-    step: u64,
+    pub(crate) previous_dt: f64,
+    pub(crate) step: u64,
     /// Work arrays: slave indices and their positions, velocities and masses.
     slave_index: Vec<usize>,
     slave_position: Vec<SVector<f64, D>>,
@@ -166,6 +168,7 @@ impl<const D: usize> CoupledSimulation<D> {
             contact,
             settings,
             gap: None,
+            gap_positions: Vec::new(),
             base_porous,
             previous_dt: 0.0,
             step: 0,
@@ -187,6 +190,7 @@ impl<const D: usize> CoupledSimulation<D> {
                 self.fem.positions(),
             )?,
         };
+        self.gap_positions = self.fem.positions().to_vec();
         self.install_gap(medium);
         Ok(())
     }
@@ -315,17 +319,12 @@ impl<const D: usize> CoupledSimulation<D> {
         Ok(())
     }
 
-    /// One FE step of `dt` with the contact node forces scaled so that their impulse uses the
-    /// SPH kick `kick` (see the crate docs); checks finiteness and the runaway speed.
-    fn fem_step(
-        &mut self,
-        node_forces: &[SVector<f64, D>],
-        dt: f64,
-        kick: f64,
-    ) -> Result<(), String> {
-        let scale = kick / dt;
+    /// One FE step of `dt` with the contact node forces (the FE kick, like the SPH one, spans
+    /// `(dt_prev + dt) / 2`: both sides receive the same impulse); checks finiteness and the
+    /// runaway speed.
+    fn fem_step(&mut self, node_forces: &[SVector<f64, D>], dt: f64) -> Result<(), String> {
         for (f, g) in self.fem.external_force_mut().iter_mut().zip(node_forces) {
-            *f += g * scale;
+            *f += g;
         }
         self.fem.step(dt).map_err(|e| e.to_string())?;
         let limit = self
@@ -358,6 +357,8 @@ impl<const D: usize> CoupledSimulation<D> {
                 let fresh = g
                     .resampled(self.fem.positions())
                     .map_err(|e| self.unstable(Side::Gap, e.to_string()))?;
+                self.gap_positions.clear();
+                self.gap_positions.extend_from_slice(self.fem.positions());
                 self.install_gap(fresh);
             }
             _ => self.sample_porosity(),
@@ -423,8 +424,7 @@ impl<const D: usize> CoupledSimulation<D> {
         // 4. FE step (central difference) with the contact node forces, state kept
         let saved = fem::state::snapshot(&self.fem);
         let t1 = Instant::now();
-        let kick = 0.5 * (self.previous_dt + dt);
-        if let Err(reason) = self.fem_step(&contact.node_forces, dt, kick) {
+        if let Err(reason) = self.fem_step(&contact.node_forces, dt) {
             self.restore_fem(&saved)?;
             return Err(self.unstable(Side::Fem, reason));
         }
@@ -453,8 +453,7 @@ impl<const D: usize> CoupledSimulation<D> {
         if info.dt != dt {
             let t3 = Instant::now();
             self.restore_fem(&saved)?;
-            let kick = 0.5 * (self.previous_dt + info.dt);
-            if let Err(reason) = self.fem_step(&contact.node_forces, info.dt, kick) {
+            if let Err(reason) = self.fem_step(&contact.node_forces, info.dt) {
                 self.restore_fem(&saved)?;
                 return Err(self.unstable(
                     Side::Fem,

@@ -14,6 +14,9 @@
 //! sim.step() -> Result<CoupledStepInfo, CoupledError>
 //! sim.sph() / sim.sph_mut() / sim.fem() / sim.contact() / sim.gap_medium()
 //! sim.time() / sim.step_count() / sim.last_dt() / sim.momentum()
+//! sim.state() -> CoupledState<D>;  sim.restore(state: CoupledState<D>) -> Result<(), CoupledError>
+//! CoupledState { sph: SimulationState<D>, fem: FeState<D>, step, previous_dt, gap_positions }
+//!     .to_sections() -> Vec<(String, sph::StateSection)>;  CoupledState::from_sections(&[..])
 //! CoupledSettings { slaves: SlaveParticles, contact_safety, max_dt, gap_refresh_interval,
 //!                   max_node_speed }                       (Default: Fluid, 0.9, None, 1, None)
 //! CoupledStepInfo { step, time, dt, dt_sph, dt_fem, dt_contact, contact_pairs,
@@ -43,11 +46,11 @@
 //! 3. `dt = min(dt_sph, dt_fem, dt_contact, max_dt)`: `dt_sph = Simulation::stable_time_step`,
 //!    `dt_fem = FeSolver::stable_time_step`, `dt_contact = contact_safety * min(particle side,
 //!    node side of the current contacts)`.
-//! 4. FE step of `dt` (the FE state is snapshotted first) with the contact node forces. The SPH
-//!    leapfrog kicks with `dt^n = (dt^(n-1/2) + dt^(n+1/2)) / 2` (`dt/2` at the first step), the
-//!    FE central difference of this crate's `fem` with the new `dt`; the node forces are
-//!    therefore scaled by `dt^n / dt` so that both sides receive the same contact impulse
-//!    `F dt^n` and the total momentum is conserved to round-off.
+//! 4. FE step of `dt` (the FE state is snapshotted first) with the contact node forces. Both
+//!    the SPH leapfrog and the FE central difference kick with `dt^n = (dt^(n-1/2) +
+//!    dt^(n+1/2)) / 2` (`dt/2` at the first step), so both sides receive the same contact
+//!    impulse `F dt^n` and the total momentum is conserved to round-off; the FE scheme is
+//!    second order for the step that varies from step to step.
 //! 5. SPH step with the contact particle forces (`Simulation::external_force_mut`) and
 //!    `Simulation::step_with_limit(dt)`: the momentum kick (eq 24, drag implicit), continuity
 //!    and positions. Should the SPH side choose a shorter step than predicted (its stable step
@@ -75,6 +78,7 @@
 mod driver;
 mod error;
 pub mod gap;
+pub mod restart;
 
 pub use driver::{CoupledSettings, CoupledSimulation, CoupledStepInfo, SlaveParticles};
 pub use error::{CoupledError, Side};
@@ -82,6 +86,7 @@ pub use gap::{
     Anisotropy, GapBinding, GapLaw, GapPorousMedium, GapRegion, MouldWall, PermeabilityLaw,
     MIN_POROSITY,
 };
+pub use restart::CoupledState;
 
 /// 2D coupled simulation (plane strain FE, per metre of thickness).
 pub type CoupledSimulation2 = CoupledSimulation<2>;
