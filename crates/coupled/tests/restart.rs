@@ -109,6 +109,7 @@ fn fingerprint(sim: &CoupledSimulation<2>) -> Vec<Vec<[u64; 2]>> {
 #[test]
 fn a_split_run_continues_bitwise() {
     let (total, split) = (120, 47);
+    assert!(split < total);
     let mut whole = scene(true);
     let mut dts = Vec::new();
     let mut pairs = 0;
@@ -133,9 +134,9 @@ fn a_split_run_continues_bitwise() {
     let mut second = scene(true);
     second.restore(state.clone()).unwrap();
     assert_eq!(second.step_count(), split as u64);
-    for k in split..total {
+    for (k, dt) in dts.iter().enumerate().skip(split) {
         let info = second.step().unwrap();
-        assert_eq!(info.dt.to_bits(), dts[k], "dt of step {k}");
+        assert_eq!(info.dt.to_bits(), *dt, "dt of step {k}");
     }
     assert_eq!(fingerprint(&second), fingerprint(&whole));
     let x = Vector2::new(0.043, 0.025);
