@@ -260,6 +260,15 @@ impl<const D: usize> FeSolver<D> {
                 if existing == kind && matches!(kind, Dof::Fixed | Dof::Support(_)) {
                     continue;
                 }
+                // a fixed component satisfies any support on it
+                match (existing, kind) {
+                    (Dof::Fixed, Dof::Support(_)) => continue,
+                    (Dof::Support(_), Dof::Fixed) => {
+                        dofs[n][c.component] = Dof::Fixed;
+                        continue;
+                    }
+                    _ => {}
+                }
                 if existing != Dof::Free {
                     return Err(FemError::ConflictingConstraint {
                         node: n,

@@ -572,3 +572,41 @@ fn block_pressed_onto_a_support_and_released() {
     assert!(finest.0 < 0.01, "rigid velocity error {:e}", finest.0);
     assert!(finest.1 < 0.02, "separation time error {:e}", finest.1);
 }
+
+/// Support inputs: a direction other than +1 / -1 and two opposite supports on one component
+/// are refused; a support on a fixed component (a corner node) is absorbed by the fixing.
+#[test]
+fn support_inputs_are_checked() {
+    let mesh = Mesh::<2>::block([0.0; 2], [1.0, 1.0], [2, 2]).unwrap();
+    let build = |f: &dyn Fn(&mut FeModel<2>)| {
+        let mut model = FeModel::new(mesh.clone());
+        model.add_part("all", steel::<2>()).unwrap();
+        f(&mut model);
+        FeSolver::new(model).map(|_| ())
+    };
+    assert!(matches!(
+        build(&|m| m.support("ymin", 1, 0.5).unwrap()),
+        Err(FemError::InvalidParameter {
+            what: "support direction",
+            ..
+        })
+    ));
+    assert!(matches!(
+        build(&|m| {
+            m.support("ymin", 1, 1.0).unwrap();
+            m.support("xmin", 1, -1.0).unwrap();
+        }),
+        Err(FemError::ConflictingConstraint { component: 1, .. })
+    ));
+    assert!(build(&|m| {
+        m.support("ymin", 1, 1.0).unwrap();
+        m.fix("xmin", &[0, 1]).unwrap();
+        m.support("ymin", 1, 1.0).unwrap();
+    })
+    .is_ok());
+    let mut model = FeModel::new(mesh.clone());
+    assert!(matches!(
+        model.support("ymin", 2, 1.0),
+        Err(FemError::BadComponent { .. })
+    ));
+}
