@@ -265,6 +265,10 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
                 for c in components {
                     // The face may move into the body: against its outward normal.
                     let direction = if normal[c] > 0.0 { -1.0 } else { 1.0 };
+                    // a native unilateral constraint of the FE step (fem::Motion::Support)
+                    model
+                        .support(&b.face, c, direction)
+                        .map_err(|e| fem_err(d, &bkey, e))?;
                     supports.push(SupportSpec {
                         face: b.face.clone(),
                         nodes: nodes.clone(),
@@ -537,11 +541,9 @@ pub struct CoupledRun {
 }
 
 impl CoupledRun {
-    /// One coupled step, then the supports.
+    /// One coupled step (the supports are constraints of the FE model, enforced in its step).
     pub fn step(&mut self) -> Result<coupled::CoupledStepInfo, String> {
-        let info = self.sim.step().map_err(|e| e.to_string())?;
-        SupportSpec::enforce(&self.supports, self.sim.fem_mut()).map_err(|e| e.to_string())?;
-        Ok(info)
+        self.sim.step().map_err(|e| e.to_string())
     }
 }
 

@@ -44,10 +44,9 @@ pub fn main(
         }
         Scene::Sph2(s) => run_sph(s, &loaded, out, restart.as_deref(), &interrupt),
         Scene::Sph3(s) => run_sph(s, &loaded, out, restart.as_deref(), &interrupt),
-        Scene::Coupled(_) if restart.is_some() => Err(anyhow::anyhow!(
-            "--restart: coupled SPH-FE runs do not write restart files in this version (SPH and Darcy runs do); a coupled run stops cleanly on SIGINT/SIGTERM but restarts from t = 0"
-        )),
-        Scene::Coupled(s) => crate::run_coupled::run_coupled(*s, &loaded, out, &interrupt),
+        Scene::Coupled(s) => {
+            crate::run_coupled::run_coupled(*s, &loaded, out, restart.as_deref(), &interrupt)
+        }
     };
     match result {
         Ok(dir) => {

@@ -4,10 +4,19 @@
 //! with its displacement and stress), `history.csv`, `inlet_pressure.png` with the 1D model of
 //! the case overlaid, `core_displacement.png`, `gap_profile.png`, the fill-time map and
 //! `summary.json` with the comparison numbers.
+//!
+//! Restart files (`checkpoint.bin`, kind `coupled`) are written at the SPH runs' cadences
+//! (`output.checkpoint_interval` in simulated time, `output.checkpoint_wall_interval` in wall
+//! time), on SIGINT/SIGTERM and at the end: the coupled state (`coupled::CoupledState`: SPH,
+//! FE, contact-free driver state, gap-refresh positions) and this driver's cadences, counters,
+//! pressure-probe mean and fill times. `--restart` continues from it to the same outputs, byte
+//! for byte, as an uninterrupted run.
 
 use crate::run::{plot_particles, Filling};
 use case::coupled_scene::CoupledScene;
+use output::checkpoint::{Checkpoint, CheckpointWriter, SectionData};
 use output::vtk::{Cell, CellType, Field, PvdSeries};
+use sph::StateSection;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -27,6 +36,206 @@ pub const COUPLED_HISTORY_COLUMNS: [&str; 13] = [
     "fluid_particles",
     "kinetic_energy_J",
 ];
+
+/// Solver kind recorded in coupled restart files.
+const COUPLED_CHECKPOINT_KIND: &str = "coupled";
+
+/// What the last step reported that a history row shows.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct LastStep {
+    dt: f64,
+    dt_sph: f64,
+    dt_fem: f64,
+    dt_contact: f64,
+    contact_pairs: f64,
+    max_penetration: f64,
+}
+
+impl LastStep {
+    fn of(i: &coupled::CoupledStepInfo) -> Self {
+        LastStep {
+            dt: i.dt,
+            dt_sph: i.dt_sph,
+            dt_fem: i.dt_fem,
+            dt_contact: i.dt_contact,
+            contact_pairs: i.contact_pairs as f64,
+            max_penetration: i.max_penetration,
+        }
+    }
+}
+
+/// What the coupled run's driver carries from step to step besides the simulation (stored in
+/// the `driver.*` sections of a restart file).
+#[derive(Debug, Clone, PartialEq)]
+struct DriverState {
+    /// Index of the next regular frame.
+    frame: usize,
+    /// Simulated times of the next regular frame and history row, s.
+    next_frame: f64,
+    next_history: f64,
+    /// Step and simulated time (s) of the last regular history row and frame.
+    recorded_step: u64,
+    recorded_time: f64,
+    framed_step: u64,
+    framed_time: f64,
+    /// Simulated time of the next checkpoint, s (NaN: no simulated-time cadence).
+    next_checkpoint: f64,
+    /// Times the fill reached `FILLED` and 1, s.
+    filled_99: Option<f64>,
+    filled_at: Option<f64>,
+    /// Wall seconds of contact, SPH, FE and gap work so far.
+    seconds: [f64; 4],
+    /// The last step's report (None before the first step).
+    last_info: Option<LastStep>,
+}
+
+const DRIVER_COUNTS: &str = "driver.counts";
+const DRIVER_TIMES: &str = "driver.times";
+const DRIVER_FILL_TIME: &str = "driver.fill_time";
+const DRIVER_TIMES_LEN: usize = 19;
+
+fn nan_none(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+fn none_nan(v: f64) -> Option<f64> {
+    (!v.is_nan()).then_some(v)
+}
+
+impl DriverState {
+    fn sections(
+        &self,
+        mean: &PressureMean,
+        fill_times: Option<&[f64]>,
+    ) -> Vec<(String, SectionData)> {
+        let l = self.last_info.unwrap_or_default();
+        let mut times = vec![
+            self.next_frame,
+            self.next_history,
+            self.recorded_time,
+            self.framed_time,
+            self.next_checkpoint,
+            nan_none(self.filled_99),
+            nan_none(self.filled_at),
+            mean.sum,
+            mean.time,
+        ];
+        times.extend(self.seconds);
+        times.extend([
+            l.dt,
+            l.dt_sph,
+            l.dt_fem,
+            l.dt_contact,
+            l.contact_pairs,
+            l.max_penetration,
+        ]);
+        debug_assert_eq!(times.len(), DRIVER_TIMES_LEN);
+        let mut v = vec![
+            (
+                DRIVER_COUNTS.to_string(),
+                SectionData::U64(vec![
+                    self.frame as u64,
+                    self.recorded_step,
+                    self.framed_step,
+                    u64::from(self.last_info.is_some()),
+                ]),
+            ),
+            (DRIVER_TIMES.to_string(), SectionData::F64(times)),
+        ];
+        if let Some(t) = fill_times {
+            v.push((DRIVER_FILL_TIME.to_string(), SectionData::F64(t.to_vec())));
+        }
+        v
+    }
+
+    /// Reads the driver sections of `c` (`fill_nodes`: the fill tracker's node count of a
+    /// filling run, whose fill times are returned).
+    fn from_checkpoint(
+        c: &Checkpoint,
+        fill_nodes: Option<usize>,
+    ) -> anyhow::Result<(DriverState, PressureMean, Option<Vec<f64>>)> {
+        let n = c.u64s_exact(DRIVER_COUNTS, 4)?;
+        let t = c.f64s_exact(DRIVER_TIMES, DRIVER_TIMES_LEN)?;
+        if n[3] > 1 || n[0] == 0 {
+            anyhow::bail!(
+                "{}: checkpoint section `{DRIVER_COUNTS}` is {n:?}, expected [frame >= 1, step, step, 0 or 1]",
+                c.path().display()
+            );
+        }
+        let fill = match fill_nodes {
+            Some(nodes) => Some(c.f64s_exact(DRIVER_FILL_TIME, nodes)?.to_vec()),
+            None => None,
+        };
+        let state = DriverState {
+            frame: usize::try_from(n[0])?,
+            next_frame: t[0],
+            next_history: t[1],
+            recorded_step: n[1],
+            recorded_time: t[2],
+            framed_step: n[2],
+            framed_time: t[3],
+            next_checkpoint: t[4],
+            filled_99: none_nan(t[5]),
+            filled_at: none_nan(t[6]),
+            seconds: [t[9], t[10], t[11], t[12]],
+            last_info: (n[3] == 1).then_some(LastStep {
+                dt: t[13],
+                dt_sph: t[14],
+                dt_fem: t[15],
+                dt_contact: t[16],
+                contact_pairs: t[17],
+                max_penetration: t[18],
+            }),
+        };
+        let mean = PressureMean {
+            sum: t[7],
+            time: t[8],
+        };
+        Ok((state, mean, fill))
+    }
+}
+
+/// The simulation sections of a checkpoint (the driver's are ignored by the state).
+fn state_sections(c: &Checkpoint) -> Vec<(String, StateSection)> {
+    c.section_names()
+        .into_iter()
+        .filter_map(|name| match c.section(name).ok()? {
+            SectionData::F64(v) => Some((name.to_string(), StateSection::F64(v.clone()))),
+            SectionData::U64(v) => Some((name.to_string(), StateSection::U64(v.clone()))),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Writes `dir/checkpoint.bin` (atomically): the coupled state, the driver state and, for
+/// filling runs, the fill times.
+fn write_coupled_checkpoint(
+    dir: &Path,
+    deck: &case::LoadedDeck,
+    sim: &coupled::CoupledSimulation<2>,
+    st: &DriverState,
+    mean: &PressureMean,
+    filling: &Option<Filling<2>>,
+) -> anyhow::Result<()> {
+    let mut w = CheckpointWriter::new(
+        COUPLED_CHECKPOINT_KIND,
+        deck.hash(),
+        sim.time(),
+        sim.step_count(),
+    );
+    for (name, sec) in sim.state().to_sections() {
+        w = match sec {
+            StateSection::F64(v) => w.section(&name, SectionData::F64(v)),
+            StateSection::U64(v) => w.section(&name, SectionData::U64(v)),
+        };
+    }
+    let fill = filling.as_ref().map(|f| f.tracker.fill_times());
+    for (name, data) in st.sections(mean, fill) {
+        w = w.section(&name, data);
+    }
+    w.write_atomic(dir.join(crate::run_darcy::CHECKPOINT_FILE))?;
+    Ok(())
+}
 
 /// Simpson panels per smooth piece of the model's integrals (converged far below plot accuracy).
 const MODEL_PANELS: usize = 64;
@@ -103,7 +312,7 @@ fn write_frames(
 
 /// Time-weighted mean of the inlet pressure since the last history row (the probe's pressure
 /// carries the acoustic and particle-entry noise of a weakly compressible fill).
-#[derive(Default)]
+#[derive(Debug, Default, Clone, PartialEq)]
 struct PressureMean {
     sum: f64,
     time: f64,
@@ -161,6 +370,7 @@ pub fn run_coupled(
     mut scene: CoupledScene,
     deck: &case::LoadedDeck,
     out: Option<PathBuf>,
+    restart: Option<&Path>,
     interrupt: &crate::interrupt::Interrupt,
 ) -> anyhow::Result<PathBuf> {
     let dir = out.unwrap_or(scene.sph.output.dir.clone());
@@ -186,47 +396,86 @@ pub fn run_coupled(
         None => None,
     };
     let mut run = scene.simulation().map_err(|e| anyhow::anyhow!(e))?;
-    let mut history =
-        output::history::HistoryWriter::create(dir.join("history.csv"), &COUPLED_HISTORY_COLUMNS)?;
-    let mut pvd = PvdSeries::new(&dir, "case")?;
-    let mut frame = 0usize;
-    write_frames(&dir, &mut pvd, frame, 0.0, &run.sim)?;
-    frame += 1;
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut record = |sim: &coupled::CoupledSimulation<2>,
-                      mean_pressure: &mut PressureMean,
-                      filling: &Option<Filling<2>>,
-                      info: Option<&coupled::CoupledStepInfo>,
-                      rows: &mut Vec<Vec<f64>>|
+    let history_path = dir.join("history.csv");
+    let (mut history, mut pvd, mut rows, mut st, mut mean) = match restart {
+        Some(path) => {
+            let ckpt = Checkpoint::read(path, COUPLED_CHECKPOINT_KIND, deck.hash())?;
+            let state = coupled::CoupledState::<2>::from_sections(&state_sections(&ckpt))
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            run.sim
+                .restore(state)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let nodes = filling.as_ref().map(|f| f.tracker.fill_times().len());
+            let (st, mean, fill) = DriverState::from_checkpoint(&ckpt, nodes)?;
+            if let (Some(f), Some(times)) = (filling.as_mut(), fill) {
+                f.tracker
+                    .restore_fill_times(&times)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            }
+            // Continue the series: rows and frames after the checkpoint's last regular ones
+            // (e.g. those written at the interruption) are dropped.
+            let history = output::history::HistoryWriter::resume(
+                &history_path,
+                &COUPLED_HISTORY_COLUMNS,
+                st.recorded_time,
+            )?;
+            let (_, rows) = output::history::read_history(&history_path)?;
+            let pvd = PvdSeries::resume(&dir, "case", st.framed_time)?;
+            eprintln!(
+                "restarting from {} at t = {} s, step {}",
+                path.display(),
+                run.sim.time(),
+                run.sim.step_count()
+            );
+            (history, pvd, rows, st, mean)
+        }
+        None => {
+            let history =
+                output::history::HistoryWriter::create(&history_path, &COUPLED_HISTORY_COLUMNS)?;
+            let mut pvd = PvdSeries::new(&dir, "case")?;
+            write_frames(&dir, &mut pvd, 0, 0.0, &run.sim)?;
+            let st = DriverState {
+                frame: 1,
+                next_frame: frame_interval,
+                next_history: history_interval,
+                recorded_step: 0,
+                recorded_time: 0.0,
+                framed_step: 0,
+                framed_time: 0.0,
+                next_checkpoint: scene.sph.output.checkpoint_interval.unwrap_or(f64::NAN),
+                filled_99: None,
+                filled_at: None,
+                seconds: [0.0; 4],
+                last_info: None,
+            };
+            (history, pvd, Vec::new(), st, PressureMean::default())
+        }
+    };
+    let record = |history: &mut output::history::HistoryWriter,
+                  sim: &coupled::CoupledSimulation<2>,
+                  mean_pressure: &mut PressureMean,
+                  filling: &Option<Filling<2>>,
+                  info: Option<&LastStep>,
+                  rows: &mut Vec<Vec<f64>>|
      -> anyhow::Result<()> {
         let d = sim.sph().diagnostics();
         let p_in = mean_pressure.take().unwrap_or(f64::NAN);
         let filled = filling
             .as_ref()
             .map_or(f64::NAN, |f| f.tracker.total_filled_fraction());
-        let (dt, dts, dtf, dtc, pairs, pen) = match info {
-            Some(i) => (
-                i.dt,
-                i.dt_sph,
-                i.dt_fem,
-                i.dt_contact,
-                i.contact_pairs as f64,
-                i.max_penetration,
-            ),
-            None => (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        };
+        let i = info.copied().unwrap_or_default();
         let row = vec![
             sim.time(),
             sim.step_count() as f64,
-            dt,
-            dts,
-            dtf,
-            dtc,
+            i.dt,
+            i.dt_sph,
+            i.dt_fem,
+            i.dt_contact,
             p_in,
             max_displacement(sim.fem()),
             filled,
-            pairs,
-            pen,
+            i.contact_pairs,
+            i.max_penetration,
             d.fluid_particles as f64,
             d.kinetic_energy,
         ];
@@ -234,79 +483,124 @@ pub fn run_coupled(
         rows.push(row);
         Ok(())
     };
-    let mut mean = PressureMean::default();
-    record(&run.sim, &mut mean, &filling, None, &mut rows)?;
-    let mut next_frame = frame_interval;
-    let mut next_history = history_interval;
+    if restart.is_none() {
+        record(&mut history, &run.sim, &mut mean, &filling, None, &mut rows)?;
+    }
     let mut progress = output::progress::Progress::new(end_time, &name);
     let mut failure: Option<String> = None;
-    let mut filled_at: Option<f64> = None;
-    let mut filled_99: Option<f64> = None;
-    let mut last_info: Option<coupled::CoupledStepInfo> = None;
-    let (mut recorded_step, mut framed_step) = (0u64, 0u64);
-    let mut seconds = [0.0f64; 4];
-    while run.sim.time() < end_time * (1.0 - 1e-12) {
-        match run.step() {
-            Ok(info) => {
-                seconds[0] += info.seconds_contact;
-                seconds[1] += info.seconds_sph;
-                seconds[2] += info.seconds_fem;
-                seconds[3] += info.seconds_gap;
-                if let Some(f) = &mut filling {
-                    f.tracker.update(info.time, &run.sim.sph().particles);
-                }
-                if let Some(p) =
-                    verify::sandwich_cases::band_pressure(&run.sim.sph().particles, x_lo, x_hi)
-                {
-                    mean.add(p, info.dt);
-                }
-                if info.time >= next_history {
-                    record(&run.sim, &mut mean, &filling, Some(&info), &mut rows)?;
-                    recorded_step = info.step;
-                    next_history += history_interval;
-                }
-                if info.time >= next_frame {
-                    write_frames(&dir, &mut pvd, frame, info.time, &run.sim)?;
-                    frame += 1;
-                    framed_step = info.step;
-                    next_frame += frame_interval;
-                }
-                progress.update(info.time, info.step);
-                last_info = Some(info);
-                if interrupt.requested() {
-                    failure = Some(format!(
-                        "interrupted by a signal at step {} (t = {} s); outputs up to this step are written",
-                        info.step, info.time
-                    ));
-                    break;
-                }
-                if let Some(f) = &filling {
-                    if filled_99.is_none()
-                        && f.tracker.total_filled_fraction() >= verify::sandwich_cases::FILLED
-                    {
-                        filled_99 = Some(info.time);
-                    }
-                    if f.tracker.total_filled_fraction() >= 1.0 {
-                        filled_at = Some(info.time);
-                        break;
-                    }
-                }
-            }
+    let mut interrupted = false;
+    let first_step = run.sim.step_count();
+    let mut last_checkpoint_wall = Instant::now();
+    while run.sim.time() < end_time * (1.0 - 1e-12) && st.filled_at.is_none() {
+        let info = match run.step() {
+            Ok(info) => info,
             Err(e) => {
                 failure = Some(e);
                 break;
             }
+        };
+        st.seconds[0] += info.seconds_contact;
+        st.seconds[1] += info.seconds_sph;
+        st.seconds[2] += info.seconds_fem;
+        st.seconds[3] += info.seconds_gap;
+        st.last_info = Some(LastStep::of(&info));
+        if let Some(f) = &mut filling {
+            f.tracker.update(info.time, &run.sim.sph().particles);
+        }
+        if let Some(p) = verify::sandwich_cases::band_pressure(&run.sim.sph().particles, x_lo, x_hi)
+        {
+            mean.add(p, info.dt);
+        }
+        if info.time >= st.next_history {
+            record(
+                &mut history,
+                &run.sim,
+                &mut mean,
+                &filling,
+                st.last_info.as_ref(),
+                &mut rows,
+            )?;
+            st.recorded_step = info.step;
+            st.recorded_time = info.time;
+            st.next_history += history_interval;
+        }
+        if info.time >= st.next_frame {
+            write_frames(&dir, &mut pvd, st.frame, info.time, &run.sim)?;
+            st.frame += 1;
+            st.framed_step = info.step;
+            st.framed_time = info.time;
+            st.next_frame += frame_interval;
+        }
+        progress.update(info.time, info.step);
+        if let Some(f) = &filling {
+            if st.filled_99.is_none()
+                && f.tracker.total_filled_fraction() >= verify::sandwich_cases::FILLED
+            {
+                st.filled_99 = Some(info.time);
+            }
+            if f.tracker.total_filled_fraction() >= 1.0 {
+                st.filled_at = Some(info.time);
+            }
+        }
+        // read once: a signal arriving now is acted on at the next step, after its checkpoint
+        let stop = interrupt.requested();
+        let due_sim = info.time >= st.next_checkpoint;
+        let due_wall = last_checkpoint_wall.elapsed().as_secs_f64()
+            >= scene.sph.output.checkpoint_wall_interval;
+        if due_sim || due_wall || stop {
+            if let Some(c) = scene.sph.output.checkpoint_interval {
+                while st.next_checkpoint <= info.time {
+                    st.next_checkpoint += c;
+                }
+            }
+            history.sync()?;
+            write_coupled_checkpoint(&dir, deck, &run.sim, &st, &mean, &filling)?;
+            last_checkpoint_wall = Instant::now();
+        }
+        if stop {
+            interrupted = true;
+            failure = Some(format!(
+                "interrupted by a signal at step {} (t = {} s); outputs up to this step are written",
+                info.step, info.time
+            ));
+            break;
         }
     }
     progress.finish();
-    if recorded_step != run.sim.step_count() {
-        record(&run.sim, &mut mean, &filling, last_info.as_ref(), &mut rows)?;
+    // The end state (completed, failed or interrupted) closes the series; a restart from the
+    // interruption's checkpoint drops the extra row and frame again.
+    let mut frame = st.frame - 1;
+    if st.recorded_step != run.sim.step_count() {
+        record(
+            &mut history,
+            &run.sim,
+            &mut mean,
+            &filling,
+            st.last_info.as_ref(),
+            &mut rows,
+        )?;
+        if !interrupted {
+            st.recorded_step = run.sim.step_count();
+            st.recorded_time = run.sim.time();
+        }
     }
-    if framed_step != run.sim.step_count() {
-        write_frames(&dir, &mut pvd, frame, run.sim.time(), &run.sim)?;
-    } else {
-        frame -= 1;
+    if st.framed_step != run.sim.step_count() {
+        write_frames(&dir, &mut pvd, st.frame, run.sim.time(), &run.sim)?;
+        frame = st.frame;
+        if !interrupted {
+            st.frame += 1;
+            st.framed_step = run.sim.step_count();
+            st.framed_time = run.sim.time();
+        }
     }
+    if !interrupted {
+        history.sync()?;
+        write_coupled_checkpoint(&dir, deck, &run.sim, &st, &mean, &filling)?;
+    }
+    drop(history);
+    let seconds = st.seconds;
+    let filled_99 = st.filled_99;
+    let filled_at = st.filled_at;
     let wall = started.elapsed().as_secs_f64();
     // Plots and the comparison with the 1D model.
     // The pressure column holds interval means: compare at the intervals' mid-times.
@@ -492,7 +786,8 @@ pub fn run_coupled(
         "end_time_s": end_time,
         "steps": steps,
         "wall_time_s": wall,
-        "steps_per_second": steps as f64 / wall.max(1e-9),
+        "steps_per_second": (steps - first_step) as f64 / wall.max(1e-9),
+        "restarted_from": restart.map(|p| p.display().to_string()),
         "particles": run.sim.sph().particles.len(),
         "elements": fem.mesh().n_elements(),
         "nodes": fem.mesh().n_nodes(),
@@ -511,12 +806,20 @@ pub fn run_coupled(
         "{name}: {steps} coupled steps, t = {:.6} s, wall {:.1} s ({:.1} steps/s), {} frames; {} elements, core max displacement {:.4e} m",
         run.sim.time(),
         wall,
-        steps as f64 / wall.max(1e-9),
+        (steps - first_step) as f64 / wall.max(1e-9),
         frame + 1,
         fem.mesh().n_elements(),
         max_displacement(fem)
     );
     drop(lock);
+    if interrupted {
+        return Err(anyhow::anyhow!(
+            "interrupted at t = {} s (step {steps}); outputs up to this step are written; continue with `resinflow run {} --restart {}` (with the same --set overrides)",
+            run.sim.time(),
+            deck.file.display(),
+            dir.join(crate::run_darcy::CHECKPOINT_FILE).display()
+        ));
+    }
     match failure {
         Some(f) => Err(anyhow::anyhow!(
             "{f}; the last state is frame {frame} in {}",

@@ -1,0 +1,176 @@
+//! Coupled SPH-FE runs restart: a coarse sandwich run (paper 5.3 deck, `--set` overrides)
+//! stopped by SIGINT, and one killed with SIGKILL after a simulated-time checkpoint and
+//! restarted on one thread, continue with `--restart` to history.csv, case.pvd, every frame
+//! (particles and mesh) and the fill-time map identical byte for byte to an uninterrupted run.
+//! A checkpoint of another deck (other overrides) and one of another solver are refused.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+const DECK: &str = "paper_5_3_sandwich.toml";
+const SETS: [&str; 4] = [
+    "solver.dp=5e-4",
+    "case.end_time=0.006",
+    "output.frame_interval=0.001",
+    "output.checkpoint_interval=0.002",
+];
+
+fn run(sets: &[&str], out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_resinflow"));
+    c.arg("run").arg(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../cases")
+            .join(DECK),
+    );
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    c.arg("--out").arg(out);
+    c
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "resinflow-coupled-restart-{tag}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn history_rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("history.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+fn signal(pid: u32, sig: &str) {
+    let _ = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status();
+}
+
+/// Starts the run, waits until `ready(out)`, sends `sig`; returns stderr.
+fn stop_when(mut cmd: Command, out: &Path, ready: impl Fn(&Path) -> bool, sig: &str) -> String {
+    let _ = std::fs::remove_dir_all(out);
+    let mut child = cmd
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !ready(out) {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be stopped"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(120), "run too slow");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    signal(child.id(), sig);
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success(), "the run was not stopped by SIG{sig}");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_same_outputs(a: &Path, b: &Path) {
+    let mut files = vec![
+        "history.csv".to_string(),
+        "case.pvd".to_string(),
+        "fill_time_grid.json".to_string(),
+    ];
+    let mut frames: Vec<String> = std::fs::read_dir(a.join("frames"))
+        .unwrap()
+        .map(|e| format!("frames/{}", e.unwrap().file_name().to_string_lossy()))
+        .collect();
+    frames.sort();
+    assert!(frames.len() >= 10, "{} frame files", frames.len());
+    assert!(frames.iter().any(|f| f.contains("mesh_")));
+    files.extend(frames);
+    for f in &files {
+        let x = std::fs::read(a.join(f)).unwrap();
+        let y = std::fs::read(b.join(f)).unwrap_or_default();
+        assert!(
+            x == y,
+            "{f} differs between the uninterrupted run ({}) and the restarted one ({})",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+fn restart(mut cmd: Command, ckpt: &Path, threads: Option<&str>) -> String {
+    if let Some(t) = threads {
+        cmd.env("RAYON_NUM_THREADS", t);
+    }
+    let o = cmd.arg("--restart").arg(ckpt).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "restart failed: {err}");
+    assert!(err.contains("restarting from"), "{err}");
+    err
+}
+
+#[test]
+fn interrupted_coupled_runs_restart_to_the_same_result() {
+    let full = temp_dir("full");
+    let o = run(&SETS, &full).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(full.join("checkpoint.bin").is_file(), "a completed run leaves a checkpoint");
+    let rows = history_rows(&full);
+
+    // SIGINT a third of the way: checkpoint at the interruption.
+    let cut = temp_dir("int");
+    let err = stop_when(run(&SETS, &cut), &cut, |d| history_rows(d) >= rows / 3, "INT");
+    assert!(err.contains("interrupted at t ="), "{err}");
+    assert!(err.contains("--restart"), "{err}");
+    let summary = std::fs::read_to_string(cut.join("summary.json")).unwrap();
+    assert!(summary.contains("\"interrupted\""), "{summary}");
+    let ckpt = cut.join("checkpoint.bin");
+    restart(run(&SETS, &cut), &ckpt, None);
+    assert_same_outputs(&full, &cut);
+    let summary = std::fs::read_to_string(cut.join("summary.json")).unwrap();
+    assert!(summary.contains("\"completed\""), "{summary}");
+
+    // SIGKILL after the first simulated-time checkpoint (t = 0.002 s), restart on one thread.
+    let killed = temp_dir("kill");
+    let _ = stop_when(
+        run(&SETS, &killed),
+        &killed,
+        |d| d.join("checkpoint.bin").is_file() && history_rows(d) >= rows / 2,
+        "KILL",
+    );
+    restart(run(&SETS, &killed), &killed.join("checkpoint.bin"), Some("1"));
+    assert_same_outputs(&full, &killed);
+
+    // Refusals: another deck (other overrides), another solver's checkpoint.
+    let other = temp_dir("other");
+    let mut sets = SETS.to_vec();
+    sets.push("output.history_interval=0.0008");
+    let o = run(&sets, &other).arg("--restart").arg(&ckpt).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "accepted another deck's checkpoint");
+    assert!(err.contains("different deck"), "{err}");
+    let sph = temp_dir("sph");
+    let o = Command::new(env!("CARGO_BIN_EXE_resinflow"))
+        .arg("run")
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../cases/dam_break_2d.toml"))
+        .args(["--set", "solver.dp=0.02", "--set", "case.end_time=0.01"])
+        .arg("--out")
+        .arg(&sph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&SETS, &other)
+        .arg("--restart")
+        .arg(sph.join("checkpoint.bin"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "accepted an SPH checkpoint");
+    assert!(err.contains("checkpoint.bin"), "names the file: {err}");
+    println!("SPH checkpoint refused: {err}");
+    for d in [full, cut, killed, other, sph] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
