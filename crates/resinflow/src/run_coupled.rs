@@ -1,9 +1,9 @@
 //! `resinflow run` of a coupled deck (a `[mould]` with a `[[solid]]`): SPH filling, explicit FE
-//! and penalty contact in one loop (`coupled::CoupledSimulation`), supports enforced after every
-//! step. Writes one PVD series with two parts per frame (part 0: particles, part 1: the FE mesh
-//! with its displacement and stress), `history.csv`, `inlet_pressure.png` with the 1D model of
-//! the case overlaid, `core_displacement.png`, `gap_profile.png`, the fill-time map and
-//! `summary.json` with the comparison numbers.
+//! and penalty contact in one loop (`coupled::CoupledSimulation`), the `support` conditions
+//! constraints of the FE step. Writes one PVD series with two parts per frame (part 0:
+//! particles, part 1: the FE mesh with its displacement and stress), `history.csv`,
+//! `inlet_pressure.png` with the 1D model of the case overlaid, `core_displacement.png`,
+//! `gap_profile.png`, the fill-time map and `summary.json` with the comparison numbers.
 //!
 //! Restart files (`checkpoint.bin`, kind `coupled`) are written at the SPH runs' cadences
 //! (`output.checkpoint_interval` in simulated time, `output.checkpoint_wall_interval` in wall

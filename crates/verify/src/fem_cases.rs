@@ -1,6 +1,6 @@
 //! Verification cases of the `fem` crate: explicit one-point elements with Flanagan-Belytschko
 //! hourglass control against analytic solutions (patch test, cantilever, wave speed, energy
-//! balance, confined compression).
+//! balance, confined compression, variable time step, unilateral support).
 
 use fem::{FeModel, FeSolver, FemError, LinearElastic, Mesh, SolverControls, TimeCurve};
 use nalgebra::{SMatrix, SVector};
@@ -33,6 +33,16 @@ pub fn cases() -> Vec<Case> {
             name: "fem/confined_compression",
             description: "laterally confined block under top pressure and with initial stress, vs p L / E_oed",
             run: confined_compression,
+        },
+        Case {
+            name: "fem/variable_step",
+            description: "central difference with a step alternating 1 and 1/2 of a base step: convergence order of the displacement and of the energy balance (1D-strain oscillator)",
+            run: variable_step,
+        },
+        Case {
+            name: "fem/support_release",
+            description: "column pressed onto a unilateral support and released: lift-off velocity p / (rho c), support held exactly, energy balance",
+            run: support_release,
         },
     ]
 }
@@ -790,6 +800,244 @@ fn confined_compression(quick: bool) -> Vec<Row> {
         Err(e) => rows.push(failed(case, q, e)),
     }
     rows
+}
+
+// ------------------------------------------------------------------------------------------
+// fem/variable_step
+// ------------------------------------------------------------------------------------------
+
+/// One hexahedron in 1D strain whose top nodes are the only free degrees of freedom
+/// (`omega = sqrt(2) c / L`), released from `u0` at rest and run one period with steps
+/// alternating `base` and `base / 2` (`base = T / (1.5 pairs)`). Returns (largest
+/// displacement error / u0, largest energy balance error / initial energy).
+fn oscillator_run(pairs: usize) -> Result<(f64, f64), FemError> {
+    let l = 0.1;
+    let u0 = 1e-6;
+    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1])?;
+    let mat = LinearElastic::<3>::new(2.0e11, 0.3, 7800.0);
+    let omega = 2.0_f64.sqrt() * mat.dilatational_wave_speed() / l;
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat)?;
+    for (set, comp) in [
+        ("xmin", 0),
+        ("xmax", 0),
+        ("ymin", 1),
+        ("ymax", 1),
+        ("zmin", 2),
+    ] {
+        model.fix(set, &[comp])?;
+    }
+    let mut s = FeSolver::new(model)?;
+    let top = s.mesh().node_set("zmax")?.to_vec();
+    let mut init = vec![SVector::<f64, 3>::zeros(); s.mesh().n_nodes()];
+    for &n in &top {
+        init[n].z = u0;
+    }
+    s.set_displacements(&init)?;
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let base = period / (1.5 * pairs as f64);
+    let (mut err, mut drift) = (0.0_f64, 0.0_f64);
+    let mut e0 = None;
+    for k in 0..2 * pairs {
+        s.step(if k % 2 == 0 { base } else { 0.5 * base })?;
+        let e = s.energies();
+        let e0 = *e0.get_or_insert(e.internal + e.hourglass);
+        drift = drift.max((e.total() - e0).abs() / e0);
+        let z = s.displacements()[top[0]].z;
+        err = err.max((z - u0 * (omega * s.time()).cos()).abs() / u0);
+    }
+    Ok((err, drift))
+}
+
+fn variable_step(quick: bool) -> Vec<Row> {
+    let case = "fem/variable_step";
+    let levels: &[usize] = if quick { &[20, 40] } else { &[20, 40, 80, 160] };
+    let mut results = Vec::new();
+    for &p in levels {
+        match oscillator_run(p) {
+            Ok(r) => results.push(r),
+            Err(e) => return vec![failed(case, "oscillator", e)],
+        }
+    }
+    let n = results.len();
+    let (coarse, fine) = (results[n - 2], results[n - 1]);
+    let steps = 3 * levels[n - 1];
+    let order = (coarse.0 / fine.0).log2();
+    let energy_order = (coarse.1 / fine.1).log2();
+    vec![
+        Row::with_error(
+            case,
+            "convergence order of the largest displacement error over a period",
+            2.0,
+            order,
+            (order - 2.0).abs(),
+            ErrorKind::Absolute,
+            0.1,
+        )
+        .note(format!(
+            "steps alternately dt and dt/2, {} -> {steps} steps per period: error {:.3e} -> {:.3e} of u0 (a kick with the new dt alone is first order: 1.1)",
+            3 * levels[n - 2],
+            coarse.0,
+            fine.0
+        )),
+        Row::with_error(
+            case,
+            "convergence order of the energy balance error",
+            2.0,
+            energy_order,
+            (energy_order - 2.0).abs(),
+            ErrorKind::Absolute,
+            0.2,
+        )
+        .note(format!(
+            "max |E_total - E0| / E0 over a period: {:.3e} -> {:.3e}",
+            coarse.1, fine.1
+        )),
+    ]
+}
+
+// ------------------------------------------------------------------------------------------
+// fem/support_release
+// ------------------------------------------------------------------------------------------
+
+struct Release {
+    /// Centre-of-mass velocity after lift-off, m/s.
+    velocity: f64,
+    expected: f64,
+    /// Time from the release to lift-off, s, and `L / c`.
+    separation: f64,
+    transit: f64,
+    /// Largest |E_total - E0| / strain energy.
+    drift: f64,
+    /// Largest |base reaction - load| / load while pressed, and the largest |u_base|.
+    reaction_error: f64,
+    base_motion: f64,
+}
+
+/// A column of `n` square elements (1D strain: rollers on both sides) on a unilateral support,
+/// in the static state under a top pressure `p`, released at `t_r = 2 L / c` (the load drops to
+/// zero) and followed for `2 L / c` more.
+fn release_run(n: usize) -> Result<Release, FemError> {
+    let (length, width) = (0.1, 0.1 / n as f64);
+    let mesh = Mesh::<2>::block([0.0; 2], [width, length], [1, n])?;
+    let top = mesh.outer_faces_on_node_set("ymax")?;
+    let mat = LinearElastic::<2>::new(1.0e7, 0.3, 100.0);
+    let (e_oed, rho, c) = (
+        mat.oedometric_modulus(),
+        mat.density,
+        mat.dilatational_wave_speed(),
+    );
+    let p = 1.0e4;
+    let t_release = 2.0 * length / c;
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat)?;
+    model.fix("xmin", &[0])?;
+    model.fix("xmax", &[0])?;
+    model.support("ymin", 1, 1.0)?;
+    model.add_pressure(
+        &top,
+        p,
+        TimeCurve::Table(vec![(0.0, 1.0), (t_release, 1.0), (t_release, 0.0)]),
+    )?;
+    let mut s = FeSolver::new(model)?;
+    let base = s.mesh().node_set("ymin")?.to_vec();
+    let u: Vec<_> = s
+        .mesh()
+        .nodes()
+        .iter()
+        .map(|x| SVector::<f64, 2>::new(0.0, -p / e_oed * x.y))
+        .collect();
+    s.set_displacements(&u)?;
+    let strain_energy = p * p / (2.0 * e_oed) * width * length;
+    let dt = s.stable_time_step();
+    let mut out = Release {
+        velocity: 0.0,
+        expected: p / (rho * c),
+        separation: f64::NAN,
+        transit: length / c,
+        drift: 0.0,
+        reaction_error: 0.0,
+        base_motion: 0.0,
+    };
+    let mut e0 = None;
+    while s.time() < t_release + 2.0 * length / c {
+        let pressed = s.time() + dt <= t_release;
+        s.step(dt)?;
+        let e = s.energies();
+        let e0 = *e0.get_or_insert(e.total());
+        out.drift = out.drift.max((e.total() - e0).abs() / strain_energy);
+        for &b in &base {
+            // a base node below the support is an error of the constraint
+            out.base_motion = out.base_motion.max((-s.displacements()[b].y).max(0.0));
+        }
+        if pressed {
+            let reaction: f64 = base.iter().map(|&b| s.reaction_forces()[b].y).sum();
+            out.reaction_error = out
+                .reaction_error
+                .max((reaction - p * width).abs() / (p * width));
+            for &b in &base {
+                out.base_motion = out.base_motion.max(s.displacements()[b].y.abs());
+            }
+        } else if out.separation.is_nan() && base.iter().all(|&b| s.displacements()[b].y > 0.0) {
+            out.separation = s.time() - t_release;
+        }
+    }
+    let momentum: f64 = s
+        .velocities()
+        .iter()
+        .zip(s.masses())
+        .map(|(v, m)| v.y * m)
+        .sum();
+    out.velocity = momentum / s.masses().iter().sum::<f64>();
+    Ok(out)
+}
+
+fn support_release(quick: bool) -> Vec<Row> {
+    let case = "fem/support_release";
+    let n = if quick { 80 } else { 320 };
+    let r = match release_run(n) {
+        Ok(r) => r,
+        Err(e) => return vec![failed(case, "pressed column", e)],
+    };
+    let err_v = (r.velocity - r.expected).abs() / r.expected;
+    let note = format!(
+        "{n} elements; on the lumped-mass chain the released step front spreads as (h^2 c t)^(1/3), so the error falls as h^(2/3) (measured 1.59-1.63 per halving, 20 -> 160 elements); lift-off after {:.4e} s vs L/c = {:.4e} s",
+        r.separation, r.transit
+    );
+    vec![
+        Row::with_error(
+            case,
+            "lift-off velocity (momentum / mass), m/s",
+            r.expected,
+            r.velocity,
+            err_v,
+            ErrorKind::Relative,
+            if quick { 0.015 } else { 0.006 },
+        )
+        .note(note),
+        Row::with_error(
+            case,
+            "pressed: max |sum of support reactions - load| / load",
+            0.0,
+            r.reaction_error,
+            r.reaction_error,
+            ErrorKind::Absolute,
+            1e-9,
+        )
+        .note(format!(
+            "largest base displacement into or off the support while pressed: {:.1e} m",
+            r.base_motion
+        )),
+        Row::with_error(
+            case,
+            "max |E_total - E0| / strain energy (support reaction in the work)",
+            0.0,
+            r.drift,
+            r.drift,
+            ErrorKind::Absolute,
+            1e-9,
+        ),
+    ]
 }
 
 #[cfg(test)]
