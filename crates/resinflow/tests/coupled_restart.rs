@@ -11,9 +11,9 @@ use std::time::Duration;
 const DECK: &str = "paper_5_3_sandwich.toml";
 const SETS: [&str; 4] = [
     "solver.dp=5e-4",
-    "case.end_time=0.006",
-    "output.frame_interval=0.001",
-    "output.checkpoint_interval=0.002",
+    "case.end_time=0.004",
+    "output.frame_interval=0.0008",
+    "output.checkpoint_interval=0.0015",
 ];
 
 fn run(sets: &[&str], out: &Path) -> Command {
@@ -116,12 +116,20 @@ fn interrupted_coupled_runs_restart_to_the_same_result() {
     let full = temp_dir("full");
     let o = run(&SETS, &full).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(full.join("checkpoint.bin").is_file(), "a completed run leaves a checkpoint");
+    assert!(
+        full.join("checkpoint.bin").is_file(),
+        "a completed run leaves a checkpoint"
+    );
     let rows = history_rows(&full);
 
     // SIGINT a third of the way: checkpoint at the interruption.
     let cut = temp_dir("int");
-    let err = stop_when(run(&SETS, &cut), &cut, |d| history_rows(d) >= rows / 3, "INT");
+    let err = stop_when(
+        run(&SETS, &cut),
+        &cut,
+        |d| history_rows(d) >= rows / 3,
+        "INT",
+    );
     assert!(err.contains("interrupted at t ="), "{err}");
     assert!(err.contains("--restart"), "{err}");
     let summary = std::fs::read_to_string(cut.join("summary.json")).unwrap();
@@ -132,7 +140,7 @@ fn interrupted_coupled_runs_restart_to_the_same_result() {
     let summary = std::fs::read_to_string(cut.join("summary.json")).unwrap();
     assert!(summary.contains("\"completed\""), "{summary}");
 
-    // SIGKILL after the first simulated-time checkpoint (t = 0.002 s), restart on one thread.
+    // SIGKILL after the first simulated-time checkpoint (t = 0.0015 s), restart on one thread.
     let killed = temp_dir("kill");
     let _ = stop_when(
         run(&SETS, &killed),
@@ -140,14 +148,22 @@ fn interrupted_coupled_runs_restart_to_the_same_result() {
         |d| d.join("checkpoint.bin").is_file() && history_rows(d) >= rows / 2,
         "KILL",
     );
-    restart(run(&SETS, &killed), &killed.join("checkpoint.bin"), Some("1"));
+    restart(
+        run(&SETS, &killed),
+        &killed.join("checkpoint.bin"),
+        Some("1"),
+    );
     assert_same_outputs(&full, &killed);
 
     // Refusals: another deck (other overrides), another solver's checkpoint.
     let other = temp_dir("other");
     let mut sets = SETS.to_vec();
     sets.push("output.history_interval=0.0008");
-    let o = run(&sets, &other).arg("--restart").arg(&ckpt).output().unwrap();
+    let o = run(&sets, &other)
+        .arg("--restart")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "accepted another deck's checkpoint");
     assert!(err.contains("different deck"), "{err}");

@@ -92,6 +92,8 @@ quick_cases! {
     fem_wave_speed => "fem/wave_speed",
     fem_energy_balance => "fem/energy_balance",
     fem_confined_compression => "fem/confined_compression",
+    fem_variable_step => "fem/variable_step",
+    fem_support_release => "fem/support_release",
     contact_static_penetration => "contact/static_penetration",
     contact_momentum => "contact/momentum",
     contact_no_tunnelling => "contact/no_tunnelling",
