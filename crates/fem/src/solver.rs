@@ -351,9 +351,10 @@ impl<const D: usize> FeSolver<D> {
     }
 
     /// Advances one central-difference step of `dt` seconds (any length; the kick spans
-    /// `(dt_prev + dt) / 2`, see the module docs), using the forces at the current positions: internal forces, loads at the current time, and whatever was accumulated in
-    /// [`FeSolver::external_force_mut`] (zeroed afterwards). Fails on a non-positive `dt` or
-    /// when the solution becomes non-finite.
+    /// `(dt_prev + dt) / 2`, see the module docs), using the forces at the current positions:
+    /// internal forces, loads at the current time, and whatever was accumulated in
+    /// [`FeSolver::external_force_mut`] (zeroed afterwards). Unilateral supports are enforced
+    /// in the step. Fails on a non-positive `dt` or when the solution becomes non-finite.
     pub fn step(&mut self, dt: f64) -> Result<(), FemError> {
         if !(dt > 0.0 && dt.is_finite()) {
             return Err(FemError::InvalidParameter {
