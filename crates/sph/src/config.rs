@@ -96,6 +96,17 @@ pub struct SphConfig<const D: usize> {
     /// values (see [`crate::viscous_operator::wall_curvature_coefficient`]). Removes the
     /// first-order wall-shear error of the linear extrapolation in curved profiles. Default off.
     pub wall_curvature_correction: bool,
+    /// Kernel gradient correction (Bonet & Lok 1999; Randles & Libersky 1996) of the viscous
+    /// terms: each particle's eq 19 gradient becomes `L_a = [sum_b V_b (u_b - u_a) (x)
+    /// grad_a W_ab] B_a` and the eq 17/18 stress divergence uses `B_a^T grad_a W_ab`, with
+    /// `B_a = M_a^-1`, `M_a = sum_b V_b (r_b - r_a) (x) grad_a W_ab` (dimensionless; identity
+    /// where a diagonal entry of `M_a` is below 1/2: less than half a support along an axis). Exact gradients of linear
+    /// fields and an exact divergence of linear stresses on any particle arrangement: without
+    /// it the lattice moment `M` (1.01-1.02 for the cubic spline at h = 1.3 dp, 0.97 for
+    /// Wendland C2) leaves a resolution-independent viscosity error (+1 % in a plane
+    /// Poiseuille channel). Pressure, continuity and the Morris Laplacian are unchanged.
+    /// Default off.
+    pub kernel_gradient_correction: bool,
     /// Monaghan artificial viscosity `alpha`, `beta`.
     /// Monaghan artificial viscosity `alpha`, `beta` (the final value when a start-up ramp is
     /// set).
@@ -164,6 +175,7 @@ impl<const D: usize> SphConfig<D> {
             wall_velocity: WallVelocity::Adami,
             viscous_operator: Default::default(),
             wall_curvature_correction: false,
+            kernel_gradient_correction: false,
             artificial_viscosity: ArtificialViscosity::new(0.01, 0.0),
             start_up: None,
             xsph_epsilon: 0.3,

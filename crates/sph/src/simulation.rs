@@ -153,6 +153,9 @@ struct Scratch<const D: usize> {
     wall_normal: Vec<SVector<f64, D>>,
     /// Velocity gradient L (eq 19) of each particle (viscous runs only).
     velocity_gradient: Vec<SMatrix<f64, D, D>>,
+    /// Kernel gradient correction `B_a = M_a^-1` of each particle
+    /// ([`SphConfig::kernel_gradient_correction`] only).
+    kernel_correction: Vec<SMatrix<f64, D, D>>,
     /// Laplacian of the velocity of each fluid particle (1/(m s); Morris walls with the
     /// curvature correction only), consistent with the corrected wall velocities.
     wall_laplacian: Vec<SVector<f64, D>>,
@@ -751,6 +754,41 @@ impl<const D: usize> Simulation<D> {
             });
         }
 
+        // 5a. (kernel gradient correction) B_a = M_a^-1, M_a = sum_b V_b r_ba (x) grad_a W_ab.
+        let corrected = viscous && self.config.kernel_gradient_correction;
+        if corrected {
+            let p = &self.particles;
+            let grid = &self.grid;
+            let s = &mut self.scratch;
+            s.kernel_correction.resize(n_total, SMatrix::identity());
+            fill_max(exec, &mut s.kernel_correction[..n_real], 0.0, |a, out| {
+                let xa = p.position[a];
+                let ha = p.smoothing_length[a];
+                let mut m = SMatrix::<f64, D, D>::zeros();
+                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                    let r_ab = grid.separation(&xa, &p.position[b]);
+                    let r2 = r_ab.norm_squared();
+                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
+                        return;
+                    }
+                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih) * p.mass[b] / p.density[b];
+                    m -= r_ab * (r_ab * f).transpose();
+                });
+                // identity where some direction has less than half a support of neighbours
+                let supported = (0..D).all(|i| m[(i, i)] >= 0.5);
+                *out = match m.try_inverse() {
+                    Some(b) if supported => b,
+                    _ => SMatrix::identity(),
+                };
+                0.0
+            });
+            for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                s.kernel_correction[n_real + g] = r * s.kernel_correction[src as usize] * r;
+            }
+        }
+
         // 5. velocity gradient (eq 19) and viscous stress (eq 6).
         if viscous {
             let p = &self.particles;
@@ -758,6 +796,7 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             let law = self.config.viscosity_at(self.time);
             let vel = &s.noslip_velocity;
+            let kc = &s.kernel_correction;
             let (dist, normal) = (&s.wall_distance, &s.wall_normal);
             fill2_max(
                 exec,
@@ -796,6 +835,9 @@ impl<const D: usize> Simulation<D> {
                         let du = ub - ua;
                         l += du * (r_ab * f).transpose();
                     });
+                    if corrected {
+                        l *= kc[a];
+                    }
                     *mu_out = law.viscosity(strain_rate(&l));
                     *l_out = l;
                     0.0
@@ -1313,6 +1355,8 @@ impl<const D: usize> Simulation<D> {
         let laplacian = self.config.viscous_operator == ViscousOperator::MorrisLaplacian;
         let curvature = morris.is_some() && self.config.wall_curvature_correction;
         let wall_lap = &s.wall_laplacian;
+        let corrected = self.config.kernel_gradient_correction;
+        let kc = &s.kernel_correction;
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1396,7 +1440,12 @@ impl<const D: usize> Simulation<D> {
                                 0.5 * (visc[a] + visc[b])
                             };
                             let tau = stress_with_viscosity(mu_ab, &l_ab);
-                            acc += tau * grad * (mb * (inv_rho_a2 + inv_rho2[b]));
+                            let grad_c = if corrected {
+                                kc[a].transpose() * grad
+                            } else {
+                                grad
+                            };
+                            acc += tau * grad_c * (mb * (inv_rho_a2 + inv_rho2[b]));
                         }
                     }
                 });

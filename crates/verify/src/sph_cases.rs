@@ -912,3 +912,120 @@ mod dam_break_study {
         }
     }
 }
+
+#[cfg(test)]
+mod channel_study {
+    use super::*;
+    use sph::{ViscousOperator, WallVelocity};
+
+    fn env(k: &str, d: &str) -> String {
+        std::env::var(k).unwrap_or_else(|_| d.into())
+    }
+
+    /// Least-squares quadratic `u = c0 + c1 y + c2 y^2` through the points.
+    fn fit_quadratic(pts: &[(f64, f64)]) -> [f64; 3] {
+        let mut a = nalgebra::Matrix3::<f64>::zeros();
+        let mut r = nalgebra::Vector3::<f64>::zeros();
+        for &(y, u) in pts {
+            let v = nalgebra::Vector3::new(1.0, y / CH_L, (y / CH_L).powi(2));
+            a += v * v.transpose();
+            r += v * u;
+        }
+        let c = a.lu().solve(&r).expect("fit");
+        [c[0], c[1] / CH_L, c[2] / (CH_L * CH_L)]
+    }
+
+    /// Steady Poiseuille study (run with `--ignored --nocapture`): CH_N resolutions, CH_T end
+    /// time, CH_WALL adami|morris|curv, CH_OP stress|laplacian.
+    #[test]
+    #[ignore = "study"]
+    fn poiseuille_steady() {
+        let ns: Vec<usize> = env("CH_N", "10,20,40")
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
+        let t_end: f64 = env("CH_T", "1.0").parse().unwrap();
+        for n in ns {
+            let clock = std::time::Instant::now();
+            let mut sim = channel_2d(n, Channel::Poiseuille);
+            match env("CH_WALL", "adami").as_str() {
+                "morris" => sim.config.wall_velocity = WallVelocity::Morris { max_ratio: 3.0 },
+                "curv" => {
+                    sim.config.wall_velocity = WallVelocity::Morris { max_ratio: 3.0 };
+                    sim.config.wall_curvature_correction = true;
+                }
+                _ => {}
+            }
+            sim.config.kernel_gradient_correction = env("CH_KGC", "0") == "1";
+            if env("CH_OP", "stress") == "laplacian" {
+                sim.config.viscous_operator = ViscousOperator::MorrisLaplacian;
+            }
+            let mut last_dt = 0.0;
+            let mut max_drho: f64 = 0.0;
+            run_until(&mut sim, t_end, |s, dt| {
+                last_dt = dt;
+                let p = &s.particles;
+                for i in 0..p.len() {
+                    if p.kind[i] == ParticleKind::Fluid {
+                        max_drho = max_drho.max((p.density[i] / CH_RHO - 1.0).abs());
+                    }
+                }
+            })
+            .unwrap();
+            let t = sim.time() - 0.5 * last_dt;
+            let (e, umax) = profile_error(&sim, t, poiseuille_series);
+            let p = &sim.particles;
+            let mut pts = Vec::new();
+            let (mut su, mut sue, mut svy2, mut sdy2) = (0.0, 0.0, 0.0, 0.0);
+            let dp = CH_L / n as f64;
+            let mut layer = vec![(0.0, 0.0, 0.0); n];
+            for i in 0..p.len() {
+                if p.kind[i] == ParticleKind::Fluid {
+                    let y = p.position[i][1];
+                    let u = p.velocity[i][0];
+                    pts.push((y, u));
+                    su += u;
+                    sue += poiseuille_series(y, t);
+                    svy2 += p.velocity[i][1].powi(2);
+                    let j = ((y / dp).floor().max(0.0) as usize).min(n - 1);
+                    sdy2 += (y - (j as f64 + 0.5) * dp).powi(2);
+                    layer[j].0 += u;
+                    layer[j].1 += poiseuille_series(y, t);
+                    layer[j].2 += 1.0;
+                }
+            }
+            let cnt = pts.len() as f64;
+            let c = fit_quadratic(&pts);
+            let nu_eff = -CH_F / (2.0 * c[2]);
+            let disc = (c[1] * c[1] - 4.0 * c[2] * c[0]).sqrt();
+            let (y0, y1) = ((-c[1] + disc) / (2.0 * c[2]), (-c[1] - disc) / (2.0 * c[2]));
+            let fit_rms = (pts
+                .iter()
+                .map(|&(y, u)| (u - (c[0] + c[1] * y + c[2] * y * y)).powi(2))
+                .sum::<f64>()
+                / cnt)
+                .sqrt();
+            println!(
+                "n {n}: t {t:.4} steps {} dt {last_dt:.3e} ({:.0} s) L2 {:.4} % | mean u err {:+.4} % of mean | fit: nu_eff/nu - 1 {:+.4} %, walls at {:+.4} dp, {:+.4} dp (L + ...), fit rms {:.4} % | rms u_y {:.2e} of umax | rms y-offset {:.3} dp | max |rho/rho0-1| {:.2e} c0 {:.3e}",
+                sim.step_count(),
+                clock.elapsed().as_secs_f64(),
+                100.0 * e,
+                100.0 * (su - sue) / sue,
+                100.0 * (nu_eff / CH_NU - 1.0),
+                y0.min(y1) / dp,
+                (y0.max(y1) - CH_L) / dp,
+                100.0 * fit_rms / umax,
+                (svy2 / cnt).sqrt() / umax,
+                (sdy2 / cnt).sqrt() / dp,
+                max_drho,
+                sim.config.eos.sound_speed(CH_RHO),
+            );
+            let show: Vec<String> = layer
+                .iter()
+                .take(4)
+                .map(|l| format!("{:+.3} %", 100.0 * (l.0 - l.1) / l.1))
+                .collect();
+            println!("   first layers: u/u_exact - 1 = {}", show.join(", "));
+        }
+    }
+}
