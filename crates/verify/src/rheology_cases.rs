@@ -198,7 +198,12 @@ fn channel(n: usize, law: Viscosity, u_max: f64) -> Simulation<2> {
     c.xsph_epsilon = 0.0;
     c.gravity = Vector2::new(G, 0.0);
     c.periodic = [Some((0.0, lx)), None];
+    c.kernel_gradient_correction = KERNEL_GRADIENT_CORRECTION.with(|k| k.get());
     Simulation::new(p, c).expect("valid channel scene")
+}
+
+thread_local! {
+    static KERNEL_GRADIENT_CORRECTION: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// L2 error of the fluid velocity against `exact(y)` relative to `u_ref` (both components).
@@ -561,5 +566,40 @@ mod tests {
         let umax = power_law_velocity(&POWER_THIN, RHO, G, H, 0.5 * H);
         let e = (prof.max_velocity() - umax).abs() / umax;
         assert!(e < 1e-3, "cap moves the centre line by {e}");
+    }
+
+    /// Convergence study (run with `--ignored --nocapture`): RH_N resolutions, RH_KGC=1 for the
+    /// kernel gradient correction, RH_LAW carreau|thin|thick|cross.
+    #[test]
+    #[ignore = "study"]
+    fn channel_study() {
+        let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.into());
+        let ns: Vec<usize> = env("RH_N", "10,20,40")
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
+        KERNEL_GRADIENT_CORRECTION.with(|k| k.set(env("RH_KGC", "0") == "1"));
+        for lawname in env("RH_LAW", "carreau,thin,cross").split(',') {
+            let clock = std::time::Instant::now();
+            let rows = match lawname {
+                "carreau" => {
+                    let law = Viscosity::Carreau(CARREAU);
+                    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
+                    channel_rows("s", "Carreau", law, &|y| prof.velocity(y), prof.max_velocity(), prof.mu_range, &ns, None)
+                }
+                "cross" => {
+                    let law = Viscosity::Cross(CROSS);
+                    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
+                    channel_rows("s", "Cross", law, &|y| prof.velocity(y), prof.max_velocity(), prof.mu_range, &ns, None)
+                }
+                _ => {
+                    let p = if lawname == "thin" { POWER_THIN } else { POWER_THICK };
+                    let law = Viscosity::PowerLaw(p);
+                    let exact = move |y: f64| power_law_velocity(&p, RHO, G, H, y);
+                    channel_rows("s", lawname, law, &exact, exact(0.5 * H), (0.0, 1.0), &ns, None)
+                }
+            };
+            println!("{lawname} ({:.0} s): {}", clock.elapsed().as_secs_f64(), rows[0].note);
+        }
     }
 }

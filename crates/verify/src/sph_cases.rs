@@ -104,8 +104,9 @@ enum Channel {
 /// Smoothing length over particle spacing used by the channel cases.
 const CH_H_FACTOR: f64 = 1.3;
 
-/// Builds the periodic 2D channel with `n` particles across.
-fn channel_2d(n: usize, kind: Channel) -> Simulation<2> {
+/// Builds the periodic 2D channel with `n` particles across; `corrected`: the kernel gradient
+/// correction of the viscous terms ([`SphConfig::kernel_gradient_correction`]).
+fn channel_2d(n: usize, kind: Channel, corrected: bool) -> Simulation<2> {
     let dp = CH_L / n as f64;
     let h = CH_H_FACTOR * dp;
     let nx = ((4.0 * 2.0 * h / dp).ceil() as usize).max(8);
@@ -147,6 +148,7 @@ fn channel_2d(n: usize, kind: Channel) -> Simulation<2> {
         c.gravity = Vector2::new(CH_F, 0.0);
     }
     c.periodic = [Some((0.0, lx)), None];
+    c.kernel_gradient_correction = corrected;
     Simulation::new(p, c).expect("valid channel scene")
 }
 
@@ -170,8 +172,13 @@ fn profile_error(sim: &Simulation<2>, t: f64, exact: fn(f64, f64) -> f64) -> (f6
 }
 
 /// Runs the channel and returns (time, error, max exact speed) at each comparison time.
-fn channel_errors(n: usize, kind: Channel, times: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
-    let mut sim = channel_2d(n, kind);
+fn channel_errors(
+    n: usize,
+    kind: Channel,
+    times: &[f64],
+    corrected: bool,
+) -> Result<Vec<(f64, f64, f64)>, String> {
+    let mut sim = channel_2d(n, kind, corrected);
     let exact = match kind {
         Channel::Poiseuille => poiseuille_series,
         Channel::Couette => couette_series,
@@ -187,38 +194,70 @@ fn channel_errors(n: usize, kind: Channel, times: &[f64]) -> Result<Vec<(f64, f6
     Ok(out)
 }
 
-fn channel_case(name: &str, kind: Channel, quick: bool) -> Vec<Row> {
+/// Mean over the comparison times of the L2 errors of one run.
+fn mean_error(r: &[(f64, f64, f64)]) -> f64 {
+    r.iter().map(|x| x.1).sum::<f64>() / r.len() as f64
+}
+
+/// Channel start-up at several resolutions with the kernel gradient correction of the viscous
+/// terms (`corrected`; without it the lattice moment of the cubic spline at h = 1.3 dp leaves a
+/// resolution-independent +1 % effective viscosity and the error stops falling at ~0.5 %).
+/// Rows: the L2 error at each time at the finest resolution (2 %), and for each refinement the
+/// ratio of the time-mean errors, which must be below 1 (observed order > 0).
+fn channel_case(name: &str, kind: Channel, quick: bool, corrected: bool) -> Vec<Row> {
     let times = [0.0225, 0.045, 0.1125, 0.225, 1.0];
-    // Quick: 20 particles across; full: 40 across plus 10 and 20 for the convergence order.
-    // Same 2 % tolerance (the 20-across error is below 1 %; the even-odd decoupling of a nested
-    // gradient operator gives 10-20 %).
+    // Quick: 10 and 20 particles across; full: 10, 20 and 40. Same 2 % tolerance (the
+    // 20-across error is below 1 %; the even-odd decoupling of a nested gradient operator
+    // gives 10-20 %).
     let (resolutions, tol): (&[usize], f64) = if quick {
-        (&[20], 0.02)
+        (&[10, 20], 0.02)
     } else {
         (&[10, 20, 40], 0.02)
     };
     let mut results = Vec::new();
     for &n in resolutions {
-        match channel_errors(n, kind, &times) {
+        match channel_errors(n, kind, &times, corrected) {
             Ok(r) => results.push((n, r)),
             Err(e) => return failed_row(name, "run", e),
         }
     }
     let (n_fine, fine) = results.last().expect("one resolution");
     let mut note = String::new();
+    for (n, r) in &results {
+        let e: Vec<String> = r.iter().map(|x| format!("{:.3}", 100.0 * x.1)).collect();
+        note.push_str(&format!("{n} across: L2 errors (%) [{}]; ", e.join(", ")));
+    }
+    let mut ratio_rows = Vec::new();
     for w in results.windows(2) {
-        let (n0, r0) = (&w[0].0, &w[0].1);
-        let (n1, r1) = (&w[1].0, &w[1].1);
-        let e0: f64 = r0.iter().map(|x| x.1).sum::<f64>() / r0.len() as f64;
-        let e1: f64 = r1.iter().map(|x| x.1).sum::<f64>() / r1.len() as f64;
-        let order = (e0 / e1).ln() / ((*n1 as f64) / (*n0 as f64)).ln();
+        let ((n0, r0), (n1, r1)) = (&w[0], &w[1]);
+        let ln_n = ((*n1 as f64) / (*n0 as f64)).ln();
+        let orders: Vec<String> = r0
+            .iter()
+            .zip(r1)
+            .map(|(a, b)| format!("{:.2}", (a.1 / b.1).ln() / ln_n))
+            .collect();
+        let (e0, e1) = (mean_error(r0), mean_error(r1));
+        let order = (e0 / e1).ln() / ln_n;
         note.push_str(&format!(
-            "mean L2 error {n0} -> {n1} across: {:.3} % -> {:.3} %, observed order {order:.2}; ",
+            "{n0} -> {n1} across: observed order per time [{}], of the mean error {:.3} % -> \
+             {:.3} %: {order:.2}; ",
+            orders.join(", "),
             100.0 * e0,
             100.0 * e1
         ));
+        ratio_rows.push(Row::absolute(
+            name,
+            &format!(
+                "mean L2 error ratio {n1}/{n0} across (observed order {order:.2}; < 1: falls \
+                 with refinement)"
+            ),
+            0.0,
+            e1 / e0,
+            1.0,
+        ));
     }
-    fine.iter()
+    let mut rows: Vec<Row> = fine
+        .iter()
         .map(|&(t, e, umax)| {
             Row::with_error(
                 name,
@@ -231,15 +270,17 @@ fn channel_case(name: &str, kind: Channel, quick: bool) -> Vec<Row> {
             )
             .note(note.clone())
         })
-        .collect()
+        .collect();
+    rows.extend(ratio_rows);
+    rows
 }
 
 fn poiseuille(quick: bool) -> Vec<Row> {
-    channel_case("sph/poiseuille", Channel::Poiseuille, quick)
+    channel_case("sph/poiseuille", Channel::Poiseuille, quick, true)
 }
 
 fn couette(quick: bool) -> Vec<Row> {
-    channel_case("sph/couette", Channel::Couette, quick)
+    channel_case("sph/couette", Channel::Couette, quick, true)
 }
 
 /// 3D Poiseuille between plates y = 0, L (periodic in x and z): the start-up profile at t = 1 s
@@ -935,6 +976,25 @@ mod channel_study {
         [c[0], c[1] / CH_L, c[2] / (CH_L * CH_L)]
     }
 
+    /// Full-mode start-up rows with and without the kernel gradient correction (run with
+    /// `--ignored --nocapture`).
+    #[test]
+    #[ignore = "study"]
+    fn start_up_rows() {
+        for corrected in [false, true] {
+            for (name, kind) in [("poiseuille", Channel::Poiseuille), ("couette", Channel::Couette)] {
+                for r in channel_case(name, kind, false, corrected) {
+                    println!(
+                        "corrected {corrected} {name}: {} error {:.4e} tol {:.1e}",
+                        r.quantity, r.error, r.tolerance
+                    );
+                }
+                let r = channel_case(name, kind, true, corrected);
+                println!("   note: {}", r[0].note);
+            }
+        }
+    }
+
     /// Steady Poiseuille study (run with `--ignored --nocapture`): CH_N resolutions, CH_T end
     /// time, CH_WALL adami|morris|curv, CH_OP stress|laplacian.
     #[test]
@@ -947,7 +1007,7 @@ mod channel_study {
         let t_end: f64 = env("CH_T", "1.0").parse().unwrap();
         for n in ns {
             let clock = std::time::Instant::now();
-            let mut sim = channel_2d(n, Channel::Poiseuille);
+            let mut sim = channel_2d(n, Channel::Poiseuille, env("CH_KGC", "0") == "1");
             match env("CH_WALL", "adami").as_str() {
                 "morris" => sim.config.wall_velocity = WallVelocity::Morris { max_ratio: 3.0 },
                 "curv" => {
@@ -956,7 +1016,6 @@ mod channel_study {
                 }
                 _ => {}
             }
-            sim.config.kernel_gradient_correction = env("CH_KGC", "0") == "1";
             if env("CH_OP", "stress") == "laplacian" {
                 sim.config.viscous_operator = ViscousOperator::MorrisLaplacian;
             }
