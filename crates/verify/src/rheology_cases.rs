@@ -169,8 +169,9 @@ pub fn power_law_velocity(p: &PowerLaw, rho: f64, g: f64, width: f64, y: f64) ->
 }
 
 /// The periodic 2D channel with `n` particles across, at rest, with `law`; the EOS sound speed
-/// is 10 x `u_max` (the expected centre-line speed).
-fn channel(n: usize, law: Viscosity, u_max: f64) -> Simulation<2> {
+/// is 10 x `u_max` (the expected centre-line speed); `corrected`: the kernel gradient correction
+/// of the viscous terms ([`SphConfig::kernel_gradient_correction`]).
+fn channel(n: usize, law: Viscosity, u_max: f64, corrected: bool) -> Simulation<2> {
     let dp = H / n as f64;
     let h = H_FACTOR * dp;
     // two kernel supports along the periodic axis (the flow is uniform along x)
@@ -198,12 +199,8 @@ fn channel(n: usize, law: Viscosity, u_max: f64) -> Simulation<2> {
     c.xsph_epsilon = 0.0;
     c.gravity = Vector2::new(G, 0.0);
     c.periodic = [Some((0.0, lx)), None];
-    c.kernel_gradient_correction = KERNEL_GRADIENT_CORRECTION.with(|k| k.get());
+    c.kernel_gradient_correction = corrected;
     Simulation::new(p, c).expect("valid channel scene")
-}
-
-thread_local! {
-    static KERNEL_GRADIENT_CORRECTION: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// L2 error of the fluid velocity against `exact(y)` relative to `u_ref` (both components).
@@ -283,8 +280,12 @@ const WINDOW: f64 = 0.1;
 const STEADY_TOL: f64 = 1e-4;
 const T_MAX: f64 = 30.0;
 
-/// One law in the channel at the given resolutions vs `exact`; rows at the finest resolution,
-/// the convergence of the error in the note.
+/// One law in the channel at the given resolutions vs `exact`: the L2 error at the finest
+/// resolution (2 %) and, for each refinement, the error ratio, which must be below 1 (observed
+/// order > 0); every resolution's error and the orders in the note. `corrected`: the kernel
+/// gradient correction (without it the lattice moment of the cubic spline at h = 1.3 dp leaves
+/// a resolution-independent viscosity and strain-rate error and the error grows from 20 to 40
+/// across).
 #[allow(clippy::too_many_arguments)]
 fn channel_rows(
     name: &str,
@@ -295,11 +296,12 @@ fn channel_rows(
     mu_range: (f64, f64),
     resolutions: &[usize],
     start_up: Option<StartUpRamp>,
+    corrected: bool,
 ) -> Vec<Row> {
     let tol = 0.02;
     let mut results = Vec::new();
     for &n in resolutions {
-        let mut sim = channel(n, law, u_ref);
+        let mut sim = channel(n, law, u_ref, corrected);
         sim.config.start_up = start_up;
         if let Err(e) = sim.config.validate() {
             return failed_row(name, "config", e.to_string());
@@ -326,12 +328,24 @@ fn channel_rows(
             s.last_change
         ));
     }
+    let mut ratio_rows = Vec::new();
     for w in results.windows(2) {
         let order = (w[0].1 / w[1].1).ln() / (w[1].0 as f64 / w[0].0 as f64).ln();
         note.push_str(&format!("order {} -> {}: {order:.2}; ", w[0].0, w[1].0));
+        ratio_rows.push(Row::absolute(
+            name,
+            &format!(
+                "{label}: L2 error ratio {}/{} across (observed order {order:.2}; < 1: falls \
+                 with refinement)",
+                w[1].0, w[0].0
+            ),
+            0.0,
+            w[1].1 / w[0].1,
+            1.0,
+        ));
     }
     let (n, e, _) = results.last().expect("one resolution");
-    vec![Row::with_error(
+    let mut rows = vec![Row::with_error(
         name,
         &format!("{label}: steady L2 velocity error / u_max ({n} across)"),
         u_ref,
@@ -340,12 +354,14 @@ fn channel_rows(
         ErrorKind::Relative,
         tol,
     )
-    .note(note)]
+    .note(note)];
+    rows.extend(ratio_rows);
+    rows
 }
 
 fn resolutions(quick: bool) -> &'static [usize] {
     if quick {
-        &[20]
+        &[10, 20]
     } else {
         &[10, 20, 40]
     }
@@ -366,6 +382,7 @@ fn carreau_channel(quick: bool) -> Vec<Row> {
         prof.mu_range,
         resolutions(quick),
         None,
+        true,
     )
 }
 
@@ -381,6 +398,7 @@ fn cross_channel(quick: bool) -> Vec<Row> {
         prof.mu_range,
         resolutions(quick),
         None,
+        true,
     )
 }
 
@@ -401,6 +419,7 @@ fn power_law_channel(quick: bool) -> Vec<Row> {
             capped.mu_range,
             resolutions(quick),
             None,
+            true,
         ));
     }
     rows
@@ -423,7 +442,7 @@ fn start_up_ramp(quick: bool) -> Vec<Row> {
     let mut rows = Vec::new();
 
     // (1) exactness of the blends inside the simulation.
-    let mut sim = channel(10, law, u_ref);
+    let mut sim = channel(10, law, u_ref, true);
     sim.config.start_up = Some(ramp);
     let mut worst_alpha: f64 = 0.0;
     let mut worst_mu: f64 = 0.0;
@@ -513,6 +532,7 @@ fn start_up_ramp(quick: bool) -> Vec<Row> {
         prof.mu_range,
         n,
         Some(ramp),
+        true,
     ));
     rows
 }
@@ -578,28 +598,66 @@ mod tests {
             .split(',')
             .map(|x| x.parse().unwrap())
             .collect();
-        KERNEL_GRADIENT_CORRECTION.with(|k| k.set(env("RH_KGC", "0") == "1"));
+        let kgc = env("RH_KGC", "1") == "1";
         for lawname in env("RH_LAW", "carreau,thin,cross").split(',') {
             let clock = std::time::Instant::now();
             let rows = match lawname {
                 "carreau" => {
                     let law = Viscosity::Carreau(CARREAU);
                     let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
-                    channel_rows("s", "Carreau", law, &|y| prof.velocity(y), prof.max_velocity(), prof.mu_range, &ns, None)
+                    channel_rows(
+                        "s",
+                        "Carreau",
+                        law,
+                        &|y| prof.velocity(y),
+                        prof.max_velocity(),
+                        prof.mu_range,
+                        &ns,
+                        None,
+                        kgc,
+                    )
                 }
                 "cross" => {
                     let law = Viscosity::Cross(CROSS);
                     let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
-                    channel_rows("s", "Cross", law, &|y| prof.velocity(y), prof.max_velocity(), prof.mu_range, &ns, None)
+                    channel_rows(
+                        "s",
+                        "Cross",
+                        law,
+                        &|y| prof.velocity(y),
+                        prof.max_velocity(),
+                        prof.mu_range,
+                        &ns,
+                        None,
+                        kgc,
+                    )
                 }
                 _ => {
-                    let p = if lawname == "thin" { POWER_THIN } else { POWER_THICK };
+                    let p = if lawname == "thin" {
+                        POWER_THIN
+                    } else {
+                        POWER_THICK
+                    };
                     let law = Viscosity::PowerLaw(p);
                     let exact = move |y: f64| power_law_velocity(&p, RHO, G, H, y);
-                    channel_rows("s", lawname, law, &exact, exact(0.5 * H), (0.0, 1.0), &ns, None)
+                    channel_rows(
+                        "s",
+                        lawname,
+                        law,
+                        &exact,
+                        exact(0.5 * H),
+                        (0.0, 1.0),
+                        &ns,
+                        None,
+                        kgc,
+                    )
                 }
             };
-            println!("{lawname} ({:.0} s): {}", clock.elapsed().as_secs_f64(), rows[0].note);
+            println!(
+                "{lawname} ({:.0} s): {}",
+                clock.elapsed().as_secs_f64(),
+                rows[0].note
+            );
         }
     }
 }

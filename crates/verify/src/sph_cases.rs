@@ -317,6 +317,7 @@ fn poiseuille_3d(quick: bool) -> Vec<Row> {
     c.xsph_epsilon = 0.0;
     c.gravity = Vector3::new(CH_F, 0.0, 0.0);
     c.periodic = [Some((0.0, lx)), None, Some((0.0, lx))];
+    c.kernel_gradient_correction = true;
     let mut sim = Simulation::new(p, c).expect("valid scene");
     let mut last_dt = 0.0;
     if let Err(e) = run_until(&mut sim, 1.0, |_, dt| last_dt = dt) {
@@ -976,13 +977,54 @@ mod channel_study {
         [c[0], c[1] / CH_L, c[2] / (CH_L * CH_L)]
     }
 
+    /// README table rows (format of `resinflow validate`) of the cases named in CH_CASES
+    /// (comma-separated), quick unless CH_FULL=1 (run with `--ignored --nocapture`).
+    #[test]
+    #[ignore = "study"]
+    fn readme_rows() {
+        let names = env("CH_CASES", "sph/poiseuille,sph/couette,sph/poiseuille_3d");
+        let quick = env("CH_FULL", "0") != "1";
+        for c in crate::all_cases() {
+            if !names.split(',').any(|n| n == c.name) {
+                continue;
+            }
+            for r in (c.run)(quick) {
+                let (e, t) = match r.kind {
+                    ErrorKind::Relative => (
+                        format!("{:.3} %", 100.0 * r.error),
+                        format!("{:.3} %", 100.0 * r.tolerance),
+                    ),
+                    ErrorKind::Absolute => {
+                        (format!("{:.3e}", r.error), format!("{:.3e}", r.tolerance))
+                    }
+                };
+                println!(
+                    "ROW {:<28} {:<44} {:>13.6e} {:>13.6e} {:>11} {:>11}  {}",
+                    r.case,
+                    r.quantity,
+                    r.reference,
+                    r.result,
+                    e,
+                    t,
+                    if r.passed() { "PASS" } else { "FAIL" }
+                );
+                if !r.note.is_empty() {
+                    println!("NOTE {}: {}", r.quantity, r.note);
+                }
+            }
+        }
+    }
+
     /// Full-mode start-up rows with and without the kernel gradient correction (run with
     /// `--ignored --nocapture`).
     #[test]
     #[ignore = "study"]
     fn start_up_rows() {
         for corrected in [false, true] {
-            for (name, kind) in [("poiseuille", Channel::Poiseuille), ("couette", Channel::Couette)] {
+            for (name, kind) in [
+                ("poiseuille", Channel::Poiseuille),
+                ("couette", Channel::Couette),
+            ] {
                 for r in channel_case(name, kind, false, corrected) {
                     println!(
                         "corrected {corrected} {name}: {} error {:.4e} tol {:.1e}",
