@@ -127,19 +127,22 @@ fn foam_plate<const D: usize>(
     FeSolver::new(model)
 }
 
-/// Leapfrog (kick-drift) update of free point masses: `v += dt (f / m + g)`, `x += dt v`.
+/// Leapfrog (kick-drift) update of free point masses: `v += kick (f / m + g)`, `x += dt v`,
+/// with `kick = (dt_prev + dt) / 2` for a varying step (as the SPH leapfrog and the FE central
+/// difference; `dt` for a constant one).
 fn kick_drift<const D: usize>(
     x: &mut [SVector<f64, D>],
     v: &mut [SVector<f64, D>],
     m: &[f64],
     f: &[SVector<f64, D>],
     gravity: f64,
+    kick: f64,
     dt: f64,
 ) {
     for p in 0..x.len() {
         let mut a = f[p] / m[p];
         a[D - 1] -= gravity;
-        v[p] += a * dt;
+        v[p] += a * kick;
         x[p] += v[p] * dt;
     }
 }
@@ -205,7 +208,7 @@ fn static_run<const D: usize>(stiffness: PenaltyStiffness) -> Result<StaticResul
             break r;
         }
         last = total;
-        kick_drift(&mut x, &mut v, &m, &r.particle_forces, GRAVITY, dt);
+        kick_drift(&mut x, &mut v, &m, &r.particle_forces, GRAVITY, dt, dt);
     };
     let mut penetration_error = if result.active_pairs == x.len() {
         0.0_f64
@@ -361,6 +364,7 @@ fn momentum_run<const D: usize>(quick: bool) -> Result<MomentumResult, CaseError
     let dt_particles = contact.stable_time_step(&m)?;
     let t_end = if quick { 0.05 } else { 0.08 };
     let (mut t, mut steps) = (0.0, 0usize);
+    let mut dt_prev = 0.0;
     let mut out = MomentumResult {
         drift: 0.0,
         force_imbalance: 0.0,
@@ -388,7 +392,17 @@ fn momentum_run<const D: usize>(quick: bool) -> Result<MomentumResult, CaseError
             *f += g;
         }
         solver.step(dt)?;
-        kick_drift(&mut x, &mut v, &m, &r.particle_forces, 0.0, dt);
+        // the FE kick spans (dt_prev + dt) / 2: the particles' too (equal impulses)
+        kick_drift(
+            &mut x,
+            &mut v,
+            &m,
+            &r.particle_forces,
+            0.0,
+            0.5 * (dt_prev + dt),
+            dt,
+        );
+        dt_prev = dt;
         let (pp, pn) = total_momentum(&v, &m, &solver);
         out.drift = out.drift.max((pp + pn - p0).norm() / p0.norm());
         out.transferred = pn.norm() / p0.norm();
@@ -539,6 +553,7 @@ fn tunnel_run<const D: usize>(quick: bool, speed: f64) -> Result<TunnelResult, C
     let mut ever_inside = vec![false; count];
     let mut ever_hit = vec![false; count];
     let (mut t, mut steps) = (0.0, 0usize);
+    let mut dt_prev = 0.0;
     let mut out = TunnelResult {
         particles: count,
         tunnelled: 0,
@@ -562,7 +577,17 @@ fn tunnel_run<const D: usize>(quick: bool, speed: f64) -> Result<TunnelResult, C
             *f += g;
         }
         solver.step(dt)?;
-        kick_drift(&mut x, &mut v, &m, &r.particle_forces, 0.0, dt);
+        // the FE kick spans (dt_prev + dt) / 2: the particles' too (equal impulses)
+        kick_drift(
+            &mut x,
+            &mut v,
+            &m,
+            &r.particle_forces,
+            0.0,
+            0.5 * (dt_prev + dt),
+            dt,
+        );
+        dt_prev = dt;
         for (p, xp) in x.iter().enumerate() {
             if let Some(top) = top_height(&solver, xp, width, n, n_h) {
                 if xp[D - 1] < top && xp[D - 1] > -height {
@@ -610,7 +635,7 @@ fn impact_penetration<const D: usize>(speed: f64) -> Result<(f64, f64), CaseErro
         if v[0][D - 1] > 0.0 && r.active_pairs == 0 {
             break;
         }
-        kick_drift(&mut x, &mut v, &m, &r.particle_forces, 0.0, dt);
+        kick_drift(&mut x, &mut v, &m, &r.particle_forces, 0.0, dt, dt);
     }
     let expected = speed * (m[0] / contact.stiffness(m[0])).sqrt();
     Ok((expected, max_pen))
