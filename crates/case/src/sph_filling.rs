@@ -86,6 +86,63 @@ impl BehindBox {
     }
 }
 
+/// The inflow regions of a deck as the porous map sees them: a gate box, and the band of width
+/// `reach` behind and beside it outside the cavity, takes the preform at its exit face (the label
+/// of the point straight ahead on the gate line, just inside the cavity); a port's disk takes the
+/// preform just outside its circle along the radius. The resin then leaves the inlet with the
+/// porosity and permeability of the medium it enters: no 4.2 transition band at the exit, inflow
+/// particles spawned with the mass `rho0 phi dp^2` of the preform and an apparent density
+/// `rho phi` that matches their lattice (paper 4.2-4.3).
+struct GateEntry<'a> {
+    gate_boxes: &'a [BehindBox],
+    ports: &'a [(Vector2<f64>, f64)],
+    /// Extent of the carried properties beyond a gate box, m (one smoothing length: the map's
+    /// transition band then lies outside the box).
+    reach: f64,
+    /// Step into the cavity of the sampled exit point, m.
+    eps: f64,
+}
+
+impl GateEntry<'_> {
+    /// Preform label at `x` (m) with the inflow regions carrying their exit's preform.
+    fn label(
+        &self,
+        mould: &MouldSection,
+        preforms: &[crate::mould::PreformSection],
+        x: &SVector<f64, 2>,
+    ) -> Result<Option<usize>, (String, String)> {
+        let p = [x[0], x[1]];
+        if !mould.in_cavity(p) {
+            for b in self.gate_boxes {
+                let r = x - b.exit;
+                let along = r.dot(&b.tangent);
+                let behind = -r.dot(&b.normal);
+                if along.abs() <= b.half_width + self.reach
+                    && behind >= 0.0
+                    && behind <= b.depth + self.reach
+                {
+                    let q = x + b.normal * (behind + self.eps);
+                    return preform_at(preforms, &[q[0], q[1]]);
+                }
+            }
+        }
+        for (c, radius) in self.ports {
+            let d = x - c;
+            let n = d.norm();
+            if n < *radius {
+                let dir = if n > 0.0 {
+                    d / n
+                } else {
+                    Vector2::new(1.0, 0.0)
+                };
+                let q = c + dir * (radius + self.eps);
+                return preform_at(preforms, &[q[0], q[1]]);
+            }
+        }
+        preform_at(preforms, &p)
+    }
+}
+
 /// Builds the filling particles and configuration pieces. `dp`, `h` in m, `rho0` in kg/m^3.
 pub fn build_sph_filling(
     d: &LoadedDeck,
@@ -287,11 +344,19 @@ pub fn build_sph_filling(
     ];
     let overlap: std::cell::RefCell<Option<(String, String)>> = std::cell::RefCell::new(None);
     let preforms = &deck.preform;
+    // A gate or port carries the preform at its exit (see `gate_label`), so that the resin
+    // enters through no border: inflow particles get the mass rho0 phi dp^2 of that preform.
+    let entry = GateEntry {
+        gate_boxes: &gate_boxes,
+        ports: &ports,
+        reach: h,
+        eps: 0.01 * dp,
+    };
     let porous = PorousMap::from_regions(
         map_origin,
         spacing,
         dims,
-        |x| match preform_at(preforms, &[x[0], x[1]]) {
+        |x| match entry.label(mould, preforms, x) {
             Ok(v) => v,
             Err(e) => {
                 overlap.borrow_mut().get_or_insert(e);

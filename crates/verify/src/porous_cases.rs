@@ -1,6 +1,8 @@
 //! Verification cases of porous resin filling with SPH (paper sections 3.3, 4.1-4.3, 5.1-5.2):
 //! implicit Darcy drag, 1D and radial filling at constant flow rate against Darcy's law, an
-//! anisotropic radial fill, a porous column at rest and the open -> porous transition.
+//! anisotropic radial fill, a porous column at rest and the open -> porous transition; the
+//! filling decks' entries through the deck path (`case::scene`): a gate on a preform strip and an
+//! open resin channel in front of one.
 //!
 //! The cases are scaled (permeability, viscosity, length) so that a fill is cheap while the
 //! flow stays drag-dominated (velocity relaxation time `tau = rho K / (phi mu)` well below the
@@ -51,6 +53,16 @@ pub fn cases() -> Vec<Case> {
             name: "porous/column_at_rest",
             description: "porous column under gravity in a wall tank stays at rest, p = rho g (H - z)",
             run: column_at_rest,
+        },
+        Case {
+            name: "porous/gate_strip",
+            description: "filling-deck gate (build_sph_filling) on the end of a phi = 0.5 strip at constant flow rate: x_f = Q t/(phi A), p_in = mu Q x_f/(K A)",
+            run: gate_strip,
+        },
+        Case {
+            name: "porous/open_channel",
+            description: "open resin channel (phi = 1) between a deck gate and a phi = 0.5 strip at constant flow rate: front L0 + (Q t - L0 A)/(phi A), p_in = Darcy over the filled preform + the channel's Poiseuille drop",
+            run: open_channel,
         },
     ]
 }
@@ -828,6 +840,226 @@ fn transition(_quick: bool) -> Vec<Row> {
         )
         .note(step_note),
     ]
+}
+
+/// Result of one deck-built strip fill ([`gate_strip_run`]).
+struct StripRun {
+    front_error: f64,
+    pressure_error: f64,
+    front: f64,
+    front_ref: f64,
+    pressure: f64,
+    pressure_ref: f64,
+    /// Mean apparent density over porosity, rho = eta / phi, of the fluid particles within 2h
+    /// past the gate at the end (kg/m^3).
+    inlet_density: f64,
+    particles: usize,
+    steps: usize,
+}
+
+/// A 2D strip `[0, length] x [0, width]` (m) built by the filling-deck path
+/// (`case::scene::build_with` -> `build_sph_filling`): walls around the cavity, a gate on the
+/// whole left side at constant flow rate Q (m^2/s), a vent on the right side, and a preform
+/// (phi = 0.5, K = 1e-7 m^2) over `[channel, length] x [0, width]`; `channel > 0` leaves an
+/// open resin channel (phi = 1, K^-1 = 0) in front of the preform. mu = 0.1 Pa s, microscopic
+/// speed in the preform v = 0.1 m/s: drag relaxation time rho K / (phi mu) = 2 ms against a fill
+/// time of 0.3 s per 30 mm; Brinkman layer sqrt(K) = 0.32 mm against a 20 mm strip; the EOS is
+/// sized for 2 % compression at the final Darcy pressure.
+///
+/// Front reference (a volume balance): `x_f = Q t / A` while in the channel, then
+/// `x_f = L0 + (Q t - L0 A) / (phi A)`. Inlet-pressure reference at the sampled particles'
+/// mean position x_s (the fluid within 2h past the gate, as `inlet_pressures()` samples it):
+/// Darcy over the filled preform, `mu Q (x_f - max(L0, x_s)) / (K A)`, plus the channel's
+/// plane-Poiseuille drop `12 mu (Q / A) (L0 - x_s) / A^2` (A = width; a percent of the total
+/// here). Errors: the largest over 5 samples at 0.5 .. 0.9 of the fill time.
+fn gate_strip_run(dp: f64, channel: f64, preform_length: f64) -> Result<StripRun, String> {
+    let width = 0.02;
+    let length = channel + preform_length;
+    let (phi, k, mu) = (0.5, 1.0e-7, 0.1);
+    let v = 0.1;
+    let q = phi * v * width;
+    let p_end =
+        mu * q * preform_length / (k * width) + 12.0 * mu * (q / width) * channel / (width * width);
+    let deck = format!(
+        r#"
+[case]
+name = "gate_strip"
+dimension = 2
+end_time = 10.0
+
+[solver]
+dp = {dp}
+h_factor = 1.3
+kernel = "wendland_c2"
+cfl = 0.2
+xsph = 0.0
+
+[fluid]
+density = {RHO}
+viscosity = {mu}
+
+[fluid.eos]
+gamma = 7.0
+max_pressure = {p_end}
+density_variation = 0.02
+
+[fluid.artificial_viscosity]
+alpha = 0.02
+
+[mould]
+outline = [[0.0, 0.0], [{length}, 0.0], [{length}, {width}], [0.0, {width}]]
+thickness = 1.0
+
+[[preform]]
+name = "mat"
+shape = {{ type = "box", min = [{channel}, 0.0], max = [{length}, {width}] }}
+porosity = {phi}
+permeability = {{ k = {k} }}
+
+[[inlet]]
+name = "gate"
+segment = [[0.0, 0.0], [0.0, {width}]]
+flow_rate = {q}
+
+[[vent]]
+name = "vent"
+segment = [[{length}, 0.0], [{length}, {width}]]
+"#
+    );
+    let loaded = case::parse(std::path::Path::new("<porous/gate_strip>"), &deck, &[])
+        .map_err(|e| e.to_string())?;
+    let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default())
+        .map_err(|e| e.to_string())?
+    {
+        case::Scene::Sph2(s) => s,
+        _ => return Err("the strip deck did not build a 2D SPH scene".into()),
+    };
+    let h = 1.3 * dp;
+    let mut sim = Simulation::new(scene.particles, scene.config).map_err(|e| e.to_string())?;
+    // time to fill the channel, then the preform
+    let t_channel = channel * width / q;
+    let t_fill = t_channel + phi * preform_length * width / q;
+    let front_ref_at = |t: f64| {
+        if t <= t_channel {
+            q * t / width
+        } else {
+            channel + (q * t - channel * width) / (phi * width)
+        }
+    };
+    let across = (width / dp).round() as usize;
+    let (mut worst_front, mut worst_p) = (0.0f64, 0.0f64);
+    let mut last = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut steps = 0usize;
+    let samples = 10;
+    for s in 5..=9 {
+        let t = t_channel + (t_fill - t_channel) * s as f64 / samples as f64;
+        run_until(&mut sim, t, |_, _| steps += 1)?;
+        let p = &sim.particles;
+        let mut xs: Vec<f64> = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| p.position[i][0])
+            .collect();
+        if xs.len() < across {
+            return Err(format!("only {} fluid particles at t = {t} s", xs.len()));
+        }
+        xs.sort_by(|a, b| b.total_cmp(a));
+        let front = xs[..across].iter().sum::<f64>() / across as f64 + 0.5 * dp;
+        let front_ref = front_ref_at(sim.time());
+        let (mut sx, mut sn, mut srho) = (0.0, 0.0, 0.0);
+        for i in 0..p.len() {
+            let x = p.position[i][0];
+            if p.kind[i] == ParticleKind::Fluid && (0.0..=2.0 * h).contains(&x) {
+                sx += x;
+                sn += 1.0;
+                srho += p.density[i] / p.porosity[i];
+            }
+        }
+        let x_s = sx / sn;
+        let darcy = mu * q * (front_ref - x_s.max(channel)) / (k * width);
+        let poiseuille = 12.0 * mu * (q / width) * (channel - x_s).max(0.0) / (width * width);
+        let p_ref = darcy + poiseuille;
+        let p_in = sim.inlet_pressures()[0];
+        worst_front = worst_front.max((front - front_ref).abs() / front_ref);
+        worst_p = worst_p.max((p_in - p_ref).abs() / p_ref);
+        last = (front, front_ref, p_in, p_ref, srho / sn);
+    }
+    Ok(StripRun {
+        front_error: worst_front,
+        pressure_error: worst_p,
+        front: last.0,
+        front_ref: last.1,
+        pressure: last.2,
+        pressure_ref: last.3,
+        inlet_density: last.4,
+        particles: sim.particles.len(),
+        steps,
+    })
+}
+
+/// The two rows (front, inlet pressure) of a strip run.
+fn strip_rows(name: &str, what: &str, r: &StripRun, tolerance: f64) -> Vec<Row> {
+    vec![
+        Row::with_error(
+            name,
+            &format!("max front error, 0.5-0.9 of the fill ({what})"),
+            r.front_ref,
+            r.front,
+            r.front_error,
+            ErrorKind::Relative,
+            tolerance,
+        )
+        .note(format!(
+            "front {:.5} m vs {:.5} m at the last sample; {} particles, {} steps",
+            r.front, r.front_ref, r.particles, r.steps
+        )),
+        Row::with_error(
+            name,
+            &format!("max inlet-pressure error, 0.5-0.9 of the fill ({what}) (Pa)"),
+            r.pressure_ref,
+            r.pressure,
+            r.pressure_error,
+            ErrorKind::Relative,
+            tolerance,
+        )
+        .note(format!(
+            "inlet_pressures() {:.2} Pa vs {:.2} Pa at the last sample; resin density rho = eta/phi within 2h of the gate {:.1} kg/m^3 (rho0 = {RHO})",
+            r.pressure, r.pressure_ref, r.inlet_density
+        )),
+    ]
+}
+
+/// A deck gate on the end of a preform strip (the filling decks' entry): x_f = Q t/(phi A),
+/// p_in = mu Q x_f/(K A), 5 % over the second half of the fill.
+fn gate_strip(quick: bool) -> Vec<Row> {
+    let name = "porous/gate_strip";
+    let dp = if quick { 1.0e-3 } else { 0.5e-3 };
+    match gate_strip_run(dp, 0.0, 0.03) {
+        Ok(r) => strip_rows(
+            name,
+            &format!("gate on a phi = 0.5 strip, dp = {dp} m"),
+            &r,
+            0.05,
+        ),
+        Err(e) => failed_row(name, "run", e),
+    }
+}
+
+/// An open resin channel (phi = 1, L0 = 10 mm) between the gate and a phi = 0.5 preform: the
+/// genuine open -> porous transition of paper 4.2 inside the cavity. Front
+/// `L0 + (Q t - L0 A)/(phi A)` once past L0; inlet pressure = Darcy over the filled preform +
+/// the channel's Poiseuille drop; 5 % over the second half of the preform's fill.
+fn open_channel(quick: bool) -> Vec<Row> {
+    let name = "porous/open_channel";
+    let dp = if quick { 1.0e-3 } else { 0.5e-3 };
+    match gate_strip_run(dp, 0.01, 0.03) {
+        Ok(r) => strip_rows(
+            name,
+            &format!("10 mm open channel, then a phi = 0.5 strip, dp = {dp} m"),
+            &r,
+            0.05,
+        ),
+        Err(e) => failed_row(name, "run", e),
+    }
 }
 
 #[cfg(test)]

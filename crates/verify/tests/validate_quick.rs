@@ -28,7 +28,16 @@ fn run_case(name: &str) {
 
 /// Cases that fail their tolerance today. They stay in `resinflow validate` (which prints FAIL and
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
-const KNOWN_FAILURES: [&str; 1] = ["sandwich/inlet_pressure"];
+const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
+
+/// Open resin channel in front of a preform (the genuine open -> porous entry, paper 4.2): the
+/// front runs ahead and the inlet pressure is high by more than 5 % at dp = 1 mm. See the README
+/// section on case 5.1 with SPH.
+#[test]
+#[ignore = "known failure: open channel -> preform front and inlet pressure off Darcy by more than 5 %"]
+fn porous_open_channel() {
+    run_case("porous/open_channel");
+}
 
 /// Paper 5.3 sandwich, coupled FE-SPH vs the 1D model (10 % tolerance): the SPH probe pressure
 /// near the inlet is far from the Darcy value at this resolution (4 particles across the skin)
@@ -80,6 +89,7 @@ quick_cases! {
     porous_anisotropic_radial => "porous/anisotropic_radial",
     porous_transition => "porous/transition",
     porous_compressibility => "porous/compressibility",
+    porous_gate_strip => "porous/gate_strip",
     darcy_rect_const_pressure => "darcy/rect_const_pressure",
     darcy_rect_const_flow => "darcy/rect_const_flow",
     darcy_radial_const_pressure => "darcy/radial_const_pressure",
