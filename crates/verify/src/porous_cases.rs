@@ -871,8 +871,16 @@ struct StripRun {
 /// mean position x_s (the fluid within 2h past the gate, as `inlet_pressures()` samples it):
 /// Darcy over the filled preform, `mu Q (x_f - max(L0, x_s)) / (K A)`, plus the channel's
 /// plane-Poiseuille drop `12 mu (Q / A) (L0 - x_s) / A^2` (A = width; a percent of the total
-/// here). Errors: the largest over 5 samples at 0.5 .. 0.9 of the fill time.
-fn gate_strip_run(dp: f64, channel: f64, preform_length: f64) -> Result<StripRun, String> {
+/// here). Errors: the largest over 5 samples at 0.5 .. 0.9 of the fill time (of the preform);
+/// the inlet pressure is the time mean of `inlet_pressures()` over the 10 ms before a sample
+/// (acoustic oscillations of a few ms ride on it), against the reference at that window's
+/// mid-time. `h_factor`: smoothing length / dp.
+fn gate_strip_run(
+    dp: f64,
+    h_factor: f64,
+    channel: f64,
+    preform_length: f64,
+) -> Result<StripRun, String> {
     let width = 0.02;
     let length = channel + preform_length;
     let (phi, k, mu) = (0.5, 1.0e-7, 0.1);
@@ -889,7 +897,7 @@ end_time = 10.0
 
 [solver]
 dp = {dp}
-h_factor = 1.3
+h_factor = {h_factor}
 kernel = "wendland_c2"
 cfl = 0.2
 xsph = 0.0
@@ -934,7 +942,7 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         case::Scene::Sph2(s) => s,
         _ => return Err("the strip deck did not build a 2D SPH scene".into()),
     };
-    let h = 1.3 * dp;
+    let h = h_factor * dp;
     let mut sim = Simulation::new(scene.particles, scene.config).map_err(|e| e.to_string())?;
     // time to fill the channel, then the preform
     let t_channel = channel * width / q;
@@ -953,7 +961,17 @@ segment = [[{length}, 0.0], [{length}, {width}]]
     let samples = 10;
     for s in 5..=9 {
         let t = t_channel + (t_fill - t_channel) * s as f64 / samples as f64;
-        run_until(&mut sim, t, |_, _| steps += 1)?;
+        // inlet pressure: time mean over the last `window` s before the sample (acoustic
+        // oscillations of a few ms ride on it), against the reference at the window's mid-time
+        let window = 0.01;
+        let (mut p_sum, mut p_span) = (0.0, 0.0);
+        run_until(&mut sim, t, |sim, dt| {
+            steps += 1;
+            if sim.time() > t - window {
+                p_sum += sim.inlet_pressures()[0] * dt;
+                p_span += dt;
+            }
+        })?;
         let p = &sim.particles;
         let mut xs: Vec<f64> = (0..p.len())
             .filter(|&i| p.kind[i] == ParticleKind::Fluid)
@@ -975,10 +993,11 @@ segment = [[{length}, 0.0], [{length}, {width}]]
             }
         }
         let x_s = sx / sn;
-        let darcy = mu * q * (front_ref - x_s.max(channel)) / (k * width);
+        let front_mid = front_ref_at(sim.time() - 0.5 * p_span);
+        let darcy = mu * q * (front_mid - x_s.max(channel)) / (k * width);
         let poiseuille = 12.0 * mu * (q / width) * (channel - x_s).max(0.0) / (width * width);
         let p_ref = darcy + poiseuille;
-        let p_in = sim.inlet_pressures()[0];
+        let p_in = p_sum / p_span;
         worst_front = worst_front.max((front - front_ref).abs() / front_ref);
         worst_p = worst_p.max((p_in - p_ref).abs() / p_ref);
         last = (front, front_ref, p_in, p_ref, srho / sn);
@@ -1033,7 +1052,7 @@ fn strip_rows(name: &str, what: &str, r: &StripRun, tolerance: f64) -> Vec<Row> 
 fn gate_strip(quick: bool) -> Vec<Row> {
     let name = "porous/gate_strip";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };
-    match gate_strip_run(dp, 0.0, 0.03) {
+    match gate_strip_run(dp, 1.3, 0.0, 0.03) {
         Ok(r) => strip_rows(
             name,
             &format!("gate on a phi = 0.5 strip, dp = {dp} m"),
@@ -1051,7 +1070,7 @@ fn gate_strip(quick: bool) -> Vec<Row> {
 fn open_channel(quick: bool) -> Vec<Row> {
     let name = "porous/open_channel";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };
-    match gate_strip_run(dp, 0.01, 0.03) {
+    match gate_strip_run(dp, 1.3, 0.01, 0.03) {
         Ok(r) => strip_rows(
             name,
             &format!("10 mm open channel, then a phi = 0.5 strip, dp = {dp} m"),

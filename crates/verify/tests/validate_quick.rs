@@ -30,9 +30,11 @@ fn run_case(name: &str) {
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
 const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
 
-/// Open resin channel in front of a preform (the genuine open -> porous entry, paper 4.2): the
-/// front runs ahead and the inlet pressure is high by more than 5 % at dp = 1 mm. See the README
-/// section on case 5.1 with SPH.
+/// Open resin channel in front of a preform (the genuine open -> porous entry, paper 4.2): at
+/// dp = 1 mm the front runs 6-7 % ahead and the inlet pressure 7-14 % high (5 % tolerance): past
+/// the transition band the apparent density of continuity (eq 13) sits about 6 % above the
+/// particles' number density, so the resin spreads over more preform than its volume. See the
+/// README section on case 5.1 with SPH.
 #[test]
 #[ignore = "known failure: open channel -> preform front and inlet pressure off Darcy by more than 5 %"]
 fn porous_open_channel() {
