@@ -414,6 +414,7 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
             }
         }
     }
+    carry_gap_preforms_into_gates(d, &mut sph, &gaps)?;
     let model_1d = sandwich_model(d, &mesh, &material, &supports, &gaps);
     Ok(CoupledScene {
         sph,
@@ -425,6 +426,112 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
         gaps,
         model: model_1d,
     })
+}
+
+/// The static medium of a coupled scene with every gate on a gap-bound preform carrying that
+/// preform's deck properties, unblended, over its whole inflow box (and one smoothing length
+/// behind it). A gap-bound preform fills the whole gap (its medium has no transition across the
+/// thickness), so the gate's particles must not see the static map's bands at the cavity walls
+/// either: they leave the gate with the skin's porosity, mass `rho0 phi dp^2`, across the
+/// whole gate (paper 4.2-4.3).
+#[derive(Debug)]
+struct GateCarriedMedium {
+    inner: std::sync::Arc<dyn sph::PorousMedium<2>>,
+    gates: Vec<CarriedGate>,
+}
+
+/// A gate box of [`GateCarriedMedium`].
+#[derive(Debug, Clone, Copy)]
+struct CarriedGate {
+    /// Exit centre, m.
+    exit: Vector2<f64>,
+    /// Unit inflow direction.
+    direction: Vector2<f64>,
+    /// Half-axis of the exit face, m.
+    half_axis: Vector2<f64>,
+    /// Extent behind the exit, m.
+    behind: f64,
+    properties: sph::PorousProperties<2>,
+}
+
+impl sph::PorousMedium<2> for GateCarriedMedium {
+    fn properties(&self, x: &Vector2<f64>) -> sph::PorousProperties<2> {
+        for g in &self.gates {
+            let r = x - g.exit;
+            let s = r.dot(&g.direction);
+            let along = r.dot(&g.half_axis).abs() / g.half_axis.norm_squared();
+            if s <= 0.0 && s >= -g.behind && along <= 1.0 {
+                return g.properties;
+            }
+        }
+        self.inner.properties(x)
+    }
+}
+
+/// Installs [`GateCarriedMedium`] for the gates whose exit opens onto a gap-bound preform.
+fn carry_gap_preforms_into_gates(
+    d: &LoadedDeck,
+    sph: &mut SphScene<2>,
+    gaps: &[GapSpec],
+) -> Result<(), DeckError> {
+    let Some(inner) = sph.config.porous.clone() else {
+        return Ok(());
+    };
+    let h = sph
+        .particles
+        .smoothing_length
+        .first()
+        .copied()
+        .unwrap_or(sph.dp);
+    let mut gates = Vec::new();
+    for inlet in &sph.config.inlets {
+        let sph::InletGeometry::Gate {
+            exit_centre,
+            direction,
+            face_half_axes,
+            depth,
+        } = &inlet.geometry
+        else {
+            continue;
+        };
+        let ahead = exit_centre + direction * (0.01 * sph.dp);
+        let Some(g) = gaps
+            .iter()
+            .find(|g| (0..2).all(|k| ahead[k] >= g.region_min[k] && ahead[k] <= g.region_max[k]))
+        else {
+            continue;
+        };
+        let Some((i, p)) = d
+            .deck
+            .preform
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.name == g.preform)
+        else {
+            continue;
+        };
+        let key = format!("preform[{i}] ({})", p.name);
+        let k = p
+            .permeability
+            .tensor(2)
+            .map_err(|e| d.invalid(&format!("{key}.permeability"), e))?;
+        let props = sph::PorousProperties::from_permeability(
+            p.porosity,
+            SMatrix::<f64, 2, 2>::new(k[0][0], k[0][1], k[1][0], k[1][1]),
+        )
+        .map_err(|e| d.invalid(&key, e.to_string()))?;
+        gates.push(CarriedGate {
+            exit: *exit_centre,
+            direction: *direction,
+            half_axis: face_half_axes[0],
+            behind: depth + h,
+            properties: props,
+        });
+    }
+    if !gates.is_empty() {
+        sph.config.porous = Some(std::sync::Arc::new(GateCarriedMedium { inner, gates }));
+    }
+    Ok(())
 }
 
 fn bounds(mesh: &Mesh<2>) -> ([f64; 2], [f64; 2]) {
@@ -633,5 +740,32 @@ impl CoupledScene {
             sim,
             supports: self.supports.clone(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_sandwich_gate_carries_the_skin_without_bands() {
+        let text = include_str!("../../../cases/paper_5_3_sandwich.toml");
+        let d = crate::parse(
+            std::path::Path::new("paper_5_3_sandwich.toml"),
+            text,
+            &["solver.dp=5e-4".into()],
+        )
+        .unwrap();
+        let s = match crate::scene::build_with(&d, &crate::BuildOptions::default()).unwrap() {
+            crate::Scene::Coupled(s) => s,
+            _ => panic!("coupled scene"),
+        };
+        let m = s.sph.config.porous.as_ref().unwrap();
+        // gate rows at y = dp/2 .. 2 mm - dp/2, from the exit to the back of the inflow box
+        for &x in &[-0.25e-3, -1.25e-3, -1.9e-3] {
+            for &y in &[0.25e-3, 1.0e-3, 1.75e-3] {
+                let p = m.properties(&fem::nalgebra::Vector2::new(x, y));
+                assert!((p.porosity - 0.5).abs() < 1e-12, "phi({x}, {y}) = {}", p.porosity);
+                assert!((p.inverse_permeability[(1, 1)] - 4e7).abs() < 1e-3);
+            }
+        }
     }
 }

@@ -408,3 +408,81 @@ pub fn build_sph_filling(
 pub fn medium(map: PorousMap<2>) -> Arc<dyn sph::PorousMedium<2>> {
     Arc::new(map)
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::{build_with, BuildOptions, Scene};
+    use nalgebra::Vector2;
+    use sph::PorousMedium;
+
+    /// A 40 mm x 20 mm cavity, gate on x = 0 over y in [5, 15] mm, preform from x = `start`.
+    fn strip(start: f64) -> crate::scene::SphScene<2> {
+        let text = format!(
+            r#"
+[case]
+name = "t"
+dimension = 2
+end_time = 1.0
+[solver]
+dp = 0.001
+[fluid]
+density = 1000.0
+viscosity = 0.1
+[fluid.eos]
+sound_speed = 10.0
+[mould]
+outline = [[0.0, 0.0], [0.04, 0.0], [0.04, 0.02], [0.0, 0.02]]
+[[preform]]
+name = "mat"
+shape = {{ type = "box", min = [{start}, 0.0], max = [0.04, 0.02] }}
+porosity = 0.5
+permeability = {{ k = 1e-7 }}
+[[inlet]]
+name = "gate"
+segment = [[0.0, 0.005], [0.0, 0.015]]
+flow_rate = 1e-3
+"#
+        );
+        let d = crate::parse(std::path::Path::new("t.toml"), &text, &[]).unwrap();
+        match build_with(&d, &BuildOptions::default()).unwrap() {
+            Scene::Sph2(s) => s,
+            _ => panic!("2D SPH"),
+        }
+    }
+
+    #[test]
+    fn a_gate_carries_the_preform_at_its_exit() {
+        let s = strip(0.0);
+        let m = s.config.porous.as_ref().unwrap();
+        let dp = 0.001;
+        // the inflow box (depth max(2h, 3 dp) = 3 dp) and one h behind it: no transition band
+        for &x in &[-0.5 * dp, -1.5 * dp, -2.5 * dp, -3.5 * dp, 0.0, 0.5 * dp] {
+            for &y in &[0.0055, 0.01, 0.0145] {
+                let p = m.properties(&Vector2::new(x, y));
+                assert!((p.porosity - 0.5).abs() < 1e-12, "phi({x}, {y}) = {}", p.porosity);
+                assert!((p.inverse_permeability[(0, 0)] - 1e7).abs() < 1e-3);
+            }
+        }
+        // the inflow particles carry rho0 phi dp^2
+        let sim = sph::Simulation::new(s.particles, s.config).unwrap();
+        let p = &sim.particles;
+        let inflow: Vec<usize> = (0..p.len())
+            .filter(|&i| p.kind[i] == sph::ParticleKind::Inflow)
+            .collect();
+        assert!(!inflow.is_empty());
+        for &i in &inflow {
+            assert!((p.mass[i] - 1000.0 * 0.5 * dp * dp).abs() < 1e-12, "{}", p.mass[i]);
+        }
+    }
+
+    #[test]
+    fn a_gate_on_an_open_channel_carries_open_space() {
+        let s = strip(0.01);
+        let m = s.config.porous.as_ref().unwrap();
+        for &x in &[-2.5e-3, 0.0, 5e-3] {
+            let p = m.properties(&Vector2::new(x, 0.01));
+            assert!((p.porosity - 1.0).abs() < 1e-12, "phi({x}) = {}", p.porosity);
+        }
+        assert!((m.properties(&Vector2::new(0.02, 0.01)).porosity - 0.5).abs() < 1e-12);
+    }
+}
