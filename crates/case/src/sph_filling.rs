@@ -413,7 +413,6 @@ pub fn medium(map: PorousMap<2>) -> Arc<dyn sph::PorousMedium<2>> {
 mod tests {
     use crate::scene::{build_with, BuildOptions, Scene};
     use nalgebra::Vector2;
-    use sph::PorousMedium;
 
     /// A 40 mm x 20 mm cavity, gate on x = 0 over y in [5, 15] mm, preform from x = `start`.
     fn strip(start: f64) -> crate::scene::SphScene<2> {
