@@ -9,7 +9,11 @@
 //! extrapolated value). A closed inlet's particles stand still: the inlet is a wall.
 //!
 //! New inflow particles get the mass `rho0 phi spacing^D` and apparent density `rho0 phi`, phi
-//! the porosity of the medium at their position (1 without a medium).
+//! the porosity of the medium at their position (1 without a medium). The inflow particles'
+//! apparent density is the wall-extrapolated `rho phi` at their position, so a region whose
+//! medium differs from the one at its exit hands the fluid particles an apparent density that
+//! does not match their mass per lattice volume: give the region the medium of its exit (the
+//! filling decks do, `case::sph_filling`).
 //!
 //! A [`Vent`] is a box; fluid particles entering it are removed (counted with their mass in
 //! `Simulation::diagnostics`).
