@@ -763,7 +763,11 @@ mod tests {
         for &x in &[-0.25e-3, -1.25e-3, -1.9e-3] {
             for &y in &[0.25e-3, 1.0e-3, 1.75e-3] {
                 let p = m.properties(&fem::nalgebra::Vector2::new(x, y));
-                assert!((p.porosity - 0.5).abs() < 1e-12, "phi({x}, {y}) = {}", p.porosity);
+                assert!(
+                    (p.porosity - 0.5).abs() < 1e-12,
+                    "phi({x}, {y}) = {}",
+                    p.porosity
+                );
                 assert!((p.inverse_permeability[(1, 1)] - 4e7).abs() < 1e-3);
             }
         }

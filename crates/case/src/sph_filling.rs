@@ -458,7 +458,11 @@ flow_rate = 1e-3
         for &x in &[-0.5 * dp, -1.5 * dp, -2.5 * dp, -3.5 * dp, 0.0, 0.5 * dp] {
             for &y in &[0.0055, 0.01, 0.0145] {
                 let p = m.properties(&Vector2::new(x, y));
-                assert!((p.porosity - 0.5).abs() < 1e-12, "phi({x}, {y}) = {}", p.porosity);
+                assert!(
+                    (p.porosity - 0.5).abs() < 1e-12,
+                    "phi({x}, {y}) = {}",
+                    p.porosity
+                );
                 assert!((p.inverse_permeability[(0, 0)] - 1e7).abs() < 1e-3);
             }
         }
@@ -470,7 +474,11 @@ flow_rate = 1e-3
             .collect();
         assert!(!inflow.is_empty());
         for &i in &inflow {
-            assert!((p.mass[i] - 1000.0 * 0.5 * dp * dp).abs() < 1e-12, "{}", p.mass[i]);
+            assert!(
+                (p.mass[i] - 1000.0 * 0.5 * dp * dp).abs() < 1e-12,
+                "{}",
+                p.mass[i]
+            );
         }
     }
 
@@ -480,7 +488,11 @@ flow_rate = 1e-3
         let m = s.config.porous.as_ref().unwrap();
         for &x in &[-2.5e-3, 0.0, 5e-3] {
             let p = m.properties(&Vector2::new(x, 0.01));
-            assert!((p.porosity - 1.0).abs() < 1e-12, "phi({x}) = {}", p.porosity);
+            assert!(
+                (p.porosity - 1.0).abs() < 1e-12,
+                "phi({x}) = {}",
+                p.porosity
+            );
         }
         assert!((m.properties(&Vector2::new(0.02, 0.01)).porosity - 0.5).abs() < 1e-12);
     }
