@@ -86,6 +86,63 @@ impl BehindBox {
     }
 }
 
+/// The inflow regions of a deck as the porous map sees them: a gate box, and the band of width
+/// `reach` behind and beside it outside the cavity, takes the preform at its exit face (the label
+/// of the point straight ahead on the gate line, just inside the cavity); a port's disk takes the
+/// preform just outside its circle along the radius. The resin then leaves the inlet with the
+/// porosity and permeability of the medium it enters: no 4.2 transition band at the exit, inflow
+/// particles spawned with the mass `rho0 phi dp^2` of the preform and an apparent density
+/// `rho phi` that matches their lattice (paper 4.2-4.3).
+struct GateEntry<'a> {
+    gate_boxes: &'a [BehindBox],
+    ports: &'a [(Vector2<f64>, f64)],
+    /// Extent of the carried properties beyond a gate box, m (one smoothing length: the map's
+    /// transition band then lies outside the box).
+    reach: f64,
+    /// Step into the cavity of the sampled exit point, m.
+    eps: f64,
+}
+
+impl GateEntry<'_> {
+    /// Preform label at `x` (m) with the inflow regions carrying their exit's preform.
+    fn label(
+        &self,
+        mould: &MouldSection,
+        preforms: &[crate::mould::PreformSection],
+        x: &SVector<f64, 2>,
+    ) -> Result<Option<usize>, (String, String)> {
+        let p = [x[0], x[1]];
+        if !mould.in_cavity(p) {
+            for b in self.gate_boxes {
+                let r = x - b.exit;
+                let along = r.dot(&b.tangent);
+                let behind = -r.dot(&b.normal);
+                if along.abs() <= b.half_width + self.reach
+                    && behind >= 0.0
+                    && behind <= b.depth + self.reach
+                {
+                    let q = x + b.normal * (behind + self.eps);
+                    return preform_at(preforms, &[q[0], q[1]]);
+                }
+            }
+        }
+        for (c, radius) in self.ports {
+            let d = x - c;
+            let n = d.norm();
+            if n < *radius {
+                let dir = if n > 0.0 {
+                    d / n
+                } else {
+                    Vector2::new(1.0, 0.0)
+                };
+                let q = c + dir * (radius + self.eps);
+                return preform_at(preforms, &[q[0], q[1]]);
+            }
+        }
+        preform_at(preforms, &p)
+    }
+}
+
 /// Builds the filling particles and configuration pieces. `dp`, `h` in m, `rho0` in kg/m^3.
 pub fn build_sph_filling(
     d: &LoadedDeck,
@@ -287,11 +344,19 @@ pub fn build_sph_filling(
     ];
     let overlap: std::cell::RefCell<Option<(String, String)>> = std::cell::RefCell::new(None);
     let preforms = &deck.preform;
+    // A gate or port carries the preform at its exit (see `gate_label`), so that the resin
+    // enters through no border: inflow particles get the mass rho0 phi dp^2 of that preform.
+    let entry = GateEntry {
+        gate_boxes: &gate_boxes,
+        ports: &ports,
+        reach: h,
+        eps: 0.01 * dp,
+    };
     let porous = PorousMap::from_regions(
         map_origin,
         spacing,
         dims,
-        |x| match preform_at(preforms, &[x[0], x[1]]) {
+        |x| match entry.label(mould, preforms, x) {
             Ok(v) => v,
             Err(e) => {
                 overlap.borrow_mut().get_or_insert(e);
@@ -342,4 +407,93 @@ pub fn build_sph_filling(
 /// The porous map as the solver's medium.
 pub fn medium(map: PorousMap<2>) -> Arc<dyn sph::PorousMedium<2>> {
     Arc::new(map)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::{build_with, BuildOptions, Scene};
+    use nalgebra::Vector2;
+
+    /// A 40 mm x 20 mm cavity, gate on x = 0 over y in [5, 15] mm, preform from x = `start`.
+    fn strip(start: f64) -> crate::scene::SphScene<2> {
+        let text = format!(
+            r#"
+[case]
+name = "t"
+dimension = 2
+end_time = 1.0
+[solver]
+dp = 0.001
+[fluid]
+density = 1000.0
+viscosity = 0.1
+[fluid.eos]
+sound_speed = 10.0
+[mould]
+outline = [[0.0, 0.0], [0.04, 0.0], [0.04, 0.02], [0.0, 0.02]]
+[[preform]]
+name = "mat"
+shape = {{ type = "box", min = [{start}, 0.0], max = [0.04, 0.02] }}
+porosity = 0.5
+permeability = {{ k = 1e-7 }}
+[[inlet]]
+name = "gate"
+segment = [[0.0, 0.005], [0.0, 0.015]]
+flow_rate = 1e-3
+"#
+        );
+        let d = crate::parse(std::path::Path::new("t.toml"), &text, &[]).unwrap();
+        match build_with(&d, &BuildOptions::default()).unwrap() {
+            Scene::Sph2(s) => s,
+            _ => panic!("2D SPH"),
+        }
+    }
+
+    #[test]
+    fn a_gate_carries_the_preform_at_its_exit() {
+        let s = strip(0.0);
+        let m = s.config.porous.as_ref().unwrap();
+        let dp = 0.001;
+        // the inflow box (depth max(2h, 3 dp) = 3 dp) and one h behind it: no transition band
+        for &x in &[-0.5 * dp, -1.5 * dp, -2.5 * dp, -3.5 * dp, 0.0, 0.5 * dp] {
+            for &y in &[0.0055, 0.01, 0.0145] {
+                let p = m.properties(&Vector2::new(x, y));
+                assert!(
+                    (p.porosity - 0.5).abs() < 1e-12,
+                    "phi({x}, {y}) = {}",
+                    p.porosity
+                );
+                assert!((p.inverse_permeability[(0, 0)] - 1e7).abs() < 1e-3);
+            }
+        }
+        // the inflow particles carry rho0 phi dp^2
+        let sim = sph::Simulation::new(s.particles, s.config).unwrap();
+        let p = &sim.particles;
+        let inflow: Vec<usize> = (0..p.len())
+            .filter(|&i| p.kind[i] == sph::ParticleKind::Inflow)
+            .collect();
+        assert!(!inflow.is_empty());
+        for &i in &inflow {
+            assert!(
+                (p.mass[i] - 1000.0 * 0.5 * dp * dp).abs() < 1e-12,
+                "{}",
+                p.mass[i]
+            );
+        }
+    }
+
+    #[test]
+    fn a_gate_on_an_open_channel_carries_open_space() {
+        let s = strip(0.01);
+        let m = s.config.porous.as_ref().unwrap();
+        for &x in &[-2.5e-3, 0.0, 5e-3] {
+            let p = m.properties(&Vector2::new(x, 0.01));
+            assert!(
+                (p.porosity - 1.0).abs() < 1e-12,
+                "phi({x}) = {}",
+                p.porosity
+            );
+        }
+        assert!((m.properties(&Vector2::new(0.02, 0.01)).porosity - 0.5).abs() < 1e-12);
+    }
 }
