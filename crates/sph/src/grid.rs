@@ -339,6 +339,14 @@ impl<const D: usize> NeighbourGrid<D> {
         &self.sorted
     }
 
+    /// Index in [`NeighbourGrid::sorted`] of the first wall (non-fluid) particle: the fluid
+    /// block is `0..wall_block_start()`, the wall block the rest.
+    pub fn wall_block_start(&self) -> usize {
+        self.cell_start
+            .get(self.ncells)
+            .map_or(self.sorted.len(), |&s| s as usize)
+    }
+
     /// Number of cells (per group).
     pub fn cell_count(&self) -> usize {
         self.ncells

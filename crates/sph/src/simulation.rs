@@ -134,15 +134,19 @@ pub(crate) struct FlowCounters {
 /// Per-particle work arrays of a step (sized to particles + ghosts).
 #[derive(Debug, Clone, Default)]
 struct Scratch<const D: usize> {
-    new_position: Vec<SVector<f64, D>>,
+    /// `u^(n+1/2)` of every particle (m/s), committed by a swap.
     new_velocity: Vec<SVector<f64, D>>,
+    /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
+    /// swap; before it (inviscid runs) the buffer holds the sound speeds in grid order read
+    /// by the vectorised momentum pass (m/s): one array for both.
     new_density: Vec<f64>,
+    /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
+    /// the positions are updated in place after the stability check.
+    xsph: Vec<SVector<f64, D>>,
+    /// Sound speed (m/s) of every particle (viscous runs only).
     sound_speed: Vec<f64>,
     /// `1 / rho^2` of every particle (after the wall pass; viscous runs only).
     inv_rho2: Vec<f64>,
-    /// Extrapolated pressure (Pa) of each wall particle and whether any fluid particle is
-    /// within its support (the wall velocity pass skips the others).
-    wall_pressure: Vec<(f64, bool)>,
     /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
     noslip_velocity: Vec<SVector<f64, D>>,
     /// Distance `d_b` (m) of each wall particle to the wall surface (Morris wall velocity only):
@@ -167,10 +171,9 @@ struct Scratch<const D: usize> {
     sorted_mass: Vec<f64>,
     /// apparent density (kg/m^3),
     sorted_density: Vec<f64>,
-    /// `p / rho^2` (Pa m^6 kg^-2),
+    /// `p / rho^2` (Pa m^6 kg^-2; before the momentum pass the buffer holds the wall
+    /// pressures of the wall pass in particle order, Pa),
     sorted_p_rho2: Vec<f64>,
-    /// sound speed (m/s).
-    sorted_sound_speed: Vec<f64>,
 }
 
 /// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros.
@@ -526,11 +529,12 @@ impl<const D: usize> Simulation<D> {
                     bounds: self.config.domain.as_ref(),
                 },
             )?;
-            let perm = self.grid.sorted().to_vec();
-            self.particles.permute_unchecked(&perm);
+            let perm = self.grid.sorted();
+            self.particles.permute_unchecked(perm);
             if !self.external_force.is_empty() {
-                let f = &self.external_force;
-                self.external_force = perm.iter().map(|&i| f[i as usize]).collect();
+                self.external_force.resize(perm.len(), SVector::zeros());
+                let mut done = vec![false; perm.len()];
+                crate::particles::permute_in_place(&mut self.external_force, perm, &mut done);
             }
         }
         // porous fields and inflow velocities at t^n.
@@ -561,15 +565,25 @@ impl<const D: usize> Simulation<D> {
         }
         let viscous = !self.config.viscosity.is_inviscid();
         let s = &mut self.scratch;
-        s.new_position.resize(n_total, SVector::zeros());
         s.new_velocity.resize(n_total, SVector::zeros());
         s.new_density.resize(n_total, 0.0);
-        s.sound_speed.resize(n_total, 0.0);
         if viscous {
+            s.sound_speed.resize(n_total, 0.0);
             s.inv_rho2.resize(n_total, 0.0);
             s.noslip_velocity.resize(n_total, SVector::zeros());
+        } else {
+            // inviscid runs never read them
+            for v in [&mut s.sound_speed, &mut s.inv_rho2] {
+                *v = Vec::new();
+            }
+            s.noslip_velocity = Vec::new();
         }
-        s.wall_pressure.resize(n_total, (0.0, false));
+        if self.config.xsph_epsilon > 0.0 {
+            s.xsph.resize(n_total, SVector::zeros());
+        } else {
+            s.xsph = Vec::new();
+        }
+        s.sorted_p_rho2.resize(n_total + LANES, 0.0);
         let morris = match self.config.wall_velocity {
             WallVelocity::Morris { max_ratio } if viscous => Some(max_ratio),
             _ => None,
@@ -589,20 +603,30 @@ impl<const D: usize> Simulation<D> {
             let p = &mut self.particles;
             let (pressure, density, kind, phi) =
                 (&mut p.pressure, &p.density, &p.kind, &p.porosity);
-            fill2_max(
-                exec,
-                pressure,
-                &mut self.scratch.sound_speed,
-                0.0,
-                |i, pr, c| {
+            if viscous {
+                fill2_max(
+                    exec,
+                    pressure,
+                    &mut self.scratch.sound_speed,
+                    0.0,
+                    |i, pr, c| {
+                        if kind[i] == ParticleKind::Fluid {
+                            let rho = density[i] / phi[i];
+                            *pr = eos.pressure(rho);
+                            *c = eos.sound_speed(rho);
+                        }
+                        0.0
+                    },
+                );
+            } else {
+                // the vectorised momentum pass evaluates the sound speeds itself
+                fill_max(exec, pressure, 0.0, |i, pr| {
                     if kind[i] == ParticleKind::Fluid {
-                        let rho = density[i] / phi[i];
-                        *pr = eos.pressure(rho);
-                        *c = eos.sound_speed(rho);
+                        *pr = eos.pressure(density[i] / phi[i]);
                     }
                     0.0
-                },
-            );
+                });
+            }
         }
 
         // 4. wall pass (Adami et al. 2012, eq 27-28 there).
@@ -614,17 +638,16 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             fill2_max(
                 exec,
-                &mut s.wall_pressure[..n_real],
+                &mut s.sorted_p_rho2[..n_real],
                 &mut s.new_velocity[..n_real],
                 0.0,
-                |w, (pw, active), uw| {
+                |w, pw, uw| {
                     if p.kind[w] == ParticleKind::Fluid {
                         return 0.0;
                     }
                     let xw = p.position[w];
                     if !grid.near_fluid(&xw) {
                         // no fluid in the support: what the empty sums below give
-                        *active = false;
                         *pw = eos.p0;
                         *uw = p.velocity[w];
                         return 0.0;
@@ -645,9 +668,10 @@ impl<const D: usize> Simulation<D> {
                         sum_w += wgt;
                         sum_p += p.pressure[f] * wgt;
                         sum_rr += r_wf * (p.density[f] / p.porosity[f] * wgt);
-                        sum_u += p.velocity[f] * wgt;
+                        if viscous {
+                            sum_u += p.velocity[f] * wgt;
+                        }
                     });
-                    *active = sum_w > 0.0;
                     if sum_w > 0.0 {
                         *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
                         if clamp {
@@ -667,11 +691,13 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             for w in 0..n_real {
                 if p.kind[w] != ParticleKind::Fluid {
-                    let pw = s.wall_pressure[w].0;
+                    let pw = s.sorted_p_rho2[w];
                     let rho = eos.density(pw);
                     p.pressure[w] = pw;
                     p.density[w] = rho * p.porosity[w];
-                    s.sound_speed[w] = eos.sound_speed(rho);
+                    if viscous {
+                        s.sound_speed[w] = eos.sound_speed(rho);
+                    }
                 }
             }
             if viscous {
@@ -689,8 +715,8 @@ impl<const D: usize> Simulation<D> {
                 let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                 p.pressure[g] = p.pressure[src];
                 p.density[g] = p.density[src];
-                s.sound_speed[g] = s.sound_speed[src];
                 if viscous {
+                    s.sound_speed[g] = s.sound_speed[src];
                     s.noslip_velocity[g] = r * s.noslip_velocity[src];
                 }
             }
@@ -882,37 +908,52 @@ impl<const D: usize> Simulation<D> {
 
         // 7b. wall velocity at n+1/2 for the continuity equation: 2 u_w - u~^(n+1/2), u~ the
         // Shepard average of the new fluid velocities (a fluid particle approaching a wall
-        // compresses as against its mirror image).
+        // compresses as against its mirror image). The fluid velocities are read from their
+        // grid-order copy (also read by the continuity pass), so that the wall entries can be
+        // written in place.
         {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
-            let v = &s.new_velocity;
-            let active = &s.wall_pressure;
-            // new_position (written by the continuity pass only) holds the new wall
-            // velocities until all are known.
-            fill_max(exec, &mut s.new_position[..n_real], 0.0, |w, out| {
+            for d in 0..D {
+                let v = &s.new_velocity;
+                Self::gather(grid, &mut s.sorted_velocity[d], |i| v[i][d]);
+            }
+            let (xs, hs, vs) = (
+                grid.sorted_positions(),
+                grid.sorted_smoothing_lengths(),
+                &s.sorted_velocity,
+            );
+            fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return 0.0;
                 }
-                if !active[w].1 {
-                    // no fluid within the support (same positions as the wall pass)
+                let xw = p.position[w];
+                if !grid.near_fluid(&xw) {
+                    // no fluid within the support: what the empty sums below give
                     *out = p.velocity[w];
                     return 0.0;
                 }
-                let xw = p.position[w];
                 let hw = p.smoothing_length[w];
                 let mut sum_w = 0.0;
                 let mut sum_u = SVector::<f64, D>::zeros();
-                grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
-                    let r2 = grid.separation(&xw, &p.position[f]).norm_squared();
-                    let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
-                    if r2 * ih * ih >= SUPPORT2 {
-                        return;
+                grid.for_each_range(&xw, hw, Groups::Fluid, |start, end, _, shift| {
+                    for k in start..end {
+                        let mut r2 = 0.0;
+                        for d in 0..D {
+                            let dd = xw[d] - shift[d] - xs[d][k];
+                            r2 += dd * dd;
+                        }
+                        let (_, ih) = pair_h(hw, hs[k], uniform_ih);
+                        if r2 * ih * ih >= SUPPORT2 {
+                            continue;
+                        }
+                        let wgt = kernel.value_inv(r2.sqrt(), ih);
+                        sum_w += wgt;
+                        for d in 0..D {
+                            sum_u[d] += vs[d][k] * wgt;
+                        }
                     }
-                    let wgt = kernel.value_inv(r2.sqrt(), ih);
-                    sum_w += wgt;
-                    sum_u += v[f] * wgt;
                 });
                 *out = if sum_w > 0.0 {
                     p.velocity[w] * 2.0 - sum_u / sum_w
@@ -921,11 +962,6 @@ impl<const D: usize> Simulation<D> {
                 };
                 0.0
             });
-            for w in 0..n_real {
-                if p.kind[w] != ParticleKind::Fluid {
-                    s.new_velocity[w] = s.new_position[w];
-                }
-            }
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let src = src as usize;
                 if p.kind[src] != ParticleKind::Fluid {
@@ -933,13 +969,21 @@ impl<const D: usize> Simulation<D> {
                     s.new_velocity[n_real + g] = r * s.new_velocity[src];
                 }
             }
+            // the wall block of the grid-order copy gets the new wall velocities
+            let sorted = grid.sorted();
+            for (k, &i) in sorted.iter().enumerate().skip(grid.wall_block_start()) {
+                let u = s.new_velocity[i as usize];
+                for d in 0..D {
+                    s.sorted_velocity[d][k] = u[d];
+                }
+            }
         }
 
-        // 8. continuity (eq 23), XSPH (eq 26), positions (eq 25).
+        // 8. continuity (eq 23) and XSPH (eq 26); the positions (eq 25) follow the checks.
         if self.config.xsph_epsilon > 0.0 {
-            self.continuity_pass_fast::<K, true>(kernel, n_real, dt, uniform_ih);
+            self.continuity_pass_fast::<K, true>(kernel, n_real, dt, uniform_ih, !viscous);
         } else {
-            self.continuity_pass_fast::<K, false>(kernel, n_real, dt, uniform_ih);
+            self.continuity_pass_fast::<K, false>(kernel, n_real, dt, uniform_ih, !viscous);
         }
 
         // Walls keep their prescribed velocity.
@@ -955,6 +999,7 @@ impl<const D: usize> Simulation<D> {
 
         // 9. checks before commit.
         let max_speed = self.config.max_speed;
+        let eps = self.config.xsph_epsilon;
         let bad = {
             let p = &self.particles;
             let s = &self.scratch;
@@ -963,8 +1008,9 @@ impl<const D: usize> Simulation<D> {
                     return f64::INFINITY;
                 }
                 let u = s.new_velocity[i];
+                let x = Self::new_position(p, s, i, eps, dt);
                 let ok = u.iter().all(|x| x.is_finite())
-                    && s.new_position[i].iter().all(|x| x.is_finite())
+                    && x.iter().all(|x| x.is_finite())
                     && s.new_density[i].is_finite()
                     && s.new_density[i] > 0.0
                     && u.norm() <= max_speed;
@@ -982,13 +1028,13 @@ impl<const D: usize> Simulation<D> {
                 "fluid particle id {} would get velocity {:?} m/s (limit {max_speed} m/s), position {:?} m, density {} kg/m^3",
                 self.particles.id[i],
                 s.new_velocity[i].as_slice(),
-                s.new_position[i].as_slice(),
+                Self::new_position(&self.particles, s, i, eps, dt).as_slice(),
                 s.new_density[i]
             );
             return Err(self.unstable(reason));
         }
 
-        // Commit.
+        // Commit: positions in place (eq 25), velocities and densities by swapping buffers.
         let variable_h = self.config.variable_smoothing_length;
         {
             let p = &mut self.particles;
@@ -1001,7 +1047,9 @@ impl<const D: usize> Simulation<D> {
                     }
                 }
             }
-            std::mem::swap(&mut p.position, &mut s.new_position);
+            for i in 0..n_real {
+                p.position[i] = Self::new_position(p, s, i, eps, dt);
+            }
             std::mem::swap(&mut p.velocity, &mut s.new_velocity);
             std::mem::swap(&mut p.density, &mut s.new_density);
         }
@@ -1447,8 +1495,18 @@ impl<const D: usize> Simulation<D> {
         Self::gather(grid, &mut s.sorted_p_rho2, |i| {
             p.pressure[i] * (1.0 / (p.density[i] * p.density[i]))
         });
-        let c = &s.sound_speed;
-        Self::gather(grid, &mut s.sorted_sound_speed, |i| c[i]);
+        // sound speeds (eq 15's c(rho)) in grid order, in the new-density buffer (see
+        // `Scratch::new_density`): fluid from rho = eta / phi, walls and inflow from the
+        // density of their extrapolated pressure
+        let eos = self.config.eos;
+        let sound_speed = |i: usize| {
+            if p.kind[i] == ParticleKind::Fluid {
+                eos.sound_speed(p.density[i] / p.porosity[i])
+            } else {
+                eos.sound_speed(eos.density(p.pressure[i]))
+            }
+        };
+        Self::gather(grid, &mut s.new_density, sound_speed);
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
@@ -1456,7 +1514,7 @@ impl<const D: usize> Simulation<D> {
             m: &s.sorted_mass,
             rho: &s.sorted_density,
             p_rho2: &s.sorted_p_rho2,
-            c: &s.sorted_sound_speed,
+            c: &s.new_density,
         };
         let av = self.config.artificial_viscosity_at(self.time);
         let use_av = !av.is_off();
@@ -1481,7 +1539,7 @@ impl<const D: usize> Simulation<D> {
                     h: p.smoothing_length[a],
                     rho: rho_a,
                     p_rho2: p.pressure[a] / (rho_a * rho_a),
-                    c: c[a],
+                    c: sound_speed(a),
                 };
                 let acc = {
                     if avx2 {
@@ -1513,10 +1571,12 @@ impl<const D: usize> Simulation<D> {
         )
     }
 
-    /// Continuity (eq 23) with `u^(n+1/2)` on `r^n`, XSPH (eq 26, fluid neighbours) and the
-    /// position update (eq 25); walls move with their prescribed velocity. The pairs are
-    /// evaluated in chunks of [`LANES`] contiguous particles of the grid order (see
-    /// [`Simulation::momentum_pass_inviscid`]).
+    /// Continuity (eq 23) with `u^(n+1/2)` on `r^n` and the XSPH correction (eq 26, fluid
+    /// neighbours; stored for the position update, eq 25, after the checks); walls keep their
+    /// density. The pairs are evaluated in chunks of [`LANES`] contiguous particles of the grid
+    /// order (see [`Simulation::momentum_pass_inviscid`]). The grid-order velocities are those
+    /// gathered by the wall pass 7b; `gathered`: the momentum pass has gathered the masses and
+    /// densities (inviscid runs).
     #[allow(clippy::needless_range_loop)] // per-axis / per-lane index loops
     fn continuity_pass_fast<K: Kernel<D>, const XSPH: bool>(
         &mut self,
@@ -1524,71 +1584,94 @@ impl<const D: usize> Simulation<D> {
         n_real: usize,
         dt: f64,
         uniform_ih: f64,
+        gathered: bool,
     ) {
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
+        if !gathered {
+            Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
+            if XSPH {
+                Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
+            }
+        }
         let v = &s.new_velocity;
-        for d in 0..D {
-            Self::gather(grid, &mut s.sorted_velocity[d], |i| v[i][d]);
-        }
-        Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
-        if XSPH {
-            Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
-        }
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
             v: &s.sorted_velocity,
             m: &s.sorted_mass,
             rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &s.sorted_sound_speed,
+            p_rho2: &[],
+            c: &[],
         };
-        let eps = self.config.xsph_epsilon;
         let avx2 = have_avx2();
-        fill2_max(
-            self.config.execution,
-            &mut s.new_density[..n_real],
-            &mut s.new_position[..n_real],
-            0.0,
-            |a, rho_out, x_out| {
-                let xa = p.position[a];
-                if p.kind[a] != ParticleKind::Fluid {
-                    *rho_out = p.density[a];
-                    *x_out = xa + p.velocity[a] * dt;
-                    return 0.0;
-                }
-                let pa = PairParticle {
-                    x: xa,
-                    u: v[a],
-                    h: p.smoothing_length[a],
-                    rho: p.density[a],
-                    p_rho2: 0.0,
-                    c: 0.0,
-                };
-                let (drho, xsph) = {
-                    if avx2 {
-                        // SAFETY: the CPU has AVX2 (checked at run time above).
-                        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-                        unsafe {
-                            continuity_sum_avx2::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                        }
-                        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-                        continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                    } else {
-                        continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
+        let body = |a: usize| -> (f64, SVector<f64, D>) {
+            if p.kind[a] != ParticleKind::Fluid {
+                return (p.density[a], SVector::zeros());
+            }
+            let pa = PairParticle {
+                x: p.position[a],
+                u: v[a],
+                h: p.smoothing_length[a],
+                rho: p.density[a],
+                p_rho2: 0.0,
+                c: 0.0,
+            };
+            let (drho, xsph) = {
+                if avx2 {
+                    // SAFETY: the CPU has AVX2 (checked at run time above).
+                    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+                    unsafe {
+                        continuity_sum_avx2::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
                     }
-                };
-                *rho_out = pa.rho + dt * drho;
-                *x_out = if XSPH {
-                    xa + (pa.u + xsph * eps) * dt
+                    #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
                 } else {
-                    xa + pa.u * dt
-                };
+                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
+                }
+            };
+            (pa.rho + dt * drho, xsph)
+        };
+        let new_density = &mut s.new_density[..n_real];
+        if XSPH {
+            fill2_max(
+                self.config.execution,
+                new_density,
+                &mut s.xsph[..n_real],
+                0.0,
+                |a, rho_out, x_out| {
+                    (*rho_out, *x_out) = body(a);
+                    0.0
+                },
+            );
+        } else {
+            fill_max(self.config.execution, new_density, 0.0, |a, rho_out| {
+                *rho_out = body(a).0;
                 0.0
-            },
-        );
+            });
+        }
+    }
+
+    /// Position `r^(n+1)` of particle `i` (m, eq 25): fluid `r^n + (u^(n+1/2) + eps xsph) dt`
+    /// (XSPH, eq 26, when `eps > 0`), walls and inflow `r^n + u dt` with their prescribed
+    /// velocity.
+    #[inline]
+    fn new_position(
+        p: &Particles<D>,
+        s: &Scratch<D>,
+        i: usize,
+        eps: f64,
+        dt: f64,
+    ) -> SVector<f64, D> {
+        let x = p.position[i];
+        if p.kind[i] != ParticleKind::Fluid {
+            x + p.velocity[i] * dt
+        } else if eps > 0.0 {
+            x + (s.new_velocity[i] + s.xsph[i] * eps) * dt
+        } else {
+            x + s.new_velocity[i] * dt
+        }
     }
 }
 

@@ -351,4 +351,25 @@ mod tests {
         let (porous, plain, ratio) = porous_vs_plain_2d(100_000, 20);
         println!("{porous:?}\n{plain:?}\nporous / plain particle-steps per second = {ratio:.3}");
     }
+
+    /// Memory and throughput of the full bench's 3D case (1.1e6 particles):
+    /// `cargo test -p verify --release --lib dam_break_memory -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn dam_break_memory() {
+        let r = dam_break_3d(0.005, 2);
+        println!("{r:?}");
+    }
+
+    /// The reference case's throughput:
+    /// `cargo test -p verify --release --lib dam_break_reference -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn dam_break_reference() {
+        let r = dam_break_3d(0.01, 20);
+        println!(
+            "{r:?}\nsteps per wall second = {:.3}",
+            r.steps as f64 / r.wall_seconds
+        );
+    }
 }
