@@ -315,12 +315,25 @@ fn porous_fill_scene(n_particles: usize) -> Simulation<2> {
 }
 
 /// The porous filling and the plain dam break at the same fluid-particle count, timed in the
-/// same process: returns (porous, plain, porous / plain particle-steps per second).
-pub fn porous_vs_plain_2d(n_particles: usize, steps: usize) -> (BenchReport, BenchReport, f64) {
-    let porous = porous_fill_2d(n_particles, steps);
+/// same process, alternately `repeats` times (at least once) so that both see the same load:
+/// returns the fastest run of each and porous / plain particle-steps per second.
+pub fn porous_vs_plain_2d(
+    n_particles: usize,
+    steps: usize,
+    repeats: usize,
+) -> (BenchReport, BenchReport, f64) {
     // dam-break column 0.4 x 0.3 m: n = 0.12 / dp^2
     let dp = (0.12 / n_particles.max(1) as f64).sqrt();
-    let plain = dam_break_2d(dp, steps);
+    let faster = |best: Option<BenchReport>, r: BenchReport| match best {
+        Some(b) if b.particle_steps_per_second >= r.particle_steps_per_second => b,
+        _ => r,
+    };
+    let (mut porous, mut plain) = (None, None);
+    for _ in 0..repeats.max(1) {
+        porous = Some(faster(porous, porous_fill_2d(n_particles, steps)));
+        plain = Some(faster(plain, dam_break_2d(dp, steps)));
+    }
+    let (porous, plain) = (porous.expect("one run"), plain.expect("one run"));
     let ratio = porous.particle_steps_per_second / plain.particle_steps_per_second.max(1e-300);
     (porous, plain, ratio)
 }
@@ -335,7 +348,7 @@ mod tests {
         assert_eq!(r.fluid_particles, 20 * 15);
         assert_eq!(r.steps, 3);
         assert!(r.neighbours_per_particle > 10.0);
-        let (porous, plain, ratio) = porous_vs_plain_2d(400, 3);
+        let (porous, plain, ratio) = porous_vs_plain_2d(400, 3, 1);
         assert_eq!(porous.fluid_particles, 400);
         assert_eq!(porous.steps, 3);
         assert!(plain.steps == 3 && ratio > 0.0);
@@ -348,8 +361,28 @@ mod tests {
     #[test]
     #[ignore]
     fn porous_bench_ratio() {
-        let (porous, plain, ratio) = porous_vs_plain_2d(100_000, 20);
+        let (porous, plain, ratio) = porous_vs_plain_2d(100_000, 20, 3);
         println!("{porous:?}\n{plain:?}\nporous / plain particle-steps per second = {ratio:.3}");
+        // issue 3: at least 70 % of the plain core (best of 3 alternate runs, same process)
+        assert!(ratio >= 0.70, "porous / plain = {ratio:.3} < 0.70");
+    }
+
+    /// The porous filling alone (for a profiler):
+    /// `cargo test -p verify --release --lib porous_fill_alone -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn porous_fill_alone() {
+        let r = porous_fill_2d(100_000, 20);
+        println!("{r:?}");
+    }
+
+    /// The plain 2D dam break of [`porous_vs_plain_2d`] alone (for a profiler):
+    /// `cargo test -p verify --release --lib plain_2d_alone -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn plain_2d_alone() {
+        let r = dam_break_2d((0.12f64 / 100_000.0).sqrt(), 20);
+        println!("{r:?}");
     }
 
     /// Memory and throughput of the full bench's 3D case (1.1e6 particles):
