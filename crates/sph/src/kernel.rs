@@ -42,6 +42,13 @@ pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
         self.value_and_gradient_factor_inv(r, inv_h)
     }
 
+    /// [`Kernel::gradient_factor_inv_branchless`] in single precision (m^-(D+2)), for the
+    /// measurement of f32 pair arithmetic (see `Simulation`'s precision benchmark).
+    #[inline(always)]
+    fn gradient_factor_inv_branchless_f32(&self, r: f32, inv_h: f32) -> f32 {
+        self.gradient_factor_inv_branchless(r as f64, inv_h as f64) as f32
+    }
+
     /// Kernel value W(r, h) in m^-D.
     #[inline(always)]
     fn value(&self, r: f64, h: f64) -> f64 {
@@ -253,6 +260,21 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
             -5.0 * 7.0 / (4.0 * PI) * ih2 * ih2
         } else {
             -5.0 * 21.0 / (16.0 * PI) * ih2 * ih2 * ih
+        };
+        a * t * t * t
+    }
+
+    #[inline(always)]
+    fn gradient_factor_inv_branchless_f32(&self, r: f32, ih: f32) -> f32 {
+        if D == 1 {
+            return <Self as Kernel<D>>::gradient_factor_inv(self, r as f64, ih as f64) as f32;
+        }
+        let t = (1.0 - 0.5 * r * ih).max(0.0);
+        let ih2 = ih * ih;
+        let a = if D == 2 {
+            (-5.0 * 7.0 / (4.0 * PI)) as f32 * ih2 * ih2
+        } else {
+            (-5.0 * 21.0 / (16.0 * PI)) as f32 * ih2 * ih2 * ih
         };
         a * t * t * t
     }

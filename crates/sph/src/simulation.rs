@@ -1973,3 +1973,300 @@ fn implicit_drag_kick<const D: usize>(
         rhs
     }
 }
+
+/// [`pressure_sum`] with f32 pair arithmetic: the separations `r_ab` are formed in f64 from the
+/// f64 positions (relative to the pair, so that rounding them to f32 keeps 7 significant digits
+/// of `|r_ab| < 2h`), the kernel, the pressure and artificial-viscosity terms in f32, the lane
+/// sums in f64. Kept for the precision measurement of the README's benchmark section (the
+/// step itself uses [`pressure_sum`]; test builds only).
+#[cfg(test)]
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-axis / per-lane index loops
+#[allow(clippy::too_many_arguments)]
+fn pressure_sum_f32<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    x32: Option<&[Vec<f32>; 3]>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    let mut acc = [[0.0f64; LANES]; 3];
+    let (alpha, beta, eps) = (av.alpha as f32, av.beta as f32, av.epsilon as f32);
+    let (ua, pa, ca, rhoa) = (
+        a.u.map(|x| x as f32),
+        a.p_rho2 as f32,
+        a.c as f32,
+        a.rho as f32,
+    );
+    let support2 = SUPPORT2 as f32;
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, _group, shift| {
+        let mut k = s;
+        while k < e {
+            let mut r = [[0.0f32; LANES]; 3];
+            let mut r2 = [0.0f32; LANES];
+            match x32 {
+                // f32 positions: the separation in f32 too
+                Some(x32) => {
+                    for d in 0..D {
+                        let xs = &x32[d][k..k + LANES];
+                        let xd = (a.x[d] - shift[d]) as f32;
+                        for j in 0..LANES {
+                            r[d][j] = xd - xs[j];
+                            r2[j] += r[d][j] * r[d][j];
+                        }
+                    }
+                    let m = (e - k).min(LANES);
+                    for j in m..LANES {
+                        r2[j] = f32::INFINITY;
+                    }
+                }
+                None => {
+                    let (r64, r2_64) = chunk_separation(f.x, &a.x, shift, k, e);
+                    for d in 0..D {
+                        for j in 0..LANES {
+                            r[d][j] = r64[d][j] as f32;
+                        }
+                    }
+                    for j in 0..LANES {
+                        r2[j] = r2_64[j] as f32;
+                    }
+                }
+            }
+            let (h64, ih64) = chunk_h(a.h, &f.h[k..k + LANES], uniform_ih);
+            let mut h = [0.0f32; LANES];
+            let mut ih = [0.0f32; LANES];
+            let mut inside = [false; LANES];
+            for j in 0..LANES {
+                h[j] = h64[j] as f32;
+                ih[j] = ih64[j] as f32;
+                inside[j] = (r2[j] * ih[j] * ih[j] < support2) & (r2[j] > 0.0);
+            }
+            if !inside.iter().any(|&x| x) {
+                k += LANES;
+                continue;
+            }
+            let ms = &f.m[k..k + LANES];
+            let ps = &f.p_rho2[k..k + LANES];
+            let mut coef = [0.0f32; LANES];
+            for j in 0..LANES {
+                coef[j] = pa + ps[j] as f32;
+            }
+            if use_av {
+                let rhos = &f.rho[k..k + LANES];
+                let cs = &f.c[k..k + LANES];
+                let mut vr = [0.0f32; LANES];
+                for d in 0..D {
+                    let vs = &f.v[d][k..k + LANES];
+                    for j in 0..LANES {
+                        vr[j] += (ua[d] - vs[j] as f32) * r[d][j];
+                    }
+                }
+                for j in 0..LANES {
+                    let q2 = r2[j] + eps * h[j] * h[j];
+                    let c_ab = 0.5 * (ca + cs[j] as f32);
+                    let rho_ab = 0.5 * (rhoa + rhos[j] as f32);
+                    let hv = h[j] * vr[j];
+                    let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
+                    coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
+                }
+            }
+            let mut w = [0.0f32; LANES];
+            for j in 0..LANES {
+                let fw = kernel.gradient_factor_inv_branchless_f32(r2[j].sqrt(), ih[j]);
+                w[j] = if inside[j] {
+                    fw * ms[j] as f32 * coef[j]
+                } else {
+                    0.0
+                };
+            }
+            for d in 0..D {
+                for j in 0..LANES {
+                    acc[d][j] -= (r[d][j] * w[j]) as f64;
+                }
+            }
+            k += LANES;
+        }
+    });
+    let mut out = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        out[d] = acc[d].iter().sum();
+    }
+    out
+}
+
+/// [`pressure_sum_f32`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(all(test, any(target_arch = "x86", target_arch = "x86_64")))]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pressure_sum_f32_avx2<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    x32: Option<&[Vec<f32>; 3]>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    pressure_sum_f32(grid, f, x32, a, kernel, av, use_av, uniform_ih)
+}
+
+#[cfg(test)]
+mod precision_bench {
+    use super::*;
+    use crate::{ArtificialViscosity, Murnaghan};
+    use nalgebra::Vector3;
+    use std::time::Instant;
+
+    /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
+    /// (dp = 0.01 m, Wendland, h = sqrt(3) dp, alpha = 0.1) after 5 steps, sequential, same
+    /// inputs: prints the time ratio and the largest difference of the accelerations relative
+    /// to gravity. `cargo test -p sph --release --lib f32_pair_arithmetic -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn f32_pair_arithmetic() {
+        let dp = 0.01;
+        let h = 3f64.sqrt() * dp;
+        let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 34.31, 7.0).unwrap();
+        let mut p = Particles::<3>::new();
+        let (tank, column) = (Vector3::new(1.6, 0.67, 0.4), Vector3::new(0.4, 0.67, 0.3));
+        let t = (2.0 * h / dp - 1e-9).ceil() * dp;
+        let n = |l: f64| (l / dp).round() as usize;
+        for i in 0..n(tank[0] + 2.0 * t) {
+            for j in 0..n(tank[1] + 2.0 * t) {
+                for k in 0..n(tank[2] + t) {
+                    let x = Vector3::new(
+                        -t + (i as f64 + 0.5) * dp,
+                        -t + (j as f64 + 0.5) * dp,
+                        -t + (k as f64 + 0.5) * dp,
+                    );
+                    let fluid = (0..3).all(|a| x[a] > 0.0 && x[a] < column[a]);
+                    let inside = (0..2).all(|a| x[a] > 0.0 && x[a] < tank[a]) && x[2] > 0.0;
+                    let (kind, rho) = if fluid {
+                        (
+                            ParticleKind::Fluid,
+                            eos.density(1000.0 * 9.81 * (column[2] - x[2])),
+                        )
+                    } else if !inside {
+                        (ParticleKind::Wall, 1000.0)
+                    } else {
+                        continue;
+                    };
+                    p.push(kind, x, SVector::zeros(), rho, rho * dp.powi(3), h);
+                }
+            }
+        }
+        let mut c = SphConfig::new(eos);
+        c.kernel = KernelKind::WendlandC2;
+        c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+        c.cfl_factor = 0.2;
+        c.gravity = Vector3::new(0.0, 0.0, -9.81);
+        c.execution = crate::config::Execution::Sequential;
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let uniform_ih = 1.0 / h;
+        let s = &sim.scratch;
+        let sound: Vec<f64> = vec![34.31; s.sorted_mass.len()];
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &sound,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let pp = &sim.particles;
+        let fluid: Vec<usize> = (0..pp.len())
+            .filter(|&i| pp.kind[i] == ParticleKind::Fluid)
+            .collect();
+        let particle = |a: usize| PairParticle {
+            x: pp.position[a],
+            u: pp.velocity[a],
+            h,
+            rho: pp.density[a],
+            p_rho2: pp.pressure[a] / (pp.density[a] * pp.density[a]),
+            c: 34.31,
+        };
+        assert!(have_avx2(), "the measurement needs AVX2");
+        let x32: [Vec<f32>; 3] =
+            std::array::from_fn(|d| ctx.x[d].iter().map(|&x| x as f32).collect());
+        let (mut t64, mut t32, mut t32s) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let (mut max_diff, mut max_diff_s) = (0.0f64, 0.0f64);
+        for _ in 0..3 {
+            let start = Instant::now();
+            let a32s: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_f32_avx2(
+                        &sim.grid,
+                        &ctx,
+                        Some(&x32),
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t32s = t32s.min(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let a64: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_avx2(
+                        &sim.grid,
+                        &ctx,
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t64 = t64.min(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let a32: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_f32_avx2(
+                        &sim.grid,
+                        &ctx,
+                        None,
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t32 = t32.min(start.elapsed().as_secs_f64());
+            for ((x, y), z) in a64.iter().zip(&a32).zip(&a32s) {
+                max_diff = max_diff.max((x - y).norm() / 9.81);
+                max_diff_s = max_diff_s.max((x - z).norm() / 9.81);
+            }
+        }
+        println!(
+            "momentum pair sum over {} fluid particles: f64 {t64:.4} s; f32 arithmetic on f64 separations {t32:.4} s (f64/f32 time {:.3}, max |a64 - a32| / g = {max_diff:.2e}); f32 positions too {t32s:.4} s (f64/f32 time {:.3}, max |a64 - a32| / g = {max_diff_s:.2e})",
+            fluid.len(),
+            t64 / t32,
+            t64 / t32s
+        );
+        assert!(
+            max_diff < 1e-2,
+            "f32 pair arithmetic differs by {max_diff:.2e} g"
+        );
+    }
+}
