@@ -137,8 +137,9 @@ struct Scratch<const D: usize> {
     /// `u^(n+1/2)` of every particle (m/s), committed by a swap.
     new_velocity: Vec<SVector<f64, D>>,
     /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
-    /// swap; before it (inviscid runs) the buffer holds the sound speeds in grid order read
-    /// by the vectorised momentum pass (m/s): one array for both.
+    /// swap; before it the buffer holds the wall pressures of the wall pass (Pa, particle
+    /// order) and then (inviscid runs) the sound speeds in grid order read by the vectorised
+    /// momentum pass (m/s): one array for all three.
     new_density: Vec<f64>,
     /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
     /// the positions are updated in place after the stability check.
@@ -169,18 +170,26 @@ struct Scratch<const D: usize> {
     sorted_velocity: [Vec<f64>; 3],
     /// mass (kg),
     sorted_mass: Vec<f64>,
-    /// apparent density (kg/m^3),
+    /// apparent density (kg/m^3; in the wall pass the density rho = eta / phi),
     sorted_density: Vec<f64>,
-    /// `p / rho^2` (Pa m^6 kg^-2; before the momentum pass the buffer holds the wall
-    /// pressures of the wall pass in particle order, Pa),
+    /// `p / rho^2` (Pa m^6 kg^-2; in the wall pass the buffer holds the pressures, Pa),
     sorted_p_rho2: Vec<f64>,
 }
 
-/// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros.
-fn gather_sorted(order: &[u32], out: &mut Vec<f64>, f: impl Fn(usize) -> f64) {
+/// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
+/// the same result under either execution policy).
+fn gather_sorted(
+    exec: crate::config::Execution,
+    order: &[u32],
+    out: &mut Vec<f64>,
+    f: impl Fn(usize) -> f64 + Sync + Send,
+) {
     out.clear();
-    out.extend(order.iter().map(|&i| f(i as usize)));
     out.resize(order.len() + LANES, 0.0);
+    fill_max(exec, &mut out[..order.len()], 0.0, |k, o| {
+        *o = f(order[k] as usize);
+        0.0
+    });
 }
 
 /// Whether the running CPU has AVX2 (the vectorised pair loops are compiled for it too).
@@ -583,7 +592,6 @@ impl<const D: usize> Simulation<D> {
         } else {
             s.xsph = Vec::new();
         }
-        s.sorted_p_rho2.resize(n_total + LANES, 0.0);
         let morris = match self.config.wall_velocity {
             WallVelocity::Morris { max_ratio } if viscous => Some(max_ratio),
             _ => None,
@@ -629,16 +637,36 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
-        // 4. wall pass (Adami et al. 2012, eq 27-28 there).
+        // 4. wall pass (Adami et al. 2012, eq 27-28 there). The fluid fields are read in grid
+        // order: velocity (also read by the momentum pass), pressure and rho = eta / phi (in
+        // the p/rho^2 and density buffers, regathered by the momentum pass); the wall
+        // pressures go to the new-density buffer (particle order) until copied.
         let gravity = self.config.gravity;
         let clamp = self.config.clamp_wall_pressure;
+        let avx2 = have_avx2();
         {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
+            for d in 0..D {
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| p.velocity[i][d]);
+            }
+            Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| p.pressure[i]);
+            Self::gather(exec, grid, &mut s.sorted_density, |i| {
+                p.density[i] / p.porosity[i]
+            });
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &[],
+                rho: &s.sorted_density,
+                p_rho2: &s.sorted_p_rho2,
+                c: &[],
+            };
             fill2_max(
                 exec,
-                &mut s.sorted_p_rho2[..n_real],
+                &mut s.new_density[..n_real],
                 &mut s.new_velocity[..n_real],
                 0.0,
                 |w, pw, uw| {
@@ -653,25 +681,15 @@ impl<const D: usize> Simulation<D> {
                         return 0.0;
                     }
                     let hw = p.smoothing_length[w];
-                    let mut sum_w = 0.0;
-                    let mut sum_p = 0.0;
-                    let mut sum_rr = SVector::<f64, D>::zeros();
-                    let mut sum_u = SVector::<f64, D>::zeros();
-                    grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
-                        let r_wf = grid.separation(&xw, &p.position[f]);
-                        let r2 = r_wf.norm_squared();
-                        let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
-                        if r2 * ih * ih >= SUPPORT2 {
-                            return;
-                        }
-                        let wgt = kernel.value_inv(r2.sqrt(), ih);
-                        sum_w += wgt;
-                        sum_p += p.pressure[f] * wgt;
-                        sum_rr += r_wf * (p.density[f] / p.porosity[f] * wgt);
-                        if viscous {
-                            sum_u += p.velocity[f] * wgt;
-                        }
-                    });
+                    let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
+                        wall_sums_dispatch::<D, K, true, true>(
+                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                        )
+                    } else {
+                        wall_sums_dispatch::<D, K, true, false>(
+                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                        )
+                    };
                     if sum_w > 0.0 {
                         *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
                         if clamp {
@@ -691,7 +709,7 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             for w in 0..n_real {
                 if p.kind[w] != ParticleKind::Fluid {
-                    let pw = s.sorted_p_rho2[w];
+                    let pw = s.new_density[w];
                     let rho = eos.density(pw);
                     p.pressure[w] = pw;
                     p.density[w] = rho * p.porosity[w];
@@ -917,13 +935,17 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             for d in 0..D {
                 let v = &s.new_velocity;
-                Self::gather(grid, &mut s.sorted_velocity[d], |i| v[i][d]);
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| v[i][d]);
             }
-            let (xs, hs, vs) = (
-                grid.sorted_positions(),
-                grid.sorted_smoothing_lengths(),
-                &s.sorted_velocity,
-            );
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &[],
+                rho: &[],
+                p_rho2: &[],
+                c: &[],
+            };
             fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return 0.0;
@@ -935,26 +957,9 @@ impl<const D: usize> Simulation<D> {
                     return 0.0;
                 }
                 let hw = p.smoothing_length[w];
-                let mut sum_w = 0.0;
-                let mut sum_u = SVector::<f64, D>::zeros();
-                grid.for_each_range(&xw, hw, Groups::Fluid, |start, end, _, shift| {
-                    for k in start..end {
-                        let mut r2 = 0.0;
-                        for d in 0..D {
-                            let dd = xw[d] - shift[d] - xs[d][k];
-                            r2 += dd * dd;
-                        }
-                        let (_, ih) = pair_h(hw, hs[k], uniform_ih);
-                        if r2 * ih * ih >= SUPPORT2 {
-                            continue;
-                        }
-                        let wgt = kernel.value_inv(r2.sqrt(), ih);
-                        sum_w += wgt;
-                        for d in 0..D {
-                            sum_u[d] += vs[d][k] * wgt;
-                        }
-                    }
-                });
+                let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
+                    avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                );
                 *out = if sum_w > 0.0 {
                     p.velocity[w] * 2.0 - sum_u / sum_w
                 } else {
@@ -1467,8 +1472,13 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Gathers `f(i)` of every particle into the grid order (padded by [`LANES`]).
-    fn gather<F: Fn(usize) -> f64 + Sync>(grid: &NeighbourGrid<D>, out: &mut Vec<f64>, f: F) {
-        gather_sorted(grid.sorted(), out, f);
+    fn gather<F: Fn(usize) -> f64 + Sync + Send>(
+        exec: crate::config::Execution,
+        grid: &NeighbourGrid<D>,
+        out: &mut Vec<f64>,
+        f: F,
+    ) {
+        gather_sorted(exec, grid.sorted(), out, f);
     }
 
     /// Momentum equation (eq 24 with eq 18) of an inviscid run, the vectorised form of
@@ -1484,15 +1494,14 @@ impl<const D: usize> Simulation<D> {
         dt: f64,
         uniform_ih: f64,
     ) -> f64 {
+        let exec = self.config.execution;
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
-        for d in 0..D {
-            Self::gather(grid, &mut s.sorted_velocity[d], |i| p.velocity[i][d]);
-        }
-        Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
-        Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
-        Self::gather(grid, &mut s.sorted_p_rho2, |i| {
+        // (the velocities u^(n-1/2) were gathered by the wall pass)
+        Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
+        Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
+        Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| {
             p.pressure[i] * (1.0 / (p.density[i] * p.density[i]))
         });
         // sound speeds (eq 15's c(rho)) in grid order, in the new-density buffer (see
@@ -1506,7 +1515,7 @@ impl<const D: usize> Simulation<D> {
                 eos.sound_speed(eos.density(p.pressure[i]))
             }
         };
-        Self::gather(grid, &mut s.new_density, sound_speed);
+        Self::gather(exec, grid, &mut s.new_density, sound_speed);
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
@@ -1586,13 +1595,14 @@ impl<const D: usize> Simulation<D> {
         uniform_ih: f64,
         gathered: bool,
     ) {
+        let exec = self.config.execution;
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
         if !gathered {
-            Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
+            Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
             if XSPH {
-                Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
+                Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
             }
         }
         let v = &s.new_velocity;
@@ -1940,6 +1950,114 @@ unsafe fn continuity_sum_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
     uniform_ih: f64,
 ) -> (f64, SVector<f64, D>) {
     continuity_sum::<D, K, XSPH>(grid, f, a, kernel, uniform_ih)
+}
+
+/// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
+/// with smoothing length `hw` (m), for the Adami et al. (2012) extrapolation: `sum W_wf`
+/// (m^-D), with `WITH_P` `sum p_f W_wf` (Pa m^-D) and `sum r_wf rho_f W_wf` (kg m^-2D+1 ...,
+/// `r_wf = x_w - x_f`), with `WITH_U` `sum u_f W_wf` (m^(1-D)/s). The fluid fields are read in
+/// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity), [`LANES`]
+/// candidates at a time like [`pressure_sum`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn wall_sums<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+    let mut sw = [0.0f64; LANES];
+    let mut sp = [0.0f64; LANES];
+    let mut srr = [[0.0f64; LANES]; 3];
+    let mut su = [[0.0f64; LANES]; 3];
+    grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
+        let mut k = s;
+        while k < e {
+            let (r, r2) = chunk_separation(f.x, xw, shift, k, e);
+            let (_, ih) = chunk_h(hw, &f.h[k..k + LANES], uniform_ih);
+            let mut w = [0.0f64; LANES];
+            let mut any = false;
+            for j in 0..LANES {
+                let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
+                any |= inside;
+                let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                w[j] = if inside { wk } else { 0.0 };
+            }
+            if !any {
+                k += LANES;
+                continue;
+            }
+            for j in 0..LANES {
+                sw[j] += w[j];
+            }
+            if WITH_P {
+                let (ps, rhos) = (&f.p_rho2[k..k + LANES], &f.rho[k..k + LANES]);
+                let mut rw = [0.0f64; LANES];
+                for j in 0..LANES {
+                    sp[j] += ps[j] * w[j];
+                    rw[j] = rhos[j] * w[j];
+                }
+                for d in 0..D {
+                    for j in 0..LANES {
+                        srr[d][j] += r[d][j] * rw[j];
+                    }
+                }
+            }
+            if WITH_U {
+                for d in 0..D {
+                    let vs = &f.v[d][k..k + LANES];
+                    for j in 0..LANES {
+                        su[d][j] += vs[j] * w[j];
+                    }
+                }
+            }
+            k += LANES;
+        }
+    });
+    let mut rr = SVector::<f64, D>::zeros();
+    let mut u = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        rr[d] = srr[d].iter().sum();
+        u[d] = su[d].iter().sum();
+    }
+    (sw.iter().sum(), sp.iter().sum(), rr, u)
+}
+
+/// [`wall_sums`], compiled for AVX2 where the CPU has it.
+#[inline(always)]
+fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+    avx2: bool,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2_version<const D: usize, K: Kernel<D>, const P: bool, const U: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+    ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+        wall_sums::<D, K, P, U>(grid, f, xw, hw, kernel, uniform_ih)
+    }
+    if avx2 {
+        // SAFETY: the caller checked that the CPU has AVX2.
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        unsafe {
+            return avx2_version::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih);
+        }
+    }
+    wall_sums::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
