@@ -12,8 +12,9 @@
 //! 6. time step `dt^(n+1/2)` = [`Simulation::stable_time_step`];
 //! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`,
 //!    then the wall velocity seen by continuity, `2 u_w - u~^(n+1/2)` (new fluid velocities);
-//! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, XSPH (eq 26) and positions (eq 25);
-//! 9. finiteness and runaway checks, THEN commit (the particles are untouched on error).
+//! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, and XSPH (eq 26);
+//! 9. finiteness and runaway checks, THEN commit: positions (eq 25) in place, velocities and
+//!    densities swapped in (the particles are untouched on error).
 //!
 //! Start-up: the initial velocities are taken as `u^0` and the first kick uses half a step,
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
