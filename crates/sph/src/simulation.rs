@@ -2237,20 +2237,39 @@ unsafe fn pressure_sum_f32_avx2<const D: usize, K: Kernel<D>>(
 }
 
 #[cfg(test)]
-mod precision_bench {
+mod tests {
     use super::*;
     use crate::{ArtificialViscosity, Murnaghan};
     use nalgebra::Vector3;
     use std::time::Instant;
 
-    /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
-    /// (dp = 0.01 m, Wendland, h = sqrt(3) dp, alpha = 0.1) after 5 steps, sequential, same
-    /// inputs: prints the time ratio and the largest difference of the accelerations relative
-    /// to gravity. `cargo test -p sph --release --lib f32_pair_arithmetic -- --ignored --nocapture`
+    /// The inviscid vectorised passes (wall pass, momentum, wall velocity, continuity with
+    /// XSPH, in-place positions) give bitwise the same run sequentially and in parallel.
     #[test]
-    #[ignore]
-    fn f32_pair_arithmetic() {
-        let dp = 0.01;
+    fn inviscid_xsph_sequential_and_parallel_runs_are_identical() {
+        let run = |exec| {
+            let (p, mut c) = dam_break_3d(0.04);
+            c.xsph_epsilon = 0.5;
+            c.reorder_interval = 7;
+            c.execution = exec;
+            let mut sim = Simulation::new(p, c).unwrap();
+            for _ in 0..25 {
+                sim.step().unwrap();
+            }
+            sim
+        };
+        let a = run(crate::config::Execution::Sequential);
+        let b = run(crate::config::Execution::Parallel);
+        assert!(a.particles.fluid_count() > 100);
+        assert_eq!(a.particles.position, b.particles.position);
+        assert_eq!(a.particles.velocity, b.particles.velocity);
+        assert_eq!(a.particles.density, b.particles.density);
+        assert_eq!(a.particles.pressure, b.particles.pressure);
+        assert_eq!(a.time(), b.time());
+    }
+
+    /// The reference 3D dam break of the benchmarks at spacing `dp` (m), sequential.
+    fn dam_break_3d(dp: f64) -> (Particles<3>, SphConfig<3>) {
         let h = 3f64.sqrt() * dp;
         let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 34.31, 7.0).unwrap();
         let mut p = Particles::<3>::new();
@@ -2287,6 +2306,19 @@ mod precision_bench {
         c.cfl_factor = 0.2;
         c.gravity = Vector3::new(0.0, 0.0, -9.81);
         c.execution = crate::config::Execution::Sequential;
+        (p, c)
+    }
+
+    /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
+    /// (dp = 0.01 m, Wendland, h = sqrt(3) dp, alpha = 0.1) after 5 steps, sequential, same
+    /// inputs: prints the time ratio and the largest difference of the accelerations relative
+    /// to gravity. `cargo test -p sph --release --lib f32_pair_arithmetic -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn f32_pair_arithmetic() {
+        let dp = 0.01;
+        let h = 3f64.sqrt() * dp;
+        let (p, c) = dam_break_3d(dp);
         let mut sim = Simulation::new(p, c).unwrap();
         for _ in 0..5 {
             sim.step().unwrap();
