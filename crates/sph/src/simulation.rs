@@ -12,8 +12,9 @@
 //! 6. time step `dt^(n+1/2)` = [`Simulation::stable_time_step`];
 //! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`,
 //!    then the wall velocity seen by continuity, `2 u_w - u~^(n+1/2)` (new fluid velocities);
-//! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, XSPH (eq 26) and positions (eq 25);
-//! 9. finiteness and runaway checks, THEN commit (the particles are untouched on error).
+//! 8. continuity (eq 23) with `u^(n+1/2)` and `grad W^n`, and XSPH (eq 26);
+//! 9. finiteness and runaway checks, THEN commit: positions (eq 25) in place, velocities and
+//!    densities swapped in (the particles are untouched on error).
 //!
 //! Start-up: the initial velocities are taken as `u^0` and the first kick uses half a step,
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
@@ -134,15 +135,20 @@ pub(crate) struct FlowCounters {
 /// Per-particle work arrays of a step (sized to particles + ghosts).
 #[derive(Debug, Clone, Default)]
 struct Scratch<const D: usize> {
-    new_position: Vec<SVector<f64, D>>,
+    /// `u^(n+1/2)` of every particle (m/s), committed by a swap.
     new_velocity: Vec<SVector<f64, D>>,
+    /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
+    /// swap; before it the buffer holds the wall pressures of the wall pass (Pa, particle
+    /// order) and then (inviscid runs) the sound speeds in grid order read by the vectorised
+    /// momentum pass (m/s): one array for all three.
     new_density: Vec<f64>,
+    /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
+    /// the positions are updated in place after the stability check.
+    xsph: Vec<SVector<f64, D>>,
+    /// Sound speed (m/s) of every particle (viscous runs only).
     sound_speed: Vec<f64>,
     /// `1 / rho^2` of every particle (after the wall pass; viscous runs only).
     inv_rho2: Vec<f64>,
-    /// Extrapolated pressure (Pa) of each wall particle and whether any fluid particle is
-    /// within its support (the wall velocity pass skips the others).
-    wall_pressure: Vec<(f64, bool)>,
     /// Velocity seen by the viscous stress: fluid `u`, wall `2 u_w - u~` (viscous runs only).
     noslip_velocity: Vec<SVector<f64, D>>,
     /// Distance `d_b` (m) of each wall particle to the wall surface (Morris wall velocity only):
@@ -168,19 +174,26 @@ struct Scratch<const D: usize> {
     sorted_velocity: [Vec<f64>; 3],
     /// mass (kg),
     sorted_mass: Vec<f64>,
-    /// apparent density (kg/m^3),
+    /// apparent density (kg/m^3; in the wall pass the density rho = eta / phi),
     sorted_density: Vec<f64>,
-    /// `p / rho^2` (Pa m^6 kg^-2),
+    /// `p / rho^2` (Pa m^6 kg^-2; in the wall pass the buffer holds the pressures, Pa),
     sorted_p_rho2: Vec<f64>,
-    /// sound speed (m/s).
-    sorted_sound_speed: Vec<f64>,
 }
 
-/// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros.
-fn gather_sorted(order: &[u32], out: &mut Vec<f64>, f: impl Fn(usize) -> f64) {
+/// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
+/// the same result under either execution policy).
+fn gather_sorted(
+    exec: crate::config::Execution,
+    order: &[u32],
+    out: &mut Vec<f64>,
+    f: impl Fn(usize) -> f64 + Sync + Send,
+) {
     out.clear();
-    out.extend(order.iter().map(|&i| f(i as usize)));
     out.resize(order.len() + LANES, 0.0);
+    fill_max(exec, &mut out[..order.len()], 0.0, |k, o| {
+        *o = f(order[k] as usize);
+        0.0
+    });
 }
 
 /// Whether the running CPU has AVX2 (the vectorised pair loops are compiled for it too).
@@ -529,11 +542,12 @@ impl<const D: usize> Simulation<D> {
                     bounds: self.config.domain.as_ref(),
                 },
             )?;
-            let perm = self.grid.sorted().to_vec();
-            self.particles.permute_unchecked(&perm);
+            let perm = self.grid.sorted();
+            self.particles.permute_unchecked(perm);
             if !self.external_force.is_empty() {
-                let f = &self.external_force;
-                self.external_force = perm.iter().map(|&i| f[i as usize]).collect();
+                self.external_force.resize(perm.len(), SVector::zeros());
+                let mut done = vec![false; perm.len()];
+                crate::particles::permute_in_place(&mut self.external_force, perm, &mut done);
             }
         }
         // porous fields and inflow velocities at t^n.
@@ -564,15 +578,24 @@ impl<const D: usize> Simulation<D> {
         }
         let viscous = !self.config.viscosity.is_inviscid();
         let s = &mut self.scratch;
-        s.new_position.resize(n_total, SVector::zeros());
         s.new_velocity.resize(n_total, SVector::zeros());
         s.new_density.resize(n_total, 0.0);
-        s.sound_speed.resize(n_total, 0.0);
         if viscous {
+            s.sound_speed.resize(n_total, 0.0);
             s.inv_rho2.resize(n_total, 0.0);
             s.noslip_velocity.resize(n_total, SVector::zeros());
+        } else {
+            // inviscid runs never read them
+            for v in [&mut s.sound_speed, &mut s.inv_rho2] {
+                *v = Vec::new();
+            }
+            s.noslip_velocity = Vec::new();
         }
-        s.wall_pressure.resize(n_total, (0.0, false));
+        if self.config.xsph_epsilon > 0.0 {
+            s.xsph.resize(n_total, SVector::zeros());
+        } else {
+            s.xsph = Vec::new();
+        }
         let morris = match self.config.wall_velocity {
             WallVelocity::Morris { max_ratio } if viscous => Some(max_ratio),
             _ => None,
@@ -592,65 +615,85 @@ impl<const D: usize> Simulation<D> {
             let p = &mut self.particles;
             let (pressure, density, kind, phi) =
                 (&mut p.pressure, &p.density, &p.kind, &p.porosity);
-            fill2_max(
-                exec,
-                pressure,
-                &mut self.scratch.sound_speed,
-                0.0,
-                |i, pr, c| {
+            if viscous {
+                fill2_max(
+                    exec,
+                    pressure,
+                    &mut self.scratch.sound_speed,
+                    0.0,
+                    |i, pr, c| {
+                        if kind[i] == ParticleKind::Fluid {
+                            let rho = density[i] / phi[i];
+                            *pr = eos.pressure(rho);
+                            *c = eos.sound_speed(rho);
+                        }
+                        0.0
+                    },
+                );
+            } else {
+                // the vectorised momentum pass evaluates the sound speeds itself
+                fill_max(exec, pressure, 0.0, |i, pr| {
                     if kind[i] == ParticleKind::Fluid {
-                        let rho = density[i] / phi[i];
-                        *pr = eos.pressure(rho);
-                        *c = eos.sound_speed(rho);
+                        *pr = eos.pressure(density[i] / phi[i]);
                     }
                     0.0
-                },
-            );
+                });
+            }
         }
 
-        // 4. wall pass (Adami et al. 2012, eq 27-28 there).
+        // 4. wall pass (Adami et al. 2012, eq 27-28 there). The fluid fields are read in grid
+        // order: velocity (also read by the momentum pass), pressure and rho = eta / phi (in
+        // the p/rho^2 and density buffers, regathered by the momentum pass); the wall
+        // pressures go to the new-density buffer (particle order) until copied.
         let gravity = self.config.gravity;
         let clamp = self.config.clamp_wall_pressure;
+        let avx2 = have_avx2();
         {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
+            for d in 0..D {
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| p.velocity[i][d]);
+            }
+            Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| p.pressure[i]);
+            Self::gather(exec, grid, &mut s.sorted_density, |i| {
+                p.density[i] / p.porosity[i]
+            });
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &[],
+                rho: &s.sorted_density,
+                p_rho2: &s.sorted_p_rho2,
+                c: &[],
+            };
             fill2_max(
                 exec,
-                &mut s.wall_pressure[..n_real],
+                &mut s.new_density[..n_real],
                 &mut s.new_velocity[..n_real],
                 0.0,
-                |w, (pw, active), uw| {
+                |w, pw, uw| {
                     if p.kind[w] == ParticleKind::Fluid {
                         return 0.0;
                     }
                     let xw = p.position[w];
                     if !grid.near_fluid(&xw) {
                         // no fluid in the support: what the empty sums below give
-                        *active = false;
                         *pw = eos.p0;
                         *uw = p.velocity[w];
                         return 0.0;
                     }
                     let hw = p.smoothing_length[w];
-                    let mut sum_w = 0.0;
-                    let mut sum_p = 0.0;
-                    let mut sum_rr = SVector::<f64, D>::zeros();
-                    let mut sum_u = SVector::<f64, D>::zeros();
-                    grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
-                        let r_wf = grid.separation(&xw, &p.position[f]);
-                        let r2 = r_wf.norm_squared();
-                        let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
-                        if r2 * ih * ih >= SUPPORT2 {
-                            return;
-                        }
-                        let wgt = kernel.value_inv(r2.sqrt(), ih);
-                        sum_w += wgt;
-                        sum_p += p.pressure[f] * wgt;
-                        sum_rr += r_wf * (p.density[f] / p.porosity[f] * wgt);
-                        sum_u += p.velocity[f] * wgt;
-                    });
-                    *active = sum_w > 0.0;
+                    let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
+                        wall_sums_dispatch::<D, K, true, true>(
+                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                        )
+                    } else {
+                        wall_sums_dispatch::<D, K, true, false>(
+                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                        )
+                    };
                     if sum_w > 0.0 {
                         *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
                         if clamp {
@@ -670,11 +713,13 @@ impl<const D: usize> Simulation<D> {
             let s = &mut self.scratch;
             for w in 0..n_real {
                 if p.kind[w] != ParticleKind::Fluid {
-                    let pw = s.wall_pressure[w].0;
+                    let pw = s.new_density[w];
                     let rho = eos.density(pw);
                     p.pressure[w] = pw;
                     p.density[w] = rho * p.porosity[w];
-                    s.sound_speed[w] = eos.sound_speed(rho);
+                    if viscous {
+                        s.sound_speed[w] = eos.sound_speed(rho);
+                    }
                 }
             }
             if viscous {
@@ -692,8 +737,8 @@ impl<const D: usize> Simulation<D> {
                 let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                 p.pressure[g] = p.pressure[src];
                 p.density[g] = p.density[src];
-                s.sound_speed[g] = s.sound_speed[src];
                 if viscous {
+                    s.sound_speed[g] = s.sound_speed[src];
                     s.noslip_velocity[g] = r * s.noslip_velocity[src];
                 }
             }
@@ -924,38 +969,40 @@ impl<const D: usize> Simulation<D> {
 
         // 7b. wall velocity at n+1/2 for the continuity equation: 2 u_w - u~^(n+1/2), u~ the
         // Shepard average of the new fluid velocities (a fluid particle approaching a wall
-        // compresses as against its mirror image).
+        // compresses as against its mirror image). The fluid velocities are read from their
+        // grid-order copy (also read by the continuity pass), so that the wall entries can be
+        // written in place.
         {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
-            let v = &s.new_velocity;
-            let active = &s.wall_pressure;
-            // new_position (written by the continuity pass only) holds the new wall
-            // velocities until all are known.
-            fill_max(exec, &mut s.new_position[..n_real], 0.0, |w, out| {
+            for d in 0..D {
+                let v = &s.new_velocity;
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| v[i][d]);
+            }
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &[],
+                rho: &[],
+                p_rho2: &[],
+                c: &[],
+            };
+            fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return 0.0;
                 }
-                if !active[w].1 {
-                    // no fluid within the support (same positions as the wall pass)
+                let xw = p.position[w];
+                if !grid.near_fluid(&xw) {
+                    // no fluid within the support: what the empty sums below give
                     *out = p.velocity[w];
                     return 0.0;
                 }
-                let xw = p.position[w];
                 let hw = p.smoothing_length[w];
-                let mut sum_w = 0.0;
-                let mut sum_u = SVector::<f64, D>::zeros();
-                grid.for_each_neighbour(&xw, hw, Groups::Fluid, |f| {
-                    let r2 = grid.separation(&xw, &p.position[f]).norm_squared();
-                    let (_, ih) = pair_h(hw, p.smoothing_length[f], uniform_ih);
-                    if r2 * ih * ih >= SUPPORT2 {
-                        return;
-                    }
-                    let wgt = kernel.value_inv(r2.sqrt(), ih);
-                    sum_w += wgt;
-                    sum_u += v[f] * wgt;
-                });
+                let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
+                    avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
+                );
                 *out = if sum_w > 0.0 {
                     p.velocity[w] * 2.0 - sum_u / sum_w
                 } else {
@@ -963,11 +1010,6 @@ impl<const D: usize> Simulation<D> {
                 };
                 0.0
             });
-            for w in 0..n_real {
-                if p.kind[w] != ParticleKind::Fluid {
-                    s.new_velocity[w] = s.new_position[w];
-                }
-            }
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let src = src as usize;
                 if p.kind[src] != ParticleKind::Fluid {
@@ -975,13 +1017,21 @@ impl<const D: usize> Simulation<D> {
                     s.new_velocity[n_real + g] = r * s.new_velocity[src];
                 }
             }
+            // the wall block of the grid-order copy gets the new wall velocities
+            let sorted = grid.sorted();
+            for (k, &i) in sorted.iter().enumerate().skip(grid.wall_block_start()) {
+                let u = s.new_velocity[i as usize];
+                for d in 0..D {
+                    s.sorted_velocity[d][k] = u[d];
+                }
+            }
         }
 
-        // 8. continuity (eq 23), XSPH (eq 26), positions (eq 25).
+        // 8. continuity (eq 23) and XSPH (eq 26); the positions (eq 25) follow the checks.
         if self.config.xsph_epsilon > 0.0 {
-            self.continuity_pass_fast::<K, true>(kernel, n_real, dt, uniform_ih);
+            self.continuity_pass_fast::<K, true>(kernel, n_real, dt, uniform_ih, !viscous);
         } else {
-            self.continuity_pass_fast::<K, false>(kernel, n_real, dt, uniform_ih);
+            self.continuity_pass_fast::<K, false>(kernel, n_real, dt, uniform_ih, !viscous);
         }
 
         // Walls keep their prescribed velocity.
@@ -997,6 +1047,7 @@ impl<const D: usize> Simulation<D> {
 
         // 9. checks before commit.
         let max_speed = self.config.max_speed;
+        let eps = self.config.xsph_epsilon;
         let bad = {
             let p = &self.particles;
             let s = &self.scratch;
@@ -1005,8 +1056,9 @@ impl<const D: usize> Simulation<D> {
                     return f64::INFINITY;
                 }
                 let u = s.new_velocity[i];
+                let x = Self::new_position(p, s, i, eps, dt);
                 let ok = u.iter().all(|x| x.is_finite())
-                    && s.new_position[i].iter().all(|x| x.is_finite())
+                    && x.iter().all(|x| x.is_finite())
                     && s.new_density[i].is_finite()
                     && s.new_density[i] > 0.0
                     && u.norm() <= max_speed;
@@ -1024,13 +1076,13 @@ impl<const D: usize> Simulation<D> {
                 "fluid particle id {} would get velocity {:?} m/s (limit {max_speed} m/s), position {:?} m, density {} kg/m^3",
                 self.particles.id[i],
                 s.new_velocity[i].as_slice(),
-                s.new_position[i].as_slice(),
+                Self::new_position(&self.particles, s, i, eps, dt).as_slice(),
                 s.new_density[i]
             );
             return Err(self.unstable(reason));
         }
 
-        // Commit.
+        // Commit: positions in place (eq 25), velocities and densities by swapping buffers.
         let variable_h = self.config.variable_smoothing_length;
         {
             let p = &mut self.particles;
@@ -1043,7 +1095,9 @@ impl<const D: usize> Simulation<D> {
                     }
                 }
             }
-            std::mem::swap(&mut p.position, &mut s.new_position);
+            for i in 0..n_real {
+                p.position[i] = Self::new_position(p, s, i, eps, dt);
+            }
             std::mem::swap(&mut p.velocity, &mut s.new_velocity);
             std::mem::swap(&mut p.density, &mut s.new_density);
         }
@@ -1468,8 +1522,13 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Gathers `f(i)` of every particle into the grid order (padded by [`LANES`]).
-    fn gather<F: Fn(usize) -> f64 + Sync>(grid: &NeighbourGrid<D>, out: &mut Vec<f64>, f: F) {
-        gather_sorted(grid.sorted(), out, f);
+    fn gather<F: Fn(usize) -> f64 + Sync + Send>(
+        exec: crate::config::Execution,
+        grid: &NeighbourGrid<D>,
+        out: &mut Vec<f64>,
+        f: F,
+    ) {
+        gather_sorted(exec, grid.sorted(), out, f);
     }
 
     /// Momentum equation (eq 24 with eq 18) of an inviscid run, the vectorised form of
@@ -1485,19 +1544,28 @@ impl<const D: usize> Simulation<D> {
         dt: f64,
         uniform_ih: f64,
     ) -> f64 {
+        let exec = self.config.execution;
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
-        for d in 0..D {
-            Self::gather(grid, &mut s.sorted_velocity[d], |i| p.velocity[i][d]);
-        }
-        Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
-        Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
-        Self::gather(grid, &mut s.sorted_p_rho2, |i| {
+        // (the velocities u^(n-1/2) were gathered by the wall pass)
+        Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
+        Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
+        Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| {
             p.pressure[i] * (1.0 / (p.density[i] * p.density[i]))
         });
-        let c = &s.sound_speed;
-        Self::gather(grid, &mut s.sorted_sound_speed, |i| c[i]);
+        // sound speeds (eq 15's c(rho)) in grid order, in the new-density buffer (see
+        // `Scratch::new_density`): fluid from rho = eta / phi, walls and inflow from the
+        // density of their extrapolated pressure
+        let eos = self.config.eos;
+        let sound_speed = |i: usize| {
+            if p.kind[i] == ParticleKind::Fluid {
+                eos.sound_speed(p.density[i] / p.porosity[i])
+            } else {
+                eos.sound_speed(eos.density(p.pressure[i]))
+            }
+        };
+        Self::gather(exec, grid, &mut s.new_density, sound_speed);
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
@@ -1505,7 +1573,7 @@ impl<const D: usize> Simulation<D> {
             m: &s.sorted_mass,
             rho: &s.sorted_density,
             p_rho2: &s.sorted_p_rho2,
-            c: &s.sorted_sound_speed,
+            c: &s.new_density,
         };
         let av = self.config.artificial_viscosity_at(self.time);
         let use_av = !av.is_off();
@@ -1530,7 +1598,7 @@ impl<const D: usize> Simulation<D> {
                     h: p.smoothing_length[a],
                     rho: rho_a,
                     p_rho2: p.pressure[a] / (rho_a * rho_a),
-                    c: c[a],
+                    c: sound_speed(a),
                 };
                 let acc = {
                     if avx2 {
@@ -1562,10 +1630,12 @@ impl<const D: usize> Simulation<D> {
         )
     }
 
-    /// Continuity (eq 23) with `u^(n+1/2)` on `r^n`, XSPH (eq 26, fluid neighbours) and the
-    /// position update (eq 25); walls move with their prescribed velocity. The pairs are
-    /// evaluated in chunks of [`LANES`] contiguous particles of the grid order (see
-    /// [`Simulation::momentum_pass_inviscid`]).
+    /// Continuity (eq 23) with `u^(n+1/2)` on `r^n` and the XSPH correction (eq 26, fluid
+    /// neighbours; stored for the position update, eq 25, after the checks); walls keep their
+    /// density. The pairs are evaluated in chunks of [`LANES`] contiguous particles of the grid
+    /// order (see [`Simulation::momentum_pass_inviscid`]). The grid-order velocities are those
+    /// gathered by the wall pass 7b; `gathered`: the momentum pass has gathered the masses and
+    /// densities (inviscid runs).
     #[allow(clippy::needless_range_loop)] // per-axis / per-lane index loops
     fn continuity_pass_fast<K: Kernel<D>, const XSPH: bool>(
         &mut self,
@@ -1573,71 +1643,95 @@ impl<const D: usize> Simulation<D> {
         n_real: usize,
         dt: f64,
         uniform_ih: f64,
+        gathered: bool,
     ) {
+        let exec = self.config.execution;
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
+        if !gathered {
+            Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
+            if XSPH {
+                Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
+            }
+        }
         let v = &s.new_velocity;
-        for d in 0..D {
-            Self::gather(grid, &mut s.sorted_velocity[d], |i| v[i][d]);
-        }
-        Self::gather(grid, &mut s.sorted_mass, |i| p.mass[i]);
-        if XSPH {
-            Self::gather(grid, &mut s.sorted_density, |i| p.density[i]);
-        }
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
             v: &s.sorted_velocity,
             m: &s.sorted_mass,
             rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &s.sorted_sound_speed,
+            p_rho2: &[],
+            c: &[],
         };
-        let eps = self.config.xsph_epsilon;
         let avx2 = have_avx2();
-        fill2_max(
-            self.config.execution,
-            &mut s.new_density[..n_real],
-            &mut s.new_position[..n_real],
-            0.0,
-            |a, rho_out, x_out| {
-                let xa = p.position[a];
-                if p.kind[a] != ParticleKind::Fluid {
-                    *rho_out = p.density[a];
-                    *x_out = xa + p.velocity[a] * dt;
-                    return 0.0;
-                }
-                let pa = PairParticle {
-                    x: xa,
-                    u: v[a],
-                    h: p.smoothing_length[a],
-                    rho: p.density[a],
-                    p_rho2: 0.0,
-                    c: 0.0,
-                };
-                let (drho, xsph) = {
-                    if avx2 {
-                        // SAFETY: the CPU has AVX2 (checked at run time above).
-                        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-                        unsafe {
-                            continuity_sum_avx2::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                        }
-                        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-                        continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                    } else {
-                        continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
+        let body = |a: usize| -> (f64, SVector<f64, D>) {
+            if p.kind[a] != ParticleKind::Fluid {
+                return (p.density[a], SVector::zeros());
+            }
+            let pa = PairParticle {
+                x: p.position[a],
+                u: v[a],
+                h: p.smoothing_length[a],
+                rho: p.density[a],
+                p_rho2: 0.0,
+                c: 0.0,
+            };
+            let (drho, xsph) = {
+                if avx2 {
+                    // SAFETY: the CPU has AVX2 (checked at run time above).
+                    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+                    unsafe {
+                        continuity_sum_avx2::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
                     }
-                };
-                *rho_out = pa.rho + dt * drho;
-                *x_out = if XSPH {
-                    xa + (pa.u + xsph * eps) * dt
+                    #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
                 } else {
-                    xa + pa.u * dt
-                };
+                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
+                }
+            };
+            (pa.rho + dt * drho, xsph)
+        };
+        let new_density = &mut s.new_density[..n_real];
+        if XSPH {
+            fill2_max(
+                self.config.execution,
+                new_density,
+                &mut s.xsph[..n_real],
+                0.0,
+                |a, rho_out, x_out| {
+                    (*rho_out, *x_out) = body(a);
+                    0.0
+                },
+            );
+        } else {
+            fill_max(self.config.execution, new_density, 0.0, |a, rho_out| {
+                *rho_out = body(a).0;
                 0.0
-            },
-        );
+            });
+        }
+    }
+
+    /// Position `r^(n+1)` of particle `i` (m, eq 25): fluid `r^n + (u^(n+1/2) + eps xsph) dt`
+    /// (XSPH, eq 26, when `eps > 0`), walls and inflow `r^n + u dt` with their prescribed
+    /// velocity.
+    #[inline]
+    fn new_position(
+        p: &Particles<D>,
+        s: &Scratch<D>,
+        i: usize,
+        eps: f64,
+        dt: f64,
+    ) -> SVector<f64, D> {
+        let x = p.position[i];
+        if p.kind[i] != ParticleKind::Fluid {
+            x + p.velocity[i] * dt
+        } else if eps > 0.0 {
+            x + (s.new_velocity[i] + s.xsph[i] * eps) * dt
+        } else {
+            x + s.new_velocity[i] * dt
+        }
     }
 }
 
@@ -1908,6 +2002,114 @@ unsafe fn continuity_sum_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
     continuity_sum::<D, K, XSPH>(grid, f, a, kernel, uniform_ih)
 }
 
+/// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
+/// with smoothing length `hw` (m), for the Adami et al. (2012) extrapolation: `sum W_wf`
+/// (m^-D), with `WITH_P` `sum p_f W_wf` (Pa m^-D) and `sum r_wf rho_f W_wf` (kg m^-2D+1 ...,
+/// `r_wf = x_w - x_f`), with `WITH_U` `sum u_f W_wf` (m^(1-D)/s). The fluid fields are read in
+/// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity), [`LANES`]
+/// candidates at a time like [`pressure_sum`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn wall_sums<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+    let mut sw = [0.0f64; LANES];
+    let mut sp = [0.0f64; LANES];
+    let mut srr = [[0.0f64; LANES]; 3];
+    let mut su = [[0.0f64; LANES]; 3];
+    grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
+        let mut k = s;
+        while k < e {
+            let (r, r2) = chunk_separation(f.x, xw, shift, k, e);
+            let (_, ih) = chunk_h(hw, &f.h[k..k + LANES], uniform_ih);
+            let mut w = [0.0f64; LANES];
+            let mut any = false;
+            for j in 0..LANES {
+                let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
+                any |= inside;
+                let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                w[j] = if inside { wk } else { 0.0 };
+            }
+            if !any {
+                k += LANES;
+                continue;
+            }
+            for j in 0..LANES {
+                sw[j] += w[j];
+            }
+            if WITH_P {
+                let (ps, rhos) = (&f.p_rho2[k..k + LANES], &f.rho[k..k + LANES]);
+                let mut rw = [0.0f64; LANES];
+                for j in 0..LANES {
+                    sp[j] += ps[j] * w[j];
+                    rw[j] = rhos[j] * w[j];
+                }
+                for d in 0..D {
+                    for j in 0..LANES {
+                        srr[d][j] += r[d][j] * rw[j];
+                    }
+                }
+            }
+            if WITH_U {
+                for d in 0..D {
+                    let vs = &f.v[d][k..k + LANES];
+                    for j in 0..LANES {
+                        su[d][j] += vs[j] * w[j];
+                    }
+                }
+            }
+            k += LANES;
+        }
+    });
+    let mut rr = SVector::<f64, D>::zeros();
+    let mut u = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        rr[d] = srr[d].iter().sum();
+        u[d] = su[d].iter().sum();
+    }
+    (sw.iter().sum(), sp.iter().sum(), rr, u)
+}
+
+/// [`wall_sums`], compiled for AVX2 where the CPU has it.
+#[inline(always)]
+fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+    avx2: bool,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    unsafe fn avx2_version<const D: usize, K: Kernel<D>, const P: bool, const U: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+    ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+        wall_sums::<D, K, P, U>(grid, f, xw, hw, kernel, uniform_ih)
+    }
+    if avx2 {
+        // SAFETY: the caller checked that the CPU has AVX2.
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        unsafe {
+            return avx2_version::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih);
+        }
+    }
+    wall_sums::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih)
+}
+
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
 /// m/s^2), the velocity change of an external force over the step (`impulse`, m/s), and the drag
 /// `-phi_a^2 mu K_a^-1 u^(n+1/2) / eta_a` taken implicitly, one small linear solve per particle:
@@ -1937,5 +2139,334 @@ fn implicit_drag_kick<const D: usize>(
         }
     } else {
         rhs
+    }
+}
+
+/// [`pressure_sum`] with f32 pair arithmetic: the separations `r_ab` are formed in f64 from the
+/// f64 positions (relative to the pair, so that rounding them to f32 keeps 7 significant digits
+/// of `|r_ab| < 2h`), the kernel, the pressure and artificial-viscosity terms in f32, the lane
+/// sums in f64. Kept for the precision measurement of the README's benchmark section (the
+/// step itself uses [`pressure_sum`]; test builds only).
+#[cfg(test)]
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-axis / per-lane index loops
+#[allow(clippy::too_many_arguments)]
+fn pressure_sum_f32<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    x32: Option<&[Vec<f32>; 3]>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    let mut acc = [[0.0f64; LANES]; 3];
+    let (alpha, beta, eps) = (av.alpha as f32, av.beta as f32, av.epsilon as f32);
+    let (ua, pa, ca, rhoa) = (
+        a.u.map(|x| x as f32),
+        a.p_rho2 as f32,
+        a.c as f32,
+        a.rho as f32,
+    );
+    let support2 = SUPPORT2 as f32;
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, _group, shift| {
+        let mut k = s;
+        while k < e {
+            let mut r = [[0.0f32; LANES]; 3];
+            let mut r2 = [0.0f32; LANES];
+            match x32 {
+                // f32 positions: the separation in f32 too
+                Some(x32) => {
+                    for d in 0..D {
+                        let xs = &x32[d][k..k + LANES];
+                        let xd = (a.x[d] - shift[d]) as f32;
+                        for j in 0..LANES {
+                            r[d][j] = xd - xs[j];
+                            r2[j] += r[d][j] * r[d][j];
+                        }
+                    }
+                    let m = (e - k).min(LANES);
+                    for j in m..LANES {
+                        r2[j] = f32::INFINITY;
+                    }
+                }
+                None => {
+                    let (r64, r2_64) = chunk_separation(f.x, &a.x, shift, k, e);
+                    for d in 0..D {
+                        for j in 0..LANES {
+                            r[d][j] = r64[d][j] as f32;
+                        }
+                    }
+                    for j in 0..LANES {
+                        r2[j] = r2_64[j] as f32;
+                    }
+                }
+            }
+            let (h64, ih64) = chunk_h(a.h, &f.h[k..k + LANES], uniform_ih);
+            let mut h = [0.0f32; LANES];
+            let mut ih = [0.0f32; LANES];
+            let mut inside = [false; LANES];
+            for j in 0..LANES {
+                h[j] = h64[j] as f32;
+                ih[j] = ih64[j] as f32;
+                inside[j] = (r2[j] * ih[j] * ih[j] < support2) & (r2[j] > 0.0);
+            }
+            if !inside.iter().any(|&x| x) {
+                k += LANES;
+                continue;
+            }
+            let ms = &f.m[k..k + LANES];
+            let ps = &f.p_rho2[k..k + LANES];
+            let mut coef = [0.0f32; LANES];
+            for j in 0..LANES {
+                coef[j] = pa + ps[j] as f32;
+            }
+            if use_av {
+                let rhos = &f.rho[k..k + LANES];
+                let cs = &f.c[k..k + LANES];
+                let mut vr = [0.0f32; LANES];
+                for d in 0..D {
+                    let vs = &f.v[d][k..k + LANES];
+                    for j in 0..LANES {
+                        vr[j] += (ua[d] - vs[j] as f32) * r[d][j];
+                    }
+                }
+                for j in 0..LANES {
+                    let q2 = r2[j] + eps * h[j] * h[j];
+                    let c_ab = 0.5 * (ca + cs[j] as f32);
+                    let rho_ab = 0.5 * (rhoa + rhos[j] as f32);
+                    let hv = h[j] * vr[j];
+                    let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
+                    coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
+                }
+            }
+            let mut w = [0.0f32; LANES];
+            for j in 0..LANES {
+                let fw = kernel.gradient_factor_inv_branchless_f32(r2[j].sqrt(), ih[j]);
+                w[j] = if inside[j] {
+                    fw * ms[j] as f32 * coef[j]
+                } else {
+                    0.0
+                };
+            }
+            for d in 0..D {
+                for j in 0..LANES {
+                    acc[d][j] -= (r[d][j] * w[j]) as f64;
+                }
+            }
+            k += LANES;
+        }
+    });
+    let mut out = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        out[d] = acc[d].iter().sum();
+    }
+    out
+}
+
+/// [`pressure_sum_f32`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(all(test, any(target_arch = "x86", target_arch = "x86_64")))]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pressure_sum_f32_avx2<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    x32: Option<&[Vec<f32>; 3]>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    pressure_sum_f32(grid, f, x32, a, kernel, av, use_av, uniform_ih)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ArtificialViscosity, Murnaghan};
+    use nalgebra::Vector3;
+    use std::time::Instant;
+
+    /// The inviscid vectorised passes (wall pass, momentum, wall velocity, continuity with
+    /// XSPH, in-place positions) give bitwise the same run sequentially and in parallel.
+    #[test]
+    fn inviscid_xsph_sequential_and_parallel_runs_are_identical() {
+        let run = |exec| {
+            let (p, mut c) = dam_break_3d(0.04);
+            c.xsph_epsilon = 0.5;
+            c.reorder_interval = 7;
+            c.execution = exec;
+            let mut sim = Simulation::new(p, c).unwrap();
+            for _ in 0..25 {
+                sim.step().unwrap();
+            }
+            sim
+        };
+        let a = run(crate::config::Execution::Sequential);
+        let b = run(crate::config::Execution::Parallel);
+        assert!(a.particles.fluid_count() > 100);
+        assert_eq!(a.particles.position, b.particles.position);
+        assert_eq!(a.particles.velocity, b.particles.velocity);
+        assert_eq!(a.particles.density, b.particles.density);
+        assert_eq!(a.particles.pressure, b.particles.pressure);
+        assert_eq!(a.time(), b.time());
+    }
+
+    /// The reference 3D dam break of the benchmarks at spacing `dp` (m), sequential.
+    fn dam_break_3d(dp: f64) -> (Particles<3>, SphConfig<3>) {
+        let h = 3f64.sqrt() * dp;
+        let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 34.31, 7.0).unwrap();
+        let mut p = Particles::<3>::new();
+        let (tank, column) = (Vector3::new(1.6, 0.67, 0.4), Vector3::new(0.4, 0.67, 0.3));
+        let t = (2.0 * h / dp - 1e-9).ceil() * dp;
+        let n = |l: f64| (l / dp).round() as usize;
+        for i in 0..n(tank[0] + 2.0 * t) {
+            for j in 0..n(tank[1] + 2.0 * t) {
+                for k in 0..n(tank[2] + t) {
+                    let x = Vector3::new(
+                        -t + (i as f64 + 0.5) * dp,
+                        -t + (j as f64 + 0.5) * dp,
+                        -t + (k as f64 + 0.5) * dp,
+                    );
+                    let fluid = (0..3).all(|a| x[a] > 0.0 && x[a] < column[a]);
+                    let inside = (0..2).all(|a| x[a] > 0.0 && x[a] < tank[a]) && x[2] > 0.0;
+                    let (kind, rho) = if fluid {
+                        (
+                            ParticleKind::Fluid,
+                            eos.density(1000.0 * 9.81 * (column[2] - x[2])),
+                        )
+                    } else if !inside {
+                        (ParticleKind::Wall, 1000.0)
+                    } else {
+                        continue;
+                    };
+                    p.push(kind, x, SVector::zeros(), rho, rho * dp.powi(3), h);
+                }
+            }
+        }
+        let mut c = SphConfig::new(eos);
+        c.kernel = KernelKind::WendlandC2;
+        c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+        c.cfl_factor = 0.2;
+        c.gravity = Vector3::new(0.0, 0.0, -9.81);
+        c.execution = crate::config::Execution::Sequential;
+        (p, c)
+    }
+
+    /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
+    /// (dp = 0.01 m, Wendland, h = sqrt(3) dp, alpha = 0.1) after 5 steps, sequential, same
+    /// inputs: prints the time ratio and the largest difference of the accelerations relative
+    /// to gravity. `cargo test -p sph --release --lib f32_pair_arithmetic -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn f32_pair_arithmetic() {
+        let dp = 0.01;
+        let h = 3f64.sqrt() * dp;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let uniform_ih = 1.0 / h;
+        let s = &sim.scratch;
+        let sound: Vec<f64> = vec![34.31; s.sorted_mass.len()];
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &sound,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let pp = &sim.particles;
+        let fluid: Vec<usize> = (0..pp.len())
+            .filter(|&i| pp.kind[i] == ParticleKind::Fluid)
+            .collect();
+        let particle = |a: usize| PairParticle {
+            x: pp.position[a],
+            u: pp.velocity[a],
+            h,
+            rho: pp.density[a],
+            p_rho2: pp.pressure[a] / (pp.density[a] * pp.density[a]),
+            c: 34.31,
+        };
+        assert!(have_avx2(), "the measurement needs AVX2");
+        let x32: [Vec<f32>; 3] =
+            std::array::from_fn(|d| ctx.x[d].iter().map(|&x| x as f32).collect());
+        let (mut t64, mut t32, mut t32s) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let (mut max_diff, mut max_diff_s) = (0.0f64, 0.0f64);
+        for _ in 0..3 {
+            let start = Instant::now();
+            let a32s: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_f32_avx2(
+                        &sim.grid,
+                        &ctx,
+                        Some(&x32),
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t32s = t32s.min(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let a64: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_avx2(
+                        &sim.grid,
+                        &ctx,
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t64 = t64.min(start.elapsed().as_secs_f64());
+            let start = Instant::now();
+            let a32: Vec<_> = fluid
+                .iter()
+                .map(|&a| unsafe {
+                    pressure_sum_f32_avx2(
+                        &sim.grid,
+                        &ctx,
+                        None,
+                        &particle(a),
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                    )
+                })
+                .collect();
+            t32 = t32.min(start.elapsed().as_secs_f64());
+            for ((x, y), z) in a64.iter().zip(&a32).zip(&a32s) {
+                max_diff = max_diff.max((x - y).norm() / 9.81);
+                max_diff_s = max_diff_s.max((x - z).norm() / 9.81);
+            }
+        }
+        println!(
+            "momentum pair sum over {} fluid particles: f64 {t64:.4} s; f32 arithmetic on f64 separations {t32:.4} s (f64/f32 time {:.3}, max |a64 - a32| / g = {max_diff:.2e}); f32 positions too {t32s:.4} s (f64/f32 time {:.3}, max |a64 - a32| / g = {max_diff_s:.2e})",
+            fluid.len(),
+            t64 / t32,
+            t64 / t32s
+        );
+        assert!(
+            max_diff < 1e-2,
+            "f32 pair arithmetic differs by {max_diff:.2e} g"
+        );
     }
 }
