@@ -274,10 +274,11 @@ fn run_to_steady(
 }
 
 /// Window (s) of the steady-state test and its tolerance: the mean velocity changes by less
-/// than 1e-4 u_max per 0.1 s. The slowest decay times of these channels are ~1-1.5 s, so at
-/// most ~1.5e-3 u_max of the transient remains.
+/// than 1e-5 u_max per 0.1 s. The slowest decay times of these channels are ~1-1.5 s, so at
+/// most ~1.5e-4 u_max of the transient remains (with 1e-4, ~1.5e-3 u_max remained and was
+/// part of the 40-across error: power law n = 0.5 gave 0.110 % there, 0.245 % at 1e-5).
 const WINDOW: f64 = 0.1;
-const STEADY_TOL: f64 = 1e-4;
+const STEADY_TOL: f64 = 1e-5;
 const T_MAX: f64 = 30.0;
 
 /// One law in the channel at the given resolutions vs `exact`: the L2 error at the finest
