@@ -100,8 +100,9 @@ pub struct SphConfig<const D: usize> {
     /// terms: each particle's eq 19 gradient becomes `L_a = [sum_b V_b (u_b - u_a) (x)
     /// grad_a W_ab] B_a` and the eq 17/18 stress divergence uses `B_a^T grad_a W_ab`, with
     /// `B_a = M_a^-1`, `M_a = sum_b V_b (r_b - r_a) (x) grad_a W_ab` (dimensionless; identity
-    /// where a diagonal entry of `M_a` is below 1/2: less than half a support along an axis). Exact gradients of linear
-    /// fields and an exact divergence of linear stresses on any particle arrangement: without
+    /// where a diagonal entry of `M_a` is below 1/2: less than half a support along an axis).
+    /// Exact gradients of linear fields and, where `sum_b V_b grad_a W_ab = 0` (a full
+    /// support), an exact divergence of linear stresses on any particle arrangement: without
     /// it the lattice moment `M` (1.01-1.02 for the cubic spline at h = 1.3 dp, 0.97 for
     /// Wendland C2) leaves a resolution-independent viscosity error (+1 % in a plane
     /// Poiseuille channel). Pressure, continuity and the Morris Laplacian are unchanged.
