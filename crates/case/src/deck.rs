@@ -119,6 +119,10 @@ pub struct SolverSection {
     pub xsph: f64,
     /// Smoothing length follows density: h = h0 (rho0 / rho)^(1/d).
     pub variable_h: bool,
+    /// Kernel gradient correction of the viscous terms (eq 19 gradient and the eq 17/18 stress
+    /// divergence): removes the resolution-independent ~1 % viscosity error of the uncorrected
+    /// operator. Default false.
+    pub kernel_gradient_correction: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -185,6 +189,7 @@ impl Default for SolverSection {
             max_dt: None,
             xsph: 0.3,
             variable_h: false,
+            kernel_gradient_correction: false,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

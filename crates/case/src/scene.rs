@@ -1037,6 +1037,7 @@ fn make_config<const D: usize>(
     config.force_factor = s.force_factor;
     config.max_dt = s.max_dt;
     config.variable_smoothing_length = s.variable_h;
+    config.kernel_gradient_correction = s.kernel_gradient_correction;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;
@@ -1417,6 +1418,21 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
         assert_eq!(s.particles.len(), 100);
         // The bounding-box lattice is an upper bound: 12 candidate points per axis for 10 inside.
         assert_eq!(lattice_point_estimate(&d), 12.0 * 12.0);
+    }
+
+    #[test]
+    fn kernel_gradient_correction_key_reaches_the_solver() {
+        for (set, on) in [
+            (None, false),
+            (Some("solver.kernel_gradient_correction=true"), true),
+        ] {
+            let sets: Vec<String> = set.into_iter().map(String::from).collect();
+            let d = crate::parse(Path::new("t.toml"), DECK, &sets).unwrap();
+            let Scene::Sph2(s) = build_with(&d, &no_limit()).unwrap() else {
+                panic!("2D")
+            };
+            assert_eq!(s.config.kernel_gradient_correction, on);
+        }
     }
 
     #[test]

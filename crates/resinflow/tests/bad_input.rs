@@ -156,6 +156,7 @@ fn domain(path: &str) -> Option<Domain> {
         "solver.cfl" | "solver.viscous_factor" | "solver.force_factor" => Some(Factor),
         "solver.xsph" => Some(UnitInterval),
         "solver.variable_h" => Some(Bool),
+        "solver.kernel_gradient_correction" => Some(Bool),
         "solver.reorder_interval" => Some(Count),
         "solver.lattice_origin" => Some(Finite),
         "fluid.density" => Some(Positive),

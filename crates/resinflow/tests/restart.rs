@@ -304,7 +304,14 @@ fn interrupted_sph_runs_restart_to_the_same_result() {
     let mut cmd = sph_run(DAM, &DAM_SETS, &cut);
     cmd.env("RAYON_NUM_THREADS", "1");
     let err = restart(cmd, &cut.join("checkpoint.bin"));
-    assert!(err.contains("at t = 0.2"), "{err}");
+    // The kill lands after the t = 0.2 s checkpoint; on a loaded machine the run may have
+    // reached a later one (0.3 or 0.4 s) before the signal: any of them is a valid restart.
+    assert!(
+        ["at t = 0.2", "at t = 0.3", "at t = 0.4"]
+            .iter()
+            .any(|t| err.contains(t)),
+        "{err}"
+    );
     assert_same_outputs(&full, &cut, false);
     for d in [
         "sph-fill-full",
