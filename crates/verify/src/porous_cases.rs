@@ -176,20 +176,33 @@ struct RectRun {
 /// porous strip periodic in y (width 16 dp: twice the support); all of the strip and the inlet box are porous.
 /// Front `x_f = Q t / (phi A)`; pressure at the sampled particles `p = mu Q (x_f - x) / (K A)`.
 fn rect_run(n_along: usize) -> Result<RectRun, String> {
-    rect_run_with(n_along, 3.0e-6, 80.0)
+    rect_run_with::<2>(n_along, 16, 3.0e-6, 80.0)
 }
 
-/// [`rect_run`] with permeability `k` (m^2) and sound speed `c0 = sound_speed_factor * v`, `v` the
-/// microscopic front speed.
-fn rect_run_with(n_along: usize, k: f64, sound_speed_factor: f64) -> Result<RectRun, String> {
+/// [`rect_run_with`] in 3D: a square gate (two half-axes) on a bar periodic in y and z, `n_across`
+/// particles each way.
+fn rect_run_3d(n_along: usize, n_across: usize) -> Result<RectRun, String> {
+    rect_run_with::<3>(n_along, n_across, 3.0e-6, 80.0)
+}
+
+/// [`rect_run`] in D dimensions with `n_across` particles across each periodic direction,
+/// permeability `k` (m^2) and sound speed `c0 = sound_speed_factor * v`, `v` the microscopic
+/// front speed. The gate is the whole x = 0 face (area A = width^(D-1)).
+fn rect_run_with<const D: usize>(
+    n_along: usize,
+    n_across: usize,
+    k: f64,
+    sound_speed_factor: f64,
+) -> Result<RectRun, String> {
     let length = 0.06;
     let dp = length / n_along as f64;
     let h = 2.0 * dp;
-    let ny = 16usize;
+    let ny = n_across;
     let width = ny as f64 * dp;
+    let area = width.powi(D as i32 - 1);
     let (phi, mu) = (0.5, 0.1);
     let v = 0.01; // microscopic front speed (m/s)
-    let q = phi * v * width; // resin flow rate per unit depth (m^2/s)
+    let q = phi * v * area; // resin flow rate (m^3/s; 2D: m^2/s per unit depth)
     let c0 = sound_speed_factor * v;
     let eos = Murnaghan::with_sound_speed(RHO, 0.0, c0, 7.0).map_err(|e| e.to_string())?;
     let props = PorousProperties::isotropic(phi, k).map_err(|e| e.to_string())?;
@@ -197,15 +210,19 @@ fn rect_run_with(n_along: usize, k: f64, sound_speed_factor: f64) -> Result<Rect
     c.kernel = KernelKind::WendlandC2;
     c.artificial_viscosity = ArtificialViscosity::new(0.02, 0.0);
     c.xsph_epsilon = 0.0;
-    c.periodic = [None, Some((0.0, width))];
+    c.periodic = std::array::from_fn(|d| (d > 0).then_some((0.0, width)));
     c.porous = Some(Arc::new(Uniform(props)));
     c.drag_viscosity = Some(mu);
     let depth = (2.0 * h / dp).ceil() * dp;
+    let mut exit_centre = SVector::<f64, D>::repeat(0.5 * width);
+    exit_centre[0] = 0.0;
     c.inlets.push(Inlet {
         geometry: InletGeometry::Gate {
-            exit_centre: Vector2::new(0.0, 0.5 * width),
-            direction: Vector2::new(1.0, 0.0),
-            face_half_axes: vec![Vector2::new(0.0, 0.5 * width)],
+            exit_centre,
+            direction: SVector::<f64, D>::from_fn(|i, _| if i == 0 { 1.0 } else { 0.0 }),
+            face_half_axes: (1..D)
+                .map(|d| SVector::<f64, D>::from_fn(|i, _| if i == d { 0.5 * width } else { 0.0 }))
+                .collect(),
             depth,
         },
         rate: InflowRate::FlowRate(q),
@@ -215,7 +232,8 @@ fn rect_run_with(n_along: usize, k: f64, sound_speed_factor: f64) -> Result<Rect
         smoothing_length: h,
     });
     let mut sim = Simulation::new(Particles::new(), c).map_err(|e| e.to_string())?;
-    let t_fill = phi * length * width / q;
+    let t_fill = phi * length * area / q;
+    let front_layer = ny.pow(D as u32 - 1);
     let mut worst_front: f64 = 0.0;
     let mut worst_p: f64 = 0.0;
     let mut last = (0.0, 0.0, 0.0, 0.0);
@@ -233,8 +251,8 @@ fn rect_run_with(n_along: usize, k: f64, sound_speed_factor: f64) -> Result<Rect
             .map(|i| p.position[i][0])
             .collect();
         xs.sort_by(|a, b| b.total_cmp(a));
-        let front = xs[..ny].iter().sum::<f64>() / ny as f64 + 0.5 * dp;
-        let front_ref = q * sim.time() / (phi * width);
+        let front = xs[..front_layer].iter().sum::<f64>() / front_layer as f64 + 0.5 * dp;
+        let front_ref = q * sim.time() / (phi * area);
         // sampled particles of inlet_pressures(): fluid within 2h past the exit face
         let (mut sx, mut sn) = (0.0, 0.0);
         for i in 0..p.len() {
@@ -245,7 +263,7 @@ fn rect_run_with(n_along: usize, k: f64, sound_speed_factor: f64) -> Result<Rect
             }
         }
         let x_s = sx / sn;
-        let p_ref = mu * q * (front_ref - x_s) / (k * width);
+        let p_ref = mu * q * (front_ref - x_s) / (k * area);
         let p_in = sim.inlet_pressures()[0];
         worst_front = worst_front.max((front - front_ref).abs() / front_ref);
         worst_p = worst_p.max((p_in - p_ref).abs() / p_ref);
@@ -303,7 +321,7 @@ fn rect_flow_rate(quick: bool) -> Vec<Row> {
         );
     }
     let (n, r) = runs.last().expect("one run");
-    vec![
+    let mut rows = vec![
         Row::with_error(
             name,
             &format!("max front error over the second half of the fill ({n} dp long)"),
@@ -330,7 +348,46 @@ fn rect_flow_rate(quick: bool) -> Vec<Row> {
             "inlet_pressures() at the end {:.3} Pa vs mu Q (x_f - x_s)/(K A) = {:.3} Pa at the sampled particles' mean x_s; dt = {:.3e} s with the implicit drag (the drag does not enter dt; explicit drag limit rho K/(phi mu) = {:.3e} s)",
             r.pressure, r.pressure_ref, r.dt, r.dt_explicit
         )),
-    ]
+    ];
+    // The same filling in 3D through a square gate (the generic code path with two face
+    // half-axes, periodic in y and z).
+    let (n3, across3) = if quick { (20, 8) } else { (40, 8) };
+    match rect_run_3d(n3, across3) {
+        Ok(r) => {
+            rows.push(
+                Row::with_error(
+                    name,
+                    &format!("3D: max front error over the second half of the fill ({n3} dp long, {across3} x {across3} across)"),
+                    r.front_ref,
+                    r.front,
+                    r.front_error,
+                    ErrorKind::Relative,
+                    0.05,
+                )
+                .note(format!(
+                    "square gate on a bar periodic in y and z; front at the end {:.5} m vs Q t/(phi A) = {:.5} m; {} particles",
+                    r.front, r.front_ref, r.particles
+                )),
+            );
+            rows.push(
+                Row::with_error(
+                    name,
+                    "3D: max inlet-pressure error over the second half of the fill (Pa)",
+                    r.pressure_ref,
+                    r.pressure,
+                    r.pressure_error,
+                    ErrorKind::Relative,
+                    0.05,
+                )
+                .note(format!(
+                    "inlet_pressures() at the end {:.3} Pa vs mu Q (x_f - x_s)/(K A) = {:.3} Pa",
+                    r.pressure, r.pressure_ref
+                )),
+            );
+        }
+        Err(e) => rows.extend(failed_row(name, "3D run", e)),
+    }
+    rows
 }
 
 /// The compressibility study of paper 5.1 (issue item: the final inlet pressure at sound speeds
@@ -355,7 +412,7 @@ fn compressibility(quick: bool) -> Vec<Row> {
     let mut last = None;
     for &f in factors {
         let t0 = std::time::Instant::now();
-        let r = rect_run_with(n_along, k, f);
+        let r = rect_run_with::<2>(n_along, 16, k, f);
         let wall = t0.elapsed().as_secs_f64();
         let mach = 7800.0 / (f * f);
         match r {
