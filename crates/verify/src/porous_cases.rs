@@ -853,6 +853,11 @@ struct StripRun {
     /// Mean apparent density over porosity, rho = eta / phi, of the fluid particles within 2h
     /// past the gate at the end (kg/m^3).
     inlet_density: f64,
+    /// Front read from the fluid's apparent volume, `sum m/eta / width` (m): where a flat
+    /// front would stand if every particle's volume `m/eta` (eq 13) were the resin's.
+    volume_front: f64,
+    /// Mean `rho = eta/phi` of the leading particles the front is read from (kg/m^3).
+    front_density: f64,
     particles: usize,
     steps: usize,
 }
@@ -956,7 +961,7 @@ segment = [[{length}, 0.0], [{length}, {width}]]
     };
     let across = (width / dp).round() as usize;
     let (mut worst_front, mut worst_p) = (0.0f64, 0.0f64);
-    let mut last = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut last = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     let mut steps = 0usize;
     let samples = 10;
     for s in 5..=9 {
@@ -982,6 +987,17 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         }
         xs.sort_by(|a, b| b.total_cmp(a));
         let front = xs[..across].iter().sum::<f64>() / across as f64 + 0.5 * dp;
+        let x_lead = xs[across - 1];
+        let (mut volume, mut lead_rho, mut lead_n) = (0.0, 0.0, 0.0);
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid {
+                volume += p.mass[i] / p.density[i];
+                if p.position[i][0] >= x_lead {
+                    lead_rho += p.density[i] / p.porosity[i];
+                    lead_n += 1.0;
+                }
+            }
+        }
         let front_ref = front_ref_at(sim.time());
         let (mut sx, mut sn, mut srho) = (0.0, 0.0, 0.0);
         for i in 0..p.len() {
@@ -1000,7 +1016,15 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         let p_in = p_sum / p_span;
         worst_front = worst_front.max((front - front_ref).abs() / front_ref);
         worst_p = worst_p.max((p_in - p_ref).abs() / p_ref);
-        last = (front, front_ref, p_in, p_ref, srho / sn);
+        last = (
+            front,
+            front_ref,
+            p_in,
+            p_ref,
+            srho / sn,
+            volume / width,
+            lead_rho / lead_n,
+        );
     }
     Ok(StripRun {
         front_error: worst_front,
@@ -1010,6 +1034,8 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         pressure: last.2,
         pressure_ref: last.3,
         inlet_density: last.4,
+        volume_front: last.5,
+        front_density: last.6,
         particles: sim.particles.len(),
         steps,
     })
@@ -1028,8 +1054,14 @@ fn strip_rows(name: &str, what: &str, r: &StripRun, tolerance: f64) -> Vec<Row> 
             tolerance,
         )
         .note(format!(
-            "front {:.5} m vs {:.5} m at the last sample; {} particles, {} steps",
-            r.front, r.front_ref, r.particles, r.steps
+            "front {:.5} m vs {:.5} m at the last sample (volume front sum m/eta / width {:.5} m, {:+.2} %; rho = eta/phi of the leading particles {:.1} kg/m^3); {} particles, {} steps",
+            r.front,
+            r.front_ref,
+            r.volume_front,
+            100.0 * (r.volume_front / r.front_ref - 1.0),
+            r.front_density,
+            r.particles,
+            r.steps
         )),
         Row::with_error(
             name,
