@@ -4,9 +4,11 @@
 //! (particles and mesh) and the fill-time map identical byte for byte to an uninterrupted run.
 //! A checkpoint of another deck (other overrides) and one of another solver are refused.
 
+mod common;
+
+use common::{history_rows, restart, stop_when};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Duration;
 
 const DECK: &str = "paper_5_3_sandwich.toml";
 const SETS: [&str; 4] = [
@@ -17,98 +19,18 @@ const SETS: [&str; 4] = [
 ];
 
 fn run(sets: &[&str], out: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_resinflow"));
-    c.arg("run").arg(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../cases")
-            .join(DECK),
-    );
-    for s in sets {
-        c.args(["--set", s]);
-    }
-    c.arg("--out").arg(out);
-    c
+    common::resinflow_run(DECK, sets, out)
 }
 
 fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "resinflow-coupled-restart-{tag}-{}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::temp_dir("resinflow-coupled-restart", tag)
 }
 
-fn history_rows(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("history.csv"))
-        .map(|t| t.lines().count().saturating_sub(1))
-        .unwrap_or(0)
-}
-
-fn signal(pid: u32, sig: &str) {
-    let _ = Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status();
-}
-
-/// Starts the run, waits until `ready(out)`, sends `sig`; returns stderr.
-fn stop_when(mut cmd: Command, out: &Path, ready: impl Fn(&Path) -> bool, sig: &str) -> String {
-    let _ = std::fs::remove_dir_all(out);
-    let mut child = cmd
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = std::time::Instant::now();
-    while !ready(out) {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before it could be stopped"
-        );
-        assert!(t0.elapsed() < Duration::from_secs(120), "run too slow");
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    signal(child.id(), sig);
-    let o = child.wait_with_output().unwrap();
-    assert!(!o.status.success(), "the run was not stopped by SIG{sig}");
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
+/// The restarted run's outputs equal the uninterrupted run's, particle and mesh frames alike.
 fn assert_same_outputs(a: &Path, b: &Path) {
-    let mut files = vec![
-        "history.csv".to_string(),
-        "case.pvd".to_string(),
-        "fill_time_grid.json".to_string(),
-    ];
-    let mut frames: Vec<String> = std::fs::read_dir(a.join("frames"))
-        .unwrap()
-        .map(|e| format!("frames/{}", e.unwrap().file_name().to_string_lossy()))
-        .collect();
-    frames.sort();
+    let frames = common::assert_same_outputs(a, b, true);
     assert!(frames.len() >= 10, "{} frame files", frames.len());
     assert!(frames.iter().any(|f| f.contains("mesh_")));
-    files.extend(frames);
-    for f in &files {
-        let x = std::fs::read(a.join(f)).unwrap();
-        let y = std::fs::read(b.join(f)).unwrap_or_default();
-        assert!(
-            x == y,
-            "{f} differs between the uninterrupted run ({}) and the restarted one ({})",
-            a.display(),
-            b.display()
-        );
-    }
-}
-
-fn restart(mut cmd: Command, ckpt: &Path, threads: Option<&str>) -> String {
-    if let Some(t) = threads {
-        cmd.env("RAYON_NUM_THREADS", t);
-    }
-    let o = cmd.arg("--restart").arg(ckpt).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(o.status.success(), "restart failed: {err}");
-    assert!(err.contains("restarting from"), "{err}");
-    err
 }
 
 #[test]

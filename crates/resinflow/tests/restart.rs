@@ -8,6 +8,9 @@
 //! thread count). Checkpoints of another deck, another format version, truncated or corrupted
 //! ones are refused with a clear message.
 
+mod common;
+
+use common::history_rows;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
@@ -28,9 +31,7 @@ const SETS: [&str; 4] = [
 ];
 
 fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("resinflow-restart-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::temp_dir("resinflow-restart", tag)
 }
 
 #[test]
@@ -122,91 +123,28 @@ fn unsafe_kill_int(pid: u32) {
         .status();
 }
 
-/// Sends `sig` (e.g. "TERM", "KILL") with the `kill` command.
-fn signal(pid: u32, sig: &str) {
-    let _ = Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status();
-}
-
 fn sph_run(deck: &str, sets: &[&str], out: &std::path::Path) -> Command {
-    let mut c = bin();
-    c.arg("run").arg(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../cases")
-            .join(deck),
-    );
-    for s in sets {
-        c.args(["--set", s]);
-    }
-    c.arg("--out").arg(out);
-    c
-}
-
-fn history_rows(dir: &std::path::Path) -> usize {
-    std::fs::read_to_string(dir.join("history.csv"))
-        .map(|t| t.lines().count().saturating_sub(1))
-        .unwrap_or(0)
+    common::resinflow_run(deck, sets, out)
 }
 
 /// Starts the run, waits until history.csv has `rows` rows, sends `sig`; returns stderr.
-fn interrupt_after_rows(mut cmd: Command, out: &std::path::Path, rows: usize, sig: &str) -> String {
-    let _ = std::fs::remove_dir_all(out);
-    let mut child = cmd
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = std::time::Instant::now();
-    while history_rows(out) < rows {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before {rows} history rows"
-        );
-        assert!(t0.elapsed() < Duration::from_secs(120), "run too slow");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    signal(child.id(), sig);
-    let o = child.wait_with_output().unwrap();
-    assert!(!o.status.success(), "the run was not stopped by SIG{sig}");
-    String::from_utf8_lossy(&o.stderr).into_owned()
+fn interrupt_after_rows(cmd: Command, out: &std::path::Path, rows: usize, sig: &str) -> String {
+    common::stop_when(cmd, out, |d| history_rows(d) >= rows, sig)
 }
 
-/// history.csv, case.pvd, every frame (and the fill-time map) of `b` equal those of `a`.
+/// history.csv, case.pvd, every frame (and the fill-time map) of `b` equal those of `a`, and
+/// every frame is listed in case.pvd.
 fn assert_same_outputs(a: &std::path::Path, b: &std::path::Path, filling: bool) {
-    let mut files = vec!["history.csv".to_string(), "case.pvd".to_string()];
-    if filling {
-        files.push("fill_time_grid.json".into());
-    }
-    let mut frames: Vec<String> = std::fs::read_dir(a.join("frames"))
-        .unwrap()
-        .map(|e| format!("frames/{}", e.unwrap().file_name().to_string_lossy()))
-        .collect();
-    frames.sort();
+    let frames = common::assert_same_outputs(a, b, filling);
     assert!(frames.len() >= 5, "{} frames", frames.len());
     let pvd = std::fs::read_to_string(a.join("case.pvd")).unwrap();
     for f in &frames {
         assert!(pvd.contains(f.as_str()), "{f} is not in case.pvd");
     }
-    files.extend(frames);
-    for f in &files {
-        let x = std::fs::read(a.join(f)).unwrap();
-        let y = std::fs::read(b.join(f)).unwrap_or_default();
-        assert!(
-            x == y,
-            "{f} differs between the uninterrupted run ({}) and the restarted one ({})",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
-fn restart(mut cmd: Command, ckpt: &std::path::Path) -> String {
-    let o = cmd.arg("--restart").arg(ckpt).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(o.status.success(), "restart failed: {err}");
-    assert!(err.contains("restarting from"), "{err}");
-    err
+fn restart(cmd: Command, ckpt: &std::path::Path) -> String {
+    common::restart(cmd, ckpt, None)
 }
 
 fn refused(mut cmd: Command, ckpt: &std::path::Path, expected: &str) {
