@@ -372,27 +372,30 @@ fn resolutions(quick: bool) -> &'static [usize] {
 const TABLE: usize = 20_000;
 
 fn carreau_channel(quick: bool) -> Vec<Row> {
-    let law = Viscosity::Carreau(CARREAU);
-    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
-    channel_rows(
+    semi_analytic_channel(
         "rheology/carreau_channel",
         "Carreau",
-        law,
-        &|y| prof.velocity(y),
-        prof.max_velocity(),
-        prof.mu_range,
-        resolutions(quick),
-        None,
-        true,
+        Viscosity::Carreau(CARREAU),
+        quick,
     )
 }
 
 fn cross_channel(quick: bool) -> Vec<Row> {
-    let law = Viscosity::Cross(CROSS);
-    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
-    channel_rows(
+    semi_analytic_channel(
         "rheology/cross_channel",
         "Cross",
+        Viscosity::Cross(CROSS),
+        quick,
+    )
+}
+
+/// Channel rows of a law against its semi-analytic profile (the law integrated across the
+/// channel, [`ChannelProfile::semi_analytic`]).
+fn semi_analytic_channel(name: &str, label: &str, law: Viscosity, quick: bool) -> Vec<Row> {
+    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
+    channel_rows(
+        name,
+        label,
         law,
         &|y| prof.velocity(y),
         prof.max_velocity(),
