@@ -11,6 +11,7 @@ pub(crate) use out;
 
 mod check;
 mod compare;
+mod driver;
 mod filling;
 mod interrupt;
 mod permeability;

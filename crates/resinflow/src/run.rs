@@ -1,10 +1,10 @@
 //! `resinflow run`: deck -> scene -> solver -> writers.
 
+use crate::driver::{Cadence, CheckpointClock, DRIVER_COUNTS, DRIVER_TIMES};
 use crate::EXIT_RUNTIME;
 use case::{Scene, SphScene};
-use output::checkpoint::{Checkpoint, CheckpointWriter, SectionData};
+use output::checkpoint::{Checkpoint, SectionData};
 use output::vtk::{Field, PvdSeries};
-use sph::StateSection;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -177,18 +177,8 @@ const SPH_CHECKPOINT_KIND: &str = "sph";
 /// history rows an uninterrupted one would.
 #[derive(Debug, Clone, PartialEq)]
 struct DriverState {
-    /// Index of the next regular frame.
-    frame: usize,
-    /// Simulated time of the next regular frame, s.
-    next_frame: f64,
-    /// Simulated time of the next regular history row, s.
-    next_history: f64,
-    /// Step and simulated time (s) of the last regular history row.
-    recorded_step: u64,
-    recorded_time: f64,
-    /// Step and simulated time (s) of the last regular frame.
-    framed_step: u64,
-    framed_time: f64,
+    /// Frames, history rows and the next checkpoint.
+    cadence: Cadence,
     /// dt of the last step, s.
     last_dt: f64,
     /// dt of the first step, s (NaN before it): the base of `solver.min_dt_fraction`.
@@ -197,8 +187,6 @@ struct DriverState {
     initial_fluid_mass: f64,
     /// Time the cavity filled, s (NaN: not yet).
     filled_at: f64,
-    /// Simulated time of the next checkpoint, s (NaN: no simulated-time cadence).
-    next_checkpoint: f64,
     /// A mass-drift warning was given (`on_mass_drift = "warn"`).
     mass_warned: bool,
     /// The first escape from the domain box was reported.
@@ -207,47 +195,30 @@ struct DriverState {
     warnings: Vec<String>,
 }
 
-const DRIVER_COUNTS: &str = "driver.counts";
-const DRIVER_TIMES: &str = "driver.times";
-const DRIVER_FILL_TIME: &str = "driver.fill_time";
 const DRIVER_WARNINGS: &str = "driver.warnings";
 
 impl DriverState {
     /// The state as checkpoint sections (`fill_times`: the fill tracker of a filling run).
     fn sections(&self, fill_times: Option<&[f64]>) -> Vec<(String, SectionData)> {
+        let mut counts = self.cadence.counts().to_vec();
+        counts.extend([u64::from(self.mass_warned), u64::from(self.escape_warned)]);
+        let mut times = self.cadence.times().to_vec();
+        times.extend([
+            self.last_dt,
+            self.first_dt,
+            self.initial_fluid_mass,
+            self.filled_at,
+            self.cadence.next_checkpoint,
+        ]);
         let mut v = vec![
-            (
-                DRIVER_COUNTS.to_string(),
-                SectionData::U64(vec![
-                    self.frame as u64,
-                    self.recorded_step,
-                    self.framed_step,
-                    u64::from(self.mass_warned),
-                    u64::from(self.escape_warned),
-                ]),
-            ),
-            (
-                DRIVER_TIMES.to_string(),
-                SectionData::F64(vec![
-                    self.next_frame,
-                    self.next_history,
-                    self.recorded_time,
-                    self.framed_time,
-                    self.last_dt,
-                    self.first_dt,
-                    self.initial_fluid_mass,
-                    self.filled_at,
-                    self.next_checkpoint,
-                ]),
-            ),
+            (DRIVER_COUNTS.to_string(), SectionData::U64(counts)),
+            (DRIVER_TIMES.to_string(), SectionData::F64(times)),
             (
                 DRIVER_WARNINGS.to_string(),
                 SectionData::U8(self.warnings.join("\n").into_bytes()),
             ),
         ];
-        if let Some(t) = fill_times {
-            v.push((DRIVER_FILL_TIME.to_string(), SectionData::F64(t.to_vec())));
-        }
+        v.extend(fill_times.map(crate::driver::fill_time_section));
         v
     }
 
@@ -275,23 +246,13 @@ impl DriverState {
                 c.path().display()
             )
         })?;
-        let fill = match fill_nodes {
-            Some(nodes) => Some(c.f64s_exact(DRIVER_FILL_TIME, nodes)?.to_vec()),
-            None => None,
-        };
+        let fill = crate::driver::read_fill_times(c, fill_nodes)?;
         let state = DriverState {
-            frame: usize::try_from(n[0])?,
-            next_frame: t[0],
-            next_history: t[1],
-            recorded_step: n[1],
-            recorded_time: t[2],
-            framed_step: n[2],
-            framed_time: t[3],
+            cadence: Cadence::from_parts(n, t, t[8])?,
             last_dt: t[4],
             first_dt: t[5],
             initial_fluid_mass: t[6],
             filled_at: t[7],
-            next_checkpoint: t[8],
             mass_warned: flag(3)?,
             escape_warned: flag(4)?,
             warnings: warnings
@@ -304,18 +265,6 @@ impl DriverState {
     }
 }
 
-/// The simulation sections of a checkpoint (`sph.*`; the driver's are ignored by the state).
-fn state_sections(c: &Checkpoint) -> Vec<(String, StateSection)> {
-    c.section_names()
-        .into_iter()
-        .filter_map(|name| match c.section(name).ok()? {
-            SectionData::F64(v) => Some((name.to_string(), StateSection::F64(v.clone()))),
-            SectionData::U64(v) => Some((name.to_string(), StateSection::U64(v.clone()))),
-            _ => None,
-        })
-        .collect()
-}
-
 /// Writes `dir/checkpoint.bin` (atomically): the simulation state, the driver state and, for
 /// filling runs, the fill times.
 fn write_sph_checkpoint<const D: usize>(
@@ -325,24 +274,15 @@ fn write_sph_checkpoint<const D: usize>(
     st: &DriverState,
     filling: &Option<Filling<D>>,
 ) -> anyhow::Result<()> {
-    let mut w = CheckpointWriter::new(
-        SPH_CHECKPOINT_KIND,
-        deck.hash(),
-        sim.time(),
-        sim.step_count(),
-    );
-    for (name, sec) in sim.state().to_sections() {
-        w = match sec {
-            StateSection::F64(v) => w.section(&name, SectionData::F64(v)),
-            StateSection::U64(v) => w.section(&name, SectionData::U64(v)),
-        };
-    }
     let fill = filling.as_ref().map(|f| f.tracker.fill_times());
-    for (name, data) in st.sections(fill) {
-        w = w.section(&name, data);
-    }
-    w.write_atomic(dir.join(crate::run_darcy::CHECKPOINT_FILE))?;
-    Ok(())
+    crate::driver::write_checkpoint(
+        dir,
+        SPH_CHECKPOINT_KIND,
+        deck,
+        (sim.time(), sim.step_count()),
+        sim.state().to_sections(),
+        st.sections(fill),
+    )
 }
 
 /// Runaway checks after a step (issue 7 item 4): the time-step floor (every step) and, when
@@ -485,23 +425,15 @@ fn run_sph<const D: usize>(
     let (mut sim, mut st, mut history, mut pvd, mut rows) = match restart {
         Some(path) => {
             let ckpt = Checkpoint::read(path, SPH_CHECKPOINT_KIND, deck.hash())?;
-            let state = sph::SimulationState::<D>::from_sections(&state_sections(&ckpt))
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let state =
+                sph::SimulationState::<D>::from_sections(&crate::driver::state_sections(&ckpt))
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             let sim = sph::Simulation::from_state(scene.config, state)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             let nodes = filling.as_ref().map(|f| f.tracker.fill_times().len());
             let (st, fill) = DriverState::from_checkpoint(&ckpt, nodes)?;
-            if let (Some(f), Some(times)) = (filling.as_mut(), fill) {
-                f.tracker
-                    .restore_fill_times(&times)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            }
-            // Continue the series: rows and frames after the checkpoint's last regular ones
-            // (e.g. those written at the interruption) are dropped.
-            let history =
-                output::history::HistoryWriter::resume(&history_path, &col_refs, st.recorded_time)?;
-            let (_, rows) = output::history::read_history(&history_path)?;
-            let pvd = PvdSeries::resume(&dir, "case", st.framed_time)?;
+            crate::driver::restore_fill(filling.as_mut(), fill, path)?;
+            let (history, rows, pvd) = crate::driver::resume_series(&dir, &col_refs, &st.cadence)?;
             eprintln!(
                 "restarting from {} at t = {} s, step {}",
                 path.display(),
@@ -518,18 +450,15 @@ fn run_sph<const D: usize>(
             let mut rows = Vec::new();
             record(&mut history, &sim, &filling, 0.0, &mut rows)?;
             let st = DriverState {
-                frame: 1,
-                next_frame: frame_interval,
-                next_history: history_interval,
-                recorded_step: 0,
-                recorded_time: sim.time(),
-                framed_step: 0,
-                framed_time: sim.time(),
+                cadence: Cadence::start(
+                    frame_interval,
+                    history_interval,
+                    scene.output.checkpoint_interval,
+                ),
                 last_dt: 0.0,
                 first_dt: f64::NAN,
                 initial_fluid_mass: sim.diagnostics().fluid_mass,
                 filled_at: f64::NAN,
-                next_checkpoint: scene.output.checkpoint_interval.unwrap_or(f64::NAN),
                 mass_warned: false,
                 escape_warned: false,
                 warnings: Vec::new(),
@@ -542,7 +471,7 @@ fn run_sph<const D: usize>(
     let first_step = sim.step_count();
     let mut failure: Option<String> = None;
     let mut interrupted = false;
-    let mut last_checkpoint_wall = Instant::now();
+    let mut checkpoints = CheckpointClock::new(&scene.output);
     while sim.time() < end_time * (1.0 - 1e-12) && st.filled_at.is_nan() {
         let info = match sim.step() {
             Ok(info) => info,
@@ -559,19 +488,14 @@ fn run_sph<const D: usize>(
         if let Some(f) = &mut filling {
             f.tracker.update(info.time, &sim.particles);
         }
-        let row_due = info.time >= st.next_history;
+        let row_due = st.cadence.row_due(info.time);
         if row_due {
             record(&mut history, &sim, &filling, info.dt, &mut rows)?;
-            st.recorded_step = info.step;
-            st.recorded_time = info.time;
-            st.next_history += history_interval;
+            st.cadence.recorded(info.step, info.time, history_interval);
         }
-        if info.time >= st.next_frame {
-            write_frame(&dir, &mut pvd, st.frame, info.time, &sim.particles)?;
-            st.frame += 1;
-            st.framed_step = info.step;
-            st.framed_time = info.time;
-            st.next_frame += frame_interval;
+        if st.cadence.frame_due(info.time) {
+            write_frame(&dir, &mut pvd, st.cadence.frame, info.time, &sim.particles)?;
+            st.cadence.framed(info.step, info.time, frame_interval);
         }
         progress.update(info.time, info.step);
         if let Some(reason) = check_guards(&sim, &info, &guards, &mut st, row_due) {
@@ -583,53 +507,46 @@ fn run_sph<const D: usize>(
                 st.filled_at = info.time;
             }
         }
-        let due_sim = info.time >= st.next_checkpoint;
-        let due_wall =
-            last_checkpoint_wall.elapsed().as_secs_f64() >= scene.output.checkpoint_wall_interval;
-        if due_sim || due_wall || interrupt.requested() {
-            if let Some(c) = scene.output.checkpoint_interval {
-                while st.next_checkpoint <= info.time {
-                    st.next_checkpoint += c;
-                }
-            }
+        if checkpoints.due(&mut st.cadence, info.time, interrupt.requested()) {
             history.sync()?;
             write_sph_checkpoint(&dir, deck, &sim, &st, &filling)?;
-            last_checkpoint_wall = Instant::now();
+            checkpoints.written();
         }
         if interrupt.requested() {
             interrupted = true;
             // The interrupted state as a last row and frame; a restart drops both (it goes
             // on from the checkpoint's last regular row and frame).
-            if st.recorded_step != info.step {
+            if st.cadence.recorded_step != info.step {
                 record(&mut history, &sim, &filling, info.dt, &mut rows)?;
             }
-            if st.framed_step != info.step {
-                write_frame(&dir, &mut pvd, st.frame, info.time, &sim.particles)?;
+            if st.cadence.framed_step != info.step {
+                write_frame(&dir, &mut pvd, st.cadence.frame, info.time, &sim.particles)?;
             }
             break;
         }
     }
     progress.finish();
     // Index of the last frame written.
-    let mut last_frame = st.frame - 1;
+    let mut last_frame = st.cadence.frame - 1;
+    let (row_missing, frame_missing) = (
+        st.cadence.recorded_step != sim.step_count(),
+        st.cadence.framed_step != sim.step_count(),
+    );
+    if frame_missing {
+        last_frame = st.cadence.frame;
+    }
     if !interrupted {
         // The end state (completed, or the last good state of a failed run) closes the series.
-        if st.recorded_step != sim.step_count() {
+        if row_missing {
             record(&mut history, &sim, &filling, st.last_dt, &mut rows)?;
-            st.recorded_step = sim.step_count();
-            st.recorded_time = sim.time();
         }
-        if st.framed_step != sim.step_count() {
-            write_frame(&dir, &mut pvd, st.frame, sim.time(), &sim.particles)?;
-            last_frame = st.frame;
-            st.frame += 1;
-            st.framed_step = sim.step_count();
-            st.framed_time = sim.time();
+        if frame_missing {
+            write_frame(&dir, &mut pvd, st.cadence.frame, sim.time(), &sim.particles)?;
         }
+        st.cadence
+            .closed(sim.step_count(), sim.time(), row_missing, frame_missing);
         history.sync()?;
         write_sph_checkpoint(&dir, deck, &sim, &st, &filling)?;
-    } else if st.framed_step != sim.step_count() {
-        last_frame = st.frame;
     }
     let filled_at = (!st.filled_at.is_nan()).then_some(st.filled_at);
     let wall = started.elapsed().as_secs_f64();
@@ -764,12 +681,11 @@ fn run_sph<const D: usize>(
         ));
     }
     if interrupted {
-        return Err(anyhow::anyhow!(
-            "interrupted at t = {} s (step {}); outputs up to this step are written; continue with `resinflow run {} --restart {}` (with the same --set overrides)",
+        return Err(crate::driver::interrupted_error(
             sim.time(),
             sim.step_count(),
-            deck.file.display(),
-            dir.join(crate::run_darcy::CHECKPOINT_FILE).display()
+            deck,
+            &dir,
         ));
     }
     Ok(dir)
@@ -843,6 +759,7 @@ mod tests {
     use super::*;
     use case::scene::RunGuards;
     use nalgebra::Vector2;
+    use output::checkpoint::CheckpointWriter;
     use sph::{Murnaghan, ParticleKind, Particles, Simulation, SphConfig};
 
     /// A 6 x 6 water block on a floor of 3 wall layers, under gravity; a domain box.
@@ -885,18 +802,11 @@ mod tests {
 
     fn fresh(sim: &Simulation<2>) -> DriverState {
         DriverState {
-            frame: 1,
-            next_frame: 0.1,
-            next_history: 0.01,
-            recorded_step: 0,
-            recorded_time: 0.0,
-            framed_step: 0,
-            framed_time: 0.0,
+            cadence: Cadence::start(0.1, 0.01, None),
             last_dt: 0.0,
             first_dt: f64::NAN,
             initial_fluid_mass: sim.diagnostics().fluid_mass,
             filled_at: f64::NAN,
-            next_checkpoint: f64::NAN,
             mass_warned: false,
             escape_warned: false,
             warnings: Vec::new(),
@@ -1016,7 +926,7 @@ mod tests {
         let sim = block();
         let mut st = fresh(&sim);
         st.first_dt = 1e-4;
-        st.next_checkpoint = 0.25;
+        st.cadence.next_checkpoint = 0.25;
         st.escape_warned = true;
         st.warnings = vec!["one".into(), "two".into()];
         let fill = [0.5, f64::NAN, 0.0];

@@ -12,11 +12,11 @@
 //! pressure-probe mean and fill times. `--restart` continues from it to the same outputs, byte
 //! for byte, as an uninterrupted run.
 
+use crate::driver::{Cadence, CheckpointClock, DRIVER_COUNTS, DRIVER_TIMES};
 use crate::run::{plot_particles, Filling};
 use case::coupled_scene::CoupledScene;
-use output::checkpoint::{Checkpoint, CheckpointWriter, SectionData};
+use output::checkpoint::{Checkpoint, SectionData};
 use output::vtk::{Cell, CellType, Field, PvdSeries};
-use sph::StateSection;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -68,18 +68,8 @@ impl LastStep {
 /// the `driver.*` sections of a restart file).
 #[derive(Debug, Clone, PartialEq)]
 struct DriverState {
-    /// Index of the next regular frame.
-    frame: usize,
-    /// Simulated times of the next regular frame and history row, s.
-    next_frame: f64,
-    next_history: f64,
-    /// Step and simulated time (s) of the last regular history row and frame.
-    recorded_step: u64,
-    recorded_time: f64,
-    framed_step: u64,
-    framed_time: f64,
-    /// Simulated time of the next checkpoint, s (NaN: no simulated-time cadence).
-    next_checkpoint: f64,
+    /// Frames, history rows and the next checkpoint.
+    cadence: Cadence,
     /// Times the fill reached `FILLED` and 1, s.
     filled_99: Option<f64>,
     filled_at: Option<f64>,
@@ -89,9 +79,6 @@ struct DriverState {
     last_info: Option<LastStep>,
 }
 
-const DRIVER_COUNTS: &str = "driver.counts";
-const DRIVER_TIMES: &str = "driver.times";
-const DRIVER_FILL_TIME: &str = "driver.fill_time";
 const DRIVER_TIMES_LEN: usize = 19;
 
 fn nan_none(v: Option<f64>) -> f64 {
@@ -109,17 +96,14 @@ impl DriverState {
         fill_times: Option<&[f64]>,
     ) -> Vec<(String, SectionData)> {
         let l = self.last_info.unwrap_or_default();
-        let mut times = vec![
-            self.next_frame,
-            self.next_history,
-            self.recorded_time,
-            self.framed_time,
-            self.next_checkpoint,
+        let mut times = self.cadence.times().to_vec();
+        times.extend([
+            self.cadence.next_checkpoint,
             nan_none(self.filled_99),
             nan_none(self.filled_at),
             mean.sum,
             mean.time,
-        ];
+        ]);
         times.extend(self.seconds);
         times.extend([
             l.dt,
@@ -130,21 +114,13 @@ impl DriverState {
             l.max_penetration,
         ]);
         debug_assert_eq!(times.len(), DRIVER_TIMES_LEN);
+        let mut counts = self.cadence.counts().to_vec();
+        counts.push(u64::from(self.last_info.is_some()));
         let mut v = vec![
-            (
-                DRIVER_COUNTS.to_string(),
-                SectionData::U64(vec![
-                    self.frame as u64,
-                    self.recorded_step,
-                    self.framed_step,
-                    u64::from(self.last_info.is_some()),
-                ]),
-            ),
+            (DRIVER_COUNTS.to_string(), SectionData::U64(counts)),
             (DRIVER_TIMES.to_string(), SectionData::F64(times)),
         ];
-        if let Some(t) = fill_times {
-            v.push((DRIVER_FILL_TIME.to_string(), SectionData::F64(t.to_vec())));
-        }
+        v.extend(fill_times.map(crate::driver::fill_time_section));
         v
     }
 
@@ -162,19 +138,9 @@ impl DriverState {
                 c.path().display()
             );
         }
-        let fill = match fill_nodes {
-            Some(nodes) => Some(c.f64s_exact(DRIVER_FILL_TIME, nodes)?.to_vec()),
-            None => None,
-        };
+        let fill = crate::driver::read_fill_times(c, fill_nodes)?;
         let state = DriverState {
-            frame: usize::try_from(n[0])?,
-            next_frame: t[0],
-            next_history: t[1],
-            recorded_step: n[1],
-            recorded_time: t[2],
-            framed_step: n[2],
-            framed_time: t[3],
-            next_checkpoint: t[4],
+            cadence: Cadence::from_parts(n, t, t[4])?,
             filled_99: none_nan(t[5]),
             filled_at: none_nan(t[6]),
             seconds: [t[9], t[10], t[11], t[12]],
@@ -195,18 +161,6 @@ impl DriverState {
     }
 }
 
-/// The simulation sections of a checkpoint (the driver's are ignored by the state).
-fn state_sections(c: &Checkpoint) -> Vec<(String, StateSection)> {
-    c.section_names()
-        .into_iter()
-        .filter_map(|name| match c.section(name).ok()? {
-            SectionData::F64(v) => Some((name.to_string(), StateSection::F64(v.clone()))),
-            SectionData::U64(v) => Some((name.to_string(), StateSection::U64(v.clone()))),
-            _ => None,
-        })
-        .collect()
-}
-
 /// Writes `dir/checkpoint.bin` (atomically): the coupled state, the driver state and, for
 /// filling runs, the fill times.
 fn write_coupled_checkpoint(
@@ -217,24 +171,15 @@ fn write_coupled_checkpoint(
     mean: &PressureMean,
     filling: &Option<Filling<2>>,
 ) -> anyhow::Result<()> {
-    let mut w = CheckpointWriter::new(
-        COUPLED_CHECKPOINT_KIND,
-        deck.hash(),
-        sim.time(),
-        sim.step_count(),
-    );
-    for (name, sec) in sim.state().to_sections() {
-        w = match sec {
-            StateSection::F64(v) => w.section(&name, SectionData::F64(v)),
-            StateSection::U64(v) => w.section(&name, SectionData::U64(v)),
-        };
-    }
     let fill = filling.as_ref().map(|f| f.tracker.fill_times());
-    for (name, data) in st.sections(mean, fill) {
-        w = w.section(&name, data);
-    }
-    w.write_atomic(dir.join(crate::run_darcy::CHECKPOINT_FILE))?;
-    Ok(())
+    crate::driver::write_checkpoint(
+        dir,
+        COUPLED_CHECKPOINT_KIND,
+        deck,
+        (sim.time(), sim.step_count()),
+        sim.state().to_sections(),
+        st.sections(mean, fill),
+    )
 }
 
 /// Simpson panels per smooth piece of the model's integrals (converged far below plot accuracy).
@@ -400,27 +345,17 @@ pub fn run_coupled(
     let (mut history, mut pvd, mut rows, mut st, mut mean) = match restart {
         Some(path) => {
             let ckpt = Checkpoint::read(path, COUPLED_CHECKPOINT_KIND, deck.hash())?;
-            let state = coupled::CoupledState::<2>::from_sections(&state_sections(&ckpt))
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let state =
+                coupled::CoupledState::<2>::from_sections(&crate::driver::state_sections(&ckpt))
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             run.sim
                 .restore(state)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             let nodes = filling.as_ref().map(|f| f.tracker.fill_times().len());
             let (st, mean, fill) = DriverState::from_checkpoint(&ckpt, nodes)?;
-            if let (Some(f), Some(times)) = (filling.as_mut(), fill) {
-                f.tracker
-                    .restore_fill_times(&times)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            }
-            // Continue the series: rows and frames after the checkpoint's last regular ones
-            // (e.g. those written at the interruption) are dropped.
-            let history = output::history::HistoryWriter::resume(
-                &history_path,
-                &COUPLED_HISTORY_COLUMNS,
-                st.recorded_time,
-            )?;
-            let (_, rows) = output::history::read_history(&history_path)?;
-            let pvd = PvdSeries::resume(&dir, "case", st.framed_time)?;
+            crate::driver::restore_fill(filling.as_mut(), fill, path)?;
+            let (history, rows, pvd) =
+                crate::driver::resume_series(&dir, &COUPLED_HISTORY_COLUMNS, &st.cadence)?;
             eprintln!(
                 "restarting from {} at t = {} s, step {}",
                 path.display(),
@@ -435,14 +370,11 @@ pub fn run_coupled(
             let mut pvd = PvdSeries::new(&dir, "case")?;
             write_frames(&dir, &mut pvd, 0, 0.0, &run.sim)?;
             let st = DriverState {
-                frame: 1,
-                next_frame: frame_interval,
-                next_history: history_interval,
-                recorded_step: 0,
-                recorded_time: 0.0,
-                framed_step: 0,
-                framed_time: 0.0,
-                next_checkpoint: scene.sph.output.checkpoint_interval.unwrap_or(f64::NAN),
+                cadence: Cadence::start(
+                    frame_interval,
+                    history_interval,
+                    scene.sph.output.checkpoint_interval,
+                ),
                 filled_99: None,
                 filled_at: None,
                 seconds: [0.0; 4],
@@ -490,7 +422,7 @@ pub fn run_coupled(
     let mut failure: Option<String> = None;
     let mut interrupted = false;
     let first_step = run.sim.step_count();
-    let mut last_checkpoint_wall = Instant::now();
+    let mut checkpoints = CheckpointClock::new(&scene.sph.output);
     while run.sim.time() < end_time * (1.0 - 1e-12) && st.filled_at.is_none() {
         let info = match run.step() {
             Ok(info) => info,
@@ -511,7 +443,7 @@ pub fn run_coupled(
         {
             mean.add(p, info.dt);
         }
-        if info.time >= st.next_history {
+        if st.cadence.row_due(info.time) {
             record(
                 &mut history,
                 &run.sim,
@@ -520,16 +452,11 @@ pub fn run_coupled(
                 st.last_info.as_ref(),
                 &mut rows,
             )?;
-            st.recorded_step = info.step;
-            st.recorded_time = info.time;
-            st.next_history += history_interval;
+            st.cadence.recorded(info.step, info.time, history_interval);
         }
-        if info.time >= st.next_frame {
-            write_frames(&dir, &mut pvd, st.frame, info.time, &run.sim)?;
-            st.frame += 1;
-            st.framed_step = info.step;
-            st.framed_time = info.time;
-            st.next_frame += frame_interval;
+        if st.cadence.frame_due(info.time) {
+            write_frames(&dir, &mut pvd, st.cadence.frame, info.time, &run.sim)?;
+            st.cadence.framed(info.step, info.time, frame_interval);
         }
         progress.update(info.time, info.step);
         if let Some(f) = &filling {
@@ -544,18 +471,10 @@ pub fn run_coupled(
         }
         // read once: a signal arriving now is acted on at the next step, after its checkpoint
         let stop = interrupt.requested();
-        let due_sim = info.time >= st.next_checkpoint;
-        let due_wall = last_checkpoint_wall.elapsed().as_secs_f64()
-            >= scene.sph.output.checkpoint_wall_interval;
-        if due_sim || due_wall || stop {
-            if let Some(c) = scene.sph.output.checkpoint_interval {
-                while st.next_checkpoint <= info.time {
-                    st.next_checkpoint += c;
-                }
-            }
+        if checkpoints.due(&mut st.cadence, info.time, stop) {
             history.sync()?;
             write_coupled_checkpoint(&dir, deck, &run.sim, &st, &mean, &filling)?;
-            last_checkpoint_wall = Instant::now();
+            checkpoints.written();
         }
         if stop {
             interrupted = true;
@@ -569,8 +488,12 @@ pub fn run_coupled(
     progress.finish();
     // The end state (completed, failed or interrupted) closes the series; a restart from the
     // interruption's checkpoint drops the extra row and frame again.
-    let mut frame = st.frame - 1;
-    if st.recorded_step != run.sim.step_count() {
+    let mut frame = st.cadence.frame - 1;
+    let (row_missing, frame_missing) = (
+        st.cadence.recorded_step != run.sim.step_count(),
+        st.cadence.framed_step != run.sim.step_count(),
+    );
+    if row_missing {
         record(
             &mut history,
             &run.sim,
@@ -579,21 +502,18 @@ pub fn run_coupled(
             st.last_info.as_ref(),
             &mut rows,
         )?;
-        if !interrupted {
-            st.recorded_step = run.sim.step_count();
-            st.recorded_time = run.sim.time();
-        }
     }
-    if st.framed_step != run.sim.step_count() {
-        write_frames(&dir, &mut pvd, st.frame, run.sim.time(), &run.sim)?;
-        frame = st.frame;
-        if !interrupted {
-            st.frame += 1;
-            st.framed_step = run.sim.step_count();
-            st.framed_time = run.sim.time();
-        }
+    if frame_missing {
+        write_frames(&dir, &mut pvd, st.cadence.frame, run.sim.time(), &run.sim)?;
+        frame = st.cadence.frame;
     }
     if !interrupted {
+        st.cadence.closed(
+            run.sim.step_count(),
+            run.sim.time(),
+            row_missing,
+            frame_missing,
+        );
         history.sync()?;
         write_coupled_checkpoint(&dir, deck, &run.sim, &st, &mean, &filling)?;
     }
@@ -813,11 +733,11 @@ pub fn run_coupled(
     );
     drop(lock);
     if interrupted {
-        return Err(anyhow::anyhow!(
-            "interrupted at t = {} s (step {steps}); outputs up to this step are written; continue with `resinflow run {} --restart {}` (with the same --set overrides)",
+        return Err(crate::driver::interrupted_error(
             run.sim.time(),
-            deck.file.display(),
-            dir.join(crate::run_darcy::CHECKPOINT_FILE).display()
+            steps,
+            deck,
+            &dir,
         ));
     }
     match failure {
