@@ -47,6 +47,7 @@
 //!   ([`SphConfig::cells_per_support`] = 2; 1 gives cells of the full support) and tests
 //!   candidates on a single-precision copy of the positions before the exact f64 test.
 
+pub mod channel;
 pub mod config;
 pub mod eos;
 mod exec;

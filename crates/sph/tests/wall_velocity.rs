@@ -1,70 +1,19 @@
 //! The no-slip wall velocity options on the steady plane Poiseuille flow (Morris, Fox & Zhu
 //! 1997): u(y) = F/(2 nu) y (L - y), mean F L^2 / (12 nu), at a coarse 5 and 10 particles across.
 
-use nalgebra::Vector2;
-use sph::{
-    ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig,
-    SphError, Viscosity, WallVelocity,
-};
+mod common;
 
-/// Channel width (m), kinematic viscosity (m^2/s), density (kg/m^3), body force (m/s^2).
-const L: f64 = 1e-3;
-const NU: f64 = 1e-6;
-const RHO: f64 = 1e3;
+use common::{profile_errors, run_channel, L, NU, RHO};
+use sph::{Murnaghan, SphConfig, SphError, WallVelocity};
+
+/// Body force, m/s^2.
 const F: f64 = 1e-4;
-
-/// Steady Poiseuille velocity (m/s) at height y (m).
-fn exact(y: f64) -> f64 {
-    F / (2.0 * NU) * y * (L - y)
-}
 
 /// Runs the periodic channel with `n` particles across to t = 2 L^2/nu (steady within 1e-8)
 /// and returns (mean fluid velocity / exact mean - 1, L2 profile error / u_max).
 fn steady_channel(n: usize, wall_velocity: WallVelocity) -> Result<(f64, f64), SphError> {
-    let dp = L / n as f64;
-    let h = 1.3 * dp;
-    let nx = 8;
-    let lx = nx as f64 * dp;
-    let layers = 3;
-    let mut p = Particles::<2>::new();
-    for j in 0..(n + 2 * layers) {
-        let y = (j as f64 + 0.5 - layers as f64) * dp;
-        let kind = if y > 0.0 && y < L {
-            ParticleKind::Fluid
-        } else {
-            ParticleKind::Wall
-        };
-        for i in 0..nx {
-            let x = Vector2::new((i as f64 + 0.5) * dp, y);
-            p.push(kind, x, Vector2::zeros(), RHO, RHO * dp * dp, h);
-        }
-    }
-    let u_max = F * L * L / (8.0 * NU);
-    let eos = Murnaghan::for_max_velocity(RHO, 0.0, u_max, 10.0, 7.0)?;
-    let mut c = SphConfig::new(eos);
-    c.kernel = KernelKind::CubicSpline;
-    c.viscosity = Viscosity::Newtonian { mu: NU * RHO };
-    c.wall_velocity = wall_velocity;
-    c.artificial_viscosity = ArtificialViscosity::none();
-    c.xsph_epsilon = 0.0;
-    c.gravity = Vector2::new(F, 0.0);
-    c.periodic = [Some((0.0, lx)), None];
-    let mut sim = Simulation::new(p, c)?;
-    while sim.time() < 2.0 * L * L / NU {
-        sim.step()?;
-    }
-    let p = &sim.particles;
-    let (mut sum_u, mut se, mut cnt) = (0.0, 0.0, 0.0);
-    for i in 0..p.len() {
-        if p.kind[i] == ParticleKind::Fluid {
-            let u = p.velocity[i];
-            sum_u += u[0];
-            se += (u[0] - exact(p.position[i][1])).powi(2) + u[1].powi(2);
-            cnt += 1.0;
-        }
-    }
-    let mean_exact = F * L * L / (12.0 * NU);
-    Ok((sum_u / cnt / mean_exact - 1.0, (se / cnt).sqrt() / u_max))
+    let sim = run_channel(n, F, 2.0 * L * L / NU, |c| c.wall_velocity = wall_velocity)?;
+    Ok(profile_errors(&sim, F))
 }
 
 /// Steady channel at 5 and 10 particles across. Reached (L2 profile error / u_max):

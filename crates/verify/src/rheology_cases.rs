@@ -10,10 +10,10 @@
 //! `u(y) = n/(n+1) (rho g / K)^(1/n) [(H/2)^(1+1/n) - |H/2 - y|^(1+1/n)]`.
 
 use crate::{failed_row, Case, ErrorKind, Row};
-use nalgebra::Vector2;
+use sph::channel::PlaneChannel;
 use sph::{
-    ArtificialViscosity, Carreau, Cross, KernelKind, Murnaghan, ParticleKind, Particles, PowerLaw,
-    Rheology, Simulation, SphConfig, StartUpRamp, Viscosity,
+    ArtificialViscosity, Carreau, Cross, Murnaghan, ParticleKind, PowerLaw, Rheology, Simulation,
+    StartUpRamp, Viscosity,
 };
 
 pub fn cases() -> Vec<Case> {
@@ -170,36 +170,23 @@ pub fn power_law_velocity(p: &PowerLaw, rho: f64, g: f64, width: f64, y: f64) ->
 
 /// The periodic 2D channel with `n` particles across, at rest, with `law`; the EOS sound speed
 /// is 10 x `u_max` (the expected centre-line speed); `corrected`: the kernel gradient correction
-/// of the viscous terms ([`SphConfig::kernel_gradient_correction`]).
+/// of the viscous terms ([`sph::SphConfig::kernel_gradient_correction`]).
 fn channel(n: usize, law: Viscosity, u_max: f64, corrected: bool) -> Simulation<2> {
     let dp = H / n as f64;
     let h = H_FACTOR * dp;
-    // two kernel supports along the periodic axis (the flow is uniform along x)
-    let nx = ((2.0 * 2.0 * h / dp).ceil() as usize).max(6);
-    let lx = nx as f64 * dp;
-    let layers = (2.0 * h / dp - 1e-9).ceil() as usize;
-    let mut p = Particles::<2>::new();
-    for j in 0..(n + 2 * layers) {
-        let y = (j as f64 + 0.5 - layers as f64) * dp;
-        let kind = if y > 0.0 && y < H {
-            ParticleKind::Fluid
-        } else {
-            ParticleKind::Wall
-        };
-        for i in 0..nx {
-            let x = Vector2::new((i as f64 + 0.5) * dp, y);
-            p.push(kind, x, Vector2::zeros(), RHO, RHO * dp * dp, h);
-        }
-    }
+    let channel = PlaneChannel {
+        width: H,
+        across: n,
+        // two kernel supports along the periodic axis (the flow is uniform along x)
+        along: ((2.0 * 2.0 * h / dp).ceil() as usize).max(6),
+        wall_layers: (2.0 * h / dp - 1e-9).ceil() as usize,
+        smoothing_ratio: H_FACTOR,
+        density: RHO,
+    };
     let eos = Murnaghan::for_max_velocity(RHO, 0.0, u_max, 10.0, 7.0).expect("valid EOS");
-    let mut c = SphConfig::new(eos);
-    c.kernel = KernelKind::CubicSpline;
-    c.viscosity = law;
-    c.artificial_viscosity = ArtificialViscosity::none();
-    c.xsph_epsilon = 0.0;
-    c.gravity = Vector2::new(G, 0.0);
-    c.periodic = [Some((0.0, lx)), None];
+    let mut c = channel.config(eos, law, G);
     c.kernel_gradient_correction = corrected;
+    let p = channel.particles().expect("valid channel lattice");
     Simulation::new(p, c).expect("valid channel scene")
 }
 
