@@ -593,27 +593,16 @@ mod tests {
         for lawname in env("RH_LAW", "carreau,thin,cross").split(',') {
             let clock = std::time::Instant::now();
             let rows = match lawname {
-                "carreau" => {
-                    let law = Viscosity::Carreau(CARREAU);
+                "carreau" | "cross" => {
+                    let (label, law) = if lawname == "carreau" {
+                        ("Carreau", Viscosity::Carreau(CARREAU))
+                    } else {
+                        ("Cross", Viscosity::Cross(CROSS))
+                    };
                     let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
                     channel_rows(
                         "s",
-                        "Carreau",
-                        law,
-                        &|y| prof.velocity(y),
-                        prof.max_velocity(),
-                        prof.mu_range,
-                        &ns,
-                        None,
-                        kgc,
-                    )
-                }
-                "cross" => {
-                    let law = Viscosity::Cross(CROSS);
-                    let prof = ChannelProfile::semi_analytic(&law, RHO, G, H, TABLE);
-                    channel_rows(
-                        "s",
-                        "Cross",
+                        label,
                         law,
                         &|y| prof.velocity(y),
                         prof.max_velocity(),
