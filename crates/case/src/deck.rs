@@ -123,6 +123,9 @@ pub struct SolverSection {
     /// divergence): removes the resolution-independent ~1 % viscosity error of the uncorrected
     /// operator. Default false.
     pub kernel_gradient_correction: bool,
+    /// Kernel-normalised continuity divergence (eq 13) where a particle's support is
+    /// truncated (flow fronts): see `sph::SphConfig::continuity_correction`. Default false.
+    pub continuity_correction: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -190,6 +193,7 @@ impl Default for SolverSection {
             xsph: 0.3,
             variable_h: false,
             kernel_gradient_correction: false,
+            continuity_correction: false,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

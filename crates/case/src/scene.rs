@@ -1038,6 +1038,7 @@ fn make_config<const D: usize>(
     config.max_dt = s.max_dt;
     config.variable_smoothing_length = s.variable_h;
     config.kernel_gradient_correction = s.kernel_gradient_correction;
+    config.continuity_correction = s.continuity_correction;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;

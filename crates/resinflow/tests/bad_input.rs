@@ -157,6 +157,7 @@ fn domain(path: &str) -> Option<Domain> {
         "solver.xsph" => Some(UnitInterval),
         "solver.variable_h" => Some(Bool),
         "solver.kernel_gradient_correction" => Some(Bool),
+        "solver.continuity_correction" => Some(Bool),
         "solver.reorder_interval" => Some(Count),
         "solver.lattice_origin" => Some(Finite),
         "fluid.density" => Some(Positive),

@@ -108,6 +108,18 @@ pub struct SphConfig<const D: usize> {
     /// Poiseuille channel). Pressure, continuity and the Morris Laplacian are unchanged.
     /// Default off.
     pub kernel_gradient_correction: bool,
+    /// First-order consistent (kernel-normalised) continuity divergence (eq 13 / 20):
+    /// `d eta_a/dt = sum_b m_b (u_a - u_b) . (B_a grad_a W_ab)`, `B_a = M_a^-1`,
+    /// `M_a = -sum_b (m_b / eta_b) r_ab (x) grad_a W_ab`, so that the expansion of a particle
+    /// whose support is truncated (the free surface of a flow front) is not underestimated.
+    /// Identity where M_a is too poorly supported. Default off.
+    pub continuity_correction: bool,
+    /// Support window `(full, none)` of [`SphConfig::continuity_correction`]: with `lambda` the
+    /// smallest diagonal entry of `M_a` (1 for a full support, about 1/2 at a flat free
+    /// surface), the correction is `B_s = I + s (B_a - I)`, `s = (none - lambda)/(none - full)`
+    /// clamped to [0, 1]: full below `full`, none above `none` (an interior particle keeps the
+    /// plain, pairwise-antisymmetric sum).
+    pub continuity_correction_window: (f64, f64),
     /// Monaghan artificial viscosity `alpha`, `beta`.
     /// Monaghan artificial viscosity `alpha`, `beta` (the final value when a start-up ramp is
     /// set).
@@ -177,6 +189,8 @@ impl<const D: usize> SphConfig<D> {
             viscous_operator: Default::default(),
             wall_curvature_correction: false,
             kernel_gradient_correction: false,
+            continuity_correction: false,
+            continuity_correction_window: (0.75, 0.95),
             artificial_viscosity: ArtificialViscosity::new(0.01, 0.0),
             start_up: None,
             xsph_epsilon: 0.3,

@@ -6,6 +6,9 @@
 //! (`Particles::porosity`, `Particles::inverse_permeability`) and uses them in the
 //! apparent-density equations 13-14 / 20-22.
 
+use crate::grid::{Groups, NeighbourGrid};
+use crate::kernel::{Kernel, SUPPORT_FACTOR};
+use crate::particles::{ParticleKind, Particles};
 use crate::SphError;
 use nalgebra::{DMatrix, SMatrix, SVector};
 
@@ -412,6 +415,77 @@ impl<const D: usize> PorousMedium<D> for PorousMap<D> {
     }
 }
 
+/// Smallest eigenvalue-like support measure (min diagonal of `M_a`) below which
+/// [`corrected_continuity_sum`] keeps the plain sum: a particle with less than a quarter of a
+/// support of neighbours along some axis (a spray particle) is not corrected.
+const MIN_SUPPORT: f64 = 0.25;
+
+/// The kernel-normalised continuity sum of particle `a` (kg m^-3 s^-1, eq 13 / 20 with a
+/// first-order consistent gradient):
+/// `sum_b m_b (u_a - u_b) . (B_a grad_a W_ab)`, `B_a = M_a^-1`,
+/// `M_a = -sum_b (m_b / eta_b) r_ab (x) grad_a W_ab` (`r_ab = r_a - r_b`), over all neighbours
+/// (walls and mirror ghosts included), with the velocities `velocity` (m/s, particle order,
+/// ghosts included). Where the support is truncated (a free surface) the plain sum
+/// underestimates the divergence by the missing fraction of M; B_a restores it. `B_a = I`
+/// where some diagonal entry of `M_a` is below [`MIN_SUPPORT`] or M_a is singular. With `XSPH`
+/// also the eq 26 sum `sum_b m_b (u_b - u_a) W_ab / ((eta_a + eta_b)/2)` over the fluid
+/// neighbours (m/s, before epsilon). `uniform_ih` > 0: every particle has the smoothing length
+/// `1 / uniform_ih` (m).
+pub(crate) fn corrected_continuity_sum<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    p: &Particles<D>,
+    grid: &NeighbourGrid<D>,
+    velocity: &[SVector<f64, D>],
+    a: usize,
+    kernel: K,
+    uniform_ih: f64,
+    window: (f64, f64),
+) -> (f64, SVector<f64, D>) {
+    let xa = p.position[a];
+    let ha = p.smoothing_length[a];
+    let ua = velocity[a];
+    let eta_a = p.density[a];
+    let support2 = SUPPORT_FACTOR * SUPPORT_FACTOR;
+    let mut m = SMatrix::<f64, D, D>::zeros();
+    let mut g = SMatrix::<f64, D, D>::zeros();
+    let mut xsph = SVector::<f64, D>::zeros();
+    grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+        let r_ab = grid.separation(&xa, &p.position[b]);
+        let r2 = r_ab.norm_squared();
+        let ih = if uniform_ih > 0.0 {
+            uniform_ih
+        } else {
+            2.0 / (ha + p.smoothing_length[b])
+        };
+        if r2 * ih * ih >= support2 || r2 == 0.0 {
+            return;
+        }
+        let (w, f) = kernel.value_and_gradient_factor_inv(r2.sqrt(), ih);
+        let grad = r_ab * f;
+        let mb = p.mass[b];
+        m -= r_ab * (grad * (mb / p.density[b])).transpose();
+        g += (ua - velocity[b]) * (grad * mb).transpose();
+        if XSPH && p.kind[b] == ParticleKind::Fluid {
+            xsph += (velocity[b] - ua) * (2.0 * mb * w / (eta_a + p.density[b]));
+        }
+    });
+    let lambda = (0..D).fold(f64::INFINITY, |l, i| l.min(m[(i, i)]));
+    let (full, none) = window;
+    let s = if none > full {
+        ((none - lambda) / (none - full)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let b_a = match m.try_inverse() {
+        Some(b) if lambda >= MIN_SUPPORT && s > 0.0 => {
+            SMatrix::identity() + (b - SMatrix::identity()) * s
+        }
+        _ => SMatrix::identity(),
+    };
+    // sum_b m_b (u_a - u_b) . (B_a grad) = trace(G B_a^T), G = sum_b m_b (u_a - u_b) (x) grad
+    let drho = (g * b_a.transpose()).trace();
+    (drho, xsph)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -471,5 +545,71 @@ mod tests {
         .unwrap();
         assert!((step.properties(&Vector2::new(0.49, 0.0)).porosity - 1.0).abs() < 1e-9);
         assert!((step.properties(&Vector2::new(0.5, 0.0)).porosity - 0.5).abs() < 1e-9);
+    }
+    /// A free surface: a lattice filling x <= 0 moving with u = (alpha x, 0) (div u = alpha).
+    /// The plain continuity sum (eq 13) at the surface row sees half a support and returns about
+    /// half of -eta alpha; the corrected one returns -eta alpha.
+    #[test]
+    fn corrected_continuity_restores_the_divergence_at_a_free_surface() {
+        use crate::grid::GridLayout;
+        use crate::kernel::WendlandC2;
+        let (dp, eta, alpha) = (0.01, 500.0, 2.0);
+        let h = 1.3 * dp;
+        let mut p = Particles::<2>::new();
+        let mut velocity = Vec::new();
+        for i in 0..12 {
+            for j in 0..24 {
+                let x = Vector2::new(-(i as f64) * dp, j as f64 * dp);
+                p.push(
+                    ParticleKind::Fluid,
+                    x,
+                    Vector2::zeros(),
+                    eta,
+                    eta * dp * dp,
+                    h,
+                );
+                velocity.push(Vector2::new(alpha * x[0], 0.0));
+            }
+        }
+        let mut grid = NeighbourGrid::<2>::new();
+        grid.build(
+            &p.position,
+            &p.smoothing_length,
+            &p.kind,
+            &GridLayout {
+                support: SUPPORT_FACTOR * h,
+                cells_per_support: 1,
+                periodic: &[None, Some((0.0, 24.0 * dp))],
+                bounds: None,
+            },
+        )
+        .unwrap();
+        let want = -eta * alpha;
+        // particle (i, j) = (0, 12): the surface row; (6, 12): the interior
+        let (surface, interior) = (12, 6 * 24 + 12);
+        let sum = |a: usize, window| {
+            corrected_continuity_sum::<2, _, false>(
+                &p,
+                &grid,
+                &velocity,
+                a,
+                WendlandC2,
+                1.0 / h,
+                window,
+            )
+            .0
+        };
+        let plain = sum(surface, (-1.0, -0.5));
+        let corrected = sum(surface, (0.75, 0.95));
+        // an interior particle (full support) keeps the plain, pairwise-antisymmetric sum
+        let inner = sum(interior, (0.75, 0.95));
+        assert_eq!(inner, sum(interior, (-1.0, -0.5)));
+        let e_plain = (plain - want).abs() / want.abs();
+        let e_corr = (corrected - want).abs() / want.abs();
+        assert!(e_plain > 0.3, "plain sum at the surface: {plain} vs {want}");
+        assert!(
+            e_corr < 1e-6,
+            "corrected sum at the surface: {corrected} vs {want} ({e_corr})"
+        );
     }
 }

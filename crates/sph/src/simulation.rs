@@ -1666,9 +1666,17 @@ impl<const D: usize> Simulation<D> {
             c: &[],
         };
         let avx2 = have_avx2();
+        let continuity_correction = self.config.continuity_correction;
+        let window = self.config.continuity_correction_window;
         let body = |a: usize| -> (f64, SVector<f64, D>) {
             if p.kind[a] != ParticleKind::Fluid {
                 return (p.density[a], SVector::zeros());
+            }
+            if continuity_correction {
+                let (drho, xsph) = crate::porous::corrected_continuity_sum::<D, K, XSPH>(
+                    p, grid, v, a, kernel, uniform_ih, window,
+                );
+                return (p.density[a] + dt * drho, xsph);
             }
             let pa = PairParticle {
                 x: p.position[a],

@@ -963,6 +963,7 @@ h_factor = {h_factor}
 kernel = "wendland_c2"
 cfl = 0.2
 xsph = 0.0
+continuity_correction = true
 
 [fluid]
 density = {RHO}
