@@ -31,12 +31,12 @@ fn run_case(name: &str) {
 const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
 
 /// Open resin channel in front of a preform (the genuine open -> porous entry, paper 4.2): at
-/// dp = 1 mm the front runs 6-7 % ahead and the inlet pressure 7-14 % high (5 % tolerance): past
-/// the transition band the apparent density of continuity (eq 13) sits about 6 % above the
-/// particles' number density, so the resin spreads over more preform than its volume. See the
-/// README section on case 5.1 with SPH.
+/// dp = 1 mm, with the kernel-normalised continuity at the front (`solver.continuity_correction`),
+/// the front is within 2.7 % but the inlet pressure runs 8.1 % high (5 % tolerance; 13.4 %
+/// without the correction): the preform's pressure sits above the Darcy line past the
+/// transition band. See the README section on case 5.1 with SPH.
 #[test]
-#[ignore = "known failure: open channel -> preform front and inlet pressure off Darcy by more than 5 %"]
+#[ignore = "known failure: open channel -> preform inlet pressure above Darcy by more than 5 %"]
 fn porous_open_channel() {
     run_case("porous/open_channel");
 }
