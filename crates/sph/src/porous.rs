@@ -415,10 +415,15 @@ impl<const D: usize> PorousMedium<D> for PorousMap<D> {
     }
 }
 
-/// Smallest eigenvalue-like support measure (min diagonal of `M_a`) below which
-/// [`corrected_continuity_sum`] keeps the plain sum: a particle with less than a quarter of a
-/// support of neighbours along some axis (a spray particle) is not corrected.
-const MIN_SUPPORT: f64 = 0.25;
+/// Support measure (smallest diagonal entry of `M_a`) below which
+/// [`corrected_continuity_sum`] keeps the plain sum: a particle with less than 0.3 of a
+/// support along some axis (spray, a corner of the front) is not corrected.
+const MIN_SUPPORT: f64 = 0.3;
+
+/// Floor of the support measure in the inverse: `B_a = (M_a + max(0, FLOOR - lambda) I)^-1`,
+/// so that the correction at most about doubles the plain sum (a flat free surface, lambda
+/// near 1/2, is corrected exactly; a sparser support is not over-expanded).
+const FLOOR: f64 = 0.45;
 
 /// The kernel-normalised continuity sum of particle `a` (kg m^-3 s^-1, eq 13 / 20 with a
 /// first-order consistent gradient):
@@ -426,8 +431,9 @@ const MIN_SUPPORT: f64 = 0.25;
 /// `M_a = -sum_b (m_b / eta_b) r_ab (x) grad_a W_ab` (`r_ab = r_a - r_b`), over all neighbours
 /// (walls and mirror ghosts included), with the velocities `velocity` (m/s, particle order,
 /// ghosts included). Where the support is truncated (a free surface) the plain sum
-/// underestimates the divergence by the missing fraction of M; B_a restores it. `B_a = I`
-/// where some diagonal entry of `M_a` is below [`MIN_SUPPORT`] or M_a is singular. With `XSPH`
+/// underestimates the divergence by the missing fraction of M; B_a restores it (its inverse
+/// regularised by [`FLOOR`]). `B_a = I` where some diagonal entry of `M_a` is below
+/// [`MIN_SUPPORT`] or M_a is singular. With `XSPH`
 /// also the eq 26 sum `sum_b m_b (u_b - u_a) W_ab / ((eta_a + eta_b)/2)` over the fluid
 /// neighbours (m/s, before epsilon). `uniform_ih` > 0: every particle has the smoothing length
 /// `1 / uniform_ih` (m).
@@ -475,7 +481,8 @@ pub(crate) fn corrected_continuity_sum<const D: usize, K: Kernel<D>, const XSPH:
     } else {
         1.0
     };
-    let b_a = match m.try_inverse() {
+    let shift = (FLOOR - lambda).max(0.0);
+    let b_a = match (m + SMatrix::<f64, D, D>::identity() * shift).try_inverse() {
         Some(b) if lambda >= MIN_SUPPORT && s > 0.0 => {
             SMatrix::identity() + (b - SMatrix::identity()) * s
         }

@@ -32,7 +32,7 @@ const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_chann
 
 /// Open resin channel in front of a preform (the genuine open -> porous entry, paper 4.2): at
 /// dp = 1 mm, with the kernel-normalised continuity at the front (`solver.continuity_correction`),
-/// the front is within 2.7 % but the inlet pressure runs 8.1 % high (5 % tolerance; 13.4 %
+/// the front is within 2.9 % but the inlet pressure runs 5.2 % high (5 % tolerance; 13.4 %
 /// without the correction): the preform's pressure sits above the Darcy line past the
 /// transition band. See the README section on case 5.1 with SPH.
 #[test]
