@@ -707,6 +707,14 @@ impl CoupledScene {
     /// smaller of the SPH and FE stable steps unless a constant is given) and the gap media.
     /// Takes the particles out of the scene.
     pub fn simulation(&mut self) -> Result<CoupledRun, String> {
+        self.simulation_with(coupled::CoupledSettings::default())
+    }
+
+    /// [`CoupledScene::simulation`] with the driver settings `settings`.
+    pub fn simulation_with(
+        &mut self,
+        settings: coupled::CoupledSettings,
+    ) -> Result<CoupledRun, String> {
         let particles = std::mem::replace(&mut self.sph.particles, sph::Particles::new());
         let sph =
             sph::Simulation::new(particles, self.sph.config.clone()).map_err(|e| e.to_string())?;
@@ -727,13 +735,9 @@ impl CoupledScene {
             .map_err(|e| e.to_string())?;
         let penalty =
             contact::PenaltyContact::new(surface, parameters).map_err(|e| e.to_string())?;
-        let mut sim = coupled::CoupledSimulation::new(
-            sph,
-            self.fem_model.clone(),
-            penalty,
-            coupled::CoupledSettings::default(),
-        )
-        .map_err(|e| e.to_string())?;
+        let mut sim =
+            coupled::CoupledSimulation::new(sph, self.fem_model.clone(), penalty, settings)
+                .map_err(|e| e.to_string())?;
         for g in &self.gaps {
             sim.add_gap_medium(g.binding())
                 .map_err(|e| format!("preform {}: {e}", g.preform))?;

@@ -714,6 +714,416 @@ impl SandwichModel {
     }
 }
 
+/// One state of the transient model ([`SandwichModel::transient`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransientState {
+    /// Time since the start of the injection, s.
+    pub time: f64,
+    /// Inlet pressure (gauge), Pa.
+    pub inlet_pressure: f64,
+    /// Front position, m.
+    pub front: f64,
+    /// Resin volume per width in the skin, m^2 (`Q t` to round-off: the scheme conserves it).
+    pub volume: f64,
+    /// Skin gap at the inlet, m.
+    pub inlet_gap: f64,
+    /// Share of `Q` that goes into opening the gap behind the front, `1 - phi0 t0 (dx_f/dt) / Q`.
+    pub storage_flux_fraction: f64,
+}
+
+/// The transient 1D model solved from the start of the injection to the fill of a skin of
+/// length `length` ([`SandwichModel::transient`]): every time step's state and pressure field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransientSolution {
+    /// Skin length, m.
+    pub length: f64,
+    /// Cells of the moving grid.
+    pub cells: usize,
+    /// Time step, s.
+    pub time_step: f64,
+    /// States at the step times, from the (exact, pre-onset) start state to the first step
+    /// whose front is at or past `length`.
+    pub states: Vec<TransientState>,
+    /// Cell-centre pressures (Pa) of each state, `cells` values per state, cell `i` at
+    /// `x = (i + 1/2) x_f / cells`.
+    pressures: Vec<f64>,
+    /// Time at which the front reaches `length` (linear between the last two steps), s.
+    pub fill_time: f64,
+}
+
+impl TransientSolution {
+    /// Pressure (Pa) at distance `x` (m) from the inlet at time `time` (s): linear in space
+    /// between the cell centres (the inlet face value before the first centre, 0 at the front)
+    /// and linear in time between the step states; 0 ahead of the front. Before the first stored
+    /// state the rigid-core closed form holds (the start lies before the onset).
+    pub fn pressure_at(&self, x: f64, time: f64) -> f64 {
+        let s = &self.states;
+        if time < s[0].time {
+            return self.before_start(x, time);
+        }
+        let k = s
+            .iter()
+            .position(|st| st.time >= time)
+            .unwrap_or(s.len() - 1);
+        let at = |j: usize| self.field_at(j, x);
+        if k == 0 {
+            return at(0);
+        }
+        let (ta, tb) = (s[k - 1].time, s[k].time);
+        let w = ((time - ta) / (tb - ta)).clamp(0.0, 1.0);
+        (1.0 - w) * at(k - 1) + w * at(k)
+    }
+
+    /// Rigid-core closed form before the first state: `p = p_in(t) (1 - x / x_f)`.
+    fn before_start(&self, x: f64, time: f64) -> f64 {
+        let s0 = &self.states[0];
+        let scale = (time / s0.time).max(0.0);
+        let (front, p_in) = (s0.front * scale, s0.inlet_pressure * scale);
+        if x >= front || front <= 0.0 {
+            0.0
+        } else {
+            p_in * (1.0 - x.max(0.0) / front)
+        }
+    }
+
+    fn field_at(&self, j: usize, x: f64) -> f64 {
+        let st = &self.states[j];
+        let n = self.cells;
+        let p = &self.pressures[j * n..(j + 1) * n];
+        if x >= st.front {
+            return 0.0;
+        }
+        let s = (x.max(0.0) / st.front) * n as f64 - 0.5;
+        if s < 0.0 {
+            let w = s + 0.5; // 0 at the inlet face, 0.5 at the first centre
+            return st.inlet_pressure + (p[0] - st.inlet_pressure) * (w / 0.5);
+        }
+        let i = s.floor() as usize;
+        if i + 1 >= n {
+            let w = (s - (n - 1) as f64) / 0.5;
+            return p[n - 1] * (1.0 - w.clamp(0.0, 1.0));
+        }
+        let f = s - i as f64;
+        p[i] * (1.0 - f) + p[i + 1] * f
+    }
+
+    /// The state at time `time` (s), linear between the step states.
+    pub fn state_at_time(&self, time: f64) -> TransientState {
+        let s = &self.states;
+        let k = s
+            .iter()
+            .position(|st| st.time >= time)
+            .unwrap_or(s.len() - 1);
+        if k == 0 {
+            return s[0];
+        }
+        let (a, b) = (&s[k - 1], &s[k]);
+        let w = ((time - a.time) / (b.time - a.time)).clamp(0.0, 1.0);
+        let l = |x: f64, y: f64| (1.0 - w) * x + w * y;
+        TransientState {
+            time,
+            inlet_pressure: l(a.inlet_pressure, b.inlet_pressure),
+            front: l(a.front, b.front),
+            volume: l(a.volume, b.volume),
+            inlet_gap: l(a.inlet_gap, b.inlet_gap),
+            storage_flux_fraction: l(a.storage_flux_fraction, b.storage_flux_fraction),
+        }
+    }
+}
+
+/// Solves the tridiagonal system `lower[i] x[i-1] + diag[i] x[i] + upper[i] x[i+1] = rhs[i]`
+/// (Thomas algorithm, no pivoting: the systems here are diagonally dominant); `None` on a zero
+/// pivot.
+fn solve_tridiagonal(lower: &[f64], diag: &[f64], upper: &[f64], rhs: &[f64]) -> Option<Vec<f64>> {
+    let n = diag.len();
+    let mut c = vec![0.0; n];
+    let mut d = vec![0.0; n];
+    let mut piv = diag[0];
+    if piv == 0.0 || !piv.is_finite() {
+        return None;
+    }
+    c[0] = upper[0] / piv;
+    d[0] = rhs[0] / piv;
+    for i in 1..n {
+        piv = diag[i] - lower[i] * c[i - 1];
+        if piv == 0.0 || !piv.is_finite() {
+            return None;
+        }
+        c[i] = if i + 1 < n { upper[i] / piv } else { 0.0 };
+        d[i] = (rhs[i] - lower[i] * d[i - 1]) / piv;
+    }
+    for i in (0..n - 1).rev() {
+        d[i] -= c[i] * d[i + 1];
+    }
+    Some(d)
+}
+
+/// Saved levels of the transient time integration.
+struct Levels {
+    /// Cell contents `c_i` times `1/N` (the cell's resin volume divided by `x_f`) would mix
+    /// levels; the cell volumes `M_i = c_i x_f / N` (m^2) are kept instead.
+    volume_now: Vec<f64>,
+    volume_before: Vec<f64>,
+    front_now: f64,
+    front_before: f64,
+}
+
+impl SandwichModel {
+    /// Resin flux per width `q` (m^2/s) across a face with pressures `pa` (upstream) and `pb`
+    /// (Pa) a distance `dx` (m) apart: Darcy, `q = T((pa + pb)/2) (pa - pb) / (mu dx)`.
+    fn face_flux(&self, pa: f64, pb: f64, dx: f64) -> f64 {
+        self.transmissivity(0.5 * (pa + pb)) * (pa - pb) / (self.viscosity * dx)
+    }
+
+    /// Residuals (scaled by `1/Q`) of the transient scheme for the unknowns `p` (cells) and
+    /// `front`, with the BDF coefficients `a` (`dy/dt = (a0 y + a1 y^n + a2 y^{n-1}) / dt`).
+    fn transient_residual(
+        &self,
+        p: &[f64],
+        front: f64,
+        lv: &Levels,
+        a: [f64; 3],
+        dt: f64,
+        out: &mut [f64],
+    ) {
+        let n = p.len();
+        let h = 1.0 / n as f64;
+        let q = self.flow_rate;
+        let c0 = self.content(0.0);
+        let front_rate = (a[0] * front + a[1] * lv.front_now + a[2] * lv.front_before) / dt;
+        let content: Vec<f64> = p.iter().map(|&v| self.content(v)).collect();
+        // F_{i+1/2} = q - c w: the flux through the moving face (w = xi ẋ_f)
+        let mut inflow = q;
+        for i in 0..n {
+            let outflow = if i + 1 < n {
+                let w = (i + 1) as f64 * h * front_rate;
+                self.face_flux(p[i], p[i + 1], h * front) - 0.5 * (content[i] + content[i + 1]) * w
+            } else {
+                self.face_flux(p[i], 0.0, 0.5 * h * front) - c0 * front_rate
+            };
+            let m = content[i] * h * front;
+            let rate = (a[0] * m + a[1] * lv.volume_now[i] + a[2] * lv.volume_before[i]) / dt;
+            out[i] = (rate - (inflow - outflow)) / q;
+            inflow = outflow;
+        }
+        // the front moves with the resin: phi0 t0 ẋ_f = q(x_f)
+        out[n] = (c0 * front_rate - self.face_flux(p[n - 1], 0.0, 0.5 * h * front)) / q;
+    }
+
+    /// Inlet face pressure (Pa) that carries `Q` into the first cell of pressure `p0` (Pa) half
+    /// a cell `half` (m) away: `Q = T((p_in + p0)/2) (p_in - p0) / (mu half)` by fixed point.
+    fn inlet_face_pressure(&self, p0: f64, half: f64) -> f64 {
+        let mq = self.viscosity * self.flow_rate * half;
+        let mut p = p0 + mq / self.transmissivity(p0);
+        for _ in 0..100 {
+            let next = p0 + mq / self.transmissivity(0.5 * (p + p0));
+            if (next - p).abs() <= 1e-15 * next.abs() {
+                return next;
+            }
+            p = next;
+        }
+        p
+    }
+
+    /// The transient 1D model: Darcy flow in the skin with the gap `t(p)` of
+    /// [`SandwichModel::gap`], the storage `d(phi t)/dt` of the opening gap included and the
+    /// front moving with the resin (`phi0 t0 dx_f/dt = q(x_f)`), at the constant inlet flow
+    /// rate `Q`, from the start of the injection until the front reaches `length` (m):
+    ///
+    /// `d(phi t)/dt + dq/dx = 0`,  `q = -(K t / mu) dp/dx`,  `q(0) = Q`,  `p(x_f) = 0`.
+    ///
+    /// Finite volumes of equal size on the moving grid `x = xi x_f(t)`, `xi in [0, 1]` (`cells`
+    /// cells; fluxes through the moving faces include `-phi t w`, `w = xi dx_f/dt`), implicit
+    /// BDF2 in time (backward Euler for the first step) with `steps` steps of equal length
+    /// between the start and the quasi-steady model's fill time (stepping goes on until the
+    /// front reaches `length`), Newton on the pressures and the front. The scheme conserves
+    /// the resin volume (`Q t`) to round-off, and with a rigid core it reproduces the closed
+    /// form `p_in = mu Q x_f / (K0 t0)`, `x_f = Q t / (phi0 t0)` to round-off. It starts at
+    /// the rigid closed form at half the onset time (before the core yields the model is that
+    /// closed form); with `sigma0 = 0` at 1e-3 of the rigid fill time (then the start is not
+    /// exact).
+    pub fn transient(
+        &self,
+        length: f64,
+        cells: usize,
+        steps: usize,
+    ) -> Result<TransientSolution, ModelError> {
+        self.validate()?;
+        if !(length.is_finite() && length > 0.0) {
+            return Err(err(
+                "length",
+                format!("expected a positive skin length in m, found {length}"),
+            ));
+        }
+        if cells < 2 {
+            return Err(err(
+                "cells",
+                format!("expected at least 2 cells, found {cells}"),
+            ));
+        }
+        if steps < 2 {
+            return Err(err(
+                "steps",
+                format!("expected at least 2 time steps, found {steps}"),
+            ));
+        }
+        let n = cells;
+        let q = self.flow_rate;
+        let c0 = self.content(0.0);
+        let t0_transmissivity = self.transmissivity(0.0);
+        let rigid_fill = c0 * length / q;
+        // rigid closed form: x_f = Q t / c0, p_in = mu Q x_f / T0
+        let onset = self.core_initial_stress * t0_transmissivity * c0 / (self.viscosity * q * q);
+        let start = if self.core_oedometric_modulus.is_finite() && onset > 0.0 {
+            (0.5 * onset).min(0.5 * rigid_fill)
+        } else if self.core_oedometric_modulus.is_finite() {
+            1e-3 * rigid_fill
+        } else {
+            0.5 * rigid_fill
+        };
+        let end_guess = self.state_at_front(length, 64).time.max(rigid_fill);
+        let dt = (end_guess - start) / steps as f64;
+        let mut front = q * start / c0;
+        let p_in = self.viscosity * q * front / t0_transmissivity;
+        let h = 1.0 / n as f64;
+        let mut p: Vec<f64> = (0..n)
+            .map(|i| p_in * (1.0 - (i as f64 + 0.5) * h))
+            .collect();
+        let volumes = |p: &[f64], front: f64| -> Vec<f64> {
+            p.iter().map(|&v| self.content(v) * h * front).collect()
+        };
+        let mut lv = Levels {
+            volume_now: volumes(&p, front),
+            volume_before: volumes(&p, front),
+            front_now: front,
+            front_before: front,
+        };
+        let state = |p: &[f64], front: f64, rate: f64, time: f64| -> TransientState {
+            let inlet = self.inlet_face_pressure(p[0], 0.5 * h * front);
+            TransientState {
+                time,
+                inlet_pressure: inlet,
+                front,
+                volume: p.iter().map(|&v| self.content(v)).sum::<f64>() * h * front,
+                inlet_gap: self.gap(inlet),
+                storage_flux_fraction: 1.0 - c0 * rate / q,
+            }
+        };
+        let mut states = vec![state(&p, front, q / c0, start)];
+        let mut pressures = p.clone();
+        let p_scale = p_in.max(self.core_initial_stress).max(1.0);
+        let mut r = vec![0.0; n + 1];
+        let mut r2 = vec![0.0; n + 1];
+        let max_steps = 20 * steps;
+        let mut k = 0;
+        while front < length {
+            if k >= max_steps {
+                return Err(err(
+                    "steps",
+                    format!("the front reached only {front} m of {length} m after {k} steps"),
+                ));
+            }
+            let a = if k == 0 {
+                [1.0, -1.0, 0.0]
+            } else {
+                [1.5, -2.0, 0.5]
+            };
+            // predictor: linear extrapolation of the front
+            let mut x = if k == 0 {
+                front + dt * q / c0
+            } else {
+                2.0 * front - lv.front_before
+            };
+            let mut converged = false;
+            for _ in 0..60 {
+                self.transient_residual(&p, x, &lv, a, dt, &mut r);
+                // Jacobian by coloured forward differences: tridiagonal in p, a dense column
+                // for the front, the front row touching p_{N-1} only.
+                let (mut lower, mut diag, mut upper) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+                let mut last_row_p = 0.0;
+                for colour in 0..3 {
+                    let mut pp = p.clone();
+                    let mut steps_h = vec![0.0; n];
+                    for j in (colour..n).step_by(3) {
+                        steps_h[j] = 1e-7 * (p[j].abs() + p_scale);
+                        pp[j] += steps_h[j];
+                    }
+                    self.transient_residual(&pp, x, &lv, a, dt, &mut r2);
+                    for i in 0..n {
+                        for j in i.saturating_sub(1)..=(i + 1).min(n - 1) {
+                            if j % 3 == colour {
+                                let d = (r2[i] - r[i]) / steps_h[j];
+                                match j as isize - i as isize {
+                                    -1 => lower[i] = d,
+                                    0 => diag[i] = d,
+                                    _ => upper[i] = d,
+                                }
+                            }
+                        }
+                    }
+                    if (n - 1) % 3 == colour {
+                        last_row_p = (r2[n] - r[n]) / steps_h[n - 1];
+                    }
+                }
+                let hx = 1e-7 * x;
+                self.transient_residual(&p, x + hx, &lv, a, dt, &mut r2);
+                let column: Vec<f64> = (0..n).map(|i| (r2[i] - r[i]) / hx).collect();
+                let corner = (r2[n] - r[n]) / hx;
+                // bordered solve: T y = r, T z = b; dx = (r_N - c y) / (d - c z)
+                let rhs: Vec<f64> = r[..n].iter().map(|v| -v).collect();
+                let (Some(y), Some(z)) = (
+                    solve_tridiagonal(&lower, &diag, &upper, &rhs),
+                    solve_tridiagonal(&lower, &diag, &upper, &column),
+                ) else {
+                    return Err(err("cells", format!("singular Newton matrix at step {k}")));
+                };
+                let dx = (-r[n] - last_row_p * y[n - 1]) / (corner - last_row_p * z[n - 1]);
+                let mut change = (dx / x).abs();
+                for i in 0..n {
+                    let dp = y[i] - z[i] * dx;
+                    p[i] += dp;
+                    change = change.max(dp.abs() / p_scale);
+                }
+                x += dx;
+                if !(x.is_finite() && x > 0.0) {
+                    return Err(err(
+                        "steps",
+                        format!("the Newton iteration diverged at step {k}"),
+                    ));
+                }
+                if change < 1e-13 {
+                    converged = true;
+                    break;
+                }
+            }
+            if !converged {
+                return Err(err(
+                    "steps",
+                    format!("the Newton iteration did not converge at step {k} (time step {dt} s)"),
+                ));
+            }
+            let rate = (a[0] * x + a[1] * lv.front_now + a[2] * lv.front_before) / dt;
+            lv.volume_before = std::mem::replace(&mut lv.volume_now, volumes(&p, x));
+            lv.front_before = lv.front_now;
+            lv.front_now = x;
+            front = x;
+            k += 1;
+            states.push(state(&p, front, rate, start + k as f64 * dt));
+            pressures.extend_from_slice(&p);
+        }
+        let (a, b) = (&states[states.len() - 2], &states[states.len() - 1]);
+        let fill_time = a.time + (b.time - a.time) * (length - a.front) / (b.front - a.front);
+        Ok(TransientSolution {
+            length,
+            cells: n,
+            time_step: dt,
+            states,
+            pressures,
+            fill_time,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -792,6 +1202,82 @@ mod tests {
             })
             .sum();
         assert!((v - a.volume).abs() < 1e-4 * a.volume, "{v} {}", a.volume);
+    }
+
+    #[test]
+    fn transient_rigid_core_is_the_closed_form() {
+        for m in [
+            SandwichModel {
+                core_oedometric_modulus: f64::INFINITY,
+                ..model()
+            },
+            SandwichModel {
+                core_initial_stress: 1e12,
+                ..model()
+            },
+        ] {
+            let (phi0, k0) = m.skin_properties(0.0);
+            let s = m.transient(0.05, 20, 20).unwrap();
+            for st in &s.states {
+                let xf = m.flow_rate * st.time / (phi0 * m.skin_thickness);
+                let p = m.viscosity * m.flow_rate * xf / (k0 * m.skin_thickness);
+                assert!((st.front - xf).abs() <= 1e-10 * xf, "{st:?} {xf}");
+                assert!((st.inlet_pressure - p).abs() <= 1e-10 * p, "{st:?} {p}");
+            }
+            let fill = phi0 * m.skin_thickness * 0.05 / m.flow_rate;
+            assert!((s.fill_time - fill).abs() <= 1e-10 * fill);
+        }
+    }
+
+    #[test]
+    fn transient_conserves_volume_and_converges() {
+        let m = model();
+        let reference = m.transient(0.05, 640, 3200).unwrap();
+        let onset = m.onset(64).time;
+        let times: Vec<f64> = (0..=40)
+            .map(|i| onset + (reference.fill_time - onset) * i as f64 / 40.0)
+            .collect();
+        let mut errors = Vec::new();
+        for (n, k) in [(20, 100), (40, 200), (80, 400)] {
+            let s = m.transient(0.05, n, k).unwrap();
+            for st in &s.states {
+                let v = m.flow_rate * st.time;
+                assert!((st.volume - v).abs() <= 1e-9 * v, "{st:?}");
+            }
+            let (mut num, mut den) = (0.0, 0.0);
+            for &t in &times {
+                let a = s.state_at_time(t).inlet_pressure;
+                let b = reference.state_at_time(t).inlet_pressure;
+                num += (a - b).powi(2);
+                den += b * b;
+            }
+            errors.push((num / den).sqrt());
+        }
+        let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        eprintln!("errors {errors:?} orders {orders:?}");
+        assert!(
+            orders.iter().all(|&o| o > 1.5),
+            "errors {errors:?}, orders {orders:?}"
+        );
+    }
+
+    #[test]
+    fn transient_tends_to_the_quasi_steady_fill_time_for_a_stiff_core() {
+        // fill times of the two models differ at second order in the gap opening
+        let mut ratios = Vec::new();
+        for scale in [1.0, 4.0, 16.0] {
+            let m = SandwichModel {
+                core_oedometric_modulus: model().core_oedometric_modulus * scale,
+                ..model()
+            };
+            let rigid = m.content(0.0) * 0.05 / m.flow_rate;
+            let qs = m.state_at_front(0.05, 64).time;
+            let tr = m.transient(0.05, 160, 800).unwrap().fill_time;
+            ratios.push((tr - qs) / (qs - rigid));
+            eprintln!("E x {scale}: rigid {rigid} qs {qs} transient {tr}");
+        }
+        eprintln!("ratios {ratios:?}");
+        assert!(ratios[2].abs() < 0.3 * ratios[0].abs(), "{ratios:?}");
     }
 
     #[test]
