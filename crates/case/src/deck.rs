@@ -329,6 +329,8 @@ pub struct EosSection {
     /// Relative density change allowed at `max_pressure` (dimensionless). Default 0.01.
     #[serde(default = "default_density_variation")]
     pub density_variation: f64,
+    /// Tension limit of the EOS, Pa (at most p0; none by default).
+    pub min_pressure: Option<f64>,
 }
 
 fn default_density_variation() -> f64 {

@@ -683,34 +683,48 @@ impl SandwichModel {
         fill_time: f64,
         panels: usize,
     ) -> Comparison {
-        let (mut t, mut pr, mut pm) = (Vec::new(), Vec::new(), Vec::new());
-        for (&ti, &pi) in times.iter().zip(pressures) {
-            if pi.is_finite() && ti <= fill_time * (1.0 + 1e-9) {
-                t.push(ti);
-                pr.push(pi);
-                pm.push(self.probe_pressure(ti, probe, panels));
-            }
+        compare_series(times, pressures, fill_time, self.onset(panels).time, |t| {
+            self.probe_pressure(t, probe, panels)
+        })
+    }
+}
+
+/// A run's series `(times, pressures)` (s, Pa; NaN samples skipped) up to `fill_time` (s)
+/// against the model pressures `model(t)` (Pa); `onset_model` (s) is the model's exact onset.
+fn compare_series(
+    times: &[f64],
+    pressures: &[f64],
+    fill_time: f64,
+    onset_model: f64,
+    model: impl Fn(f64) -> f64,
+) -> Comparison {
+    let (mut t, mut pr, mut pm) = (Vec::new(), Vec::new(), Vec::new());
+    for (&ti, &pi) in times.iter().zip(pressures) {
+        if pi.is_finite() && ti <= fill_time * (1.0 + 1e-9) {
+            t.push(ti);
+            pr.push(pi);
+            pm.push(model(ti));
         }
-        let (mut emax, mut num, mut den, mut n) = (0.0f64, 0.0, 0.0, 0usize);
-        for k in 0..t.len() {
-            if t[k] >= 0.5 * fill_time && pm[k] > 0.0 {
-                emax = emax.max((pr[k] - pm[k]).abs() / pm[k]);
-                num += (pr[k] - pm[k]).powi(2);
-                den += pm[k] * pm[k];
-                n += 1;
-            }
+    }
+    let (mut emax, mut num, mut den, mut n) = (0.0f64, 0.0, 0.0, 0usize);
+    for k in 0..t.len() {
+        if t[k] >= 0.5 * fill_time && pm[k] > 0.0 {
+            emax = emax.max((pr[k] - pm[k]).abs() / pm[k]);
+            num += (pr[k] - pm[k]).powi(2);
+            den += pm[k] * pm[k];
+            n += 1;
         }
-        Comparison {
-            fill_time,
-            pressure_error_max: if n > 0 { emax } else { f64::NAN },
-            pressure_error_rms: if n > 0 { (num / den).sqrt() } else { f64::NAN },
-            samples: n,
-            onset_run: hinge_fit(&t, &pr).map(|f| f.breakpoint),
-            onset_model_fit: hinge_fit(&t, &pm).map(|f| f.breakpoint),
-            onset_model: self.onset(panels).time,
-            final_pressure_run: pr.last().copied().unwrap_or(f64::NAN),
-            final_pressure_model: pm.last().copied().unwrap_or(f64::NAN),
-        }
+    }
+    Comparison {
+        fill_time,
+        pressure_error_max: if n > 0 { emax } else { f64::NAN },
+        pressure_error_rms: if n > 0 { (num / den).sqrt() } else { f64::NAN },
+        samples: n,
+        onset_run: hinge_fit(&t, &pr).map(|f| f.breakpoint),
+        onset_model_fit: hinge_fit(&t, &pm).map(|f| f.breakpoint),
+        onset_model,
+        final_pressure_run: pr.last().copied().unwrap_or(f64::NAN),
+        final_pressure_model: pm.last().copied().unwrap_or(f64::NAN),
     }
 }
 
@@ -805,6 +819,23 @@ impl TransientSolution {
         }
         let f = s - i as f64;
         p[i] * (1.0 - f) + p[i + 1] * f
+    }
+
+    /// Compares a run's pressure `(times, pressures)` (s, Pa; NaN samples skipped), measured at
+    /// `probe` (m) from the inlet, with this solution up to `fill_time` (s); `onset` (s) is the
+    /// time at which the inlet pressure reaches sigma0 (the model's onset, before which the
+    /// solution is the rigid closed form).
+    pub fn compare(
+        &self,
+        times: &[f64],
+        pressures: &[f64],
+        probe: f64,
+        fill_time: f64,
+        onset: f64,
+    ) -> Comparison {
+        compare_series(times, pressures, fill_time, onset, |t| {
+            self.pressure_at(probe, t)
+        })
     }
 
     /// The state at time `time` (s), linear between the step states.

@@ -377,6 +377,7 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
     let e = eos_section(d)?;
     let eos = Murnaghan::new(f.density, e.p0, b, e.gamma)
         .map_err(|err| d.invalid("fluid.eos", err.to_string()))?;
+    let eos = with_tension_limit(d, eos, e)?;
     let mut config = make_config::<2>(d, eos, gravity)?;
     let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     let spacing = deck.output.fill_map_spacing.unwrap_or(scale / 200.0);
@@ -937,6 +938,26 @@ fn check_scalars<const D: usize>(d: &LoadedDeck) -> Result<SVector<f64, D>, Deck
     Ok(gravity)
 }
 
+/// The EOS with the deck's tension limit `fluid.eos.min_pressure` (Pa), if any.
+fn with_tension_limit(
+    d: &LoadedDeck,
+    eos: Murnaghan,
+    e: &crate::deck::EosSection,
+) -> Result<Murnaghan, DeckError> {
+    match e.min_pressure {
+        None => Ok(eos),
+        Some(m) => eos.with_min_pressure(m).map_err(|_| {
+            d.invalid(
+                "fluid.eos.min_pressure",
+                format!(
+                    "expected a pressure in Pa at most p0 = {} Pa, found {m}",
+                    e.p0
+                ),
+            )
+        }),
+    }
+}
+
 /// `[fluid.eos]`, which every SPH run needs (Darcy decks may leave it out).
 pub(crate) fn eos_section(d: &LoadedDeck) -> Result<&crate::deck::EosSection, DeckError> {
     d.deck.fluid.eos.as_ref().ok_or_else(|| {
@@ -1083,6 +1104,7 @@ fn build_sph<const D: usize>(
     let b = bulk_modulus::<D>(d, gravity)?;
     let eos = Murnaghan::new(rho0, e.p0, b, e.gamma)
         .map_err(|err| d.invalid("fluid.eos", err.to_string()))?;
+    let eos = with_tension_limit(d, eos, e)?;
 
     // Lattice: size it before allocating anything.
     let origin = match &s.lattice_origin {

@@ -4,7 +4,7 @@ use crate::SphError;
 
 /// Murnaghan equation of state (paper eq 15):
 ///
-/// `p = p0 + B [ (rho / rho0)^gamma - 1 ]`,
+/// `p = p0 + B [ (rho / rho0)^gamma - 1 ]`, limited below at `min_pressure`,
 ///
 /// with reference density `rho0` (kg/m^3), reference pressure `p0` (Pa), artificial bulk modulus
 /// `b` = B (Pa) and exponent `gamma` (-). The sound speed is
@@ -15,14 +15,34 @@ pub struct Murnaghan {
     pub p0: f64,
     pub b: f64,
     pub gamma: f64,
+    /// Tension limit, Pa: the EOS never returns less (`f64::NEG_INFINITY`, the default: no
+    /// limit; eq 15 alone reaches `p0 - B` in tension). A filling front is a free surface at
+    /// the vent pressure; a weakly compressible fluid pulled below it clumps (tensile
+    /// instability) and throws particles at many times the flow speed, so filling decks set
+    /// it to `p0`.
+    pub min_pressure: f64,
 }
 
 impl Murnaghan {
     /// An EOS from its four constants; all must be finite, `rho0`, `b`, `gamma` positive.
     pub fn new(rho0: f64, p0: f64, b: f64, gamma: f64) -> Result<Self, SphError> {
-        let eos = Self { rho0, p0, b, gamma };
+        let eos = Self {
+            rho0,
+            p0,
+            b,
+            gamma,
+            min_pressure: f64::NEG_INFINITY,
+        };
         eos.validate()?;
         Ok(eos)
+    }
+
+    /// The same EOS with the tension limit `min_pressure` (Pa, at most `p0`; `f64::NEG_INFINITY`
+    /// for none).
+    pub fn with_min_pressure(mut self, min_pressure: f64) -> Result<Self, SphError> {
+        self.min_pressure = min_pressure;
+        self.validate()?;
+        Ok(self)
     }
 
     /// The EOS with reference sound speed `c0` (m/s): `B = rho0 c0^2 / gamma`.
@@ -63,21 +83,23 @@ impl Murnaghan {
             && self.b.is_finite()
             && self.b > 0.0
             && self.gamma.is_finite()
-            && self.gamma > 0.0;
+            && self.gamma > 0.0
+            && !self.min_pressure.is_nan()
+            && self.min_pressure <= self.p0;
         if ok {
             Ok(())
         } else {
             Err(SphError::InvalidConfig(format!(
-                "Murnaghan EOS needs finite rho0 > 0, B > 0, gamma > 0 and finite p0; found rho0 = {}, p0 = {}, B = {}, gamma = {}",
-                self.rho0, self.p0, self.b, self.gamma
+                "Murnaghan EOS needs finite rho0 > 0, B > 0, gamma > 0, finite p0 and min_pressure <= p0; found rho0 = {}, p0 = {}, B = {}, gamma = {}, min_pressure = {}",
+                self.rho0, self.p0, self.b, self.gamma, self.min_pressure
             )))
         }
     }
 
-    /// Pressure (Pa) at density `rho` (kg/m^3), eq 15.
+    /// Pressure (Pa) at density `rho` (kg/m^3), eq 15, not below `min_pressure`.
     #[inline(always)]
     pub fn pressure(&self, rho: f64) -> f64 {
-        self.p0 + self.b * (powf_fast(rho / self.rho0, self.gamma) - 1.0)
+        (self.p0 + self.b * (powf_fast(rho / self.rho0, self.gamma) - 1.0)).max(self.min_pressure)
     }
 
     /// Density (kg/m^3) at pressure `p` (Pa): the inverse of eq 15,
@@ -145,5 +167,16 @@ mod tests {
         assert!(Murnaghan::new(-1.0, 0.0, 1.0, 7.0).is_err());
         assert!(Murnaghan::new(1.0, f64::NAN, 1.0, 7.0).is_err());
         assert!(Murnaghan::with_sound_speed(1.0, 0.0, 0.0, 7.0).is_err());
+    }
+
+    #[test]
+    fn tension_limit() {
+        let eos = Murnaghan::new(1000.0, 0.0, 1e6, 7.0).unwrap();
+        assert!(eos.pressure(900.0) < -5e5);
+        let limited = eos.with_min_pressure(0.0).unwrap();
+        assert_eq!(limited.pressure(900.0), 0.0);
+        assert_eq!(limited.pressure(1010.0), eos.pressure(1010.0));
+        assert!(eos.with_min_pressure(1.0).is_err());
+        assert!(eos.with_min_pressure(f64::NAN).is_err());
     }
 }

@@ -2,12 +2,16 @@
 //! against the 1D semi-analytic model of [`case::sandwich_model`], and the model's own checks.
 //!
 //! * `sandwich/model`: with a rigid core (E_oed -> infinity, and sigma0 above every pressure) the
-//!   model is the closed form `p_in = mu Q x_f / (K0 t0)`, `x_f = Q t / (phi0 t0)` to round-off;
-//!   with the deforming core its Simpson quadrature converges at fourth order (printed).
+//!   quasi-steady model and the transient model ([`SandwichModel::transient`]) are the closed
+//!   form `p_in = mu Q x_f / (K0 t0)`, `x_f = Q t / (phi0 t0)` to round-off; with the deforming
+//!   core the Simpson quadrature of the quasi-steady model converges at fourth order, the
+//!   transient model at second order (printed), conserves the resin volume, and meets the
+//!   quasi-steady fill time for a stiff core.
 //! * `sandwich/inlet_pressure`: the deck run by the coupled driver: the inlet pressure over the
-//!   second half of the fill vs the model within 10 %, and the time at which `p_in(t)` changes
-//!   slope (continuous two-segment least-squares fit of both curves on the same samples) within
-//!   10 %. The quick version runs the deck at twice the particle spacing.
+//!   second half of the fill vs the transient model within 10 %, the fill time within 10 %, and
+//!   the time at which `p_in(t)` changes slope (continuous two-segment least-squares fit of both
+//!   curves on the same samples) within 10 %. The quick version runs the deck at twice the
+//!   particle spacing.
 
 use crate::{Case, Row};
 use case::sandwich_model::SandwichModel;
@@ -47,13 +51,24 @@ fn deck_model(overrides: &[String]) -> Result<case::coupled_scene::CoupledScene,
     }
 }
 
+/// Length of the gap-bound skin along the flow, m (NaN without one).
+fn skin_length(scene: &case::coupled_scene::CoupledScene) -> f64 {
+    scene
+        .gaps
+        .first()
+        .map_or(f64::NAN, |g| g.region_max[0] - g.region_min[0])
+}
+
 fn failed(case: &str, quantity: &str, why: &str) -> Vec<Row> {
     vec![Row::relative(case, quantity, 1.0, f64::NAN, 0.0).note(why.to_string())]
 }
 
 fn model_checks(_quick: bool) -> Vec<Row> {
     const CASE: &str = "sandwich/model";
-    let model: SandwichModel = match deck_model(&[]).and_then(|s| s.model) {
+    let (model, length): (SandwichModel, f64) = match deck_model(&[]).and_then(|s| {
+        let length = skin_length(&s);
+        s.model.map(|m| (m, length))
+    }) {
         Ok(m) => m,
         Err(e) => return failed(CASE, "model of the deck", &e),
     };
@@ -95,6 +110,48 @@ fn model_checks(_quick: bool) -> Vec<Row> {
             1e-12,
         ));
     }
+    // The transient model: rigid closed form, volume balance, order, quasi-steady limit.
+    for (label, m) in [
+        (
+            "E_oed = inf",
+            SandwichModel {
+                core_oedometric_modulus: f64::INFINITY,
+                ..model.clone()
+            },
+        ),
+        (
+            "sigma0 = 1e12 Pa",
+            SandwichModel {
+                core_initial_stress: 1e12,
+                ..model.clone()
+            },
+        ),
+    ] {
+        let (phi0, k0) = m.skin_properties(0.0);
+        match m.transient(length, 20, 20) {
+            Ok(s) => {
+                let (mut e_p, mut e_x) = (0.0f64, 0.0f64);
+                for st in &s.states {
+                    let xf = m.flow_rate * st.time / (phi0 * m.skin_thickness);
+                    let p = m.viscosity * m.flow_rate * xf / (k0 * m.skin_thickness);
+                    e_p = e_p.max((st.inlet_pressure - p).abs() / p);
+                    e_x = e_x.max((st.front - xf).abs() / xf);
+                }
+                rows.push(Row::absolute(
+                    CASE,
+                    &format!("transient, rigid core ({label}): max relative error of p_in and x_f vs the closed form, all steps"),
+                    0.0,
+                    e_p.max(e_x),
+                    1e-10,
+                ));
+            }
+            Err(e) => rows.extend(failed(CASE, "transient model, rigid core", &e.to_string())),
+        }
+    }
+    match transient_checks(&model, length) {
+        Ok(r) => rows.extend(r),
+        Err(e) => rows.extend(failed(CASE, "transient model of the deck", &e)),
+    }
     // Convergence of the deforming-core model: time to reach p_in = 2.5 sigma0.
     let p = 2.5 * model.core_initial_stress;
     let exact = model.state_at_pressure(p, 8192).time;
@@ -117,6 +174,93 @@ fn model_checks(_quick: bool) -> Vec<Row> {
         )),
     );
     rows
+}
+
+/// The transient model of the deck: volume balance, observed order (rms of the inlet pressure
+/// history against a fine solution, grids 20/40/80 cells with 5 steps per cell), and the
+/// quasi-steady limit (a stiffer core: the fill times of the two models differ at second order
+/// in the gap opening, so their difference relative to the opening's effect falls with it).
+fn transient_checks(model: &SandwichModel, length: f64) -> Result<Vec<Row>, String> {
+    const CASE: &str = "sandwich/model";
+    let solve =
+        |m: &SandwichModel, n: usize| m.transient(length, n, 5 * n).map_err(|e| e.to_string());
+    let reference = solve(model, 640)?;
+    let onset = model.onset(64).time;
+    let times: Vec<f64> = (0..=40)
+        .map(|i| onset + (reference.fill_time - onset) * i as f64 / 40.0)
+        .collect();
+    let mut errors = Vec::new();
+    let mut volume_error = 0.0f64;
+    for n in [20, 40, 80] {
+        let s = solve(model, n)?;
+        for st in &s.states {
+            let v = model.flow_rate * st.time;
+            volume_error = volume_error.max((st.volume - v).abs() / v);
+        }
+        let (mut num, mut den) = (0.0, 0.0);
+        for &t in &times {
+            let a = s.state_at_time(t).inlet_pressure;
+            let b = reference.state_at_time(t).inlet_pressure;
+            num += (a - b).powi(2);
+            den += b * b;
+        }
+        errors.push((num / den).sqrt());
+    }
+    let order = (errors[1] / errors[2]).log2();
+    let mut rows = vec![
+        Row::absolute(
+            CASE,
+            "transient: max |V - Q t| / (Q t) over the steps (resin volume balance)",
+            0.0,
+            volume_error,
+            1e-9,
+        ),
+        Row::absolute(
+            CASE,
+            "transient: observed order of the inlet pressure history (rms vs 640 cells), >= 1.5",
+            2.0,
+            order,
+            0.5,
+        )
+        .note(format!(
+            "rms relative errors at 20/40/80 cells: {:.3e} {:.3e} {:.3e}; orders {:.2} {:.2}",
+            errors[0],
+            errors[1],
+            errors[2],
+            (errors[0] / errors[1]).log2(),
+            order
+        )),
+    ];
+    let mut ratios = Vec::new();
+    for scale in [1.0, 16.0] {
+        let m = SandwichModel {
+            core_oedometric_modulus: model.core_oedometric_modulus * scale,
+            ..model.clone()
+        };
+        let (phi0, _) = m.skin_properties(0.0);
+        let rigid = phi0 * m.skin_thickness * length / m.flow_rate;
+        let qs = m.state_at_front(length, 64).time;
+        let tr = solve(&m, 160)?.fill_time;
+        ratios.push((tr - qs) / (qs - rigid));
+    }
+    rows.push(
+        Row::absolute(
+            CASE,
+            "transient vs quasi-steady fill time, (t_tr - t_qs) / (t_qs - t_rigid) at 16 x E_oed over the same at E_oed (< 0.5: the models meet for a stiff core)",
+            0.0,
+            (ratios[1] / ratios[0]).abs(),
+            0.5,
+        )
+        .note(format!(
+            "ratios {:.4} (deck E_oed), {:.4} (16 x); deck fill times: transient {:.4e} s, quasi-steady {:.4e} s, storage share of Q at the fill {:.3}",
+            ratios[0],
+            ratios[1],
+            reference.fill_time,
+            model.state_at_front(length, 64).time,
+            reference.states.last().map_or(f64::NAN, |s| s.storage_flux_fraction)
+        )),
+    );
+    Ok(rows)
 }
 
 /// The pressure probe of the comparison: the band `[2h, 2h + 4 dp]` (m) from the inlet, past the
@@ -233,10 +377,7 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
         .copied()
         .unwrap_or(scene.sph.dp);
     let dp = scene.sph.dp;
-    let length = scene
-        .gaps
-        .first()
-        .map_or(f64::NAN, |g| g.region_max[0] - g.region_min[0]);
+    let length = skin_length(&scene);
     let started = std::time::Instant::now();
     let (t, p, fill) = match run_scene(scene) {
         Ok(x) => x,
@@ -244,13 +385,24 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
     };
     let wall = started.elapsed().as_secs_f64();
     let (x_lo, x_hi) = probe_band(h, dp);
-    // The window ends when the run or the model has filled the skin.
-    let model_fill = model.state_at_front(length, 64).time;
-    let c = model.compare(&t, &p, 0.5 * (x_lo + x_hi), fill.min(model_fill), 64);
+    // The reference is the transient model; the window ends when the run or the model has
+    // filled the skin.
+    let transient = match model.transient(length, 160, 800) {
+        Ok(s) => s,
+        Err(e) => return failed(CASE, "transient model of the deck", &e.to_string()),
+    };
+    let model_fill = transient.fill_time;
+    let probe = 0.5 * (x_lo + x_hi);
+    let onset = model.onset(64).time;
+    let c = transient.compare(&t, &p, probe, fill.min(model_fill), onset);
+    let qs_fill = model.state_at_front(length, 64).time;
+    let qs = model.compare(&t, &p, probe, fill.min(qs_fill), 64);
     let note = format!(
-        "dp = {dp} m, 99 % fill at {fill:.4e} s (model {model_fill:.4e} s; {wall:.1} s wall); rms error {:.2} % over {} samples; final p_in {:.4e} Pa (model {:.4e}); model onset (p_in = sigma0) {:.4e} s",
+        "dp = {dp} m, 99 % fill at {fill:.4e} s (transient model {model_fill:.4e} s, quasi-steady {qs_fill:.4e} s; {wall:.1} s wall); rms error {:.2} % over {} samples (quasi-steady: max {:.2} %, rms {:.2} %); final p_in {:.4e} Pa (model {:.4e}); model onset (p_in = sigma0) {:.4e} s",
         100.0 * c.pressure_error_rms,
         c.samples,
+        100.0 * qs.pressure_error_max,
+        100.0 * qs.pressure_error_rms,
         c.final_pressure_run,
         c.final_pressure_model,
         c.onset_model
@@ -258,7 +410,7 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
     vec![
         Row::with_error(
             CASE,
-            "probe pressure near the inlet, second half of the fill: max |p - p_model| / p_model",
+            "probe pressure near the inlet, second half of the fill: max |p - p_model| / p_model (transient model)",
             c.final_pressure_model,
             c.final_pressure_run,
             c.pressure_error_max,
@@ -268,7 +420,7 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
         .note(note),
         Row::relative(
             CASE,
-            "time to fill 99 % of the skin vs the model's fill time (front at the skin's end), s",
+            "time to fill 99 % of the skin vs the transient model's fill time (front at the skin's end), s",
             model_fill,
             fill,
             0.10,
@@ -281,4 +433,36 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
             0.10,
         ),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    /// Regression: the sandwich deck at dp = 0.5 mm must not throw particles. With tension
+    /// allowed in the EOS (no `min_pressure`) the first resin rows entering the empty skin
+    /// clumped (tensile instability) and moved at 5-12 m/s within 2 ms, against the 1 m/s pore
+    /// speed at the gate, hammering the light core face (face nodes at 5-30 m/s); the full run
+    /// went unstable at t = 0.061 s.
+    #[test]
+    fn the_sandwich_front_enters_without_tensile_clumping() {
+        let mut scene = super::deck_model(&["solver.dp=5e-4".into()]).unwrap();
+        let q = 1e-3 / (0.5 * 2e-3); // gate pore speed Q / (phi A), m/s
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = scene.simulation().unwrap();
+        let (mut fluid_max, mut face_max) = (0.0f64, 0.0f64);
+        while run.sim.time() < 2.5e-3 {
+            run.step().unwrap();
+            let p = &run.sim.sph().particles;
+            for i in 0..p.len() {
+                if p.kind[i] == sph::ParticleKind::Fluid {
+                    fluid_max = fluid_max.max(p.velocity[i].norm());
+                }
+            }
+            for &n in &face {
+                face_max = face_max.max(run.sim.fem().velocities()[n].norm());
+            }
+        }
+        eprintln!("max fluid speed {fluid_max} m/s, max core face node speed {face_max} m/s (pore speed {q} m/s)");
+        assert!(fluid_max < 2.0 * q, "fluid particles at {fluid_max} m/s");
+        assert!(face_max < 0.5 * q, "core face nodes at {face_max} m/s");
+    }
 }
