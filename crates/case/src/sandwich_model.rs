@@ -1066,7 +1066,7 @@ impl SandwichModel {
                 2.0 * front - lv.front_before
             };
             let mut converged = false;
-            for _ in 0..60 {
+            for iteration in 0..60 {
                 self.transient_residual(&p, x, &lv, a, dt, &mut r);
                 // Jacobian by coloured forward differences: tridiagonal in p, a dense column
                 // for the front, the front row touching p_{N-1} only.
@@ -1122,7 +1122,8 @@ impl SandwichModel {
                         format!("the Newton iteration diverged at step {k}"),
                     ));
                 }
-                if change < 1e-13 {
+                // round-off in the difference Jacobian can keep the last digits moving
+                if change < 1e-13 || (iteration >= 10 && change < 1e-10) {
                     converged = true;
                     break;
                 }
@@ -1290,6 +1291,19 @@ mod tests {
             orders.iter().all(|&o| o > 1.5),
             "errors {errors:?}, orders {orders:?}"
         );
+    }
+
+    #[test]
+    fn transient_solves_the_deck_parameters_finely() {
+        // cases/paper_5_3_sandwich.toml: sigma0 = 40 kPa, K = 5e-8 phi^3 / (1 - phi)^2
+        let m = SandwichModel {
+            core_initial_stress: 4e4,
+            core_oedometric_modulus: oedometric_modulus(1e6, 0.05),
+            permeability_law: PermeabilityLaw::KozenyCarman { constant: 5e-8 },
+            ..model()
+        };
+        let s = m.transient(0.05, 640, 3200).unwrap();
+        assert!(s.fill_time > 0.05 && s.fill_time < m.state_at_front(0.05, 64).time);
     }
 
     #[test]
