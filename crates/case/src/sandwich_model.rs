@@ -1075,15 +1075,20 @@ impl SandwichModel {
                 for colour in 0..3 {
                     let mut pp = p.clone();
                     let mut steps_h = vec![0.0; n];
-                    for j in (colour..n).step_by(3) {
-                        steps_h[j] = 1e-7 * (p[j].abs() + p_scale);
-                        pp[j] += steps_h[j];
+                    for (j, step) in steps_h.iter_mut().enumerate().skip(colour).step_by(3) {
+                        *step = 1e-7 * (p[j].abs() + p_scale);
+                        pp[j] += *step;
                     }
                     self.transient_residual(&pp, x, &lv, a, dt, &mut r2);
                     for i in 0..n {
-                        for j in i.saturating_sub(1)..=(i + 1).min(n - 1) {
+                        let near = steps_h
+                            .iter()
+                            .enumerate()
+                            .take((i + 2).min(n))
+                            .skip(i.saturating_sub(1));
+                        for (j, &step) in near {
                             if j % 3 == colour {
-                                let d = (r2[i] - r[i]) / steps_h[j];
+                                let d = (r2[i] - r[i]) / step;
                                 match j as isize - i as isize {
                                     -1 => lower[i] = d,
                                     0 => diag[i] = d,
@@ -1303,6 +1308,15 @@ mod tests {
             ..model()
         };
         let s = m.transient(0.05, 640, 3200).unwrap();
+        let last = s.states.last().unwrap();
+        eprintln!(
+            "deck: transient fill {:.5} s, p_in {:.4e} Pa, inlet gap {:.4e} m, storage share {:.3}; quasi-steady fill {:.5} s",
+            s.fill_time,
+            last.inlet_pressure,
+            last.inlet_gap,
+            last.storage_flux_fraction,
+            m.state_at_front(0.05, 64).time
+        );
         assert!(s.fill_time > 0.05 && s.fill_time < m.state_at_front(0.05, 64).time);
     }
 

@@ -41,11 +41,13 @@ fn porous_open_channel() {
     run_case("porous/open_channel");
 }
 
-/// Paper 5.3 sandwich, coupled FE-SPH vs the 1D model (10 % tolerance): the SPH probe pressure
-/// near the inlet is far from the Darcy value at this resolution (4 particles across the skin)
-/// and takes minutes on 2 cores. See the README section "Sandwich moulding (paper 5.3)".
+/// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance): stable to the
+/// end since the EOS tension limit, but at dp = 0.5 mm (4 particles across the skin) the probe
+/// pressure is 22.5 % (max) / 12.6 % (rms) off the model, the 99 % fill-map time +49 % and the
+/// slope change early; about 3.5 min on 2 cores. See the README section "Sandwich moulding
+/// (paper 5.3)".
 #[test]
-#[ignore = "known failure: coupled sandwich probe pressure off the 1D model by more than 10 % at dp = 0.5 mm (minutes to run)"]
+#[ignore = "known failure: coupled sandwich probe pressure 22.5 % / fill-map time +49 % off the transient 1D model at dp = 0.5 mm (minutes to run)"]
 fn sandwich_inlet_pressure() {
     run_case("sandwich/inlet_pressure");
 }
