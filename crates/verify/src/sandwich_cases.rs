@@ -282,11 +282,27 @@ pub fn band_pressure(p: &sph::Particles<2>, x_lo: f64, x_hi: f64) -> Option<f64>
     (n > 0).then(|| sum / n as f64)
 }
 
-/// Runs a coupled scene until it is [`FILLED`]: (interval mid-times, interval means of the probe
-/// pressure, fill time).
-pub fn run_scene(
-    mut scene: case::coupled_scene::CoupledScene,
-) -> Result<(Vec<f64>, Vec<f64>, f64), String> {
+/// What [`run_scene`] measured.
+pub struct SceneRun {
+    /// Interval mid-times, s.
+    pub times: Vec<f64>,
+    /// Interval means of the probe pressure, Pa.
+    pub pressures: Vec<f64>,
+    /// Front arrival at the skin's end: the time at which half of the skin's fill-map nodes in
+    /// the last half particle spacing before the vent are wet, s (the model's fill time is its
+    /// front reaching the skin's end).
+    pub front_arrival: f64,
+    /// Time at which [`FILLED`] of the skin's fill-map nodes are wet, s (`None` if not by the
+    /// end time). A node is wet once a particle came within 0.75 dp of it, so in a disordered
+    /// particle arrangement some nodes behind the front stay dry for a while (for particles
+    /// placed at random, `exp(-pi 0.75^2)` = 17 % of the area): this time measures the last
+    /// such holes rather than the front.
+    pub map_filled: Option<f64>,
+}
+
+/// Runs a coupled scene until the front has reached the vent and [`FILLED`] of the skin's
+/// fill-map nodes are wet (or the end time).
+pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRun, String> {
     let info = scene
         .sph
         .filling
@@ -317,6 +333,16 @@ pub fn run_scene(
         .copied()
         .unwrap_or(dp);
     let (x_lo, x_hi) = probe_band(h, dp);
+    // fill-map nodes of the preforms in the last half spacing before the vent
+    let x_end = (0..info.preform_of_node.len())
+        .filter(|&k| info.preform_of_node[k].is_some())
+        .map(|k| g.point(k % g.nx, k / g.nx)[0])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let vent_nodes: Vec<usize> = (0..info.preform_of_node.len())
+        .filter(|&k| {
+            info.preform_of_node[k].is_some() && g.point(k % g.nx, k / g.nx)[0] >= x_end - 0.5 * dp
+        })
+        .collect();
     let end = scene.sph.end_time;
     let every = scene.sph.output.history_interval;
     let mut run = scene.simulation()?;
@@ -326,6 +352,7 @@ pub fn run_scene(
     let (mut sum, mut span, mut start) = (0.0, 0.0, 0.0);
     let mut next = every;
     let mut fill_time = None;
+    let mut front_arrival = None;
     while run.sim.time() < end {
         let info = run.step()?;
         tracker.update(info.time, &run.sim.sph().particles);
@@ -339,19 +366,35 @@ pub fn run_scene(
             (sum, span, start) = (0.0, 0.0, info.time);
             next += every;
         }
-        if tracker.total_filled_fraction() >= FILLED {
+        if front_arrival.is_none() {
+            let wet = vent_nodes
+                .iter()
+                .filter(|&&k| tracker.fill_times()[k].is_finite())
+                .count();
+            if 2 * wet >= vent_nodes.len() && !vent_nodes.is_empty() {
+                front_arrival = Some(info.time);
+            }
+        }
+        if fill_time.is_none() && tracker.total_filled_fraction() >= FILLED {
             fill_time = Some(info.time);
+        }
+        if front_arrival.is_some() && fill_time.is_some() {
             break;
         }
     }
-    let fill = fill_time.ok_or_else(|| {
+    let front_arrival = front_arrival.ok_or_else(|| {
         format!(
-            "the skin did not fill by t = {} s ({:.1} % filled)",
+            "the front did not reach the vent by t = {} s ({:.1} % of the skin's fill map wet)",
             run.sim.time(),
             100.0 * tracker.total_filled_fraction()
         )
     })?;
-    Ok((t, p, fill))
+    Ok(SceneRun {
+        times: t,
+        pressures: p,
+        front_arrival,
+        map_filled: fill_time,
+    })
 }
 
 fn inlet_pressure(quick: bool) -> Vec<Row> {
@@ -379,10 +422,14 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
     let dp = scene.sph.dp;
     let length = skin_length(&scene);
     let started = std::time::Instant::now();
-    let (t, p, fill) = match run_scene(scene) {
+    let r = match run_scene(scene) {
         Ok(x) => x,
         Err(e) => return failed(CASE, "coupled run", &e),
     };
+    let (t, p, fill) = (&r.times, &r.pressures, r.front_arrival);
+    let map_filled = r
+        .map_filled
+        .map_or("not by the end time".to_string(), |v| format!("{v:.4e} s"));
     let wall = started.elapsed().as_secs_f64();
     let (x_lo, x_hi) = probe_band(h, dp);
     // The reference is the transient model; the window ends when the run or the model has
@@ -394,11 +441,11 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
     let model_fill = transient.fill_time;
     let probe = 0.5 * (x_lo + x_hi);
     let onset = model.onset(64).time;
-    let c = transient.compare(&t, &p, probe, fill.min(model_fill), onset);
+    let c = transient.compare(t, p, probe, fill.min(model_fill), onset);
     let qs_fill = model.state_at_front(length, 64).time;
-    let qs = model.compare(&t, &p, probe, fill.min(qs_fill), 64);
+    let qs = model.compare(t, p, probe, fill.min(qs_fill), 64);
     let note = format!(
-        "dp = {dp} m, 99 % fill at {fill:.4e} s (transient model {model_fill:.4e} s, quasi-steady {qs_fill:.4e} s; {wall:.1} s wall); rms error {:.2} % over {} samples (quasi-steady: max {:.2} %, rms {:.2} %); final p_in {:.4e} Pa (model {:.4e}); model onset (p_in = sigma0) {:.4e} s",
+        "dp = {dp} m, front at the vent at {fill:.4e} s, 99 % of the fill map wet at {map_filled} (transient model {model_fill:.4e} s, quasi-steady {qs_fill:.4e} s; {wall:.1} s wall); rms error {:.2} % over {} samples (quasi-steady: max {:.2} %, rms {:.2} %); final p_in {:.4e} Pa (model {:.4e}); model onset (p_in = sigma0) {:.4e} s",
         100.0 * c.pressure_error_rms,
         c.samples,
         100.0 * qs.pressure_error_max,
@@ -420,7 +467,7 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
         .note(note),
         Row::relative(
             CASE,
-            "time to fill 99 % of the skin vs the transient model's fill time (front at the skin's end), s",
+            "fill time: front at the vent (half the skin's fill-map nodes there wet) vs the transient model's front at the skin's end, s",
             model_fill,
             fill,
             0.10,
