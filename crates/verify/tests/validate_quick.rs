@@ -43,11 +43,11 @@ fn porous_open_channel() {
 
 /// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance): stable to the
 /// end since the EOS tension limit, but at dp = 0.5 mm (4 particles across the skin) the probe
-/// pressure is 22.5 % (max) / 12.6 % (rms) off the model, the 99 % fill-map time +49 % and the
-/// slope change early; about 3.5 min on 2 cores. See the README section "Sandwich moulding
-/// (paper 5.3)".
+/// pressure is 22.5 % (max) / 12.6 % (rms) off the model and the slope-change fit picks a
+/// single noisy interval (the fill time, front at the vent, is +5.6 %: passes); about 3.5 min
+/// on 2 cores. See the README section "Sandwich moulding (paper 5.3)".
 #[test]
-#[ignore = "known failure: coupled sandwich probe pressure 22.5 % / fill-map time +49 % off the transient 1D model at dp = 0.5 mm (minutes to run)"]
+#[ignore = "known failure: coupled sandwich probe pressure 22.5 % off the transient 1D model and slope change off at dp = 0.5 mm (minutes to run)"]
 fn sandwich_inlet_pressure() {
     run_case("sandwich/inlet_pressure");
 }
