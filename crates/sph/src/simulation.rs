@@ -1580,7 +1580,7 @@ impl<const D: usize> Simulation<D> {
         let f_ext = &self.external_force;
         let gravity = self.config.gravity;
         let mu_drag = self.config.drag_mu();
-        let avx2 = have_avx2();
+        let isa = Isa::detect();
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1600,19 +1600,7 @@ impl<const D: usize> Simulation<D> {
                     p_rho2: p.pressure[a] / (rho_a * rho_a),
                     c: sound_speed(a),
                 };
-                let acc = {
-                    if avx2 {
-                        // SAFETY: the CPU has AVX2 (checked at run time above).
-                        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-                        unsafe {
-                            pressure_sum_avx2(grid, &ctx, &pa, kernel, &av, use_av, uniform_ih)
-                        }
-                        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-                        pressure_sum(grid, &ctx, &pa, kernel, &av, use_av, uniform_ih)
-                    } else {
-                        pressure_sum(grid, &ctx, &pa, kernel, &av, use_av, uniform_ih)
-                    }
-                };
+                let acc = pressure_sum_isa(isa, grid, &ctx, &pa, kernel, &av, use_av, uniform_ih);
                 let impulse = f_ext.get(a).map(|f| f * (dt / p.mass[a]));
                 let u_new = implicit_drag_kick(
                     &ua,
@@ -1665,7 +1653,7 @@ impl<const D: usize> Simulation<D> {
             p_rho2: &[],
             c: &[],
         };
-        let avx2 = have_avx2();
+        let isa = Isa::detect();
         let body = |a: usize| -> (f64, SVector<f64, D>) {
             if p.kind[a] != ParticleKind::Fluid {
                 return (p.density[a], SVector::zeros());
@@ -1678,19 +1666,8 @@ impl<const D: usize> Simulation<D> {
                 p_rho2: 0.0,
                 c: 0.0,
             };
-            let (drho, xsph) = {
-                if avx2 {
-                    // SAFETY: the CPU has AVX2 (checked at run time above).
-                    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-                    unsafe {
-                        continuity_sum_avx2::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                    }
-                    #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                } else {
-                    continuity_sum::<D, K, XSPH>(grid, &ctx, &pa, kernel, uniform_ih)
-                }
-            };
+            let (drho, xsph) =
+                continuity_sum_isa::<D, K, XSPH>(isa, grid, &ctx, &pa, kernel, uniform_ih);
             (pa.rho + dt * drho, xsph)
         };
         let new_density = &mut s.new_density[..n_real];
@@ -1825,6 +1802,7 @@ fn chunk_inside(r2: &[f64; LANES], ih: &[f64; LANES]) -> [bool; LANES] {
     inside
 }
 
+#[cfg(test)] // the single-phase reference of the two-phase sums
 /// `sum_b m_b (p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab) (-grad_a W_ab)` over the neighbours of `a`
 /// (m/s^2; eq 24 without the viscous stress): every candidate of the walk is evaluated
 /// branch-free, [`LANES`] contiguous sorted particles at a time, and masked by the support.
@@ -1899,6 +1877,7 @@ fn pressure_sum<const D: usize, K: Kernel<D>>(
     out
 }
 
+#[cfg(test)] // the single-phase reference of the two-phase sums
 /// [`pressure_sum`] compiled for AVX2.
 ///
 /// # Safety
@@ -1917,6 +1896,41 @@ unsafe fn pressure_sum_avx2<const D: usize, K: Kernel<D>>(
     pressure_sum(grid, f, a, kernel, av, use_av, uniform_ih)
 }
 
+/// [`pressure_sum`] compiled for AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+unsafe fn pressure_sum_avx512<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    pressure_sum(grid, f, a, kernel, av, use_av, uniform_ih)
+}
+
+/// [`continuity_sum`] compiled for AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx512f")]
+unsafe fn continuity_sum_avx512<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, SVector<f64, D>) {
+    continuity_sum::<D, K, XSPH>(grid, f, a, kernel, uniform_ih)
+}
+
+#[cfg(test)] // the single-phase reference of the two-phase sums
 /// Continuity sum `sum_b m_b (u_a - u_b) . grad_a W_ab` (kg m^-3 s^-1, eq 23) over all
 /// neighbours and, with `XSPH`, the eq 26 sum `sum_b m_b (u_b - u_a) W_ab / rho_ab` over the
 /// fluid neighbours (m/s, before epsilon), evaluated like [`pressure_sum`].
@@ -1986,6 +2000,7 @@ fn continuity_sum<const D: usize, K: Kernel<D>, const XSPH: bool>(
     (drho.iter().sum(), x)
 }
 
+#[cfg(test)] // the single-phase reference of the two-phase sums
 /// [`continuity_sum`] compiled for AVX2.
 ///
 /// # Safety
@@ -2000,6 +2015,600 @@ unsafe fn continuity_sum_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
     uniform_ih: f64,
 ) -> (f64, SVector<f64, D>) {
     continuity_sum::<D, K, XSPH>(grid, f, a, kernel, uniform_ih)
+}
+
+/// Instruction set of the vectorised pair loops, detected once per pass (the same source is
+/// compiled for each; no FMA contraction, so every variant gives bitwise the same sums).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// Whatever the build target allows.
+    Portable,
+    /// AVX2 (4 f64 lanes).
+    Avx2,
+    /// AVX-512F (8 f64 lanes, compress instructions for the neighbour compaction).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest instruction set of the running CPU.
+    #[inline]
+    pub(crate) fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+}
+
+/// Capacity of the compact neighbour list of the two-phase pair loops (entries; flushed when
+/// full).
+const COMPACT: usize = 512;
+
+/// The compact neighbour list of one particle's walk: sorted indices of the candidates inside
+/// the support (phase 1), evaluated [`LANES`] at a time by the full interaction (phase 2).
+/// Entries past `n` hold earlier valid indices (or 0): every entry can be read.
+struct CompactList {
+    idx: [u32; COMPACT + LANES],
+    n: usize,
+}
+
+impl CompactList {
+    #[inline(always)]
+    fn new() -> Self {
+        Self {
+            idx: [0; COMPACT + LANES],
+            n: 0,
+        }
+    }
+
+    /// Whether a chunk of [`LANES`] more entries may not fit.
+    #[inline(always)]
+    fn full(&self) -> bool {
+        self.n + LANES > COMPACT
+    }
+
+    /// Appends `k + j` for the lanes `j` with `inside[j]`, in lane order.
+    #[inline(always)]
+    fn append<const AVX512: bool>(&mut self, k: usize, inside: &[bool; LANES]) {
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 && LANES == 16 {
+            let mut bits = 0u32;
+            for (j, &x) in inside.iter().enumerate() {
+                bits |= (x as u32) << j;
+            }
+            // SAFETY: AVX512 is only set by the AVX-512 instantiations, run after detection;
+            // `n + LANES <= COMPACT + LANES` (the caller flushes when full).
+            unsafe { compress_indices(&mut self.idx, self.n, k as u32, bits as u16) };
+            self.n += bits.count_ones() as usize;
+            return;
+        }
+        for (j, &x) in inside.iter().enumerate() {
+            self.idx[self.n] = (k + j) as u32;
+            self.n += x as usize;
+        }
+    }
+}
+
+/// Stores `k + j` for the set bits `j` of `mask`, in order, at `idx[n..]` (16 entries written).
+///
+/// # Safety
+/// The CPU must support AVX-512F; `n + 16 <= idx.len()`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn compress_indices(idx: &mut [u32; COMPACT + LANES], n: usize, k: u32, mask: u16) {
+    use std::arch::x86_64::*;
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let v = _mm512_add_epi32(iota, _mm512_set1_epi32(k as i32));
+    let c = _mm512_maskz_compress_epi32(mask, v);
+    debug_assert!(n + 16 <= idx.len());
+    // SAFETY: n + 16 <= idx.len() (see above).
+    unsafe { _mm512_storeu_si512(idx.as_mut_ptr().add(n) as *mut _, c) };
+}
+
+/// `src[idx[j]]` for the lanes of a chunk of the compact list.
+///
+/// # Safety
+/// Every `idx[j]` must be `< src.len()`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-lane index loops
+unsafe fn gather_lanes(src: &[f64], idx: &[u32]) -> [f64; LANES] {
+    let mut out = [0.0f64; LANES];
+    for j in 0..LANES {
+        // SAFETY: the caller guarantees idx[j] < src.len().
+        out[j] = unsafe { *src.get_unchecked(*idx.get_unchecked(j) as usize) };
+    }
+    out
+}
+
+/// Phase 1 of a two-phase walk: the sorted indices of the candidates of the range `s..e`
+/// inside the support of `a` (`|r_ab| < 2 h_ab`, self excluded; the same test as
+/// [`chunk_inside`]) appended to `list`, flushed through `flush` whenever it fills.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn compact_range<const D: usize, const AVX512: bool>(
+    f: &PairArrays<'_>,
+    xa: &SVector<f64, D>,
+    ha: f64,
+    shift: &[f64; 3],
+    s: usize,
+    e: usize,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    mut flush: impl FnMut(&mut CompactList),
+) {
+    #[cfg(target_arch = "x86_64")]
+    if AVX512 && LANES == 16 && D == 3 && uniform_ih > 0.0 {
+        let xd = [xa[0] - shift[0], xa[1] - shift[1], xa[2] - shift[2]];
+        let mut k = s;
+        while k < e {
+            if list.full() {
+                flush(list);
+            }
+            // SAFETY: AVX512 is set only by the AVX-512 instantiations (detected CPU); the
+            // sorted arrays are padded by LANES past every range end; list has room.
+            unsafe { compact_chunk_avx512(f.x, &xd, uniform_ih, k, e, list) };
+            k += LANES;
+        }
+        return;
+    }
+    let mut k = s;
+    while k < e {
+        let (_, r2) = chunk_separation(f.x, xa, shift, k, e);
+        let (_, ih) = chunk_h(ha, &f.h[k..k + LANES], uniform_ih);
+        let inside = chunk_inside(&r2, &ih);
+        if list.full() {
+            flush(list);
+        }
+        list.append::<AVX512>(k, &inside);
+        k += LANES;
+    }
+}
+
+/// Phase 1 of [`compact_range`] for one chunk `k..k + 16` in AVX-512 (3D, uniform smoothing
+/// length): the same separations, squares and support test as [`chunk_separation`] and
+/// [`chunk_inside`] (lanes at or past `e` excluded), the inside lanes compressed into `list`.
+///
+/// # Safety
+/// The CPU must support AVX-512F; `x[d]` must be readable at `k..k + 16`; `list` not full.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn compact_chunk_avx512(
+    x: &[Vec<f64>; 3],
+    xd: &[f64; 3],
+    ih: f64,
+    k: usize,
+    e: usize,
+    list: &mut CompactList,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
+    let vih = _mm512_set1_pd(ih);
+    let s2 = _mm512_set1_pd(SUPPORT2);
+    let zero = _mm512_setzero_pd();
+    let mut mask: u32 = 0;
+    for half in 0..2 {
+        let o = k + 8 * half;
+        // SAFETY: o + 8 <= x[d].len() (see the contract).
+        let (x0, x1, x2) = unsafe {
+            (
+                _mm512_loadu_pd(x[0].as_ptr().add(o)),
+                _mm512_loadu_pd(x[1].as_ptr().add(o)),
+                _mm512_loadu_pd(x[2].as_ptr().add(o)),
+            )
+        };
+        let r0 = _mm512_sub_pd(_mm512_set1_pd(xd[0]), x0);
+        let r1 = _mm512_sub_pd(_mm512_set1_pd(xd[1]), x1);
+        let r2v = _mm512_sub_pd(_mm512_set1_pd(xd[2]), x2);
+        // ((r0^2 + r1^2) + r2^2), as the scalar sum (0 + r0^2 = r0^2 exactly)
+        let q = _mm512_add_pd(
+            _mm512_add_pd(_mm512_mul_pd(r0, r0), _mm512_mul_pd(r1, r1)),
+            _mm512_mul_pd(r2v, r2v),
+        );
+        let t = _mm512_mul_pd(_mm512_mul_pd(q, vih), vih);
+        let m = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(t, s2) & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(q, zero);
+        mask |= (m as u32) << (8 * half);
+    }
+    let valid = (e - k).min(16);
+    let tail = if valid >= 16 {
+        u32::MAX
+    } else {
+        (1u32 << valid) - 1
+    };
+    let mask = mask & tail;
+    // SAFETY: list not full: n + 16 <= COMPACT + LANES.
+    unsafe { compress_indices(&mut list.idx, list.n, k as u32, mask as u16) };
+    list.n += mask.count_ones() as usize;
+}
+
+/// Separations `r_ab = (r_a - shift) - r_b` (m) and their squares of the compact-list chunk
+/// `idx` (lanes from `m` on get an infinite square), as [`chunk_separation`] computes them.
+///
+/// # Safety
+/// Every `idx[j]` must index the sorted arrays.
+#[inline(always)]
+unsafe fn compact_separation<const D: usize>(
+    x: &[Vec<f64>; 3],
+    xd: &[f64; 3],
+    idx: &[u32],
+    m: usize,
+) -> ([[f64; LANES]; 3], [f64; LANES]) {
+    let mut r = [[0.0f64; LANES]; 3];
+    let mut r2 = [0.0f64; LANES];
+    for d in 0..D {
+        // SAFETY: see the function's contract.
+        let xs = unsafe { gather_lanes(&x[d], idx) };
+        for j in 0..LANES {
+            r[d][j] = xd[d] - xs[j];
+            r2[j] += r[d][j] * r[d][j];
+        }
+    }
+    let tail = &TAIL_MASK[LANES - m..2 * LANES - m];
+    for j in 0..LANES {
+        r2[j] += tail[j];
+    }
+    (r, r2)
+}
+
+/// Smoothing lengths of a compact-list chunk (see [`chunk_h`]).
+///
+/// # Safety
+/// Every `idx[j]` must index the sorted arrays.
+#[inline(always)]
+unsafe fn compact_h(
+    ha: f64,
+    hs: &[f64],
+    idx: &[u32],
+    uniform_ih: f64,
+) -> ([f64; LANES], [f64; LANES]) {
+    if uniform_ih > 0.0 {
+        ([1.0 / uniform_ih; LANES], [uniform_ih; LANES])
+    } else {
+        // SAFETY: see the function's contract.
+        let hb = unsafe { gather_lanes(hs, idx) };
+        chunk_h(ha, &hb, uniform_ih)
+    }
+}
+
+/// Phase 2 of the two-phase momentum sum: the entries of `list` (separations from
+/// `xd = r_a - shift`) added to the lane sums `acc` with the pair arithmetic of
+/// [`pressure_sum`]'s chunks; empties the list.
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+fn pressure_eval<const D: usize, K: Kernel<D>>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut [[f64; LANES]; 3],
+) {
+    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let idx = &list.idx[o..o + LANES];
+        // SAFETY: the list holds indices of sorted particles (or 0), and every sorted array
+        // is padded beyond them.
+        let ((r, r2), (h, ih), ms, ps) = unsafe {
+            (
+                compact_separation::<D>(f.x, xd, idx, m),
+                compact_h(a.h, f.h, idx, uniform_ih),
+                gather_lanes(f.m, idx),
+                gather_lanes(f.p_rho2, idx),
+            )
+        };
+        let inside = chunk_inside(&r2, &ih);
+        let mut coef = [0.0f64; LANES];
+        for j in 0..LANES {
+            coef[j] = a.p_rho2 + ps[j];
+        }
+        if use_av {
+            // SAFETY: as above.
+            let (rhos, cs) = unsafe { (gather_lanes(f.rho, idx), gather_lanes(f.c, idx)) };
+            let mut vr = [0.0f64; LANES];
+            for d in 0..D {
+                // SAFETY: as above.
+                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                for j in 0..LANES {
+                    vr[j] += (a.u[d] - vs[j]) * r[d][j];
+                }
+            }
+            for j in 0..LANES {
+                let q2 = r2[j] + eps * h[j] * h[j];
+                let c_ab = 0.5 * (a.c + cs[j]);
+                let rho_ab = 0.5 * (a.rho + rhos[j]);
+                let hv = h[j] * vr[j];
+                let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
+                coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
+            }
+        }
+        let mut w = [0.0f64; LANES];
+        for j in 0..LANES {
+            let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+            w[j] = if inside[j] { fw * ms[j] * coef[j] } else { 0.0 };
+        }
+        for d in 0..D {
+            for j in 0..LANES {
+                acc[d][j] -= r[d][j] * w[j];
+            }
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
+/// [`pressure_sum`] as a two-phase walk: phase 1 ([`compact_range`]) keeps the candidates
+/// inside the support, phase 2 ([`pressure_eval`]) evaluates the full pair interaction on
+/// [`LANES`] of them at a time. The pairs and their arithmetic are those of [`pressure_sum`];
+/// only the assignment of the pairs to the lane sums differs (the order of the summation).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-axis index loops
+fn pressure_sum_compact<const D: usize, K: Kernel<D>, const AVX512: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    let mut acc = [[0.0f64; LANES]; 3];
+    let mut list = CompactList::new();
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = a.x[d];
+    }
+    let mut cur = [0.0f64; 3];
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, _group, shift| {
+        if *shift != cur {
+            pressure_eval(
+                f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc,
+            );
+            cur = *shift;
+            for d in 0..D {
+                xd[d] = a.x[d] - shift[d];
+            }
+        }
+        compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut list, |l| {
+            pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
+        });
+    });
+    pressure_eval(
+        f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc,
+    );
+    let mut out = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        out[d] = acc[d].iter().sum();
+    }
+    out
+}
+
+/// Phase 2 of the two-phase continuity sum ([`continuity_sum`]'s pair arithmetic; XSPH terms
+/// when `with_xsph`); empties the list.
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+fn continuity_eval<const D: usize, K: Kernel<D>>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    uniform_ih: f64,
+    with_xsph: bool,
+    list: &mut CompactList,
+    drho: &mut [f64; LANES],
+    xsph: &mut [[f64; LANES]; 3],
+) {
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let idx = &list.idx[o..o + LANES];
+        // SAFETY: see `pressure_eval`.
+        let ((r, r2), (_, ih), ms) = unsafe {
+            (
+                compact_separation::<D>(f.x, xd, idx, m),
+                compact_h(a.h, f.h, idx, uniform_ih),
+                gather_lanes(f.m, idx),
+            )
+        };
+        let inside = chunk_inside(&r2, &ih);
+        let mut du = [[0.0f64; LANES]; 3];
+        let mut dot = [0.0f64; LANES];
+        for d in 0..D {
+            // SAFETY: as above.
+            let vs = unsafe { gather_lanes(&f.v[d], idx) };
+            for j in 0..LANES {
+                du[d][j] = a.u[d] - vs[j];
+                dot[j] += du[d][j] * r[d][j];
+            }
+        }
+        if with_xsph {
+            // SAFETY: as above.
+            let rhos = unsafe { gather_lanes(f.rho, idx) };
+            let mut xw = [0.0f64; LANES];
+            for j in 0..LANES {
+                let (wk, fw) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                xw[j] = if inside[j] {
+                    2.0 * ms[j] * wk / (a.rho + rhos[j])
+                } else {
+                    0.0
+                };
+                drho[j] += if inside[j] { ms[j] * fw * dot[j] } else { 0.0 };
+            }
+            for d in 0..D {
+                for j in 0..LANES {
+                    xsph[d][j] += du[d][j] * xw[j];
+                }
+            }
+        } else {
+            for j in 0..LANES {
+                let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                drho[j] += if inside[j] { ms[j] * fw * dot[j] } else { 0.0 };
+            }
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
+/// [`continuity_sum`] as a two-phase walk (see [`pressure_sum_compact`]): the same pairs and
+/// pair arithmetic, another order of summation. The list is flushed where the periodic image
+/// or (with XSPH) the group changes.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-axis index loops
+fn continuity_sum_compact<const D: usize, K: Kernel<D>, const XSPH: bool, const AVX512: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, SVector<f64, D>) {
+    let mut drho = [0.0f64; LANES];
+    let mut xsph = [[0.0f64; LANES]; 3];
+    let mut list = CompactList::new();
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = a.x[d];
+    }
+    let mut cur = [0.0f64; 3];
+    let mut cur_xsph = XSPH;
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
+        let with_xsph = XSPH && group == 0;
+        if *shift != cur || with_xsph != cur_xsph {
+            continuity_eval(
+                f, a, &xd, kernel, uniform_ih, cur_xsph, &mut list, &mut drho, &mut xsph,
+            );
+            cur = *shift;
+            cur_xsph = with_xsph;
+            for d in 0..D {
+                xd[d] = a.x[d] - shift[d];
+            }
+        }
+        compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut list, |l| {
+            continuity_eval(
+                f, a, &xd, kernel, uniform_ih, with_xsph, l, &mut drho, &mut xsph,
+            )
+        });
+    });
+    continuity_eval(
+        f, a, &xd, kernel, uniform_ih, cur_xsph, &mut list, &mut drho, &mut xsph,
+    );
+    let mut x = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        x[d] = -xsph[d].iter().sum::<f64>();
+    }
+    (drho.iter().sum(), x)
+}
+
+/// [`pressure_sum_compact`] compiled for the instruction set `isa` (detected on this CPU).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn pressure_sum_isa<const D: usize, K: Kernel<D>>(
+    isa: Isa,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+) -> SVector<f64, D> {
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn v512<const D: usize, K: Kernel<D>>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        kernel: K,
+        av: &crate::terms::ArtificialViscosity,
+        use_av: bool,
+        uniform_ih: f64,
+    ) -> SVector<f64, D> {
+        pressure_sum_compact::<D, K, true>(grid, f, a, kernel, av, use_av, uniform_ih)
+    }
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn v256<const D: usize, K: Kernel<D>>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        kernel: K,
+        av: &crate::terms::ArtificialViscosity,
+        use_av: bool,
+        uniform_ih: f64,
+    ) -> SVector<f64, D> {
+        pressure_sum_compact::<D, K, false>(grid, f, a, kernel, av, use_av, uniform_ih)
+    }
+    match isa {
+        // SAFETY: `isa` was detected on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { v512(grid, f, a, kernel, av, use_av, uniform_ih) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { v256(grid, f, a, kernel, av, use_av, uniform_ih) },
+        _ => pressure_sum_compact::<D, K, false>(grid, f, a, kernel, av, use_av, uniform_ih),
+    }
+}
+
+/// [`continuity_sum_compact`] compiled for the instruction set `isa` (detected on this CPU).
+#[inline]
+fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    isa: Isa,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    kernel: K,
+    uniform_ih: f64,
+) -> (f64, SVector<f64, D>) {
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn v512<const D: usize, K: Kernel<D>, const XSPH: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        kernel: K,
+        uniform_ih: f64,
+    ) -> (f64, SVector<f64, D>) {
+        continuity_sum_compact::<D, K, XSPH, true>(grid, f, a, kernel, uniform_ih)
+    }
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn v256<const D: usize, K: Kernel<D>, const XSPH: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        kernel: K,
+        uniform_ih: f64,
+    ) -> (f64, SVector<f64, D>) {
+        continuity_sum_compact::<D, K, XSPH, false>(grid, f, a, kernel, uniform_ih)
+    }
+    match isa {
+        // SAFETY: `isa` was detected on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { v512::<D, K, XSPH>(grid, f, a, kernel, uniform_ih) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { v256::<D, K, XSPH>(grid, f, a, kernel, uniform_ih) },
+        _ => continuity_sum_compact::<D, K, XSPH, false>(grid, f, a, kernel, uniform_ih),
+    }
 }
 
 /// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
@@ -2315,6 +2924,371 @@ mod tests {
         assert_eq!(a.particles.density, b.particles.density);
         assert_eq!(a.particles.pressure, b.particles.pressure);
         assert_eq!(a.time(), b.time());
+    }
+
+    /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
+    fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
+        let s = &sim.scratch;
+        let x = sim.grid.sorted_positions();
+        PairParticle {
+            x: Vector3::new(x[0][k], x[1][k], x[2][k]),
+            u: Vector3::new(
+                s.sorted_velocity[0][k],
+                s.sorted_velocity[1][k],
+                s.sorted_velocity[2][k],
+            ),
+            h: sim.grid.sorted_smoothing_lengths()[k],
+            rho: s.sorted_density[k],
+            p_rho2: s.sorted_p_rho2[k],
+            c: c[k],
+        }
+    }
+
+    /// Largest differences of the two-phase pair sums from the single-phase ones over the
+    /// fluid of `sim` (after a step), relative to the largest single-phase value: (momentum,
+    /// continuity, XSPH). Asserts that every instruction set gives bitwise the same two-phase
+    /// sums.
+    fn compare_pair_sums(sim: &Simulation<3>, uniform_ih: f64) -> (f64, f64, f64) {
+        let s = &sim.scratch;
+        let n = sim.grid.sorted().len();
+        // sound speeds varying per particle
+        let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &c,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let isas = [Isa::Portable, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|&i| match i {
+                Isa::Portable => true,
+                Isa::Avx2 => have_avx2(),
+                Isa::Avx512 => Isa::detect() == Isa::Avx512,
+            })
+            .collect::<Vec<_>>();
+        let (mut da, mut dr, mut dx) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut ma, mut mr, mut mx) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..sim.grid.wall_block_start() {
+            let a = sorted_particle(sim, &c, k);
+            let acc = pressure_sum(&sim.grid, &ctx, &a, WendlandC2, &av, true, uniform_ih);
+            let (drho, xsph) =
+                continuity_sum::<3, _, true>(&sim.grid, &ctx, &a, WendlandC2, uniform_ih);
+            let mut first = None;
+            for &isa in &isas {
+                let acc2 =
+                    pressure_sum_isa(isa, &sim.grid, &ctx, &a, WendlandC2, &av, true, uniform_ih);
+                let (drho2, xsph2) = continuity_sum_isa::<3, _, true>(
+                    isa, &sim.grid, &ctx, &a, WendlandC2, uniform_ih,
+                );
+                let (drho3, _) = continuity_sum_isa::<3, _, false>(
+                    isa, &sim.grid, &ctx, &a, WendlandC2, uniform_ih,
+                );
+                dr = dr.max((drho3 - drho).abs());
+                match first {
+                    None => first = Some((acc2, drho2, xsph2)),
+                    Some(f) => assert_eq!(f, (acc2, drho2, xsph2), "{isa:?} differs"),
+                }
+                da = da.max((acc2 - acc).norm());
+                dr = dr.max((drho2 - drho).abs());
+                dx = dx.max((xsph2 - xsph).norm());
+            }
+            ma = ma.max(acc.norm());
+            mr = mr.max(drho.abs());
+            mx = mx.max(xsph.norm());
+        }
+        (da / ma, dr / mr, dx / mx)
+    }
+
+    /// The two-phase pair sums (compact neighbour list, then the full interaction) sum the
+    /// same pairs with the same pair arithmetic as the single-phase sums: they differ only by
+    /// the order of summation (round-off), on the dam break (walls) and on a periodic box
+    /// (image shifts), and every instruction set gives bitwise the same result.
+    #[test]
+    fn two_phase_pair_sums_match_the_single_phase_sums() {
+        let (p, mut c) = dam_break_3d(0.04);
+        c.xsph_epsilon = 0.5;
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..8 {
+            sim.step().unwrap();
+        }
+        // uniform h (the fast path) and the general path (h per pair)
+        for uniform_ih in [1.0 / (3f64.sqrt() * 0.04), 0.0] {
+            let (da, dr, dx) = compare_pair_sums(&sim, uniform_ih);
+            println!("dam break (uniform 1/h = {uniform_ih:.1} 1/m): relative differences momentum {da:.2e}, continuity {dr:.2e}, xsph {dx:.2e}");
+            assert!(
+                da < 1e-12 && dr < 1e-12 && dx < 1e-12,
+                "{da:.2e} {dr:.2e} {dx:.2e}"
+            );
+        }
+
+        // periodic box, perturbed lattice, swirling flow, variable h
+        let dp = 0.01;
+        let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 20.0, 7.0).unwrap();
+        let mut p = Particles::<3>::new();
+        let l = 12;
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for i in 0..l {
+            for j in 0..l {
+                for k in 0..l {
+                    let x = Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * dp
+                        + Vector3::new(rnd(), rnd(), rnd()) * (0.2 * dp);
+                    let u = Vector3::new((x[1] * 50.0).sin(), (x[2] * 50.0).cos(), rnd() * 0.1);
+                    let rho = 1000.0 * (1.0 + 0.01 * rnd());
+                    let h = 1.3 * dp * (1.0 + 0.1 * rnd());
+                    p.push(ParticleKind::Fluid, x, u, rho, 1000.0 * dp.powi(3), h);
+                }
+            }
+        }
+        let mut c = SphConfig::new(eos);
+        c.kernel = KernelKind::WendlandC2;
+        c.xsph_epsilon = 0.3;
+        c.execution = crate::config::Execution::Sequential;
+        let side = l as f64 * dp;
+        c.periodic = [Some((0.0, side)), Some((0.0, side)), Some((0.0, side))];
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..3 {
+            sim.step().unwrap();
+        }
+        let (da, dr, dx) = compare_pair_sums(&sim, 0.0);
+        println!("periodic box: relative differences momentum {da:.2e}, continuity {dr:.2e}, xsph {dx:.2e}");
+        assert!(
+            da < 1e-12 && dr < 1e-12 && dx < 1e-12,
+            "{da:.2e} {dr:.2e} {dx:.2e}"
+        );
+    }
+
+    /// Candidate statistics of the walk on the reference 3D dam break (per fluid particle):
+    /// `cargo test -p sph --release --lib walk_statistics -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    #[allow(clippy::needless_range_loop)]
+    fn walk_statistics() {
+        let dp = 0.01;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        sim.step().unwrap();
+        let g = &sim.grid;
+        let x = g.sorted_positions();
+        let fluid = g.wall_block_start();
+        let (mut ranges, mut cand, mut lanes, mut busy, mut inside) =
+            (0usize, 0usize, 0usize, 0usize, 0usize);
+        let mut busy_w = [0usize; 3];
+        let support2 = (2.0 * 3f64.sqrt() * dp).powi(2);
+        for k in 0..fluid {
+            let xa = Vector3::new(x[0][k], x[1][k], x[2][k]);
+            g.for_each_range(&xa, 3f64.sqrt() * dp, Groups::All, |s, e, _, _| {
+                ranges += 1;
+                cand += e - s;
+                let mut q = s;
+                while q < e {
+                    lanes += LANES;
+                    let mut any = 0;
+                    for j in q..(q + LANES).min(e) {
+                        let r2 = (0..3).map(|d| (xa[d] - x[d][j]).powi(2)).sum::<f64>();
+                        if r2 < support2 && r2 > 0.0 {
+                            any += 1;
+                        }
+                    }
+                    if any > 0 {
+                        busy += LANES;
+                    }
+                    inside += any;
+                    q += LANES;
+                }
+                for (wi, w) in [4usize, 8, 16].into_iter().enumerate() {
+                    let mut q = s;
+                    while q < e {
+                        let any = (q..(q + w).min(e)).any(|j| {
+                            let r2 = (0..3).map(|d| (xa[d] - x[d][j]).powi(2)).sum::<f64>();
+                            r2 < support2 && r2 > 0.0
+                        });
+                        if any {
+                            busy_w[wi] += w;
+                        }
+                        q += w;
+                    }
+                }
+            });
+        }
+        let f = fluid as f64;
+        println!(
+            "per fluid particle: {:.1} ranges, {:.1} candidates, {:.1} lanes, {:.1} lanes in chunks with a neighbour, {:.1} neighbours",
+            ranges as f64 / f, cand as f64 / f, lanes as f64 / f, busy as f64 / f, inside as f64 / f
+        );
+        println!(
+            "busy lanes for chunks of 4, 8, 16: {:.1} {:.1} {:.1}",
+            busy_w[0] as f64 / f,
+            busy_w[1] as f64 / f,
+            busy_w[2] as f64 / f
+        );
+    }
+
+    /// Single-phase vs two-phase pair sums on the reference 3D dam break (dp = 0.01 m) after 5
+    /// steps, sequential, same inputs, best of 3 for each instruction set:
+    /// `cargo test -p sph --release --lib pair_sum_speed -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn pair_sum_speed() {
+        let dp = 0.01;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let s = &sim.scratch;
+        let n = sim.grid.sorted().len();
+        let c: Vec<f64> = vec![34.31; n + LANES];
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &c,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let uniform_ih = 1.0 / (3f64.sqrt() * dp);
+        let fluid = sim.grid.wall_block_start();
+        // on-CPU time of this thread (s), robust to the time slicing of a loaded machine
+        let cpu = || {
+            std::fs::read_to_string("/proc/thread-self/schedstat")
+                .ok()
+                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
+        };
+        let time = |f: &dyn Fn(usize) -> f64| {
+            let mut best = f64::INFINITY;
+            let mut sum = 0.0;
+            for _ in 0..5 {
+                let t = cpu();
+                sum = (0..fluid).map(f).sum::<f64>();
+                best = best.min(cpu() - t);
+            }
+            (best, sum)
+        };
+        let g = &sim.grid;
+        let (t_p1, _) = time(&|k| unsafe {
+            pressure_sum_avx2(
+                g,
+                &ctx,
+                &sorted_particle(&sim, &c, k),
+                WendlandC2,
+                &av,
+                true,
+                uniform_ih,
+            )[0]
+        });
+        let (t_c1, _) = time(&|k| unsafe {
+            continuity_sum_avx2::<3, _, false>(
+                g,
+                &ctx,
+                &sorted_particle(&sim, &c, k),
+                WendlandC2,
+                uniform_ih,
+            )
+            .0
+        });
+        println!("single phase AVX2: momentum {t_p1:.4} s, continuity {t_c1:.4} s ({fluid} fluid particles)");
+        let (t_w, _) = time(&|k| {
+            let a = sorted_particle(&sim, &c, k);
+            let mut n = 0usize;
+            g.for_each_range(&a.x, a.h, Groups::All, |s, e, _, _| n += e - s);
+            n as f64
+        });
+        let (t_1, _) = time(&|k| {
+            let a = sorted_particle(&sim, &c, k);
+            let mut list = CompactList::new();
+            let mut n = 0usize;
+            g.for_each_range(&a.x, a.h, Groups::All, |s, e, _, shift| {
+                compact_range::<3, false>(
+                    &ctx,
+                    &a.x,
+                    a.h,
+                    shift,
+                    s,
+                    e,
+                    uniform_ih,
+                    &mut list,
+                    |l| {
+                        n += l.n;
+                        l.n = 0
+                    },
+                );
+            });
+            (n + list.n) as f64
+        });
+        println!("walk alone {t_w:.4} s, walk and phase 1 (portable) {t_1:.4} s");
+        let (t_p5, _) = time(&|k| unsafe {
+            pressure_sum_avx512(
+                g,
+                &ctx,
+                &sorted_particle(&sim, &c, k),
+                WendlandC2,
+                &av,
+                true,
+                uniform_ih,
+            )[0]
+        });
+        let (t_c5, _) = time(&|k| unsafe {
+            continuity_sum_avx512::<3, _, false>(
+                g,
+                &ctx,
+                &sorted_particle(&sim, &c, k),
+                WendlandC2,
+                uniform_ih,
+            )
+            .0
+        });
+        println!(
+            "single phase AVX-512: momentum {t_p5:.4} s ({:.2}x), continuity {t_c5:.4} s ({:.2}x)",
+            t_p1 / t_p5,
+            t_c1 / t_c5
+        );
+        for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+            if isa == Isa::Avx512 && Isa::detect() != Isa::Avx512 {
+                continue;
+            }
+            let (t_p, _) = time(&|k| {
+                pressure_sum_isa(
+                    isa,
+                    g,
+                    &ctx,
+                    &sorted_particle(&sim, &c, k),
+                    WendlandC2,
+                    &av,
+                    true,
+                    uniform_ih,
+                )[0]
+            });
+            let (t_c, _) = time(&|k| {
+                continuity_sum_isa::<3, _, false>(
+                    isa,
+                    g,
+                    &ctx,
+                    &sorted_particle(&sim, &c, k),
+                    WendlandC2,
+                    uniform_ih,
+                )
+                .0
+            });
+            println!(
+                "two phase {isa:?}: momentum {t_p:.4} s ({:.2}x), continuity {t_c:.4} s ({:.2}x)",
+                t_p1 / t_p,
+                t_c1 / t_c
+            );
+        }
     }
 
     /// The reference 3D dam break of the benchmarks at spacing `dp` (m), sequential.
