@@ -1901,7 +1901,7 @@ unsafe fn pressure_sum_avx2<const D: usize, K: Kernel<D>>(
 /// # Safety
 /// The CPU must support AVX-512F.
 #[cfg(all(test, target_arch = "x86_64"))]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,popcnt")]
 unsafe fn pressure_sum_avx512<const D: usize, K: Kernel<D>>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
@@ -1919,7 +1919,7 @@ unsafe fn pressure_sum_avx512<const D: usize, K: Kernel<D>>(
 /// # Safety
 /// The CPU must support AVX-512F.
 #[cfg(all(test, target_arch = "x86_64"))]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,popcnt")]
 unsafe fn continuity_sum_avx512<const D: usize, K: Kernel<D>, const XSPH: bool>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
@@ -2025,7 +2025,7 @@ pub(crate) enum Isa {
     Portable,
     /// AVX2 (4 f64 lanes).
     Avx2,
-    /// AVX-512F (8 f64 lanes, compress instructions for the neighbour compaction).
+    /// AVX-512F and POPCNT (8 f64 lanes, compress instructions for the neighbour compaction).
     Avx512,
 }
 
@@ -2035,7 +2035,9 @@ impl Isa {
     pub(crate) fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("popcnt")
+            {
                 return Isa::Avx512;
             }
             if std::arch::is_x86_feature_detected!("avx2") {
@@ -2100,7 +2102,7 @@ impl CompactList {
 /// # Safety
 /// The CPU must support AVX-512F; `n + 16 <= idx.len()`.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,popcnt")]
 #[inline]
 unsafe fn compress_indices(idx: &mut [u32; COMPACT + LANES], n: usize, k: u32, mask: u16) {
     use std::arch::x86_64::*;
@@ -2178,7 +2180,7 @@ fn compact_range<const D: usize, const AVX512: bool>(
 /// # Safety
 /// The CPU must support AVX-512F; `x[d]` must be readable at `k..k + 16`; `list` not full.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,popcnt")]
 #[inline]
 unsafe fn compact_chunk_avx512(
     x: &[Vec<f64>; 3],
@@ -2526,7 +2528,7 @@ fn pressure_sum_isa<const D: usize, K: Kernel<D>>(
     /// # Safety
     /// The CPU must support AVX-512F.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,popcnt")]
     unsafe fn v512<const D: usize, K: Kernel<D>>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
@@ -2577,7 +2579,7 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
     /// # Safety
     /// The CPU must support AVX-512F.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,popcnt")]
     unsafe fn v512<const D: usize, K: Kernel<D>, const XSPH: bool>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
