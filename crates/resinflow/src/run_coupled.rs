@@ -576,15 +576,51 @@ pub fn run_coupled(
                     .collect(),
             ));
             // The window ends when the run or the model has filled the skin.
-            let model_fill = scene
-                .gaps
-                .first()
-                .map(|g| {
-                    let lateral = if g.wall_normal[1] != 0.0 { 0 } else { 1 };
-                    let length = g.region_max[lateral] - g.region_min[lateral];
-                    model.state_at_front(length, MODEL_PANELS).time
-                })
+            let skin_length = scene.gaps.first().map(|g| {
+                let lateral = if g.wall_normal[1] != 0.0 { 0 } else { 1 };
+                g.region_max[lateral] - g.region_min[lateral]
+            });
+            let model_fill = skin_length
+                .map(|length| model.state_at_front(length, MODEL_PANELS).time)
                 .unwrap_or(f64::INFINITY);
+            // The transient model (storage of the opening gap included): the reference of
+            // `resinflow validate sandwich/inlet_pressure`.
+            let transient = skin_length.map(|length| model.transient(length, 160, 800));
+            let mut transient_comparison = serde_json::Value::Null;
+            match transient {
+                Some(Ok(tr)) => {
+                    let onset = model.onset(MODEL_PANELS).time;
+                    series.push(output::plot::Series::line(
+                        "1D model, transient (gap storage)",
+                        (0..=n)
+                            .map(|i| {
+                                let t = fill_time * i as f64 / n as f64;
+                                (t, tr.pressure_at(probe, t))
+                            })
+                            .collect(),
+                    ));
+                    let ct = tr.compare(&times, &p_run, probe, fill_time.min(tr.fill_time), onset);
+                    eprintln!(
+                        "{name}: inlet pressure vs the transient 1D model over the second half of the fill: max {:.2} %, rms {:.2} % ({} samples); model fill {:.4e} s",
+                        100.0 * ct.pressure_error_max,
+                        100.0 * ct.pressure_error_rms,
+                        ct.samples,
+                        tr.fill_time
+                    );
+                    transient_comparison = serde_json::json!({
+                        "fill_time_model_s": tr.fill_time,
+                        "pressure_error_max": ct.pressure_error_max,
+                        "pressure_error_rms": ct.pressure_error_rms,
+                        "samples": ct.samples,
+                        "slope_change_run_s": ct.onset_run,
+                        "slope_change_model_fit_s": ct.onset_model_fit,
+                        "final_pressure_run_Pa": ct.final_pressure_run,
+                        "final_pressure_model_Pa": ct.final_pressure_model,
+                    });
+                }
+                Some(Err(why)) => eprintln!("{name}: no transient 1D model ({why})"),
+                None => {}
+            }
             let c = model.compare(
                 &times,
                 &p_run,
@@ -623,6 +659,7 @@ pub fn run_coupled(
                 "final_pressure_run_Pa": c.final_pressure_run,
                 "final_pressure_model_Pa": c.final_pressure_model,
                 "probe_band_m": [x_lo, x_hi],
+                "transient_model": transient_comparison,
                 "model": {
                     "viscosity_Pa_s": model.viscosity,
                     "flow_rate_m2_per_s": model.flow_rate,

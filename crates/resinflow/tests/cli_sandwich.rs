@@ -75,6 +75,18 @@ fn sandwich_deck_runs_coupled_and_writes_outputs() {
             .unwrap()
             > 0.0
     );
+    // The transient 1D model (the validate reference) is in the summary and fills the skin
+    // close to the quasi-steady model (1.7 % apart for this deck's physics).
+    let c = &summary["comparison_1d_model"];
+    let transient_fill = c["transient_model"]["fill_time_model_s"].as_f64().unwrap();
+    let quasi_steady_fill = c["fill_time_model_s"].as_f64().unwrap();
+    assert!(
+        ((transient_fill - quasi_steady_fill) / quasi_steady_fill).abs() < 0.05,
+        "transient {transient_fill} s vs quasi-steady {quasi_steady_fill} s"
+    );
+    assert!(c["transient_model"]["pressure_error_max"]
+        .as_f64()
+        .is_some_and(f64::is_finite));
     // One PVD, two parts per frame, each file present.
     let pvd = std::fs::read_to_string(out.join("case.pvd")).unwrap();
     assert!(pvd.contains("part=\"1\"") && pvd.contains("mesh_"), "{pvd}");
