@@ -63,18 +63,10 @@ fn failed(case: &str, quantity: &str, why: &str) -> Vec<Row> {
     vec![Row::relative(case, quantity, 1.0, f64::NAN, 0.0).note(why.to_string())]
 }
 
-fn model_checks(_quick: bool) -> Vec<Row> {
-    const CASE: &str = "sandwich/model";
-    let (model, length): (SandwichModel, f64) = match deck_model(&[]).and_then(|s| {
-        let length = skin_length(&s);
-        s.model.map(|m| (m, length))
-    }) {
-        Ok(m) => m,
-        Err(e) => return failed(CASE, "model of the deck", &e),
-    };
-    let mut rows = Vec::new();
-    // Rigid core two ways: infinite modulus, and an initial stress above every pressure.
-    for (label, m) in [
+/// The deck's model made rigid two ways: an infinite modulus, and an initial stress above
+/// every pressure.
+fn rigid_cores(model: &SandwichModel) -> [(&'static str, SandwichModel); 2] {
+    [
         (
             "E_oed = inf",
             SandwichModel {
@@ -89,7 +81,21 @@ fn model_checks(_quick: bool) -> Vec<Row> {
                 ..model.clone()
             },
         ),
-    ] {
+    ]
+}
+
+fn model_checks(_quick: bool) -> Vec<Row> {
+    const CASE: &str = "sandwich/model";
+    let (model, length): (SandwichModel, f64) = match deck_model(&[]).and_then(|s| {
+        let length = skin_length(&s);
+        s.model.map(|m| (m, length))
+    }) {
+        Ok(m) => m,
+        Err(e) => return failed(CASE, "model of the deck", &e),
+    };
+    let mut rows = Vec::new();
+    // Rigid core two ways: infinite modulus, and an initial stress above every pressure.
+    for (label, m) in rigid_cores(&model) {
         let (phi0, k0) = m.skin_properties(0.0);
         let t = 0.05;
         let s = m.state_at_time(t, 2);
@@ -111,22 +117,7 @@ fn model_checks(_quick: bool) -> Vec<Row> {
         ));
     }
     // The transient model: rigid closed form, volume balance, order, quasi-steady limit.
-    for (label, m) in [
-        (
-            "E_oed = inf",
-            SandwichModel {
-                core_oedometric_modulus: f64::INFINITY,
-                ..model.clone()
-            },
-        ),
-        (
-            "sigma0 = 1e12 Pa",
-            SandwichModel {
-                core_initial_stress: 1e12,
-                ..model.clone()
-            },
-        ),
-    ] {
+    for (label, m) in rigid_cores(&model) {
         let (phi0, k0) = m.skin_properties(0.0);
         match m.transient(length, 20, 20) {
             Ok(s) => {
