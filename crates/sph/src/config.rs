@@ -276,6 +276,13 @@ impl<const D: usize> SphConfig<D> {
                 av.epsilon
             ));
         }
+        let (full, none) = self.continuity_correction_window;
+        if !(full.is_finite() && none.is_finite() && 0.0 < full && full < none && none <= 1.0) {
+            return bad(format!(
+                "continuity correction window must satisfy 0 < full < none <= 1 (fractions of a \
+                 full neighbourhood), found ({full}, {none})"
+            ));
+        }
         if let Some(r) = &self.start_up {
             if !(r.duration.is_finite() && r.duration > 0.0) {
                 return bad(format!(
@@ -447,6 +454,23 @@ mod tests {
         c.viscosity = Viscosity::Carreau(carreau());
         assert_eq!(c.viscosity_at(0.0), c.viscosity);
         assert_eq!(c.artificial_viscosity_at(0.0), c.artificial_viscosity);
+    }
+
+    #[test]
+    fn continuity_correction_window_is_validated() {
+        let mut c = SphConfig::<2>::new(eos());
+        c.validate().unwrap();
+        for w in [
+            (0.95, 0.75),
+            (0.0, 0.9),
+            (0.5, 1.5),
+            (f64::NAN, 0.9),
+            (0.8, 0.8),
+        ] {
+            c.continuity_correction_window = w;
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains("continuity correction window"), "{e}");
+        }
     }
 
     #[test]
