@@ -57,3 +57,66 @@ where
         Execution::Parallel => (0..n).into_par_iter().map(f).reduce(|| init, f64::min),
     }
 }
+
+/// Runs `f(start, end)` for the slabs `bounds[s]..bounds[s + 1]` of a symmetric pair pass:
+/// first every even slab, then every odd one, each slab sequentially in index order (in
+/// parallel, the slabs of one parity on the rayon pool). A slab may write to its own particles
+/// and to those of the next slab only, so that no two running slabs write the same particle;
+/// the order of the writes to each particle is the same under either policy and any number of
+/// threads (bitwise the same sums).
+pub(crate) fn for_each_slab<F>(exec: Execution, bounds: &[usize], f: F)
+where
+    F: Fn(usize, usize) + Sync + Send,
+{
+    let n = bounds.len().saturating_sub(1);
+    for parity in 0..2 {
+        match exec {
+            Execution::Sequential => {
+                for s in (parity..n).step_by(2) {
+                    f(bounds[s], bounds[s + 1]);
+                }
+            }
+            Execution::Parallel => (parity..n)
+                .into_par_iter()
+                .step_by(2)
+                .for_each(|s| f(bounds[s], bounds[s + 1])),
+        }
+    }
+}
+
+/// Per-particle accumulators written by the slabs of [`for_each_slab`] through a shared
+/// pointer (lock-free: the slab discipline keeps the writers of one particle apart in time).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SlabAccumulators<T> {
+    ptr: *mut T,
+    len: usize,
+}
+
+// SAFETY: the pointer is only dereferenced through `add`, whose callers keep concurrent writes
+// to distinct elements (the slab discipline of `for_each_slab`).
+unsafe impl<T: Send> Send for SlabAccumulators<T> {}
+// SAFETY: as above.
+unsafe impl<T: Send> Sync for SlabAccumulators<T> {}
+
+impl<T> SlabAccumulators<T> {
+    /// Shares `out` (borrowed mutably for the lifetime of the pass by the caller).
+    pub(crate) fn new(out: &mut [T]) -> Self {
+        Self {
+            ptr: out.as_mut_ptr(),
+            len: out.len(),
+        }
+    }
+
+    /// The accumulator of particle `i`.
+    ///
+    /// # Safety
+    /// `i < len`, the shared slice is alive and not otherwise borrowed, and no other thread
+    /// accesses element `i` at the same time.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)] // exclusive per element by the slab discipline
+    pub(crate) unsafe fn get(&self, i: usize) -> &mut T {
+        debug_assert!(i < self.len);
+        // SAFETY: see the contract.
+        unsafe { &mut *self.ptr.add(i) }
+    }
+}

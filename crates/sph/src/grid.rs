@@ -447,6 +447,34 @@ impl<const D: usize> NeighbourGrid<D> {
         c
     }
 
+    /// Slabs of the fluid block for the symmetric (half-shell) pair sums: `bounds` receives
+    /// the sorted-index bounds `b_0 = 0 <= b_1 <= ... <= b_S = wall_block_start()` of S slabs,
+    /// slab `s` holding the fluid particles of the cell layers `s t..(s + 1) t` along the
+    /// slowest axis `D - 1`, `t` the walk reach in cells along that axis. A particle's
+    /// neighbours after it in the sorted order (the half shell) then lie in its own slab or
+    /// the next one. Returns false (and leaves `bounds` empty) when axis `D - 1` is periodic:
+    /// a half shell may then wrap into the first slab.
+    pub fn fluid_slabs(&self, bounds: &mut Vec<usize>) -> bool {
+        bounds.clear();
+        let k = D - 1;
+        if self.period.get(k).is_none_or(|&l| l > 0.0) || self.cell_start.is_empty() {
+            return false;
+        }
+        let thick = if k == 0 {
+            self.reach_cells * SUB0
+        } else {
+            self.reach_cells
+        };
+        let stride = self.strides[k];
+        let mut layer = 0;
+        while layer < self.dims[k] {
+            bounds.push(self.cell_start[layer * stride] as usize);
+            layer += thick;
+        }
+        bounds.push(self.wall_block_start());
+        true
+    }
+
     /// Particle indices sorted by (group, cell): fluid first, then walls.
     pub fn sorted(&self) -> &[u32] {
         &self.sorted

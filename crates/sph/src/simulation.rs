@@ -20,7 +20,7 @@
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
 use crate::config::{MirrorPlane, SphConfig, WallVelocity};
-use crate::exec::{fill2_max, fill_max, min_over};
+use crate::exec::{fill2_max, fill_max, for_each_slab, min_over, SlabAccumulators};
 use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
@@ -181,6 +181,9 @@ struct Scratch<const D: usize> {
     sorted_density: Vec<f64>,
     /// `p / rho^2` (Pa m^6 kg^-2; in the wall pass the buffer holds the pressures, Pa),
     sorted_p_rho2: Vec<f64>,
+    /// Sorted-index bounds of the fluid slabs of the symmetric pair sums
+    /// ([`NeighbourGrid::fluid_slabs`]; empty: the gather form is used).
+    slabs: Vec<usize>,
 }
 
 /// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
@@ -1635,6 +1638,54 @@ impl<const D: usize> Simulation<D> {
         let gravity = self.config.gravity;
         let mu_drag = self.config.drag_mu();
         let isa = Isa::detect();
+        if grid.fluid_slabs(&mut s.slabs) {
+            // symmetric sums: each fluid pair once, the sums of every particle (ghosts too)
+            // accumulated in the new-velocity buffer, then the kick of eq 24 in place
+            let (x, h) = (ctx.x, ctx.h);
+            let (v, m, rho, pr, c) = (ctx.v, ctx.m, ctx.rho, ctx.p_rho2, ctx.c);
+            let particle = |k: usize| PairParticle {
+                x: SVector::from_fn(|d, _| x[d][k]),
+                u: SVector::from_fn(|d, _| v[d][k]),
+                h: h[k],
+                m: m[k],
+                rho: rho[k],
+                p_rho2: pr[k],
+                c: c[k],
+            };
+            pressure_sums_symmetric(
+                exec,
+                isa,
+                grid,
+                &ctx,
+                &s.slabs,
+                particle,
+                kernel,
+                &av,
+                use_av,
+                uniform_ih,
+                &mut s.new_velocity,
+            );
+            return fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |a, out| {
+                if p.kind[a] != ParticleKind::Fluid {
+                    *out = p.velocity[a];
+                    return 0.0;
+                }
+                let ua = p.velocity[a];
+                let impulse = f_ext.get(a).map(|f| f * (dt / p.mass[a]));
+                let u_new = implicit_drag_kick(
+                    &ua,
+                    &(*out * p.porosity[a] + gravity),
+                    impulse.as_ref(),
+                    p.porosity[a],
+                    &p.inverse_permeability[a],
+                    mu_drag,
+                    p.density[a],
+                    dt,
+                );
+                *out = u_new;
+                ((u_new - ua) / dt).norm()
+            });
+        }
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1650,6 +1701,7 @@ impl<const D: usize> Simulation<D> {
                     x: p.position[a],
                     u: ua,
                     h: p.smoothing_length[a],
+                    m: p.mass[a],
                     rho: rho_a,
                     p_rho2: p.pressure[a] / (rho_a * rho_a),
                     c: sound_speed(a),
@@ -1710,6 +1762,44 @@ impl<const D: usize> Simulation<D> {
         let isa = Isa::detect();
         let continuity_correction = self.config.continuity_correction;
         let window = self.config.continuity_correction_window;
+        if !continuity_correction && grid.fluid_slabs(&mut s.slabs) {
+            // symmetric sums (see `momentum_pass_inviscid`), accumulated in the new-density
+            // and XSPH buffers, then eq 23's update in place
+            let sorted_x = ctx.x;
+            let particle = |k: usize| {
+                let a = grid.sorted()[k] as usize;
+                PairParticle {
+                    x: SVector::from_fn(|d, _| sorted_x[d][k]),
+                    u: v[a],
+                    h: p.smoothing_length[a],
+                    m: p.mass[a],
+                    rho: p.density[a],
+                    p_rho2: 0.0,
+                    c: 0.0,
+                }
+            };
+            continuity_sums_symmetric::<D, K, XSPH>(
+                exec,
+                isa,
+                grid,
+                &ctx,
+                &s.slabs,
+                particle,
+                kernel,
+                uniform_ih,
+                &mut s.new_density,
+                &mut s.xsph,
+            );
+            fill_max(exec, &mut s.new_density[..n_real], 0.0, |a, rho_out| {
+                *rho_out = if p.kind[a] == ParticleKind::Fluid {
+                    p.density[a] + dt * *rho_out
+                } else {
+                    p.density[a]
+                };
+                0.0
+            });
+            return;
+        }
         let body = |a: usize| -> (f64, SVector<f64, D>) {
             if p.kind[a] != ParticleKind::Fluid {
                 return (p.density[a], SVector::zeros());
@@ -1724,6 +1814,7 @@ impl<const D: usize> Simulation<D> {
                 x: p.position[a],
                 u: v[a],
                 h: p.smoothing_length[a],
+                m: p.mass[a],
                 rho: p.density[a],
                 p_rho2: 0.0,
                 c: 0.0,
@@ -1812,6 +1903,8 @@ struct PairParticle<const D: usize> {
     x: SVector<f64, D>,
     u: SVector<f64, D>,
     h: f64,
+    /// Mass (kg; read by the symmetric sums only).
+    m: f64,
     rho: f64,
     p_rho2: f64,
     c: f64,
@@ -2487,6 +2580,561 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
     }
 }
 
+/// Where the symmetric (half-shell) pair sums add the partner's share of each pair: the
+/// accumulators of every particle (particle order, reached through `sorted`, the grid order).
+struct HalfTargets<'a, const D: usize> {
+    sorted: &'a [u32],
+    /// Momentum sums (m/s^2) or, in the continuity pass, the XSPH sums (m/s; empty without
+    /// XSPH).
+    vector: SlabAccumulators<SVector<f64, D>>,
+    /// Continuity sums (kg m^-3 s^-1; continuity pass only).
+    scalar: SlabAccumulators<f64>,
+}
+
+/// Phase 2 of the symmetric momentum sum on the half-shell list of `a` (fluid partners `b`
+/// after `a` in the grid order): each pair's `-m_b (p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab)
+/// grad_a W_ab` goes to the lane sums `acc` of `a` and the opposite-gradient share
+/// `+m_a (...) grad_a W_ab` (`grad_b W_ba = -grad_a W_ab`; the bracket and `Pi_ab` are
+/// symmetric, eq 24) to `b`'s accumulator, one pair evaluation for both particles. The pair
+/// arithmetic is that of [`pressure_eval`]; empties the list.
+///
+/// # Safety
+/// The caller holds the slab discipline of [`for_each_slab`] for the partners' accumulators.
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut [[f64; LANES]; 3],
+    out: &HalfTargets<'_, D>,
+) {
+    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let idx = &list.idx[o..o + LANES];
+        // SAFETY: the list holds indices of sorted particles (or 0), and every sorted array
+        // is padded beyond them.
+        let ((r, r2), (h, ih), ms, ps) = unsafe {
+            (
+                compact_separation::<D>(f.x, xd, idx, m),
+                compact_h(a.h, f.h, idx, uniform_ih),
+                gather_lanes(f.m, idx),
+                gather_lanes(f.p_rho2, idx),
+            )
+        };
+        let inside = chunk_inside(&r2, &ih);
+        let mut coef = [0.0f64; LANES];
+        for j in 0..LANES {
+            coef[j] = a.p_rho2 + ps[j];
+        }
+        if use_av {
+            // SAFETY: as above.
+            let (rhos, cs) = unsafe { (gather_lanes(f.rho, idx), gather_lanes(f.c, idx)) };
+            let mut vr = [0.0f64; LANES];
+            for d in 0..D {
+                // SAFETY: as above.
+                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                for j in 0..LANES {
+                    vr[j] += (a.u[d] - vs[j]) * r[d][j];
+                }
+            }
+            for j in 0..LANES {
+                let q2 = r2[j] + eps * h[j] * h[j];
+                let c_ab = 0.5 * (a.c + cs[j]);
+                let rho_ab = 0.5 * (a.rho + rhos[j]);
+                let hv = h[j] * vr[j];
+                let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
+                coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
+            }
+        }
+        let mut t = [0.0f64; LANES];
+        for j in 0..LANES {
+            let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+            t[j] = if inside[j] { fw * coef[j] } else { 0.0 };
+        }
+        for d in 0..D {
+            for j in 0..LANES {
+                acc[d][j] -= r[d][j] * (t[j] * ms[j]);
+            }
+        }
+        for j in 0..m {
+            // SAFETY: idx[j] indexes `sorted` (a sorted fluid particle); its accumulator is
+            // this slab's or the next slab's (the caller's discipline).
+            unsafe {
+                let b = *out.sorted.get_unchecked(*idx.get_unchecked(j) as usize) as usize;
+                let w = t[j] * a.m;
+                let v = out.vector.get(b);
+                for d in 0..D {
+                    v[d] += r[d][j] * w;
+                }
+            }
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
+/// Phase 2 of the symmetric continuity sum (see [`pressure_eval_half`]): per pair
+/// `m_b (u_a - u_b) . grad_a W_ab` to `a` and `m_a (u_a - u_b) . grad_a W_ab` to `b` (eq 23,
+/// the same sign: `(u_b - u_a) . grad_b W_ba` is the same product); with `XSPH`, the eq 26
+/// shares `-m_b (u_a - u_b) W_ab / rho_ab` (lane sums `xsph` hold the sum before the sign)
+/// and `+m_a (u_a - u_b) W_ab / rho_ab`. Empties the list.
+///
+/// # Safety
+/// As [`pressure_eval_half`].
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    drho: &mut [f64; LANES],
+    xsph: &mut [[f64; LANES]; 3],
+    out: &HalfTargets<'_, D>,
+) {
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let idx = &list.idx[o..o + LANES];
+        // SAFETY: see `pressure_eval_half`.
+        let ((r, r2), (_, ih), ms) = unsafe {
+            (
+                compact_separation::<D>(f.x, xd, idx, m),
+                compact_h(a.h, f.h, idx, uniform_ih),
+                gather_lanes(f.m, idx),
+            )
+        };
+        let inside = chunk_inside(&r2, &ih);
+        let mut du = [[0.0f64; LANES]; 3];
+        let mut dot = [0.0f64; LANES];
+        for d in 0..D {
+            // SAFETY: as above.
+            let vs = unsafe { gather_lanes(&f.v[d], idx) };
+            for j in 0..LANES {
+                du[d][j] = a.u[d] - vs[j];
+                dot[j] += du[d][j] * r[d][j];
+            }
+        }
+        let mut t = [0.0f64; LANES];
+        let mut xw = [0.0f64; LANES];
+        if XSPH {
+            // SAFETY: as above.
+            let rhos = unsafe { gather_lanes(f.rho, idx) };
+            for j in 0..LANES {
+                let (wk, fw) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                xw[j] = if inside[j] {
+                    2.0 * wk / (a.rho + rhos[j])
+                } else {
+                    0.0
+                };
+                t[j] = if inside[j] { fw * dot[j] } else { 0.0 };
+            }
+            for d in 0..D {
+                for j in 0..LANES {
+                    xsph[d][j] += du[d][j] * (xw[j] * ms[j]);
+                }
+            }
+        } else {
+            for j in 0..LANES {
+                let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+                t[j] = if inside[j] { fw * dot[j] } else { 0.0 };
+            }
+        }
+        for j in 0..LANES {
+            drho[j] += t[j] * ms[j];
+        }
+        for j in 0..m {
+            // SAFETY: as in `pressure_eval_half`.
+            unsafe {
+                let b = *out.sorted.get_unchecked(*idx.get_unchecked(j) as usize) as usize;
+                *out.scalar.get(b) += t[j] * a.m;
+                if XSPH {
+                    let w = xw[j] * a.m;
+                    let v = out.vector.get(b);
+                    for d in 0..D {
+                        v[d] += du[d][j] * w;
+                    }
+                }
+            }
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
+/// The symmetric momentum walk of the fluid particle `a` at sorted index `ka`: the fluid
+/// partners after `a` in the grid order (the half shell) through [`pressure_eval_half`]
+/// (both shares), the wall and inflow partners through [`pressure_eval`] (`a`'s share only:
+/// walls take no momentum). Returns `a`'s own lane sums, summed (m/s^2).
+///
+/// # Safety
+/// As [`pressure_eval_half`].
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    ka: usize,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+) -> SVector<f64, D> {
+    let mut acc = [[0.0f64; LANES]; 3];
+    let mut fluid = CompactList::new();
+    let mut wall = CompactList::new();
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = a.x[d];
+    }
+    let mut cur = [0.0f64; 3];
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
+        if *shift != cur {
+            // SAFETY: the caller's contract.
+            unsafe {
+                pressure_eval_half(
+                    f, a, &xd, kernel, av, use_av, uniform_ih, &mut fluid, &mut acc, out,
+                )
+            };
+            pressure_eval(
+                f, a, &xd, kernel, av, use_av, uniform_ih, &mut wall, &mut acc,
+            );
+            cur = *shift;
+            for d in 0..D {
+                xd[d] = a.x[d] - shift[d];
+            }
+        }
+        if group == 0 {
+            let s = s.max(ka + 1);
+            if s < e {
+                compact_range::<D, AVX512>(
+                    f,
+                    &a.x,
+                    a.h,
+                    shift,
+                    s,
+                    e,
+                    uniform_ih,
+                    &mut fluid,
+                    |l| {
+                        // SAFETY: the caller's contract.
+                        unsafe {
+                            pressure_eval_half(
+                                f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                            )
+                        }
+                    },
+                );
+            }
+        } else {
+            compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut wall, |l| {
+                pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
+            });
+        }
+    });
+    // SAFETY: the caller's contract.
+    unsafe {
+        pressure_eval_half(
+            f, a, &xd, kernel, av, use_av, uniform_ih, &mut fluid, &mut acc, out,
+        )
+    };
+    pressure_eval(
+        f, a, &xd, kernel, av, use_av, uniform_ih, &mut wall, &mut acc,
+    );
+    let mut sum = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        sum[d] = acc[d].iter().sum();
+    }
+    sum
+}
+
+/// The symmetric continuity walk of the fluid particle `a` at sorted index `ka` (see
+/// [`pressure_sum_half`]): returns `a`'s own continuity sum (kg m^-3 s^-1) and, with `XSPH`,
+/// its own XSPH sum (m/s, fluid partners only).
+///
+/// # Safety
+/// As [`pressure_eval_half`].
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+unsafe fn continuity_sum_half<
+    const D: usize,
+    K: Kernel<D>,
+    const XSPH: bool,
+    const AVX512: bool,
+>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    ka: usize,
+    kernel: K,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+) -> (f64, SVector<f64, D>) {
+    let mut drho = [0.0f64; LANES];
+    let mut xsph = [[0.0f64; LANES]; 3];
+    let mut fluid = CompactList::new();
+    let mut wall = CompactList::new();
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = a.x[d];
+    }
+    let mut cur = [0.0f64; 3];
+    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
+        if *shift != cur {
+            // SAFETY: the caller's contract.
+            unsafe {
+                continuity_eval_half::<D, K, XSPH>(
+                    f, a, &xd, kernel, uniform_ih, &mut fluid, &mut drho, &mut xsph, out,
+                )
+            };
+            continuity_eval(
+                f, a, &xd, kernel, uniform_ih, false, &mut wall, &mut drho, &mut xsph,
+            );
+            cur = *shift;
+            for d in 0..D {
+                xd[d] = a.x[d] - shift[d];
+            }
+        }
+        if group == 0 {
+            let s = s.max(ka + 1);
+            if s < e {
+                compact_range::<D, AVX512>(
+                    f,
+                    &a.x,
+                    a.h,
+                    shift,
+                    s,
+                    e,
+                    uniform_ih,
+                    &mut fluid,
+                    |l| {
+                        // SAFETY: the caller's contract.
+                        unsafe {
+                            continuity_eval_half::<D, K, XSPH>(
+                                f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
+                            )
+                        }
+                    },
+                );
+            }
+        } else {
+            compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut wall, |l| {
+                continuity_eval(
+                    f, a, &xd, kernel, uniform_ih, false, l, &mut drho, &mut xsph,
+                )
+            });
+        }
+    });
+    // SAFETY: the caller's contract.
+    unsafe {
+        continuity_eval_half::<D, K, XSPH>(
+            f, a, &xd, kernel, uniform_ih, &mut fluid, &mut drho, &mut xsph, out,
+        )
+    };
+    continuity_eval(
+        f, a, &xd, kernel, uniform_ih, false, &mut wall, &mut drho, &mut xsph,
+    );
+    let mut x = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        x[d] = -xsph[d].iter().sum::<f64>();
+    }
+    (drho.iter().sum(), x)
+}
+
+/// The symmetric momentum sums of eq 24 without the viscous stress (m/s^2) of every fluid
+/// particle of the grid, into `out` (particle order, zeroed first; ghosts included): each
+/// fluid-fluid pair evaluated once ([`pressure_sum_half`]), the slabs `slabs` of
+/// [`NeighbourGrid::fluid_slabs`] run by [`for_each_slab`] (even slabs, then odd ones), so
+/// that the sums are lock-free and their order of summation fixed: bitwise the same under
+/// either policy, any thread count and every instruction set. `particle(k)` is the particle
+/// at sorted index `k`.
+#[allow(clippy::too_many_arguments)]
+fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
+    exec: crate::config::Execution,
+    isa: Isa,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    slabs: &[usize],
+    particle: impl Fn(usize) -> PairParticle<D> + Sync + Send,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    out: &mut [SVector<f64, D>],
+) {
+    let sorted = grid.sorted();
+    assert!(out.len() >= sorted.len(), "one accumulator per particle");
+    out.fill(SVector::zeros());
+    let targets = HalfTargets {
+        sorted,
+        vector: SlabAccumulators::new(out),
+        scalar: SlabAccumulators::new(&mut []),
+    };
+    /// # Safety
+    /// The CPU must support AVX-512F; the slab discipline holds.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn v512<const D: usize, K: Kernel<D>>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        ka: usize,
+        kernel: K,
+        av: &crate::terms::ArtificialViscosity,
+        use_av: bool,
+        uniform_ih: f64,
+        out: &HalfTargets<'_, D>,
+    ) -> SVector<f64, D> {
+        // SAFETY: the contract.
+        unsafe {
+            pressure_sum_half::<D, K, true>(grid, f, a, ka, kernel, av, use_av, uniform_ih, out)
+        }
+    }
+    /// # Safety
+    /// The CPU must support AVX2; the slab discipline holds.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn v256<const D: usize, K: Kernel<D>>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        ka: usize,
+        kernel: K,
+        av: &crate::terms::ArtificialViscosity,
+        use_av: bool,
+        uniform_ih: f64,
+        out: &HalfTargets<'_, D>,
+    ) -> SVector<f64, D> {
+        // SAFETY: the contract.
+        unsafe {
+            pressure_sum_half::<D, K, false>(grid, f, a, ka, kernel, av, use_av, uniform_ih, out)
+        }
+    }
+    let t = &targets;
+    for_each_slab(exec, slabs, |lo, hi| {
+        for k in lo..hi {
+            let a = particle(k);
+            // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
+            // half shells (this slab and the next) are written by this call only
+            // (`for_each_slab`); `k` is a sorted fluid index.
+            unsafe {
+                let own = match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
+                    _ => pressure_sum_half::<D, K, false>(
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t,
+                    ),
+                };
+                *t.vector.get(sorted[k] as usize) += own;
+            }
+        }
+    });
+}
+
+/// The symmetric continuity sums of eq 23 (kg m^-3 s^-1, into `drho`) and, with `XSPH`, the
+/// eq 26 sums over the fluid partners (m/s, into `xsph`) of every fluid particle of the grid
+/// (particle order, zeroed first): see [`pressure_sums_symmetric`].
+#[allow(clippy::too_many_arguments)]
+fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    exec: crate::config::Execution,
+    isa: Isa,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    slabs: &[usize],
+    particle: impl Fn(usize) -> PairParticle<D> + Sync + Send,
+    kernel: K,
+    uniform_ih: f64,
+    drho: &mut [f64],
+    xsph: &mut [SVector<f64, D>],
+) {
+    let sorted = grid.sorted();
+    assert!(drho.len() >= sorted.len(), "one accumulator per particle");
+    assert!(
+        !XSPH || xsph.len() >= sorted.len(),
+        "one XSPH sum per particle"
+    );
+    drho.fill(0.0);
+    if XSPH {
+        xsph.fill(SVector::zeros());
+    }
+    let targets = HalfTargets {
+        sorted,
+        vector: SlabAccumulators::new(if XSPH { xsph } else { &mut [] }),
+        scalar: SlabAccumulators::new(drho),
+    };
+    /// # Safety
+    /// The CPU must support AVX-512F; the slab discipline holds.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt")]
+    unsafe fn v512<const D: usize, K: Kernel<D>, const XSPH: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        ka: usize,
+        kernel: K,
+        uniform_ih: f64,
+        out: &HalfTargets<'_, D>,
+    ) -> (f64, SVector<f64, D>) {
+        // SAFETY: the contract.
+        unsafe { continuity_sum_half::<D, K, XSPH, true>(grid, f, a, ka, kernel, uniform_ih, out) }
+    }
+    /// # Safety
+    /// The CPU must support AVX2; the slab discipline holds.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn v256<const D: usize, K: Kernel<D>, const XSPH: bool>(
+        grid: &NeighbourGrid<D>,
+        f: &PairArrays<'_>,
+        a: &PairParticle<D>,
+        ka: usize,
+        kernel: K,
+        uniform_ih: f64,
+        out: &HalfTargets<'_, D>,
+    ) -> (f64, SVector<f64, D>) {
+        // SAFETY: the contract.
+        unsafe { continuity_sum_half::<D, K, XSPH, false>(grid, f, a, ka, kernel, uniform_ih, out) }
+    }
+    let t = &targets;
+    for_each_slab(exec, slabs, |lo, hi| {
+        for k in lo..hi {
+            let a = particle(k);
+            // SAFETY: as in `pressure_sums_symmetric`.
+            unsafe {
+                let (own, own_x) = match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx512 => v512::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx2 => v256::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
+                    _ => continuity_sum_half::<D, K, XSPH, false>(
+                        grid, f, &a, k, kernel, uniform_ih, t,
+                    ),
+                };
+                let i = sorted[k] as usize;
+                *t.scalar.get(i) += own;
+                if XSPH {
+                    *t.vector.get(i) += own_x;
+                }
+            }
+        }
+    });
+}
+
 /// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
 /// with smoothing length `hw` (m), for the Adami et al. (2012) extrapolation: `sum W_wf`
 /// (m^-D), with `WITH_P` `sum p_f W_wf` (Pa m^-D) and `sum r_wf rho_f W_wf` (kg m^-2D+1 ...,
@@ -2814,6 +3462,7 @@ mod tests {
                 s.sorted_velocity[2][k],
             ),
             h: sim.grid.sorted_smoothing_lengths()[k],
+            m: s.sorted_mass[k],
             rho: s.sorted_density[k],
             p_rho2: s.sorted_p_rho2[k],
             c: c[k],
@@ -2923,6 +3572,64 @@ mod tests {
             mr = mr.max(drho.abs());
             mx = mx.max(xsph.norm());
         }
+        // the symmetric (half-shell) sums, where the grid has slabs: every instruction set
+        // and both policies bitwise equal, each particle's sums against the reference
+        let mut slabs = Vec::new();
+        if sim.grid.fluid_slabs(&mut slabs) {
+            assert!(slabs.len() > 3, "{} slabs", slabs.len() - 1);
+            let particle = |k: usize| sorted_particle(sim, &c, k);
+            let mut first = None;
+            for &isa in &isas {
+                for exec in [
+                    crate::config::Execution::Sequential,
+                    crate::config::Execution::Parallel,
+                ] {
+                    let mut acc = vec![Vector3::zeros(); n];
+                    let (mut drho, mut xsph) = (vec![0.0; n], vec![Vector3::zeros(); n]);
+                    let (mut drho2, mut none) = (vec![0.0; n], Vec::new());
+                    pressure_sums_symmetric(
+                        exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, &av, true,
+                        uniform_ih, &mut acc,
+                    );
+                    continuity_sums_symmetric::<3, _, true>(
+                        exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
+                        &mut drho, &mut xsph,
+                    );
+                    continuity_sums_symmetric::<3, _, false>(
+                        exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
+                        &mut drho2, &mut none,
+                    );
+                    match &first {
+                        None => first = Some((acc, drho, xsph, drho2)),
+                        Some(f) => assert!(
+                            f.0 == acc && f.1 == drho && f.2 == xsph && f.3 == drho2,
+                            "{isa:?} {exec:?} differs"
+                        ),
+                    }
+                }
+            }
+            let (acc, drho, xsph, drho2) = first.expect("one instruction set");
+            let sorted = sim.grid.sorted();
+            let (mut sa, mut sr, mut sx) = (0.0f64, 0.0f64, 0.0f64);
+            for k in 0..sim.grid.wall_block_start() {
+                let a = sorted_particle(sim, &c, k);
+                let (ra, rr, rx) = reference_sums(&sim.grid, &ctx, &a, &av, uniform_ih);
+                let i = sorted[k] as usize;
+                sa = sa.max((acc[i] - ra).norm());
+                sr = sr.max((drho[i] - rr).abs()).max((drho2[i] - rr).abs());
+                sx = sx.max((xsph[i] - rx).norm());
+            }
+            println!(
+                "symmetric sums ({} slabs): relative differences momentum {:.2e}, continuity {:.2e}, xsph {:.2e}",
+                slabs.len() - 1,
+                sa / ma,
+                sr / mr,
+                sx / mx
+            );
+            da = da.max(sa);
+            dr = dr.max(sr);
+            dx = dx.max(sx);
+        }
         (da / ma, dr / mr, dx / mx)
     }
 
@@ -2977,17 +3684,23 @@ mod tests {
         c.xsph_epsilon = 0.3;
         c.execution = crate::config::Execution::Sequential;
         let side = l as f64 * dp;
-        c.periodic = [Some((0.0, side)), Some((0.0, side)), Some((0.0, side))];
-        let mut sim = Simulation::new(p, c).unwrap();
-        for _ in 0..3 {
-            sim.step().unwrap();
+        // periodic on every axis (gather form), then on x and y only with a free top and
+        // bottom (symmetric sums across the x/y seams)
+        for periodic_z in [true, false] {
+            let mut c = c.clone();
+            let z = if periodic_z { Some((0.0, side)) } else { None };
+            c.periodic = [Some((0.0, side)), Some((0.0, side)), z];
+            let mut sim = Simulation::new(p.clone(), c).unwrap();
+            for _ in 0..3 {
+                sim.step().unwrap();
+            }
+            let (da, dr, dx) = compare_pair_sums(&sim, 0.0);
+            println!("periodic box (periodic z: {periodic_z}): relative differences momentum {da:.2e}, continuity {dr:.2e}, xsph {dx:.2e}");
+            assert!(
+                da < 1e-12 && dr < 1e-12 && dx < 1e-12,
+                "{da:.2e} {dr:.2e} {dx:.2e}"
+            );
         }
-        let (da, dr, dx) = compare_pair_sums(&sim, 0.0);
-        println!("periodic box: relative differences momentum {da:.2e}, continuity {dr:.2e}, xsph {dx:.2e}");
-        assert!(
-            da < 1e-12 && dr < 1e-12 && dx < 1e-12,
-            "{da:.2e} {dr:.2e} {dx:.2e}"
-        );
     }
 
     /// Candidate statistics of the walk on the reference 3D dam break (per fluid particle):
@@ -3263,6 +3976,7 @@ mod tests {
             x: pp.position[a],
             u: pp.velocity[a],
             h,
+            m: pp.mass[a],
             rho: pp.density[a],
             p_rho2: pp.pressure[a] / (pp.density[a] * pp.density[a]),
             c: 34.31,
