@@ -1922,6 +1922,31 @@ const TAIL_MASK: [f64; 2 * LANES] = {
     t
 };
 
+/// [`chunk_separation`] from `xd = r_a - shift` (m).
+#[inline(always)]
+fn chunk_separation_from<const D: usize>(
+    x: &[Vec<f64>; 3],
+    xd: &[f64; 3],
+    k: usize,
+    end: usize,
+) -> ([[f64; LANES]; 3], [f64; LANES]) {
+    let mut r = [[0.0f64; LANES]; 3];
+    let mut r2 = [0.0f64; LANES];
+    for d in 0..D {
+        let xs = &x[d][k..k + LANES];
+        for j in 0..LANES {
+            r[d][j] = xd[d] - xs[j];
+            r2[j] += r[d][j] * r[d][j];
+        }
+    }
+    let m = (end - k).min(LANES);
+    let tail = &TAIL_MASK[LANES - m..2 * LANES - m];
+    for j in 0..LANES {
+        r2[j] += tail[j];
+    }
+    (r, r2)
+}
+
 /// Separations `r_ab = r_a - (r_b + shift)` (m) of the chunk `k..k + LANES` and their squares;
 /// lanes at or past `end` get an infinite square (outside every support).
 #[inline(always)]
@@ -2092,15 +2117,15 @@ unsafe fn gather_lanes(src: &[f64], idx: &[u32]) -> [f64; LANES] {
 }
 
 /// Phase 1 of a two-phase walk: the sorted indices of the candidates of the range `s..e`
+/// (separations from `xd = r_a - shift`, computed once per periodic image by the caller)
 /// inside the support of `a` (`|r_ab| < 2 h_ab`, self excluded; the same test as
 /// [`chunk_inside`]) appended to `list`, flushed through `flush` whenever it fills.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn compact_range<const D: usize, const AVX512: bool>(
     f: &PairArrays<'_>,
-    xa: &SVector<f64, D>,
+    xd: &[f64; 3],
     ha: f64,
-    shift: &[f64; 3],
     s: usize,
     e: usize,
     uniform_ih: f64,
@@ -2109,7 +2134,6 @@ fn compact_range<const D: usize, const AVX512: bool>(
 ) {
     #[cfg(target_arch = "x86_64")]
     if AVX512 && LANES == 16 && D == 3 && uniform_ih > 0.0 {
-        let xd = [xa[0] - shift[0], xa[1] - shift[1], xa[2] - shift[2]];
         let mut k = s;
         while k < e {
             if list.full() {
@@ -2117,14 +2141,14 @@ fn compact_range<const D: usize, const AVX512: bool>(
             }
             // SAFETY: AVX512 is set only by the AVX-512 instantiations (detected CPU); the
             // sorted arrays are padded by LANES past every range end; list has room.
-            unsafe { compact_chunk_avx512(f.x, &xd, uniform_ih, k, e, list) };
+            unsafe { compact_chunk_avx512(f.x, xd, uniform_ih, k, e, list) };
             k += LANES;
         }
         return;
     }
     let mut k = s;
     while k < e {
-        let (_, r2) = chunk_separation(f.x, xa, shift, k, e);
+        let (_, r2) = chunk_separation_from::<D>(f.x, xd, k, e);
         let (_, ih) = chunk_h(ha, &f.h[k..k + LANES], uniform_ih);
         let inside = chunk_inside(&r2, &ih);
         if list.full() {
@@ -2347,7 +2371,7 @@ fn pressure_sum_compact<const D: usize, K: Kernel<D>, const AVX512: bool>(
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut list, |l| {
+        compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
             pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
         });
     });
@@ -2463,7 +2487,7 @@ fn continuity_sum_compact<const D: usize, K: Kernel<D>, const XSPH: bool, const 
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut list, |l| {
+        compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
             continuity_eval(
                 f, a, &xd, kernel, uniform_ih, with_xsph, l, &mut drho, &mut xsph,
             )
@@ -2819,27 +2843,17 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
         if group == 0 {
             let s = s.max(ka + 1);
             if s < e {
-                compact_range::<D, AVX512>(
-                    f,
-                    &a.x,
-                    a.h,
-                    shift,
-                    s,
-                    e,
-                    uniform_ih,
-                    &mut fluid,
-                    |l| {
-                        // SAFETY: the caller's contract.
-                        unsafe {
-                            pressure_eval_half(
-                                f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
-                            )
-                        }
-                    },
-                );
+                compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut fluid, |l| {
+                    // SAFETY: the caller's contract.
+                    unsafe {
+                        pressure_eval_half(
+                            f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                        )
+                    }
+                });
             }
         } else {
-            compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut wall, |l| {
+            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut wall, |l| {
                 pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
             });
         }
@@ -2910,27 +2924,17 @@ unsafe fn continuity_sum_half<
         if group == 0 {
             let s = s.max(ka + 1);
             if s < e {
-                compact_range::<D, AVX512>(
-                    f,
-                    &a.x,
-                    a.h,
-                    shift,
-                    s,
-                    e,
-                    uniform_ih,
-                    &mut fluid,
-                    |l| {
-                        // SAFETY: the caller's contract.
-                        unsafe {
-                            continuity_eval_half::<D, K, XSPH>(
-                                f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
-                            )
-                        }
-                    },
-                );
+                compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut fluid, |l| {
+                    // SAFETY: the caller's contract.
+                    unsafe {
+                        continuity_eval_half::<D, K, XSPH>(
+                            f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
+                        )
+                    }
+                });
             }
         } else {
-            compact_range::<D, AVX512>(f, &a.x, a.h, shift, s, e, uniform_ih, &mut wall, |l| {
+            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut wall, |l| {
                 continuity_eval(
                     f, a, &xd, kernel, uniform_ih, false, l, &mut drho, &mut xsph,
                 )
@@ -3835,20 +3839,11 @@ mod tests {
             let mut list = CompactList::new();
             let mut n = 0usize;
             g.for_each_range(&a.x, a.h, Groups::All, |s, e, _, shift| {
-                compact_range::<3, AVX512>(
-                    ctx,
-                    &a.x,
-                    a.h,
-                    shift,
-                    s,
-                    e,
-                    uniform_ih,
-                    &mut list,
-                    |l| {
-                        n += l.n;
-                        l.n = 0
-                    },
-                );
+                let xd = [a.x[0] - shift[0], a.x[1] - shift[1], a.x[2] - shift[2]];
+                compact_range::<3, AVX512>(ctx, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                    n += l.n;
+                    l.n = 0
+                });
             });
             (n + list.n) as f64
         }
@@ -3896,7 +3891,49 @@ mod tests {
                 )
                 .0
             });
-            println!("two phase {isa:?}: momentum {t_p:.4} s, continuity {t_c:.4} s");
+            let mut slabs = Vec::new();
+            let mut acc = vec![Vector3::zeros(); n];
+            let (mut drho, mut none) = (vec![0.0; n], Vec::new());
+            let (t_sp, t_sc) = if g.fluid_slabs(&mut slabs) {
+                let particle = |k: usize| sorted_particle(&sim, &c, k);
+                let (t_sp, _) = time(&|_| 0.0);
+                let mut best = (f64::INFINITY, f64::INFINITY);
+                for _ in 0..5 {
+                    let t = cpu();
+                    pressure_sums_symmetric(
+                        crate::config::Execution::Sequential,
+                        isa,
+                        g,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        &av,
+                        true,
+                        uniform_ih,
+                        &mut acc,
+                    );
+                    let t1 = cpu();
+                    continuity_sums_symmetric::<3, _, false>(
+                        crate::config::Execution::Sequential,
+                        isa,
+                        g,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        uniform_ih,
+                        &mut drho,
+                        &mut none,
+                    );
+                    best = (best.0.min(t1 - t), best.1.min(cpu() - t1));
+                }
+                let _ = t_sp;
+                best
+            } else {
+                (f64::NAN, f64::NAN)
+            };
+            println!("two phase {isa:?}: momentum {t_p:.4} s, continuity {t_c:.4} s; symmetric: momentum {t_sp:.4} s, continuity {t_sc:.4} s");
         }
     }
 
