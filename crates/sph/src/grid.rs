@@ -51,6 +51,8 @@ pub struct NeighbourGrid<const D: usize> {
     h_max: f64,
     /// Cells per kernel support along each axis (1 or 2): the walk covers +-reach_cells cells.
     reach_cells: usize,
+    /// The axis of the largest cell stride (see [`NeighbourGrid::fluid_slabs`]).
+    slow_axis: usize,
 }
 
 /// How a [`NeighbourGrid`] lays out its cells.
@@ -245,11 +247,20 @@ impl<const D: usize> NeighbourGrid<D> {
             }
             cell *= 1.5; // sparse scene: coarser cells (still correct, cells >= support)
         }
+        // Axis 0 fastest (contiguous rows); the slowest axis is the non-periodic axis with the
+        // most cells among the others (the slabs of the symmetric pair sums run along it: the
+        // more layers, the more slabs to share out).
+        let mut order = [0usize; D];
+        for (k, o) in order.iter_mut().enumerate() {
+            *o = k;
+        }
+        order[1..].sort_by_key(|&k| (self.period[k] == 0.0, self.dims[k], k));
         let mut s = 1;
-        for k in 0..D {
+        for &k in &order {
             self.strides[k] = s;
             s *= self.dims[k];
         }
+        self.slow_axis = order[D - 1];
         // Stable counting sort by (group, cell); the key is evaluated twice rather than stored.
         self.counting_sort(positions, kinds, parallel);
         for d in 0..3 {
@@ -450,13 +461,14 @@ impl<const D: usize> NeighbourGrid<D> {
     /// Slabs of the fluid block for the symmetric (half-shell) pair sums: `bounds` receives
     /// the sorted-index bounds `b_0 = 0 <= b_1 <= ... <= b_S = wall_block_start()` of S slabs,
     /// slab `s` holding the fluid particles of the cell layers `s t..(s + 1) t` along the
-    /// slowest axis `D - 1`, `t` the walk reach in cells along that axis. A particle's
-    /// neighbours after it in the sorted order (the half shell) then lie in its own slab or
-    /// the next one. Returns false (and leaves `bounds` empty) when axis `D - 1` is periodic:
-    /// a half shell may then wrap into the first slab.
+    /// slowest axis of the cell numbering (axis 0 when D = 1, else the non-periodic axis
+    /// with the most cells among axes 1..D), `t` the walk reach in cells along that axis. A
+    /// particle's neighbours after it in the sorted order (the half shell) then lie in its
+    /// own slab or the next one. Returns false (and leaves `bounds` empty) when that axis is
+    /// periodic: a half shell may then wrap into the first slab.
     pub fn fluid_slabs(&self, bounds: &mut Vec<usize>) -> bool {
         bounds.clear();
-        let k = D - 1;
+        let k = self.slow_axis;
         if self.period.get(k).is_none_or(|&l| l > 0.0) || self.cell_start.is_empty() {
             return false;
         }

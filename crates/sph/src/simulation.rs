@@ -184,6 +184,8 @@ struct Scratch<const D: usize> {
     /// Sorted-index bounds of the fluid slabs of the symmetric pair sums
     /// ([`NeighbourGrid::fluid_slabs`]; empty: the gather form is used).
     slabs: Vec<usize>,
+    /// Forces the gather form of the pair sums (the A/B timing of the tests; false in runs).
+    gather_only: bool,
 }
 
 /// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
@@ -1638,7 +1640,7 @@ impl<const D: usize> Simulation<D> {
         let gravity = self.config.gravity;
         let mu_drag = self.config.drag_mu();
         let isa = Isa::detect();
-        if grid.fluid_slabs(&mut s.slabs) {
+        if !s.gather_only && grid.fluid_slabs(&mut s.slabs) {
             // symmetric sums: each fluid pair once, the sums of every particle (ghosts too)
             // accumulated in the new-velocity buffer, then the kick of eq 24 in place
             let (x, h) = (ctx.x, ctx.h);
@@ -1762,7 +1764,7 @@ impl<const D: usize> Simulation<D> {
         let isa = Isa::detect();
         let continuity_correction = self.config.continuity_correction;
         let window = self.config.continuity_correction_window;
-        if !continuity_correction && grid.fluid_slabs(&mut s.slabs) {
+        if !continuity_correction && !s.gather_only && grid.fluid_slabs(&mut s.slabs) {
             // symmetric sums (see `momentum_pass_inviscid`), accumulated in the new-density
             // and XSPH buffers, then eq 23's update in place
             let sorted_x = ctx.x;
@@ -2608,6 +2610,9 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
 /// accumulators of every particle (particle order, reached through `sorted`, the grid order).
 struct HalfTargets<'a, const D: usize> {
     sorted: &'a [u32],
+    /// Start of the wall block in the grid order: partners from there on (walls, inflow)
+    /// take no share.
+    wall_start: usize,
     /// Momentum sums (m/s^2) or, in the continuity pass, the XSPH sums (m/s; empty without
     /// XSPH).
     vector: SlabAccumulators<SVector<f64, D>>,
@@ -2689,10 +2694,14 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
             }
         }
         for j in 0..m {
-            // SAFETY: idx[j] indexes `sorted` (a sorted fluid particle); its accumulator is
+            let kb = idx[j] as usize;
+            if kb >= out.wall_start {
+                continue;
+            }
+            // SAFETY: kb indexes `sorted` (a sorted fluid particle); its accumulator is
             // this slab's or the next slab's (the caller's discipline).
             unsafe {
-                let b = *out.sorted.get_unchecked(*idx.get_unchecked(j) as usize) as usize;
+                let b = *out.sorted.get_unchecked(kb) as usize;
                 let w = t[j] * a.m;
                 let v = out.vector.get(b);
                 for d in 0..D {
@@ -2756,7 +2765,8 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
             let rhos = unsafe { gather_lanes(f.rho, idx) };
             for j in 0..LANES {
                 let (wk, fw) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
-                xw[j] = if inside[j] {
+                // eq 26 over the fluid partners only
+                xw[j] = if inside[j] & ((idx[j] as usize) < out.wall_start) {
                     2.0 * wk / (a.rho + rhos[j])
                 } else {
                     0.0
@@ -2778,9 +2788,13 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
             drho[j] += t[j] * ms[j];
         }
         for j in 0..m {
+            let kb = idx[j] as usize;
+            if kb >= out.wall_start {
+                continue;
+            }
             // SAFETY: as in `pressure_eval_half`.
             unsafe {
-                let b = *out.sorted.get_unchecked(*idx.get_unchecked(j) as usize) as usize;
+                let b = *out.sorted.get_unchecked(kb) as usize;
                 *out.scalar.get(b) += t[j] * a.m;
                 if XSPH {
                     let w = xw[j] * a.m;
@@ -2797,9 +2811,9 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
 }
 
 /// The symmetric momentum walk of the fluid particle `a` at sorted index `ka`: the fluid
-/// partners after `a` in the grid order (the half shell) through [`pressure_eval_half`]
-/// (both shares), the wall and inflow partners through [`pressure_eval`] (`a`'s share only:
-/// walls take no momentum). Returns `a`'s own lane sums, summed (m/s^2).
+/// partners after `a` in the grid order (the half shell, both shares) and every wall and
+/// inflow partner (`a`'s share only: walls take no momentum) in one compact list through
+/// [`pressure_eval_half`]. Returns `a`'s own lane sums, summed (m/s^2).
 ///
 /// # Safety
 /// As [`pressure_eval_half`].
@@ -2817,8 +2831,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
     out: &HalfTargets<'_, D>,
 ) -> SVector<f64, D> {
     let mut acc = [[0.0f64; LANES]; 3];
-    let mut fluid = CompactList::new();
-    let mut wall = CompactList::new();
+    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -2829,44 +2842,31 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
             // SAFETY: the caller's contract.
             unsafe {
                 pressure_eval_half(
-                    f, a, &xd, kernel, av, use_av, uniform_ih, &mut fluid, &mut acc, out,
+                    f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
                 )
             };
-            pressure_eval(
-                f, a, &xd, kernel, av, use_av, uniform_ih, &mut wall, &mut acc,
-            );
             cur = *shift;
             for d in 0..D {
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        if group == 0 {
-            let s = s.max(ka + 1);
-            if s < e {
-                compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut fluid, |l| {
-                    // SAFETY: the caller's contract.
-                    unsafe {
-                        pressure_eval_half(
-                            f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
-                        )
-                    }
-                });
-            }
-        } else {
-            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut wall, |l| {
-                pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
+        // fluid partners after a (the half shell), every wall partner
+        let s = if group == 0 { s.max(ka + 1) } else { s };
+        if s < e {
+            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    pressure_eval_half(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out)
+                }
             });
         }
     });
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half(
-            f, a, &xd, kernel, av, use_av, uniform_ih, &mut fluid, &mut acc, out,
+            f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
         )
     };
-    pressure_eval(
-        f, a, &xd, kernel, av, use_av, uniform_ih, &mut wall, &mut acc,
-    );
     let mut sum = SVector::<f64, D>::zeros();
     for d in 0..D {
         sum[d] = acc[d].iter().sum();
@@ -2898,8 +2898,7 @@ unsafe fn continuity_sum_half<
 ) -> (f64, SVector<f64, D>) {
     let mut drho = [0.0f64; LANES];
     let mut xsph = [[0.0f64; LANES]; 3];
-    let mut fluid = CompactList::new();
-    let mut wall = CompactList::new();
+    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -2910,46 +2909,32 @@ unsafe fn continuity_sum_half<
             // SAFETY: the caller's contract.
             unsafe {
                 continuity_eval_half::<D, K, XSPH>(
-                    f, a, &xd, kernel, uniform_ih, &mut fluid, &mut drho, &mut xsph, out,
+                    f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
                 )
             };
-            continuity_eval(
-                f, a, &xd, kernel, uniform_ih, false, &mut wall, &mut drho, &mut xsph,
-            );
             cur = *shift;
             for d in 0..D {
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        if group == 0 {
-            let s = s.max(ka + 1);
-            if s < e {
-                compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut fluid, |l| {
-                    // SAFETY: the caller's contract.
-                    unsafe {
-                        continuity_eval_half::<D, K, XSPH>(
-                            f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
-                        )
-                    }
-                });
-            }
-        } else {
-            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut wall, |l| {
-                continuity_eval(
-                    f, a, &xd, kernel, uniform_ih, false, l, &mut drho, &mut xsph,
-                )
+        let s = if group == 0 { s.max(ka + 1) } else { s };
+        if s < e {
+            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    continuity_eval_half::<D, K, XSPH>(
+                        f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
+                    )
+                }
             });
         }
     });
     // SAFETY: the caller's contract.
     unsafe {
         continuity_eval_half::<D, K, XSPH>(
-            f, a, &xd, kernel, uniform_ih, &mut fluid, &mut drho, &mut xsph, out,
+            f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
         )
     };
-    continuity_eval(
-        f, a, &xd, kernel, uniform_ih, false, &mut wall, &mut drho, &mut xsph,
-    );
     let mut x = SVector::<f64, D>::zeros();
     for d in 0..D {
         x[d] = -xsph[d].iter().sum::<f64>();
@@ -2983,6 +2968,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     out.fill(SVector::zeros());
     let targets = HalfTargets {
         sorted,
+        wall_start: grid.wall_block_start(),
         vector: SlabAccumulators::new(out),
         scalar: SlabAccumulators::new(&mut []),
     };
@@ -3079,6 +3065,7 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     }
     let targets = HalfTargets {
         sorted,
+        wall_start: grid.wall_block_start(),
         vector: SlabAccumulators::new(if XSPH { xsph } else { &mut [] }),
         scalar: SlabAccumulators::new(drho),
     };
@@ -3935,6 +3922,77 @@ mod tests {
             };
             println!("two phase {isa:?}: momentum {t_p:.4} s, continuity {t_c:.4} s; symmetric: momentum {t_sp:.4} s, continuity {t_sc:.4} s");
         }
+    }
+
+    /// CPU seconds per 20 steps of the reference 3D dam break (dp = 0.01 m, 2 threads), the
+    /// symmetric pair sums against the gather form, alternately in one process (best of 3
+    /// each), and the step's results of the two forms after 20 steps:
+    /// `cargo test -p sph --release --lib symmetric_step_speed -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn symmetric_step_speed() {
+        let cpu = || {
+            let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+            let f: Vec<f64> = s
+                .rsplit_once(')')
+                .map_or("", |r| r.1)
+                .split_whitespace()
+                .skip(11)
+                .take(2)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            f.iter().sum::<f64>() / 100.0
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let run = |gather: bool| {
+            let (p, mut c) = dam_break_3d(0.01);
+            c.execution = crate::config::Execution::Parallel;
+            let mut sim = Simulation::new(p, c).unwrap();
+            sim.scratch.gather_only = gather;
+            pool.install(|| sim.step().unwrap());
+            let (t0, w0) = (cpu(), Instant::now());
+            pool.install(|| {
+                for _ in 0..20 {
+                    sim.step().unwrap();
+                }
+            });
+            (cpu() - t0, w0.elapsed().as_secs_f64(), sim)
+        };
+        let (mut best_s, mut best_g) = ((f64::INFINITY, 0.0), (f64::INFINITY, 0.0));
+        let mut last = None;
+        for _ in 0..3 {
+            let (cs, ws, a) = run(false);
+            let (cg, wg, b) = run(true);
+            println!(
+                "symmetric {cs:.2} CPU s ({:.2} steps/s), gather {cg:.2} CPU s ({:.2} steps/s)",
+                20.0 / ws,
+                20.0 / wg
+            );
+            if cs < best_s.0 {
+                best_s = (cs, ws);
+            }
+            if cg < best_g.0 {
+                best_g = (cg, wg);
+            }
+            last = Some((a, b));
+        }
+        let (a, b) = last.unwrap();
+        let n = a.particles.len();
+        let (mut dx, mut du) = (0.0f64, 0.0f64);
+        for i in 0..n {
+            dx = dx.max((a.particles.position[i] - b.particles.position[i]).norm());
+            du = du.max((a.particles.velocity[i] - b.particles.velocity[i]).norm());
+        }
+        println!(
+            "best: symmetric {:.2} CPU s per 20 steps, gather {:.2} (ratio {:.3}); after 20 steps largest differences: position {dx:.2e} m, velocity {du:.2e} m/s",
+            best_s.0,
+            best_g.0,
+            best_s.0 / best_g.0
+        );
+        assert!(dx < 1e-9 && du < 1e-6, "{dx:.2e} m {du:.2e} m/s");
     }
 
     /// The reference 3D dam break of the benchmarks at spacing `dp` (m), sequential.
