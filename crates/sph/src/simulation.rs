@@ -2949,7 +2949,7 @@ unsafe fn continuity_sum_half<
 /// that the sums are lock-free and their order of summation fixed: bitwise the same under
 /// either policy, any thread count and every instruction set. `particle(k)` is the particle
 /// at sorted index `k`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     exec: crate::config::Execution,
     isa: Isa,
@@ -3040,7 +3040,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
 /// The symmetric continuity sums of eq 23 (kg m^-3 s^-1, into `drho`) and, with `XSPH`, the
 /// eq 26 sums over the fluid partners (m/s, into `xsph`) of every fluid particle of the grid
 /// (particle order, zeroed first): see [`pressure_sums_symmetric`].
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     exec: crate::config::Execution,
     isa: Isa,
@@ -3512,6 +3512,7 @@ mod tests {
     /// ([`reference_sums`]) over the fluid of `sim` (after a step), relative to the largest
     /// reference value: (momentum, continuity, XSPH). Asserts that every instruction set gives
     /// bitwise the same two-phase sums.
+    #[allow(clippy::needless_range_loop)]
     fn compare_pair_sums(sim: &Simulation<3>, uniform_ih: f64) -> (f64, f64, f64) {
         let s = &sim.scratch;
         let n = sim.grid.sorted().len();
