@@ -138,12 +138,14 @@ pub(crate) struct FlowCounters {
 /// Per-particle work arrays of a step (sized to particles + ghosts).
 #[derive(Debug, Clone, Default)]
 struct Scratch<const D: usize> {
-    /// `u^(n+1/2)` of every particle (m/s), committed by a swap.
+    /// `u^(n+1/2)` of every particle (m/s), committed by a swap; before the kick the
+    /// symmetric momentum pass accumulates the pair sums in it (m/s^2).
     new_velocity: Vec<SVector<f64, D>>,
     /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
     /// swap; before it the buffer holds the wall pressures of the wall pass (Pa, particle
     /// order) and then (inviscid runs) the sound speeds in grid order read by the vectorised
-    /// momentum pass (m/s): one array for all three.
+    /// momentum pass (m/s), and the symmetric continuity sums (kg m^-3 s^-1) before eq 23's
+    /// update: one array for all four.
     new_density: Vec<f64>,
     /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
     /// the positions are updated in place after the stability check.
