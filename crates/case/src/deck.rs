@@ -130,6 +130,9 @@ pub struct SolverSection {
     /// Kernel-normalised continuity divergence (eq 13) where a particle's support is
     /// truncated (flow fronts): see `sph::SphConfig::continuity_correction`. Default false.
     pub continuity_correction: bool,
+    /// Kernel-normalised pressure gradient (eq 14) of particles with a full support: see
+    /// `sph::SphConfig::pressure_gradient_correction`. Viscous fluids only. Default false.
+    pub pressure_gradient_correction: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -198,6 +201,7 @@ impl Default for SolverSection {
             variable_h: false,
             kernel_gradient_correction: false,
             continuity_correction: false,
+            pressure_gradient_correction: false,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

@@ -1060,6 +1060,7 @@ fn make_config<const D: usize>(
     config.variable_smoothing_length = s.variable_h;
     config.kernel_gradient_correction = s.kernel_gradient_correction;
     config.continuity_correction = s.continuity_correction;
+    config.pressure_gradient_correction = s.pressure_gradient_correction;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;

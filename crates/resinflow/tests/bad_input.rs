@@ -159,6 +159,7 @@ fn domain(path: &str) -> Option<Domain> {
         "solver.variable_h" => Some(Bool),
         "solver.kernel_gradient_correction" => Some(Bool),
         "solver.continuity_correction" => Some(Bool),
+        "solver.pressure_gradient_correction" => Some(Bool),
         "solver.reorder_interval" => Some(Count),
         "solver.lattice_origin" => Some(Finite),
         "fluid.density" => Some(Positive),

@@ -9,6 +9,11 @@ use crate::SphError;
 use nalgebra::SVector;
 use std::sync::Arc;
 
+/// Support window `(none, full)` of [`SphConfig::pressure_gradient_correction`] (fractions of a
+/// full neighbourhood: the smallest diagonal entry of `M_a`, 1 for a full support, about 1/2 at
+/// a flat free surface): plain symmetric sum below `none`, fully corrected above `full`.
+pub const PRESSURE_CORRECTION_WINDOW: (f64, f64) = (0.75, 0.9);
+
 /// A plane of symmetry treated with mirror particles (Morris 1997, paper section 4.3).
 ///
 /// Every particle within the kernel support on the fluid side of the plane gets a ghost at the
@@ -108,6 +113,20 @@ pub struct SphConfig<const D: usize> {
     /// Poiseuille channel). Pressure, continuity and the Morris Laplacian are unchanged.
     /// Default off.
     pub kernel_gradient_correction: bool,
+    /// Kernel-normalised pressure gradient (eq 14 / 21) of fluid particles with a full support:
+    /// the symmetric sum `g_a = -sum_b m_b (p_a/eta_a^2 + p_b/eta_b^2 + Pi_ab) grad_a W_ab`
+    /// becomes `B_s^T g_a`, `B_a = M_a^-1`, `M_a = -sum_b (m_b/eta_b) r_ab (x) grad_a W_ab`,
+    /// `B_s = I + s (B_a - I)` with `s` rising from 0 to 1 as the smallest diagonal entry of
+    /// `M_a` goes from [`PRESSURE_CORRECTION_WINDOW`]`.0` to `.1`. Where the support is full
+    /// (`sum_b V_b grad W_ab = 0`) the corrected sum is the exact gradient of a linear pressure
+    /// on any particle arrangement; without it the lattice moment (`M_xx` = 0.974 for Wendland
+    /// C2 at h = 1.3 dp on a square lattice) leaves the gradient 2.6 % low, so that a
+    /// drag-dominated (Darcy) flow needs a pressure gradient 2.7 % steeper than Darcy's to move
+    /// at its speed. Particles with a truncated support (a flow front) keep the plain symmetric
+    /// sum, whose zeroth-order term is the free-surface condition. Momentum is no longer
+    /// conserved to round-off (the drag of a porous medium does not conserve it either).
+    /// Viscous runs only (the filling decks always have a viscosity). Default off.
+    pub pressure_gradient_correction: bool,
     /// First-order consistent (kernel-normalised) continuity divergence (eq 13 / 20):
     /// `d eta_a/dt = sum_b m_b (u_a - u_b) . (B_a grad_a W_ab)`, `B_a = M_a^-1`,
     /// `M_a = -sum_b (m_b / eta_b) r_ab (x) grad_a W_ab`, so that the expansion of a particle
@@ -189,6 +208,7 @@ impl<const D: usize> SphConfig<D> {
             viscous_operator: Default::default(),
             wall_curvature_correction: false,
             kernel_gradient_correction: false,
+            pressure_gradient_correction: false,
             continuity_correction: false,
             continuity_correction_window: (0.75, 0.95),
             artificial_viscosity: ArtificialViscosity::new(0.01, 0.0),
@@ -275,6 +295,13 @@ impl<const D: usize> SphConfig<D> {
                 "artificial viscosity epsilon must be > 0, found {}",
                 av.epsilon
             ));
+        }
+        if self.pressure_gradient_correction && self.viscosity.is_inviscid() {
+            return bad(
+                "pressure_gradient_correction needs a viscous fluid (the inviscid momentum pass \
+                 does not apply it), found an inviscid one"
+                    .to_string(),
+            );
         }
         let (full, none) = self.continuity_correction_window;
         if !(full.is_finite() && none.is_finite() && 0.0 < full && full < none && none <= 1.0) {

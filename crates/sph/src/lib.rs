@@ -62,7 +62,9 @@ pub mod simulation;
 pub mod terms;
 pub mod viscous_operator;
 
-pub use config::{Execution, MirrorPlane, SphConfig, StartUpRamp, WallVelocity};
+pub use config::{
+    Execution, MirrorPlane, SphConfig, StartUpRamp, WallVelocity, PRESSURE_CORRECTION_WINDOW,
+};
 pub use eos::Murnaghan;
 pub use fill::{DrySpot, FillTracker};
 pub use grid::{GridLayout, Groups, NeighbourGrid};

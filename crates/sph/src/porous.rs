@@ -157,6 +157,53 @@ fn rotation<const D: usize>(angles: &[f64]) -> Result<SMatrix<f64, D, D>, SphErr
     Ok(r)
 }
 
+/// Drag acceleration `(phi^2 mu / eta) K^-1 u = (phi mu / rho) K^-1 u` (m/s^2) of resin of
+/// density `rho = eta / phi` (kg/m^3) moving at `u` (m/s, microscopic) through a medium of
+/// porosity `phi` and inverse permeability `inverse_permeability` (1/m^2) with the viscosity
+/// `mu` (Pa s): the Darcy term of eq 14 / 21. In steady flow the pressure gradient balances it,
+/// `grad p = rho (g - a_drag)` (Darcy's law `grad p = -phi mu K^-1 u`, `phi u` the superficial
+/// velocity), which is what the Adami extrapolation of an inflow particle's pressure needs
+/// besides gravity (paper 4.3: the inflow region moves the resin at the prescribed speed through
+/// the preform of its exit, so the pressure behind the exit keeps rising at the Darcy gradient).
+/// Zero for `rho <= 0` or a non-finite state.
+pub(crate) fn drag_acceleration<const D: usize>(
+    porosity: f64,
+    inverse_permeability: &SMatrix<f64, D, D>,
+    mu: f64,
+    rho: f64,
+    u: &SVector<f64, D>,
+) -> SVector<f64, D> {
+    let a = inverse_permeability * u * (porosity * mu / rho);
+    if rho > 0.0 && a.iter().all(|x| x.is_finite()) {
+        a
+    } else {
+        SVector::zeros()
+    }
+}
+
+/// The pressure sum of eq 14 / 21 of one particle, kernel-normalised where its support is full
+/// ([`crate::SphConfig::pressure_gradient_correction`]): `B_s^T g`, `g` the symmetric sum
+/// (m/s^2), `B_s = I + s (B - I)`, `B = M^-1` the particle's kernel correction (`correction`,
+/// dimensionless; identity where its support is too poor) and `s` rising linearly from 0 to 1
+/// as the smallest diagonal entry of `M` goes from [`crate::config::PRESSURE_CORRECTION_WINDOW`]
+/// `.0` to `.1`: a particle at a free surface (about 1/2) keeps the plain sum.
+pub(crate) fn corrected_pressure_sum<const D: usize>(
+    correction: &SMatrix<f64, D, D>,
+    g: &SVector<f64, D>,
+) -> SVector<f64, D> {
+    let (none, full) = crate::config::PRESSURE_CORRECTION_WINDOW;
+    let Some(m) = correction.try_inverse() else {
+        return *g;
+    };
+    let lambda = (0..D).map(|i| m[(i, i)]).fold(f64::INFINITY, f64::min);
+    let s = ((lambda - none) / (full - none)).clamp(0.0, 1.0);
+    if !(s > 0.0) {
+        return *g;
+    }
+    let b = SMatrix::<f64, D, D>::identity() + (correction - SMatrix::<f64, D, D>::identity()) * s;
+    b.transpose() * g
+}
+
 /// A porous medium: porosity and inverse permeability as a function of position.
 ///
 /// `Debug` is required so that [`crate::SphConfig`] stays printable.

@@ -658,6 +658,7 @@ impl<const D: usize> Simulation<D> {
         // pressures go to the new-density buffer (particle order) until copied.
         let gravity = self.config.gravity;
         let clamp = self.config.clamp_wall_pressure;
+        let drag_mu = self.config.porous.as_ref().map(|_| self.config.drag_mu());
         let avx2 = have_avx2();
         {
             let p = &self.particles;
@@ -706,7 +707,22 @@ impl<const D: usize> Simulation<D> {
                         )
                     };
                     if sum_w > 0.0 {
-                        *pw = (sum_p + gravity.dot(&sum_rr)) / sum_w;
+                        // an inflow particle moves resin through the preform of its exit: the
+                        // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
+                        let body = match drag_mu {
+                            Some(mu) if p.kind[w] == ParticleKind::Inflow => {
+                                gravity
+                                    - crate::porous::drag_acceleration(
+                                        p.porosity[w],
+                                        &p.inverse_permeability[w],
+                                        mu,
+                                        p.density[w] / p.porosity[w],
+                                        &p.velocity[w],
+                                    )
+                            }
+                            _ => gravity,
+                        };
+                        *pw = (sum_p + body.dot(&sum_rr)) / sum_w;
                         if clamp {
                             *pw = pw.max(eos.p0);
                         }
@@ -829,7 +845,7 @@ impl<const D: usize> Simulation<D> {
 
         // 5a. (kernel gradient correction) B_a = M_a^-1, M_a = sum_b V_b r_ba (x) grad_a W_ab.
         let corrected = viscous && self.config.kernel_gradient_correction;
-        if corrected {
+        if corrected || (viscous && self.config.pressure_gradient_correction) {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
@@ -1470,6 +1486,7 @@ impl<const D: usize> Simulation<D> {
         let curvature = morris.is_some() && self.config.wall_curvature_correction;
         let wall_lap = &s.wall_laplacian;
         let corrected = self.config.kernel_gradient_correction;
+        let pressure_corrected = self.config.pressure_gradient_correction;
         let kc = &s.kernel_correction;
         fill_max(
             self.config.execution,
@@ -1488,6 +1505,7 @@ impl<const D: usize> Simulation<D> {
                 let pa = p.pressure[a] / (rho_a * rho_a);
                 let inv_rho_a2 = 1.0 / (rho_a * rho_a);
                 let mut acc = SVector::<f64, D>::zeros();
+                let mut acc_p = SVector::<f64, D>::zeros();
                 grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
                     let r_ab = grid.separation(&xa, &p.position[b]);
                     let r2 = r_ab.norm_squared();
@@ -1505,7 +1523,7 @@ impl<const D: usize> Simulation<D> {
                             coef += av.pi_ab(vr, r2, h, 0.5 * (ca + c[b]), 0.5 * (rho_a + rho_b));
                         }
                     }
-                    acc -= grad * (mb * coef);
+                    acc_p -= grad * (mb * coef);
                     if VISCOUS {
                         let (ub, l_b) = match morris {
                             Some(max_ratio) if p.kind[b] != ParticleKind::Fluid => {
@@ -1563,6 +1581,11 @@ impl<const D: usize> Simulation<D> {
                         }
                     }
                 });
+                if pressure_corrected && p.inverse_permeability[a].iter().any(|&k| k != 0.0) {
+                    acc += crate::porous::corrected_pressure_sum(&kc[a], &acc_p);
+                } else {
+                    acc += acc_p;
+                }
                 let impulse = f_ext.get(a).map(|f| f * (dt / p.mass[a]));
                 let u_new = implicit_drag_kick(
                     &ua,

@@ -979,6 +979,10 @@ fn transition(_quick: bool) -> Vec<Row> {
 /// [`gate_strip_run`]).
 const PROBE_WINDOW: f64 = 0.04;
 
+/// The strips' decks set `solver.pressure_gradient_correction` (README, "The strips'
+/// inlet-pressure offset").
+const STRIP_PRESSURE_CORRECTION: bool = false;
+
 /// Time over which [`StripRun::profile`]'s pressures are averaged (s).
 const PROFILE_WINDOW: f64 = 0.04;
 
@@ -1050,6 +1054,7 @@ fn gate_strip_run(
     let q = phi * v * width;
     let p_end =
         mu * q * preform_length / (k * width) + 12.0 * mu * (q / width) * channel / (width * width);
+    let pgc = STRIP_PRESSURE_CORRECTION;
     let deck = format!(
         r#"
 [case]
@@ -1064,6 +1069,7 @@ kernel = "wendland_c2"
 cfl = 0.2
 xsph = 0.0
 continuity_correction = true
+pressure_gradient_correction = {pgc}
 
 [fluid]
 density = {RHO}
@@ -1360,9 +1366,17 @@ mod tests {
             .ok()
             .and_then(|v| v.parse().ok())
             .unwrap_or(0.02);
+        let h_factor: f64 = std::env::var("STRIP_H_FACTOR")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1.3);
+        let only = std::env::var("STRIP_ONLY").unwrap_or_default();
         for (name, channel) in [("gate_strip", 0.0), ("open_channel", 0.01)] {
-            let r = super::gate_strip_run(1.0e-3, 1.3, channel, 0.03, variation).unwrap();
-            println!("density_variation {variation}");
+            if !only.is_empty() && only != name {
+                continue;
+            }
+            let r = super::gate_strip_run(1.0e-3, h_factor, channel, 0.03, variation).unwrap();
+            println!("density_variation {variation}, h_factor {h_factor}");
             println!(
                 "{name}: front {:.3} %, p_in {:.3} %",
                 100.0 * r.front_error,
@@ -1433,7 +1447,7 @@ mod tests {
                     .collect();
                 v.iter().sum::<f64>() / v.len().max(1) as f64
             };
-            let h = 1.3e-3;
+            let h = h_factor * 1.0e-3;
             println!(
                 "  mean p - line (time mean over {} ms): gate 2h {:+.1} Pa, channel {:+.1} Pa, band {:+.1} Pa, preform {:+.1} Pa",
                 1e3 * super::PROFILE_WINDOW,
