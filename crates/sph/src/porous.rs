@@ -545,6 +545,63 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix2, Vector2};
 
+    /// `M_a`, `B_a = M_a^-1` and the symmetric pressure sum `-sum_b V_b (p_a + p_b) grad_a W_ab`
+    /// (unit density) of the particle at the origin of a square lattice (spacing 1, h = 1.3,
+    /// Wendland C2) holding rows `i >= -4` and `i <= last` along x, pressure `p = 7 - 3 x + 2 y`.
+    fn lattice_pressure_sum(last: i32) -> (Matrix2<f64>, Vector2<f64>) {
+        let (kernel, ih) = (crate::WendlandC2, 1.0 / 1.3);
+        let p = |x: &Vector2<f64>| 7.0 - 3.0 * x[0] + 2.0 * x[1];
+        let (mut m, mut g) = (Matrix2::zeros(), Vector2::zeros());
+        for i in -4..=last {
+            for j in -4..=4 {
+                let xb = Vector2::new(i as f64, j as f64);
+                let r_ab = -xb;
+                let r = r_ab.norm();
+                if r == 0.0 || r * ih >= 2.0 {
+                    continue;
+                }
+                let grad =
+                    r_ab * <crate::WendlandC2 as Kernel<2>>::gradient_factor_inv(&kernel, r, ih);
+                m -= r_ab * grad.transpose();
+                g -= grad * (p(&Vector2::zeros()) + p(&xb));
+            }
+        }
+        (m, g)
+    }
+
+    #[test]
+    fn corrected_pressure_sum_is_exact_inside_a_lattice_and_plain_at_a_front() {
+        // full support: the plain symmetric sum is M_xx = 0.974 of -grad p, the corrected exact
+        let (m, g) = lattice_pressure_sum(4);
+        let exact = Vector2::new(3.0, -2.0); // -grad p
+        let b = m.try_inverse().unwrap();
+        assert!((m[(0, 0)] - 0.9739).abs() < 1e-3, "M_xx {}", m[(0, 0)]);
+        assert!((g[0] / exact[0] - m[(0, 0)]).abs() < 1e-12);
+        let c = corrected_pressure_sum(&b, &g);
+        assert!((c - exact).norm() < 1e-12 * exact.norm(), "{c:?}");
+        // the leading row of a front (no neighbours ahead): smallest diagonal of M about 1/2,
+        // below the window: the plain sum (the free-surface condition) is kept
+        let (m, g) = lattice_pressure_sum(0);
+        assert!(m[(0, 0)] < crate::config::PRESSURE_CORRECTION_WINDOW.0);
+        assert_eq!(corrected_pressure_sum(&m.try_inverse().unwrap(), &g), g);
+        // a singular correction leaves the sum alone
+        assert_eq!(corrected_pressure_sum(&Matrix2::zeros(), &g), g);
+    }
+
+    #[test]
+    fn drag_acceleration_is_the_darcy_term() {
+        // (phi mu / rho) K^-1 u: phi 0.5, mu 0.1 Pa s, rho 1000, K = 1e-7 m^2, u = 0.1 m/s
+        let kinv = Matrix2::identity() * 1.0e7;
+        let a = drag_acceleration(0.5, &kinv, 0.1, 1000.0, &Vector2::new(0.1, 0.0));
+        assert!((a[0] - 50.0).abs() < 1e-12 && a[1] == 0.0, "{a:?}");
+        // rho times it is the Darcy gradient mu u_superficial / K = 5e4 Pa/m
+        assert!((1000.0 * a[0] - 0.1 * 0.05 / 1.0e-7).abs() < 1e-6);
+        assert_eq!(
+            drag_acceleration(0.5, &kinv, 0.1, 0.0, &Vector2::new(0.1, 0.0)),
+            Vector2::zeros()
+        );
+    }
+
     #[test]
     fn principal_tensor_and_validation() {
         let p =

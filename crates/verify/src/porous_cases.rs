@@ -981,13 +981,16 @@ const PROBE_WINDOW: f64 = 0.04;
 
 /// The strips' decks set `solver.pressure_gradient_correction` (README, "The strips'
 /// inlet-pressure offset").
-const STRIP_PRESSURE_CORRECTION: bool = false;
+const STRIP_PRESSURE_CORRECTION: bool = true;
 
 /// Time over which [`StripRun::profile`]'s pressures are averaged (s).
 const PROFILE_WINDOW: f64 = 0.04;
 
 /// Result of one deck-built strip fill ([`gate_strip_run`]).
 struct StripRun {
+    #[cfg_attr(not(test), allow(dead_code))] // printed by the `strip_profiles` study
+    /// Mass and volume balance at the last sample (text).
+    balance: String,
     front_error: f64,
     pressure_error: f64,
     front: f64,
@@ -1133,6 +1136,7 @@ segment = [[{length}, 0.0], [{length}, {width}]]
     let mut steps = 0usize;
     let samples = 10;
     let mut sample_rows = Vec::new();
+    let mut balance = String::new();
     let mut profile = Vec::new();
     let mut series = Vec::new();
     let bins = (length / dp).round() as usize;
@@ -1204,6 +1208,35 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         worst_p = worst_p.max((p_in - p_ref).abs() / p_ref);
         sample_rows.push([sim.time(), p_in, p_ref, front, front_ref]);
         if s == 9 {
+            let (mut mass, mut v_channel, mut v_preform, mut m_channel, mut outside) =
+                (0.0, 0.0, 0.0, 0.0, 0usize);
+            for i in 0..p.len() {
+                if p.kind[i] != ParticleKind::Fluid {
+                    continue;
+                }
+                let x = p.position[i];
+                mass += p.mass[i];
+                if x[0] < 0.0 || x[1] < 0.0 || x[1] > width {
+                    outside += 1;
+                }
+                if x[0] < channel {
+                    v_channel += p.mass[i] / p.density[i];
+                    m_channel += p.mass[i];
+                } else {
+                    v_preform += p.mass[i] / p.density[i];
+                }
+            }
+            let d = sim.diagnostics();
+            balance = format!(
+                "fluid mass {mass:.6e} vs rho0 Q t {:.6e} ({:+.3} %); injected {} particles, mass {:.6e}; bulk volume / width: channel {:.5} m (mass / (rho0 width) {:.5} m), preform {:.5} m; fluid outside the cavity {outside}",
+                RHO * q * sim.time(),
+                100.0 * (mass / (RHO * q * sim.time()) - 1.0),
+                d.injected_particles,
+                d.injected_mass,
+                v_channel / width,
+                m_channel / (RHO * width),
+                v_preform / width,
+            );
             let mut acc = vec![[0.0f64; 6]; bins];
             for i in 0..p.len() {
                 let x = p.position[i][0];
@@ -1261,6 +1294,7 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         profile,
         series,
         window,
+        balance,
     })
 }
 
@@ -1377,6 +1411,7 @@ mod tests {
             }
             let r = super::gate_strip_run(1.0e-3, h_factor, channel, 0.03, variation).unwrap();
             println!("density_variation {variation}, h_factor {h_factor}");
+            println!("  {}", r.balance);
             println!(
                 "{name}: front {:.3} %, p_in {:.3} %",
                 100.0 * r.front_error,

@@ -28,7 +28,7 @@ fn run_case(name: &str) {
 
 /// Cases that fail their tolerance today. They stay in `resinflow validate` (which prints FAIL and
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
-const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/gate_strip"];
+const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
 
 /// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance). With the
 /// core face receiving the pore pressure (`FaceLoad::PorePressure`) and the 2 ms filter, at
@@ -43,17 +43,19 @@ fn sandwich_inlet_pressure() {
     run_case("sandwich/inlet_pressure");
 }
 
-/// Gate on a phi = 0.5 strip, SPH vs the 1D Darcy solution (5 % tolerance). Since the mould
-/// walls carry the preform (session 5: no 4.2 porosity band along the walls, whose lower drag in
-/// the first particle row had lowered the pressure) the inlet pressure, averaged over whole
-/// gate-layer periods (40 ms), reads +5.36 / +4.52 / +3.99 / +3.42 / +2.92 % over 0.5-0.9 of
-/// the fill (front 1.2 %): a near-constant offset of about 35-40 Pa (the leading particles'
-/// residual compression and the bump next to the gate), the max at the first sample. See the
-/// README section "The open channel's inlet pressure".
+/// Open resin channel (phi = 1, 10 mm) in front of a phi = 0.5 strip, SPH vs Darcy + the
+/// channel's Poiseuille drop (5 % tolerance). Since the strips' decks set
+/// `solver.pressure_gradient_correction` (session 6: eq 14's lattice moment M_xx = 0.974 no
+/// longer makes the preform's gradient 2.7 % too steep) the inlet pressure, averaged over whole
+/// gate-layer periods (40 ms), reads -5.83 / -4.96 / -6.53 / -4.55 / -3.42 % over 0.5-0.9 of the
+/// fill (front 3.48 %): the resin volume is 3.3 % short past the open -> porous passage (about
+/// 1.4 % is compression) and the channel sits 55 Pa below the preform's line; the 2.7 % excess
+/// had been making up for it (4.02 % before). See the README section "The strips' inlet-pressure
+/// offset".
 #[test]
-#[ignore = "known failure: gate-strip inlet pressure +5.4 % (5 %) at 0.5 of the fill, a ~40 Pa offset, since the walls carry the preform"]
-fn porous_gate_strip() {
-    run_case("porous/gate_strip");
+#[ignore = "known failure: open-channel inlet pressure -6.5 % (5 %), the resin volume 3.3 % short past the open -> porous passage, no longer hidden by the preform's 2.7 % gradient excess"]
+fn porous_open_channel() {
+    run_case("porous/open_channel");
 }
 
 macro_rules! quick_cases {
@@ -97,7 +99,7 @@ quick_cases! {
     porous_anisotropic_radial => "porous/anisotropic_radial",
     porous_transition => "porous/transition",
     porous_compressibility => "porous/compressibility",
-    porous_open_channel => "porous/open_channel",
+    porous_gate_strip => "porous/gate_strip",
     darcy_rect_const_pressure => "darcy/rect_const_pressure",
     darcy_rect_const_flow => "darcy/rect_const_flow",
     darcy_radial_const_pressure => "darcy/radial_const_pressure",
