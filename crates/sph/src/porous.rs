@@ -197,7 +197,7 @@ pub(crate) fn corrected_pressure_sum<const D: usize>(
     };
     let lambda = (0..D).map(|i| m[(i, i)]).fold(f64::INFINITY, f64::min);
     let s = ((lambda - none) / (full - none)).clamp(0.0, 1.0);
-    if !(s > 0.0) {
+    if s.is_nan() || s <= 0.0 {
         return *g;
     }
     let b = SMatrix::<f64, D, D>::identity() + (correction - SMatrix::<f64, D, D>::identity()) * s;
