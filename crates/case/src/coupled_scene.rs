@@ -31,6 +31,17 @@ pub struct ContactSpec {
     pub face_load: coupled::FaceLoad,
 }
 
+/// Boundary particles carried by solid faces (`solid.contact.boundary_particles`).
+#[derive(Debug, Clone)]
+pub struct BoundaryParticlesSpec {
+    /// The faces (outer faces of the named node set).
+    pub faces: Vec<Face>,
+    /// Rows behind the faces.
+    pub layers: usize,
+    /// Spacing (the particle spacing), m.
+    pub spacing: f64,
+}
+
 /// A unilateral rigid stop on some nodes: along `component`, displacements may only have the
 /// sign of `direction` (+1 or -1).
 #[derive(Debug, Clone, PartialEq)]
@@ -73,6 +84,9 @@ pub struct CoupledScene {
     /// Outer faces of the solid: the contact surface.
     pub contact_faces: Vec<Face>,
     pub contact: ContactSpec,
+    /// Boundary particles on solid faces (`None`: the fluid feels the solid through the
+    /// penalty contact only).
+    pub boundary_particles: Option<BoundaryParticlesSpec>,
     pub supports: Vec<SupportSpec>,
     pub gaps: Vec<GapSpec>,
     /// The 1D semi-analytic model of the case (paper 5.3), or why the deck has none.
@@ -284,8 +298,53 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
     // Contact.
     let c = &s.contact;
     let ckey = format!("{key}.contact");
+    let h0 = sph
+        .particles
+        .smoothing_length
+        .first()
+        .copied()
+        .unwrap_or(sph.dp);
+    let boundary_particles = match &c.boundary_particles {
+        None => None,
+        Some(b) => {
+            let bkey = format!("{ckey}.boundary_particles");
+            let faces = mesh
+                .outer_faces_on_node_set(&b.face)
+                .map_err(|e| d.invalid(&format!("{bkey}.face"), e.to_string()))?;
+            if faces.is_empty() {
+                return Err(d.invalid(
+                    &format!("{bkey}.face"),
+                    format!(
+                        "expected a node set with outer faces, found none on {:?}",
+                        b.face
+                    ),
+                ));
+            }
+            let layers = b
+                .layers
+                .unwrap_or_else(|| ((2.0 * h0 / sph.dp).ceil() as usize).max(3));
+            if layers == 0 {
+                return Err(d.invalid(
+                    &format!("{bkey}.layers"),
+                    "expected at least 1 row, found 0".to_string(),
+                ));
+            }
+            Some(BoundaryParticlesSpec {
+                faces,
+                layers,
+                spacing: sph.dp,
+            })
+        }
+    };
+    // with boundary particles the walls hold the first row dp/2 from the face: the contact
+    // only guards against penetration
+    let default_thickness = if boundary_particles.is_some() {
+        0.25 * sph.dp
+    } else {
+        0.5 * sph.dp
+    };
     let contact = ContactSpec {
-        thickness: c.thickness.unwrap_or(0.5 * sph.dp),
+        thickness: c.thickness.unwrap_or(default_thickness),
         stiffness: c.stiffness,
         steps_per_period: c.steps_per_period.unwrap_or(10.0),
         damping_ratio: c.damping_ratio.unwrap_or(0.0),
@@ -434,6 +493,7 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
         fem_model: model,
         contact_faces,
         contact,
+        boundary_particles,
         supports,
         gaps,
         model: model_1d,
@@ -728,7 +788,29 @@ impl CoupledScene {
             face_load: self.contact.face_load,
             ..settings
         };
-        let particles = std::mem::replace(&mut self.sph.particles, sph::Particles::new());
+        let mut particles = std::mem::replace(&mut self.sph.particles, sph::Particles::new());
+        let face_particles = match &self.boundary_particles {
+            Some(b) => {
+                let h = particles
+                    .smoothing_length
+                    .first()
+                    .copied()
+                    .unwrap_or(b.spacing);
+                Some(
+                    coupled::FaceParticles::seed(
+                        &b.faces,
+                        self.fem_model.mesh.nodes(),
+                        b.spacing,
+                        b.layers,
+                        self.sph.config.eos.rho0,
+                        h,
+                        &mut particles,
+                    )
+                    .map_err(|e| e.to_string())?,
+                )
+            }
+            None => None,
+        };
         let sph =
             sph::Simulation::new(particles, self.sph.config.clone()).map_err(|e| e.to_string())?;
         let fem_dt = fem::FeSolver::new(self.fem_model.clone())
@@ -751,6 +833,9 @@ impl CoupledScene {
         let mut sim =
             coupled::CoupledSimulation::new(sph, self.fem_model.clone(), penalty, settings)
                 .map_err(|e| e.to_string())?;
+        if let Some(fp) = face_particles {
+            sim.set_face_particles(fp).map_err(|e| e.to_string())?;
+        }
         for g in &self.gaps {
             sim.add_gap_medium(g.binding())
                 .map_err(|e| format!("preform {}: {e}", g.preform))?;

@@ -131,6 +131,19 @@ pub struct SolidContactSection {
     /// the contact force divided by the particle's porosity) or `"fluid_phase"` (the contact
     /// force itself, `phi p`).
     pub face_load: Option<FaceLoadSection>,
+    /// Boundary particles carried by the faces of a node set (`{ face = "ymin", layers = 3 }`):
+    /// the fluid sees those faces as SPH walls and they receive the extrapolated wall pressure.
+    pub boundary_particles: Option<BoundaryParticlesSection>,
+}
+
+/// `contact.boundary_particles`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundaryParticlesSection {
+    /// Node set whose outer faces carry the particles.
+    pub face: String,
+    /// Rows behind the face (default: those of the mould walls, max(3, ceil(2h / dp))).
+    pub layers: Option<usize>,
 }
 
 /// `contact.face_load`.

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use sph::{Execution, ParticleKind, PorousMedium, Simulation};
 
 use crate::error::{CoupledError, Side};
+use crate::face_particles::FaceParticles;
 use crate::gap::{GapBinding, GapPorousMedium};
 
 /// Which particles are contact slaves (wall particles never are).
@@ -154,6 +155,8 @@ pub struct CoupledSimulation<const D: usize> {
     slave_mass: Vec<f64>,
     /// Face load factor of each slave, `1 / phi` ([`FaceLoad::PorePressure`]).
     slave_load: Vec<f64>,
+    /// Boundary particles carried by FE faces (see [`crate::face_particles`]).
+    face_particles: Option<FaceParticles<D>>,
 }
 
 impl<const D: usize> CoupledSimulation<D> {
@@ -198,7 +201,41 @@ impl<const D: usize> CoupledSimulation<D> {
             slave_velocity: Vec::new(),
             slave_mass: Vec::new(),
             slave_load: Vec::new(),
+            face_particles: None,
         })
+    }
+
+    /// Binds boundary particles carried by FE faces ([`FaceParticles::seed`] appended them to
+    /// the SPH particles before the SPH simulation was built): every step puts them at the
+    /// deformed faces with the face velocity, and the faces receive their extrapolated
+    /// pressure (pore pressure or fluid phase share, as [`CoupledSettings::face_load`]) on
+    /// top of the penalty contact. Fails if the particles are not all among the SPH particles.
+    pub fn set_face_particles(
+        &mut self,
+        face_particles: FaceParticles<D>,
+    ) -> Result<(), CoupledError> {
+        if let Some(&[a, b]) = face_particles
+            .faces
+            .iter()
+            .find(|f| f.iter().any(|&n| n >= self.fem.positions().len()))
+        {
+            return Err(CoupledError::InvalidInput(format!(
+                "boundary particle face [{a}, {b}] refers to nodes beyond the {} of the FE mesh",
+                self.fem.positions().len()
+            )));
+        }
+        face_particles.place(
+            &mut self.sph.particles,
+            self.fem.positions(),
+            self.fem.velocities(),
+        )?;
+        self.face_particles = Some(face_particles);
+        Ok(())
+    }
+
+    /// The boundary particles carried by FE faces, if any.
+    pub fn face_particles(&self) -> Option<&FaceParticles<D>> {
+        self.face_particles.as_ref()
     }
 
     /// Adds a gap-dependent porous medium (sampled now on the current FE positions and then at
@@ -372,6 +409,15 @@ impl<const D: usize> CoupledSimulation<D> {
     /// Advances one coupled step (see the crate docs for the order). On error both sides keep
     /// the state they had before the step and the error says which side failed and why.
     pub fn step(&mut self) -> Result<CoupledStepInfo, CoupledError> {
+        // 0. boundary particles of the FE faces at the face positions and velocities of t^n
+        if let Some(fp) = &self.face_particles {
+            fp.place(
+                &mut self.sph.particles,
+                self.fem.positions(),
+                self.fem.velocities(),
+            )
+            .map_err(|e| self.unstable(Side::Contact, e.to_string()))?;
+        }
         // 1. gap media from the FE positions at t^n, porous fields at the particles
         let t0 = Instant::now();
         match &self.gap {
@@ -415,7 +461,7 @@ impl<const D: usize> CoupledSimulation<D> {
                 }
             }
         }
-        let contact = self
+        let mut contact = self
             .contact
             .compute_with_face_load(
                 &self.slave_position,
@@ -437,6 +483,15 @@ impl<const D: usize> CoupledSimulation<D> {
                         .map(|b| a.min(b))
                 })
                 .map_err(|e| self.unstable(Side::Contact, e.to_string()))?;
+        // the faces' boundary particles: their pressure of the last wall pass on the faces
+        if let Some(fp) = &self.face_particles {
+            fp.add_face_load(
+                &self.sph.particles,
+                self.fem.positions(),
+                self.settings.face_load == FaceLoad::PorePressure,
+                &mut contact.node_forces,
+            );
+        }
         let seconds_contact = t0.elapsed().as_secs_f64();
         // 3. the single time step
         let dt_sph = self.sph.stable_time_step();

@@ -82,11 +82,13 @@
 
 mod driver;
 mod error;
+pub mod face_particles;
 pub mod gap;
 pub mod restart;
 
 pub use driver::{CoupledSettings, CoupledSimulation, CoupledStepInfo, FaceLoad, SlaveParticles};
 pub use error::{CoupledError, Side};
+pub use face_particles::{FaceParticles, FaceSite};
 pub use gap::{
     Anisotropy, GapBinding, GapLaw, GapPorousMedium, GapRegion, MouldWall, PermeabilityLaw,
     MIN_POROSITY,

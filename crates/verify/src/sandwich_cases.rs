@@ -391,12 +391,18 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
 }
 
 fn inlet_pressure(quick: bool) -> Vec<Row> {
+    inlet_pressure_with(quick, &[])
+}
+
+/// The `sandwich/inlet_pressure` rows with deck overrides `extra` on top (diagnostics).
+fn inlet_pressure_with(quick: bool, extra: &[String]) -> Vec<Row> {
     const CASE: &str = "sandwich/inlet_pressure";
-    let overrides: Vec<String> = if quick {
+    let mut overrides: Vec<String> = if quick {
         vec!["solver.dp=5e-4".into()]
     } else {
         Vec::new()
     };
+    overrides.extend_from_slice(extra);
     let scene = match deck_model(&overrides) {
         Ok(s) => s,
         Err(e) => return failed(CASE, "scene of the deck", &e),
@@ -655,7 +661,11 @@ mod diagnose_quick_row {
     #[test]
     #[ignore]
     fn sandwich_full_rows() {
-        for r in super::inlet_pressure(false) {
+        let set: Vec<String> = std::env::var("SANDWICH_SET")
+            .ok()
+            .map(|v| v.split(',').map(String::from).collect())
+            .unwrap_or_default();
+        for r in super::inlet_pressure_with(false, &set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note
@@ -667,7 +677,11 @@ mod diagnose_quick_row {
     #[test]
     #[ignore]
     fn sandwich_quick_rows() {
-        for r in super::inlet_pressure(true) {
+        let set: Vec<String> = std::env::var("SANDWICH_SET")
+            .ok()
+            .map(|v| v.split(',').map(String::from).collect())
+            .unwrap_or_default();
+        for r in super::inlet_pressure_with(true, &set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note
@@ -924,5 +938,233 @@ mod diagnose_rows {
                 next += 1;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod diagnose_rigid {
+    //! Rigid-phase structure of the skin (ignored): the particles' volume across the skin, the
+    //! flux through it, the pressure gradient along it and per row. `SANDWICH_DP` (m),
+    //! `SANDWICH_END` (s, default 0.016), `SANDWICH_SET` (deck overrides, comma separated).
+
+    /// Accumulated over samples, fluid particles with x in [x0, x1].
+    #[derive(Default)]
+    pub struct Profile {
+        pub samples: f64,
+        /// volume m/eta per y bin of dp/4 from y = -dp.
+        pub vol: Vec<f64>,
+        /// per row of dp from y = 0: p sum, count
+        pub rows: Vec<[f64; 2]>,
+        /// sum V phi u_x
+        pub flux: f64,
+        /// sums for the linear fit p(x): n, x, p, xx, xp
+        pub fit: [f64; 5],
+        pub y_max: f64,
+        pub y_min: f64,
+        pub eta_over_rho0: f64,
+        pub n: f64,
+    }
+
+    impl Profile {
+        pub fn add(&mut self, p: &sph::Particles<2>, x0: f64, x1: f64, dp: f64) {
+            let nb = ((3.5e-3 / dp) * 4.0) as usize;
+            if self.vol.is_empty() {
+                self.vol = vec![0.0; nb];
+                self.rows = vec![[0.0; 2]; (2.5e-3 / dp) as usize + 2];
+                self.y_max = f64::NEG_INFINITY;
+                self.y_min = f64::INFINITY;
+            }
+            self.samples += 1.0;
+            for i in 0..p.len() {
+                let x = p.position[i];
+                if p.kind[i] != sph::ParticleKind::Fluid || !(x0..x1).contains(&x[0]) {
+                    continue;
+                }
+                let v = p.mass[i] / p.density[i];
+                let b = (((x[1] + dp) / (0.25 * dp)).floor().max(0.0) as usize).min(nb - 1);
+                self.vol[b] += v;
+                let r = ((x[1] / dp).floor().max(0.0) as usize).min(self.rows.len() - 1);
+                self.rows[r][0] += p.pressure[i];
+                self.rows[r][1] += 1.0;
+                self.flux += v * p.porosity[i] * p.velocity[i][0];
+                let pr = p.pressure[i];
+                self.fit[0] += 1.0;
+                self.fit[1] += x[0];
+                self.fit[2] += pr;
+                self.fit[3] += x[0] * x[0];
+                self.fit[4] += x[0] * pr;
+                self.y_max = self.y_max.max(x[1]);
+                self.y_min = self.y_min.min(x[1]);
+                self.eta_over_rho0 += p.density[i] / p.porosity[i] / 1000.0;
+                self.n += 1.0;
+            }
+        }
+
+        pub fn print(&self, x0: f64, x1: f64, dp: f64, (mu, q, k0, t0): (f64, f64, f64, f64)) {
+            let len = x1 - x0;
+            let k = self.samples.max(1.0);
+            let t_eff: f64 = self.vol.iter().sum::<f64>() / k / len;
+            let flux = self.flux / k / len;
+            let [n, sx, sp, sxx, sxp] = self.fit;
+            let slope = (n * sxp - sx * sp) / (n * sxx - sx * sx);
+            let model = mu * q / (k0 * t0);
+            eprintln!(
+                "x in [{:.1}, {:.1}] mm, {k} samples: volume thickness t_eff {:.4} mm (skin {:.4} mm, ratio {:.4}); flux {:.4e} m^2/s (Q {q:.1e}, ratio {:.4}); dp/dx {:.4e} Pa/m (closed form {model:.4e}, ratio {:.4}); mu flux / (K0 t_eff) / closed form {:.4}; y range [{:.4}, {:.4}] mm; mean rho/rho0 {:.5}",
+                1e3 * x0,
+                1e3 * x1,
+                1e3 * t_eff,
+                1e3 * t0,
+                t_eff / t0,
+                flux,
+                flux / q,
+                -slope,
+                -slope / model,
+                mu * flux / (k0 * t_eff) / model,
+                1e3 * self.y_min,
+                1e3 * self.y_max,
+                self.eta_over_rho0 / self.n.max(1.0),
+            );
+            eprintln!("  y bins (dp/4): y_mm  volume fraction of the bin (1 = full)");
+            for (b, v) in self.vol.iter().enumerate() {
+                if *v > 0.0 {
+                    let y = -dp + (b as f64 + 0.5) * 0.25 * dp;
+                    eprintln!("  {:7.4} {:.3}", 1e3 * y, v / k / len / (0.25 * dp));
+                }
+            }
+            for (r, e) in self.rows.iter().enumerate() {
+                if e[1] > 0.0 {
+                    eprintln!(
+                        "  row {r} (y {:.2}-{:.2} mm): p {:.0} Pa, n/sample {:.1}",
+                        1e3 * r as f64 * dp,
+                        1e3 * (r + 1) as f64 * dp,
+                        e[0] / e[1],
+                        e[1] / k
+                    );
+                }
+            }
+        }
+    }
+
+    fn env(name: &str, default: f64) -> f64 {
+        std::env::var(name)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    }
+
+    fn sets(dp: f64) -> Vec<String> {
+        let mut set = vec![format!("solver.dp={dp}")];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        set
+    }
+
+    #[test]
+    #[ignore]
+    fn sandwich_rigid_phase_structure() {
+        let dp = env("SANDWICH_DP", 5e-4);
+        let end = env("SANDWICH_END", 0.016);
+        let mut scene = super::deck_model(&sets(dp)).unwrap();
+        eprintln!(
+            "contact thickness {:.3e} m ({:.3} dp), stiffness {:?}, steps/period {}",
+            scene.contact.thickness,
+            scene.contact.thickness / dp,
+            scene.contact.stiffness,
+            scene.contact.steps_per_period
+        );
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = scene.simulation().unwrap();
+        let mut contact = run.sim.contact().clone();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = Profile::default();
+        let (mut pen_sum, mut pen_max, mut pairs, mut face_y, mut nf, mut load): (
+            f64,
+            f64,
+            f64,
+            f64,
+            f64,
+            f64,
+        ) = (0.0, 0.0f64, 0.0, 0.0, 0.0, 0.0);
+        let mut steps = 0u64;
+        while run.sim.time() < end {
+            run.step().unwrap();
+            steps += 1;
+            if run.sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                let p = &run.sim.sph().particles;
+                prof.add(p, x0, x1, dp);
+                let fem = run.sim.fem();
+                let (mut xs, mut vs, mut ms) = (vec![], vec![], vec![]);
+                for i in 0..p.len() {
+                    if p.kind[i] == sph::ParticleKind::Fluid {
+                        xs.push(p.position[i]);
+                        vs.push(p.velocity[i]);
+                        ms.push(p.mass[i]);
+                    }
+                }
+                let c = contact
+                    .compute(&xs, &vs, &ms, fem.positions(), fem.velocities())
+                    .unwrap();
+                for pr in &c.pairs {
+                    if (x0..x1).contains(&xs[pr.particle][0]) {
+                        pen_sum += pr.penetration;
+                        pen_max = pen_max.max(pr.penetration);
+                        pairs += 1.0;
+                        load += pr.force[1];
+                    }
+                }
+                for &n in &face {
+                    if (x0..x1).contains(&fem.positions()[n][0]) {
+                        face_y += fem.positions()[n][1];
+                        nf += 1.0;
+                    }
+                }
+            }
+        }
+        let k = prof.samples;
+        eprintln!(
+            "dp {dp} m, t = {end} s: contact pairs in the band per sample {:.1}, mean penetration {:.3e} m ({:.4} dp), max {:.3e} m; face y {:.5} mm; contact load on the fluid / length {:.0} Pa (phi p)",
+            pairs / k,
+            pen_sum / pairs.max(1.0),
+            pen_sum / pairs.max(1.0) / dp,
+            pen_max,
+            1e3 * face_y / nf.max(1.0),
+            -load / k / (x1 - x0)
+        );
+        prof.print(x0, x1, dp, (0.1, 1e-3, 2.5e-8, 2e-3));
+    }
+
+    #[test]
+    #[ignore]
+    fn walls_rigid_phase_structure() {
+        let dp = env("SANDWICH_DP", 5e-4);
+        let end = env("SANDWICH_END", 0.016);
+        let start = super::DECK.find("[[solid]]").unwrap();
+        let stop = super::DECK.find("[[inlet]]").unwrap();
+        let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
+            .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
+            .replace(
+                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                "",
+            );
+        let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &sets(dp)).unwrap();
+        let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap()
+        {
+            case::Scene::Sph2(s) => s,
+            _ => panic!("expected a 2D SPH scene"),
+        };
+        let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = Profile::default();
+        let mut steps = 0u64;
+        while sim.time() < end {
+            sim.step().unwrap();
+            steps += 1;
+            if sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                prof.add(&sim.particles, x0, x1, dp);
+            }
+        }
+        eprintln!("between two Adami walls, dp {dp} m, t = {end} s");
+        prof.print(x0, x1, dp, (0.1, 1e-3, 2.5e-8, 2e-3));
     }
 }

@@ -1,0 +1,331 @@
+//! Boundary particles carried by FE faces: the fluid sees a deforming solid face as an SPH wall
+//! (Adami, Hu & Adams 2012, as the mould walls), and the face receives the extrapolated wall
+//! pressure.
+//!
+//! Without them the fluid feels a solid face through the penalty contact only (paper 3.5): the
+//! particles next to the face have a truncated kernel support, their continuity density and EOS
+//! pressure read low and they crowd into a dense row along the face (measured on the sandwich
+//! skin, paper 5.3: 1.6 particles per spacing along the face against 1 on the mould side, 13 %
+//! more resin volume per skin length than the 2 mm skin holds, the probe pressure 15-24 % low).
+//!
+//! Layout (2D): every face segment carries `n = max(1, round(L / dp))` sites at natural
+//! coordinates `s = (k + 1/2) / n` along it, each with `layers` particles at depths
+//! `(l + 1/2) dp` behind the face along its inward normal, the lattice of the mould walls (the
+//! wall surface dp/2 in front of the first row). [`FaceParticles::place`] puts them at the
+//! deformed face position and gives them the face velocity (the no-slip and the continuity
+//! terms see the moving wall); the SPH wall pass then extrapolates their pressure from the
+//! fluid (Adami eq 27, with the wall acceleration neglected: the faces move at um/s-mm/s).
+//!
+//! Face load: the first layer's extrapolated pressure `p_w`, taken as the pressure on the face
+//! segment the site represents (length `L / n`): the face nodes receive
+//! `F_a = -N_a(s) p_w (L / n) n_out` (`N_a` the linear shape functions, `n_out` the outward unit
+//! normal), the pore pressure on the face ([`crate::FaceLoad::PorePressure`]: total stress =
+//! effective stress + pore pressure, the fibre bed carries `(1 - phi) p` to the face) or `phi_w
+//! p_w` for [`crate::FaceLoad::FluidPhase`].
+
+use nalgebra::SVector;
+use sph::{ParticleKind, Particles};
+
+use crate::CoupledError;
+
+/// One boundary particle bound to a face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceSite {
+    /// Stable SPH particle id (`sph::Particles::id`).
+    pub id: u32,
+    /// Index into [`FaceParticles::faces`].
+    pub face: usize,
+    /// Natural coordinate along the face in (0, 1) (0 at the first node).
+    pub s: f64,
+    /// Depth behind the face along the inward normal, m.
+    pub depth: f64,
+    /// Layer index (0: the row next to the face, which carries the face load).
+    pub layer: usize,
+    /// Sites on this face (the load of one site covers `L / sites_on_face` of it).
+    pub sites_on_face: usize,
+}
+
+/// Boundary particles of a set of FE faces (see the module docs). Plain data: built once with
+/// [`FaceParticles::seed`], then placed and read every coupled step.
+#[derive(Debug, Clone)]
+pub struct FaceParticles<const D: usize> {
+    /// Face node pairs (2D: `[n0, n1]`, ordered so that the outward normal is the tangent
+    /// turned clockwise, as `fem::Face`).
+    pub faces: Vec<[usize; 2]>,
+    pub sites: Vec<FaceSite>,
+    /// Site index of every particle id (`usize::MAX`: not a face particle).
+    site_of_id: Vec<usize>,
+}
+
+/// Outward unit normal of a 2D segment from `a` to `b` (tangent turned clockwise).
+fn outward_normal<const D: usize>(a: &SVector<f64, D>, b: &SVector<f64, D>) -> SVector<f64, D> {
+    let t = b - a;
+    let mut n = SVector::<f64, D>::zeros();
+    n[0] = t[1];
+    n[1] = -t[0];
+    let len = n.norm();
+    if len > 0.0 {
+        n / len
+    } else {
+        n
+    }
+}
+
+impl<const D: usize> FaceParticles<D> {
+    /// Seeds `layers` rows of wall particles behind `faces` (at the positions `node_positions`,
+    /// m) with spacing `dp` (m), density `density` (kg/m^3; mass `density dp^D`) and smoothing
+    /// length `smoothing_length` (m), appended to `particles`. 2D only (segment faces): a 3D
+    /// face fails with an error saying so.
+    pub fn seed(
+        faces: &[fem::Face],
+        node_positions: &[SVector<f64, D>],
+        dp: f64,
+        layers: usize,
+        density: f64,
+        smoothing_length: f64,
+        particles: &mut Particles<D>,
+    ) -> Result<Self, CoupledError> {
+        let bad = |m: String| Err(CoupledError::InvalidInput(m));
+        if D != 2 {
+            return bad(format!(
+                "boundary particles on FE faces are implemented in 2D only (the deck is {D}D)"
+            ));
+        }
+        if !(dp > 0.0 && dp.is_finite()) {
+            return bad(format!(
+                "boundary particle spacing must be finite and > 0, found {dp} m"
+            ));
+        }
+        if layers == 0 {
+            return bad("boundary particles need at least one layer, found 0".into());
+        }
+        if !(density > 0.0 && density.is_finite() && smoothing_length > 0.0) {
+            return bad(format!(
+                "boundary particles need a density > 0 and a smoothing length > 0, found {density} kg/m^3 and {smoothing_length} m"
+            ));
+        }
+        let mut out = FaceParticles {
+            faces: Vec::with_capacity(faces.len()),
+            sites: Vec::new(),
+            site_of_id: Vec::new(),
+        };
+        for (fi, f) in faces.iter().enumerate() {
+            let nodes = f.nodes();
+            if nodes.len() != 2 || nodes.iter().any(|&n| n >= node_positions.len()) {
+                return bad(format!(
+                    "face {fi}: expected a segment of 2 nodes of a mesh of {} nodes, found nodes {nodes:?}",
+                    node_positions.len()
+                ));
+            }
+            let (a, b) = (node_positions[nodes[0]], node_positions[nodes[1]]);
+            let len = (b - a).norm();
+            if !(len > 0.0) {
+                return bad(format!("face {fi} has zero length"));
+            }
+            let n = ((len / dp).round() as usize).max(1);
+            let normal = outward_normal(&a, &b);
+            out.faces.push([nodes[0], nodes[1]]);
+            for k in 0..n {
+                let s = (k as f64 + 0.5) / n as f64;
+                for layer in 0..layers {
+                    let depth = (layer as f64 + 0.5) * dp;
+                    let x = a + (b - a) * s - normal * depth;
+                    let index = particles.push(
+                        ParticleKind::Wall,
+                        x,
+                        SVector::zeros(),
+                        density,
+                        density * dp.powi(D as i32),
+                        smoothing_length,
+                    );
+                    out.sites.push(FaceSite {
+                        id: particles.id[index],
+                        face: fi,
+                        s,
+                        depth,
+                        layer,
+                        sites_on_face: n,
+                    });
+                }
+            }
+        }
+        out.index_ids();
+        Ok(out)
+    }
+
+    fn index_ids(&mut self) {
+        let max = self
+            .sites
+            .iter()
+            .map(|s| s.id as usize + 1)
+            .max()
+            .unwrap_or(0);
+        self.site_of_id = vec![usize::MAX; max];
+        for (k, s) in self.sites.iter().enumerate() {
+            self.site_of_id[s.id as usize] = k;
+        }
+    }
+
+    /// Number of boundary particles.
+    pub fn len(&self) -> usize {
+        self.sites.len()
+    }
+
+    /// True without boundary particles.
+    pub fn is_empty(&self) -> bool {
+        self.sites.is_empty()
+    }
+
+    /// Site of particle `i` of `particles`, if it is one of these boundary particles.
+    fn site(&self, particles: &Particles<D>, i: usize) -> Option<&FaceSite> {
+        if particles.kind[i] != ParticleKind::Wall {
+            return None;
+        }
+        let k = *self.site_of_id.get(particles.id[i] as usize)?;
+        self.sites.get(k)
+    }
+
+    /// Puts every boundary particle at its site on the deformed faces (`node_positions`, m) with
+    /// the face velocity there (`node_velocities`, m/s). Fails if a bound particle is missing
+    /// from `particles` (e.g. a restart built differently).
+    pub fn place(
+        &self,
+        particles: &mut Particles<D>,
+        node_positions: &[SVector<f64, D>],
+        node_velocities: &[SVector<f64, D>],
+    ) -> Result<(), CoupledError> {
+        let mut found = 0usize;
+        for i in 0..particles.len() {
+            let Some(site) = self.site(particles, i).copied() else {
+                continue;
+            };
+            let [n0, n1] = self.faces[site.face];
+            let (a, b) = (node_positions[n0], node_positions[n1]);
+            let normal = outward_normal(&a, &b);
+            particles.position[i] = a + (b - a) * site.s - normal * site.depth;
+            particles.velocity[i] =
+                node_velocities[n0] * (1.0 - site.s) + node_velocities[n1] * site.s;
+            found += 1;
+        }
+        if found != self.sites.len() {
+            return Err(CoupledError::InvalidInput(format!(
+                "expected {} boundary particles on the FE faces among the SPH particles, found {found}",
+                self.sites.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Adds the face load of the first layer (see the module docs) to `node_forces` (N; N/m in
+    /// 2D): `-N_a p_w (L / n) n_out` per site, times the particle's porosity `phi_w` when
+    /// `pore_pressure` is false (the fluid phase's share). `p_w` is the particle's pressure
+    /// (Pa) as the last SPH wall pass extrapolated it. Returns the total force on the faces.
+    pub fn add_face_load(
+        &self,
+        particles: &Particles<D>,
+        node_positions: &[SVector<f64, D>],
+        pore_pressure: bool,
+        node_forces: &mut [SVector<f64, D>],
+    ) -> SVector<f64, D> {
+        let mut total = SVector::<f64, D>::zeros();
+        for i in 0..particles.len() {
+            let Some(site) = self.site(particles, i) else {
+                continue;
+            };
+            if site.layer != 0 {
+                continue;
+            }
+            let [n0, n1] = self.faces[site.face];
+            let (a, b) = (node_positions[n0], node_positions[n1]);
+            let length = (b - a).norm() / site.sites_on_face as f64;
+            let mut p = particles.pressure[i];
+            if !pore_pressure {
+                p *= particles.porosity[i];
+            }
+            let f = -outward_normal(&a, &b) * (p * length);
+            node_forces[n0] += f * (1.0 - site.s);
+            node_forces[n1] += f * site.s;
+            total += f;
+        }
+        total
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    fn block() -> fem::Mesh<2> {
+        fem::Mesh::<2>::block([0.0, 0.0], [2e-3, 1e-3], [2, 1]).unwrap()
+    }
+
+    #[test]
+    fn the_particles_sit_on_the_wall_lattice_behind_the_face_and_follow_it() {
+        let mesh = block();
+        let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
+        let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
+        let mut p = Particles::<2>::new();
+        let dp = 2.5e-4;
+        let fp = FaceParticles::seed(&faces, &x, dp, 3, 1000.0, 1.3 * dp, &mut p).unwrap();
+        // 2 faces of 1 mm: 4 sites each, 3 layers
+        assert_eq!(fp.len(), 24);
+        let ys: Vec<f64> = p.position.iter().map(|v| v[1]).collect();
+        for y in &ys {
+            let depth = 1e-3 - y;
+            let l = (depth / dp - 0.5).round();
+            assert!((depth - (l + 0.5) * dp).abs() < 1e-15, "depth {depth}");
+        }
+        let mut xs: Vec<f64> = p.position.iter().map(|v| v[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup_by(|a, b| (*a - *b).abs() < 1e-15);
+        assert_eq!(xs.len(), 8);
+        assert!((xs[0] - 0.5 * dp).abs() < 1e-15 && (xs[1] - xs[0] - dp).abs() < 1e-15);
+        // move the face up by 1e-5 m with 1e-3 m/s: the particles follow
+        let mut moved = x.clone();
+        let mut v = vec![Vector2::zeros(); x.len()];
+        for &n in mesh.node_set("ymax").unwrap() {
+            moved[n][1] += 1e-5;
+            v[n][1] = 1e-3;
+        }
+        fp.place(&mut p, &moved, &v).unwrap();
+        for (i, y) in ys.iter().enumerate() {
+            assert!((p.position[i][1] - y - 1e-5).abs() < 1e-15);
+            assert!((p.velocity[i][1] - 1e-3).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn a_uniform_wall_pressure_loads_the_face_with_p_times_its_length() {
+        let mesh = block();
+        let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
+        let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
+        let mut p = Particles::<2>::new();
+        let fp = FaceParticles::seed(&faces, &x, 2.5e-4, 2, 1000.0, 3e-4, &mut p).unwrap();
+        for i in 0..p.len() {
+            p.pressure[i] = 5e4;
+            p.porosity[i] = 0.5;
+        }
+        let mut f = vec![Vector2::zeros(); x.len()];
+        let total = fp.add_face_load(&p, &x, true, &mut f);
+        // 2 mm at 50 kPa: 100 N/m downwards (into the block)
+        assert!((total[1] + 100.0).abs() < 1e-9 && total[0].abs() < 1e-12);
+        let sum: Vector2<f64> = f.iter().sum();
+        assert!((sum - total).norm() < 1e-9);
+        // the middle node carries half, the end nodes a quarter each
+        let top = mesh.node_set("ymax").unwrap();
+        let mut loads: Vec<f64> = top.iter().map(|&n| f[n][1]).collect();
+        loads.sort_by(f64::total_cmp);
+        assert!((loads[0] + 50.0).abs() < 1e-9 && (loads[2] + 25.0).abs() < 1e-9);
+        let mut g = vec![Vector2::zeros(); x.len()];
+        let half = fp.add_face_load(&p, &x, false, &mut g);
+        assert!((half[1] + 50.0).abs() < 1e-9);
+        // a particle set without them fails to place
+        let mut other = Particles::<2>::new();
+        assert!(fp
+            .place(&mut other, &x, &vec![Vector2::zeros(); x.len()])
+            .is_err());
+        // 3D is refused
+        assert!(FaceParticles::<2>::seed(&faces, &x, 0.0, 1, 1000.0, 1.0, &mut p).is_err());
+    }
+}
