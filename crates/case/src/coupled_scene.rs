@@ -796,6 +796,26 @@ impl CoupledScene {
                     .first()
                     .copied()
                     .unwrap_or(b.spacing);
+                // the porosity the particles will see: the gap media over the static map
+                let bindings: Vec<_> = self.gaps.iter().map(|g| g.binding()).collect();
+                let medium: Option<std::sync::Arc<dyn sph::PorousMedium<2>>> =
+                    if bindings.is_empty() {
+                        self.sph.config.porous.clone()
+                    } else {
+                        Some(std::sync::Arc::new(
+                            coupled::GapPorousMedium::new(
+                                bindings,
+                                self.sph.config.porous.clone(),
+                                self.fem_model.mesh.nodes(),
+                            )
+                            .map_err(|e| e.to_string())?,
+                        ))
+                    };
+                let porosity = |x: &Vector2<f64>| {
+                    medium.as_ref().map_or(1.0, |m| {
+                        m.properties(x).porosity.clamp(f64::MIN_POSITIVE, 1.0)
+                    })
+                };
                 Some(
                     coupled::FaceParticles::seed(
                         &b.faces,
@@ -804,6 +824,7 @@ impl CoupledScene {
                         b.layers,
                         self.sph.config.eos.rho0,
                         h,
+                        porosity,
                         &mut particles,
                     )
                     .map_err(|e| e.to_string())?,

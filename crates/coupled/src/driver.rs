@@ -224,11 +224,24 @@ impl<const D: usize> CoupledSimulation<D> {
                 self.fem.positions().len()
             )));
         }
+        if self.step != 0 {
+            return Err(CoupledError::InvalidInput(format!(
+                "boundary particles must be bound before the first step (step {})",
+                self.step
+            )));
+        }
         face_particles.place(
             &mut self.sph.particles,
             self.fem.positions(),
             self.fem.velocities(),
         )?;
+        // the particles move with the face: their mass joins the face nodes' (the added mass
+        // of the resin layer; without it the light foam nodes, 20 times lighter than the
+        // resin rows they carry, go unstable in the explicit partitioned step)
+        for (node, mass) in face_particles.node_masses(&self.sph.particles) {
+            self.fem_model.add_nodal_mass(node, mass)?;
+        }
+        self.fem = FeSolver::new(self.fem_model.clone())?;
         self.face_particles = Some(face_particles);
         Ok(())
     }
@@ -488,6 +501,7 @@ impl<const D: usize> CoupledSimulation<D> {
             fp.add_face_load(
                 &self.sph.particles,
                 self.fem.positions(),
+                &self.sph.config.gravity,
                 self.settings.face_load == FaceLoad::PorePressure,
                 &mut contact.node_forces,
             );

@@ -73,9 +73,12 @@ fn outward_normal<const D: usize>(a: &SVector<f64, D>, b: &SVector<f64, D>) -> S
 
 impl<const D: usize> FaceParticles<D> {
     /// Seeds `layers` rows of wall particles behind `faces` (at the positions `node_positions`,
-    /// m) with spacing `dp` (m), density `density` (kg/m^3; mass `density dp^D`) and smoothing
-    /// length `smoothing_length` (m), appended to `particles`. 2D only (segment faces): a 3D
-    /// face fails with an error saying so.
+    /// m) with spacing `dp` (m) and smoothing length `smoothing_length` (m), appended to
+    /// `particles`. As the mould walls of a porous deck they carry the apparent density
+    /// `phi rho0` and mass `phi rho0 dp^D`, `rho0` = `density` (kg/m^3) and `phi` =
+    /// `porosity(x)` at their position (1 in open space). 2D only (segment faces): a 3D face
+    /// fails with an error saying so.
+    #[allow(clippy::too_many_arguments)]
     pub fn seed(
         faces: &[fem::Face],
         node_positions: &[SVector<f64, D>],
@@ -83,6 +86,7 @@ impl<const D: usize> FaceParticles<D> {
         layers: usize,
         density: f64,
         smoothing_length: f64,
+        porosity: impl Fn(&SVector<f64, D>) -> f64,
         particles: &mut Particles<D>,
     ) -> Result<Self, CoupledError> {
         let bad = |m: String| Err(CoupledError::InvalidInput(m));
@@ -130,14 +134,22 @@ impl<const D: usize> FaceParticles<D> {
                 for layer in 0..layers {
                     let depth = (layer as f64 + 0.5) * dp;
                     let x = a + (b - a) * s - normal * depth;
+                    let phi = porosity(&x);
+                    if !(phi > 0.0 && phi <= 1.0) {
+                        return bad(format!(
+                            "boundary particle at {:?} m: porosity {phi}, expected in (0, 1]",
+                            x.as_slice()
+                        ));
+                    }
                     let index = particles.push(
                         ParticleKind::Wall,
                         x,
                         SVector::zeros(),
-                        density,
-                        density * dp.powi(D as i32),
+                        phi * density,
+                        phi * density * dp.powi(D as i32),
                         smoothing_length,
                     );
+                    particles.porosity[index] = phi;
                     out.sites.push(FaceSite {
                         id: particles.id[index],
                         face: fi,
@@ -185,6 +197,21 @@ impl<const D: usize> FaceParticles<D> {
         self.sites.get(k)
     }
 
+    /// The particles' masses lumped onto the face nodes by the shape functions at their sites,
+    /// (node, kg; kg/m in 2D), one entry per node and particle.
+    pub fn node_masses(&self, particles: &Particles<D>) -> Vec<(usize, f64)> {
+        let mut out = Vec::with_capacity(2 * self.sites.len());
+        for i in 0..particles.len() {
+            let Some(site) = self.site(particles, i) else {
+                continue;
+            };
+            let [n0, n1] = self.faces[site.face];
+            out.push((n0, particles.mass[i] * (1.0 - site.s)));
+            out.push((n1, particles.mass[i] * site.s));
+        }
+        out
+    }
+
     /// Puts every boundary particle at its site on the deformed faces (`node_positions`, m) with
     /// the face velocity there (`node_velocities`, m/s). Fails if a bound particle is missing
     /// from `particles` (e.g. a restart built differently).
@@ -217,13 +244,18 @@ impl<const D: usize> FaceParticles<D> {
     }
 
     /// Adds the face load of the first layer (see the module docs) to `node_forces` (N; N/m in
-    /// 2D): `-N_a p_w (L / n) n_out` per site, times the particle's porosity `phi_w` when
-    /// `pore_pressure` is false (the fluid phase's share). `p_w` is the particle's pressure
-    /// (Pa) as the last SPH wall pass extrapolated it. Returns the total force on the faces.
+    /// 2D): `-N_a p_f (L / n) n_out` per site, times the particle's porosity `phi_w` when
+    /// `pore_pressure` is false (the fluid phase's share). `p_f = p_w + rho_w (g . n_out) d`
+    /// is the pressure at the face: `p_w` the particle's pressure (Pa) as the last SPH wall
+    /// pass extrapolated it to the particle's depth `d` behind the face, including the
+    /// hydrostatic term `rho g . r_wf` of Adami eq 27, taken back over `d` (`rho_w` the
+    /// particle's intrinsic density, `g` the gravity, m/s^2). Returns the total force on the
+    /// faces.
     pub fn add_face_load(
         &self,
         particles: &Particles<D>,
         node_positions: &[SVector<f64, D>],
+        gravity: &SVector<f64, D>,
         pore_pressure: bool,
         node_forces: &mut [SVector<f64, D>],
     ) -> SVector<f64, D> {
@@ -238,11 +270,13 @@ impl<const D: usize> FaceParticles<D> {
             let [n0, n1] = self.faces[site.face];
             let (a, b) = (node_positions[n0], node_positions[n1]);
             let length = (b - a).norm() / site.sites_on_face as f64;
-            let mut p = particles.pressure[i];
+            let normal = outward_normal(&a, &b);
+            let rho = particles.density[i] / particles.porosity[i];
+            let mut p = particles.pressure[i] + rho * gravity.dot(&normal) * site.depth;
             if !pore_pressure {
                 p *= particles.porosity[i];
             }
-            let f = -outward_normal(&a, &b) * (p * length);
+            let f = -normal * (p * length);
             node_forces[n0] += f * (1.0 - site.s);
             node_forces[n1] += f * site.s;
             total += f;
@@ -267,7 +301,7 @@ mod tests {
         let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
         let mut p = Particles::<2>::new();
         let dp = 2.5e-4;
-        let fp = FaceParticles::seed(&faces, &x, dp, 3, 1000.0, 1.3 * dp, &mut p).unwrap();
+        let fp = FaceParticles::seed(&faces, &x, dp, 3, 1000.0, 1.3 * dp, |_| 1.0, &mut p).unwrap();
         // 2 faces of 1 mm: 4 sites each, 3 layers
         assert_eq!(fp.len(), 24);
         let ys: Vec<f64> = p.position.iter().map(|v| v[1]).collect();
@@ -301,13 +335,15 @@ mod tests {
         let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
         let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
         let mut p = Particles::<2>::new();
-        let fp = FaceParticles::seed(&faces, &x, 2.5e-4, 2, 1000.0, 3e-4, &mut p).unwrap();
+        let fp = FaceParticles::seed(&faces, &x, 2.5e-4, 2, 1000.0, 3e-4, |_| 0.5, &mut p).unwrap();
+        assert!(p.porosity.iter().all(|&phi| phi == 0.5));
+        assert!(p.density.iter().all(|&eta| eta == 500.0));
         for i in 0..p.len() {
             p.pressure[i] = 5e4;
-            p.porosity[i] = 0.5;
         }
         let mut f = vec![Vector2::zeros(); x.len()];
-        let total = fp.add_face_load(&p, &x, true, &mut f);
+        let g0 = Vector2::zeros();
+        let total = fp.add_face_load(&p, &x, &g0, true, &mut f);
         // 2 mm at 50 kPa: 100 N/m downwards (into the block)
         assert!((total[1] + 100.0).abs() < 1e-9 && total[0].abs() < 1e-12);
         let sum: Vector2<f64> = f.iter().sum();
@@ -318,14 +354,26 @@ mod tests {
         loads.sort_by(f64::total_cmp);
         assert!((loads[0] + 50.0).abs() < 1e-9 && (loads[2] + 25.0).abs() < 1e-9);
         let mut g = vec![Vector2::zeros(); x.len()];
-        let half = fp.add_face_load(&p, &x, false, &mut g);
+        let half = fp.add_face_load(&p, &x, &g0, false, &mut g);
         assert!((half[1] + 50.0).abs() < 1e-9);
+        // under gravity towards the face the first row (dp/2 deep) reads rho g dp/2 more than
+        // the face: 1000 * 10 * 1.25e-4 = 1.25 Pa taken back
+        let down = Vector2::new(0.0, -10.0);
+        let mut g2 = vec![Vector2::zeros(); x.len()];
+        let heavy = fp.add_face_load(&p, &x, &down, true, &mut g2);
+        assert!(
+            (heavy[1] + (5e4 - 1.25) * 2e-3).abs() < 1e-9,
+            "{}",
+            heavy[1]
+        );
         // a particle set without them fails to place
         let mut other = Particles::<2>::new();
         assert!(fp
             .place(&mut other, &x, &vec![Vector2::zeros(); x.len()])
             .is_err());
         // 3D is refused
-        assert!(FaceParticles::<2>::seed(&faces, &x, 0.0, 1, 1000.0, 1.0, &mut p).is_err());
+        assert!(
+            FaceParticles::<2>::seed(&faces, &x, 0.0, 1, 1000.0, 1.0, |_| 1.0, &mut p).is_err()
+        );
     }
 }

@@ -23,6 +23,12 @@ pub enum FemError {
         corner: usize,
         det: f64,
     },
+    #[error("nodal mass {mass} kg on node {node}: expected a finite mass >= 0 on a node below the node count {n_nodes}")]
+    BadNodalMass {
+        node: usize,
+        mass: f64,
+        n_nodes: usize,
+    },
     #[error("node {node} has a non-finite coordinate, expected finite coordinates in m")]
     NonFiniteNode { node: usize },
     #[error("set '{set}' refers to {kind} {index}, expected an index below {count}")]

@@ -184,6 +184,9 @@ pub struct FeModel<const D: usize> {
     pub constraints: Vec<Constraint>,
     pub loads: Vec<NodalLoad<D>>,
     pub controls: SolverControls,
+    /// Extra lumped masses on nodes, (node, kg; kg/m in 2D), added to the elements' lumped
+    /// masses (e.g. the boundary particles a face carries). They do not lower the stable step.
+    pub nodal_masses: Vec<(usize, f64)>,
 }
 
 fn check_component<const D: usize>(what: &'static str, component: usize) -> Result<(), FemError> {
@@ -207,7 +210,22 @@ impl<const D: usize> FeModel<D> {
             constraints: Vec::new(),
             loads: Vec::new(),
             controls: SolverControls::default(),
+            nodal_masses: Vec::new(),
         }
+    }
+
+    /// Adds a lumped mass `mass` (kg; kg/m in 2D) to node `node`. Fails on a node outside the
+    /// mesh or a negative or non-finite mass.
+    pub fn add_nodal_mass(&mut self, node: usize, mass: f64) -> Result<(), FemError> {
+        if node >= self.mesh.n_nodes() || !(mass >= 0.0 && mass.is_finite()) {
+            return Err(FemError::BadNodalMass {
+                node,
+                mass,
+                n_nodes: self.mesh.n_nodes(),
+            });
+        }
+        self.nodal_masses.push((node, mass));
+        Ok(())
     }
 
     /// Assigns `material` to the named element set (validated here and in the solver).

@@ -143,6 +143,7 @@ impl<const D: usize> FeSolver<D> {
             constraints,
             loads,
             controls,
+            nodal_masses,
         } = model;
         controls.validate()?;
         let npe = nodes_per_element::<D>();
@@ -197,6 +198,17 @@ impl<const D: usize> FeSolver<D> {
                 hourglass_stiffness,
                 material,
             });
+        }
+
+        for &(n, m) in &nodal_masses {
+            if n >= n_nodes || !(m >= 0.0 && m.is_finite()) {
+                return Err(FemError::BadNodalMass {
+                    node: n,
+                    mass: m,
+                    n_nodes,
+                });
+            }
+            mass[n] += m;
         }
 
         // stable time step (Flanagan-Belytschko element bound, plus hourglass springs)

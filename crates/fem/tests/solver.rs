@@ -610,3 +610,64 @@ fn support_inputs_are_checked() {
         Err(FemError::BadComponent { .. })
     ));
 }
+
+/// Extra nodal masses (`FeModel::add_nodal_mass`): the one-element column's top nodes carry
+/// `rho V / 2 + M`, so the period of the same exact oscillator grows by
+/// `sqrt((rho V / 2 + M) / (rho V / 2))` (to 1e-4); bad input is refused with the node named.
+#[test]
+fn nodal_masses_join_the_lumped_masses() {
+    let l = 0.1;
+    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1]).unwrap();
+    let mat = steel::<3>();
+    let c = mat.dilatational_wave_speed();
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat).unwrap();
+    for (set, comp) in [
+        ("xmin", 0),
+        ("xmax", 0),
+        ("ymin", 1),
+        ("ymax", 1),
+        ("zmin", 2),
+    ] {
+        model.fix(set, &[comp]).unwrap();
+    }
+    let top = model.mesh.node_set("zmax").unwrap().to_vec();
+    let lumped = 7800.0 * l * l * l / 8.0;
+    for &n in &top {
+        model.add_nodal_mass(n, 3.0 * lumped).unwrap();
+    }
+    assert!(matches!(
+        model.clone().add_nodal_mass(8, 1.0),
+        Err(FemError::BadNodalMass { node: 8, .. })
+    ));
+    assert!(model.clone().add_nodal_mass(0, -1.0).is_err());
+    let mut solver = FeSolver::new(model).unwrap();
+    for &n in &top {
+        assert!((solver.masses()[n] - 4.0 * lumped).abs() < 1e-12 * lumped);
+    }
+    let mut u0 = vec![Vector3::zeros(); solver.mesh().n_nodes()];
+    for &n in &top {
+        u0[n].z = 1e-6;
+    }
+    solver.set_displacements(&u0).unwrap();
+    // omega^2 = 2 c^2 / L^2 with the element's own mass, 4 times the mass here
+    let omega = 2.0_f64.sqrt() * c / l / 2.0;
+    let dt = 0.5 * solver.stable_time_step();
+    let omega_cd = 2.0 / dt * (omega * dt / 2.0).asin();
+    let mut crossings = Vec::new();
+    let mut prev = 1e-6;
+    while crossings.len() < 21 {
+        solver.step(dt).unwrap();
+        let z = solver.displacements()[top[0]].z;
+        if prev > 0.0 && z <= 0.0 || prev < 0.0 && z >= 0.0 {
+            crossings.push(solver.time() - dt * z / (z - prev));
+        }
+        prev = z;
+    }
+    let period = 2.0 * (crossings[20] - crossings[0]) / 20.0;
+    let expected = 2.0 * std::f64::consts::PI / omega_cd;
+    assert!(
+        ((period - expected) / expected).abs() < 1e-4,
+        "period {period:e} vs {expected:e}"
+    );
+}

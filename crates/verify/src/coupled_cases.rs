@@ -81,7 +81,16 @@ struct ColumnResult {
 /// Eq 14 gives the fluid phase only `phi grad p`, so the contact holds the fluid's weight
 /// `M g`; the block must receive the pore pressure `p = rho g H = M g / (phi W)`
 /// ([`coupled::FaceLoad::PorePressure`]: the fibre bed, anchored, transmits the rest).
-fn column_run(quick: bool, porosity: Option<f64>) -> Result<ColumnResult, String> {
+///
+/// With `boundary_particles` the block's top faces carry three rows of wall particles
+/// ([`coupled::FaceParticles`]): the fluid rests on an Adami wall that moves with the face, the
+/// face receives the rows' extrapolated pressure, and the contact (thickness dp / 4) only
+/// guards against penetration.
+fn column_run(
+    quick: bool,
+    porosity: Option<f64>,
+    boundary_particles: bool,
+) -> Result<ColumnResult, String> {
     let n = if quick { 16 } else { 24 };
     let dp = 0.005;
     let width = n as f64 * dp;
@@ -132,13 +141,37 @@ fn column_run(quick: bool, porosity: Option<f64>) -> Result<ColumnResult, String
         config.drag_viscosity = Some(0.1);
     }
     let mass: f64 = p.mass.iter().sum();
+    // the wall rows lie in the porous bed as well
+    let wall_phi = porosity.unwrap_or(1.0);
+    let face_particles = if boundary_particles {
+        let faces = mesh.outer_faces_on_node_set("ymax").map_err(err)?;
+        Some(
+            coupled::FaceParticles::seed(
+                &faces,
+                mesh.nodes(),
+                dp,
+                3,
+                RESIN,
+                h,
+                |_| wall_phi,
+                &mut p,
+            )
+            .map_err(err)?,
+        )
+    } else {
+        None
+    };
     config.kernel = KernelKind::CubicSpline;
     config.gravity = Vector2::new(0.0, -G);
     config.artificial_viscosity = ArtificialViscosity::new(0.2, 0.0);
     config.periodic[0] = Some((0.0, width));
     let sph = sph::Simulation::new(p, config).map_err(err)?;
     let dt_ref = sph.stable_time_step();
-    let thickness = 0.5 * dp;
+    let thickness = if boundary_particles {
+        0.25 * dp
+    } else {
+        0.5 * dp
+    };
     let surface = ContactSurface::on_node_set(&mesh, "ymax").map_err(err)?;
     let contact = PenaltyContact::new(
         surface,
@@ -148,6 +181,9 @@ fn column_run(quick: bool, porosity: Option<f64>) -> Result<ColumnResult, String
     .map_err(err)?;
     let mut sim =
         CoupledSimulation::new(sph, model, contact, CoupledSettings::default()).map_err(err)?;
+    if let Some(fp) = face_particles {
+        sim.set_face_particles(fp).map_err(err)?;
+    }
     let top = mesh.node_set("ymax").map_err(err)?.to_vec();
     let bottom = mesh.node_set("ymin").map_err(err)?.to_vec();
     // settle, then time-average the top displacement and the bottom reaction
@@ -185,13 +221,15 @@ fn column_run(quick: bool, porosity: Option<f64>) -> Result<ColumnResult, String
 
 fn column_on_block(quick: bool) -> Vec<Row> {
     let case = "coupled/column_on_block";
-    let mut rows = column_rows(case, quick, None);
-    rows.extend(column_rows(case, quick, Some(0.5)));
+    let mut rows = column_rows(case, quick, None, false);
+    rows.extend(column_rows(case, quick, Some(0.5), false));
+    rows.extend(column_rows(case, quick, None, true));
+    rows.extend(column_rows(case, quick, Some(0.5), true));
     rows
 }
 
-fn column_rows(case: &str, quick: bool, porosity: Option<f64>) -> Vec<Row> {
-    let (q, qr) = match porosity {
+fn column_rows(case: &str, quick: bool, porosity: Option<f64>, boundary: bool) -> Vec<Row> {
+    let (mut q, mut qr) = match porosity {
         None => (
             "time-averaged compression of the block top vs p L / E_oed, p = M g / W (m)".to_string(),
             "time-averaged bottom reaction vs fluid weight M g (N/m)".to_string(),
@@ -201,8 +239,12 @@ fn column_rows(case: &str, quick: bool, porosity: Option<f64>) -> Vec<Row> {
             format!("porous column (phi = {phi}): time-averaged bottom reaction vs M g / phi (N/m)"),
         ),
     };
+    if boundary {
+        q = format!("face boundary particles: {q}");
+        qr = format!("face boundary particles: {qr}");
+    }
     let q = q.as_str();
-    match column_run(quick, porosity) {
+    match column_run(quick, porosity, boundary) {
         Ok(r) => vec![
             Row::relative(case, q, r.reference, r.compression, 0.03).note(format!(
                 "{} steps, dt >= {:.3e} s; compression / dp = {:.3}; mean max penetration {:.2e} m (contact thickness {:.1e} m); second half of the run averaged",

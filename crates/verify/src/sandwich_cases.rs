@@ -1168,3 +1168,80 @@ mod diagnose_rigid {
         prof.print(x0, x1, dp, (0.1, 1e-3, 2.5e-8, 2e-3));
     }
 }
+
+#[cfg(test)]
+mod diagnose_onset {
+    /// Face nodes and face particles around the onset of the core's deformation (ignored).
+    /// `SANDWICH_SET` as above, `SANDWICH_FROM` / `SANDWICH_END` (s).
+    #[test]
+    #[ignore]
+    fn sandwich_face_at_onset() {
+        let env = |n: &str, d: f64| {
+            std::env::var(n)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(d)
+        };
+        let (from, end) = (env("SANDWICH_FROM", 0.0185), env("SANDWICH_END", 0.0195));
+        let mut set = vec!["solver.dp=5e-4".to_string()];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        let mut scene = super::deck_model(&set).unwrap();
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = scene.simulation().unwrap();
+        let mut k = 0u64;
+        while run.sim.time() < end {
+            let info = match run.step() {
+                Ok(i) => i,
+                Err(e) => {
+                    eprintln!("{e}");
+                    break;
+                }
+            };
+            k += 1;
+            if run.sim.time() > from && k.is_multiple_of(25) {
+                let fem = run.sim.fem();
+                let (mut vmax, mut nmax, mut umax) = (0.0f64, 0usize, 0.0f64);
+                for &n in &face {
+                    let v = fem.velocities()[n].norm();
+                    if v > vmax {
+                        vmax = v;
+                        nmax = n;
+                    }
+                    umax = umax.max(fem.displacements()[n][1]);
+                }
+                let p = &run.sim.sph().particles;
+                let (mut pw_min, mut pw_max) = (f64::INFINITY, f64::NEG_INFINITY);
+                if let Some(fp) = run.sim.face_particles() {
+                    let ids: std::collections::HashSet<u32> = fp
+                        .sites
+                        .iter()
+                        .filter(|s| s.layer == 0)
+                        .map(|s| s.id)
+                        .collect();
+                    for i in 0..p.len() {
+                        if ids.contains(&p.id[i]) && p.position[i][0] < 0.02 {
+                            pw_min = pw_min.min(p.pressure[i]);
+                            pw_max = pw_max.max(p.pressure[i]);
+                        }
+                    }
+                }
+                eprintln!(
+                    "t {:.6} dt {:.2e} (sph {:.2e} fem {:.2e} contact {:.2e}) face v max {:.3e} at node {nmax} x {:.4} mm, u_y max {:.3e} m, pairs {}, p_w layer 0 (x < 20 mm) [{:.0}, {:.0}] Pa",
+                    run.sim.time(),
+                    info.dt,
+                    info.dt_sph,
+                    info.dt_fem,
+                    info.dt_contact,
+                    vmax,
+                    1e3 * fem.positions()[nmax][0],
+                    umax,
+                    info.contact_pairs,
+                    pw_min,
+                    pw_max
+                );
+            }
+        }
+    }
+}
