@@ -498,10 +498,9 @@ impl<const D: usize> CoupledSimulation<D> {
                 .map_err(|e| self.unstable(Side::Contact, e.to_string()))?;
         // the faces' boundary particles: their pressure of the last wall pass on the faces
         if let Some(fp) = &self.face_particles {
-            fp.add_face_load(
+            fp.add_reaction_load(
                 &self.sph.particles,
-                self.fem.positions(),
-                &self.sph.config.gravity,
+                self.sph.config.kernel,
                 self.settings.face_load == FaceLoad::PorePressure,
                 &mut contact.node_forces,
             );

@@ -24,7 +24,7 @@
 //! p_w` for [`crate::FaceLoad::FluidPhase`].
 
 use nalgebra::SVector;
-use sph::{ParticleKind, Particles};
+use sph::{Kernel, KernelKind, ParticleKind, Particles};
 
 use crate::CoupledError;
 
@@ -277,6 +277,128 @@ impl<const D: usize> FaceParticles<D> {
                 p *= particles.porosity[i];
             }
             let f = -normal * (p * length);
+            node_forces[n0] += f * (1.0 - site.s);
+            node_forces[n1] += f * site.s;
+            total += f;
+        }
+        total
+    }
+}
+
+impl<const D: usize> FaceParticles<D> {
+    /// Adds the reaction of the fluid on the boundary particles to the face nodes
+    /// (`node_forces`, N; N/m in 2D) and returns its total: the pressure part of the pair
+    /// force of eq 14 that each boundary particle `w` exerts on each fluid particle `a`,
+    /// `F_aw = -phi_a m_a m_w (p_a / eta_a^2 + p_w / eta_w^2) grad_a W_aw`, reversed onto the
+    /// particle's site (all layers; the face nodes get `-N_a(s) F_aw`), so that the face
+    /// receives exactly what holds the fluid (momentum is conserved). With `pore_pressure` the
+    /// fluid phase's share `phi_a` is taken out (the pore pressure on the face,
+    /// [`crate::FaceLoad::PorePressure`]). Pressures `p` (Pa) and apparent densities `eta`
+    /// (kg/m^3) as the last SPH step left them; `kernel` the SPH kernel, support 2h. The
+    /// artificial viscosity's share of the pair force is left out (a tangential friction).
+    pub fn add_reaction_load(
+        &self,
+        particles: &Particles<D>,
+        kernel: KernelKind,
+        pore_pressure: bool,
+        node_forces: &mut [SVector<f64, D>],
+    ) -> SVector<f64, D> {
+        match kernel {
+            KernelKind::CubicSpline => self.reaction::<sph::CubicSpline>(
+                particles,
+                sph::CubicSpline,
+                pore_pressure,
+                node_forces,
+            ),
+            KernelKind::WendlandC2 => self.reaction::<sph::WendlandC2>(
+                particles,
+                sph::WendlandC2,
+                pore_pressure,
+                node_forces,
+            ),
+        }
+    }
+
+    fn reaction<K: Kernel<D>>(
+        &self,
+        p: &Particles<D>,
+        kernel: K,
+        pore_pressure: bool,
+        node_forces: &mut [SVector<f64, D>],
+    ) -> SVector<f64, D> {
+        // the boundary particles and their bounding box, grown by the support
+        let walls: Vec<(usize, usize)> = (0..p.len())
+            .filter_map(|i| {
+                self.site(p, i)
+                    .map(|_| (i, self.site_of_id[p.id[i] as usize]))
+            })
+            .collect();
+        if walls.is_empty() {
+            return SVector::zeros();
+        }
+        let h_max = p.smoothing_length.iter().fold(0.0f64, |a, &b| a.max(b));
+        let support = 2.0 * h_max;
+        let mut lo = p.position[walls[0].0];
+        let mut hi = lo;
+        for &(i, _) in &walls {
+            lo = lo.inf(&p.position[i]);
+            hi = hi.sup(&p.position[i]);
+        }
+        let grow = SVector::<f64, D>::from_element(support);
+        let (lo, hi) = (lo - grow, hi + grow);
+        let nx = (((hi[0] - lo[0]) / support).ceil() as usize).max(1);
+        let ny = (((hi[1] - lo[1]) / support).ceil() as usize).max(1);
+        let cell = |x: &SVector<f64, D>| -> Option<(usize, usize)> {
+            let cx = ((x[0] - lo[0]) / support).floor();
+            let cy = ((x[1] - lo[1]) / support).floor();
+            (cx >= 0.0 && cy >= 0.0 && (cx as usize) < nx && (cy as usize) < ny)
+                .then(|| (cx as usize, cy as usize))
+        };
+        let mut start = vec![0usize; nx * ny + 1];
+        let mut fluid_cell = Vec::new();
+        for a in 0..p.len() {
+            if p.kind[a] == ParticleKind::Fluid {
+                if let Some((cx, cy)) = cell(&p.position[a]) {
+                    fluid_cell.push((cy * nx + cx, a));
+                    start[cy * nx + cx + 1] += 1;
+                }
+            }
+        }
+        for c in 0..nx * ny {
+            start[c + 1] += start[c];
+        }
+        let mut sorted = vec![0usize; fluid_cell.len()];
+        let mut fill = start.clone();
+        for &(c, a) in &fluid_cell {
+            sorted[fill[c]] = a;
+            fill[c] += 1;
+        }
+        let mut total = SVector::<f64, D>::zeros();
+        for &(w, k) in &walls {
+            let site = self.sites[k];
+            let xw = p.position[w];
+            let Some((cx, cy)) = cell(&xw) else { continue };
+            let pw = p.pressure[w] / (p.density[w] * p.density[w]);
+            let mut f = SVector::<f64, D>::zeros();
+            for jy in cy.saturating_sub(1)..(cy + 2).min(ny) {
+                for jx in cx.saturating_sub(1)..(cx + 2).min(nx) {
+                    let c = jy * nx + jx;
+                    for &a in &sorted[start[c]..start[c + 1]] {
+                        let r = p.position[a] - xw;
+                        let d = r.norm();
+                        let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
+                        if d >= 2.0 * h || d == 0.0 {
+                            continue;
+                        }
+                        let grad = r * kernel.gradient_factor(d, h);
+                        let pa = p.pressure[a] / (p.density[a] * p.density[a]);
+                        let share = if pore_pressure { 1.0 } else { p.porosity[a] };
+                        // minus the force on a: the face's share
+                        f += grad * (share * p.mass[a] * p.mass[w] * (pa + pw));
+                    }
+                }
+            }
+            let [n0, n1] = self.faces[site.face];
             node_forces[n0] += f * (1.0 - site.s);
             node_forces[n1] += f * site.s;
             total += f;

@@ -707,7 +707,11 @@ mod diagnose {
             .ok()
             .and_then(|s| s.parse().ok())
             .unwrap_or(0.05);
-        let mut scene = super::deck_model(&[format!("solver.dp={dp}")]).unwrap();
+        let mut set = vec![format!("solver.dp={dp}")];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        let mut scene = super::deck_model(&set).unwrap();
         let model = scene.model.clone().unwrap();
         let length = super::skin_length(&scene);
         let tr = model.transient(length, 160, 800).unwrap();
@@ -744,7 +748,7 @@ mod diagnose {
                         sl.push(1.0 / p.porosity[i]);
                     }
                 }
-                let c = contact
+                let mut c = contact
                     .compute_with_face_load(
                         &xs,
                         &vs,
@@ -754,6 +758,10 @@ mod diagnose {
                         Some(&sl),
                     )
                     .unwrap();
+                if let Some(fp) = run.sim.face_particles() {
+                    let k = run.sim.sph().config.kernel;
+                    fp.add_reaction_load(p, k, true, &mut c.node_forces);
+                }
                 // face height per bin: face nodes' mean y
                 let mut face_y = vec![(0.0, 0usize); nb];
                 for &n in &face {
