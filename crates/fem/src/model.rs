@@ -185,7 +185,8 @@ pub struct FeModel<const D: usize> {
     pub loads: Vec<NodalLoad<D>>,
     pub controls: SolverControls,
     /// Extra lumped masses on nodes, (node, kg; kg/m in 2D), added to the elements' lumped
-    /// masses (e.g. the boundary particles a face carries). They do not lower the stable step.
+    /// masses (e.g. the boundary particles a face carries). They do not lower the stable step and
+    /// are not damped (the mass-proportional damping acts on the elements' masses only).
     pub nodal_masses: Vec<(usize, f64)>,
 }
 

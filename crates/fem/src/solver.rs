@@ -108,6 +108,9 @@ pub struct FeSolver<const D: usize> {
     elements: Vec<ElementData<D>>,
     materials: Vec<MaterialConstants<D>>,
     mass: Vec<f64>,
+    /// Mass-proportional damping factor of each node, 1/s: `alpha` times the share of the
+    /// elements' lumped mass in the node's mass (extra nodal masses are not damped).
+    damping_rate: Vec<f64>,
     dofs: Vec<[Dof; D]>,
     velocity_bcs: Vec<(f64, TimeCurve)>,
     loads: Vec<NodalLoad<D>>,
@@ -200,6 +203,8 @@ impl<const D: usize> FeSolver<D> {
             });
         }
 
+        let element_mass = mass.clone();
+        let alpha = controls.mass_damping;
         for &(n, m) in &nodal_masses {
             if n >= n_nodes || !(m >= 0.0 && m.is_finite()) {
                 return Err(FemError::BadNodalMass {
@@ -330,6 +335,17 @@ impl<const D: usize> FeSolver<D> {
             controls,
             elements,
             materials,
+            damping_rate: mass
+                .iter()
+                .zip(&element_mass)
+                .map(|(&m, &me)| {
+                    if m > 0.0 && me != m {
+                        alpha * (me / m)
+                    } else {
+                        alpha
+                    }
+                })
+                .collect(),
             mass,
             dofs,
             velocity_bcs,
@@ -393,7 +409,7 @@ impl<const D: usize> FeSolver<D> {
             .map(|(v, c)| v * c.factor(t + 0.5 * dt))
             .collect();
 
-        let alpha = self.controls.mass_damping;
+        let damping_rate = &self.damping_rate;
         let dt_prev = self.dt_prev;
         // the kick of time level n spans the two half steps around it (dt/2 at the first)
         let kick = 0.5 * (dt_prev + dt);
@@ -423,6 +439,7 @@ impl<const D: usize> FeSolver<D> {
             for k in 0..u.len() {
                 let n = ci * NODE_CHUNK + k;
                 let m = mass[n];
+                let alpha = damping_rate[n];
                 let f_ext = f_load[n] + f_cpl[n];
                 let f = f_ext - f_int[n];
                 let v_old = v[k];

@@ -534,6 +534,49 @@ mod tests {
 }
 
 #[cfg(test)]
+mod rigid_phase {
+    /// The shipped deck at dp = 0.5 mm in the rigid phase (t < 0.02 s, where the 1D model is
+    /// the closed form `dp/dx = mu Q / (K0 t0)`): over x in [3, 8] mm in the last 2 ms before
+    /// t = 0.012 s, the resin volume per length must fill the 2 mm skin (volume thickness
+    /// within 5 %: the penalty face without boundary particles gave +13 %, a dense particle row
+    /// along the face), the flux through it must be Q within 5 % and the pressure gradient the
+    /// closed form within 10 %.
+    #[test]
+    fn the_rigid_skin_holds_its_thickness_and_darcy_gradient() {
+        let dp = 5e-4;
+        let end = 0.012;
+        let mut scene = super::deck_model(&[format!("solver.dp={dp}")]).unwrap();
+        let mut run = scene.simulation().unwrap();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = super::diagnose_rigid::Profile::default();
+        let mut steps = 0u64;
+        while run.sim.time() < end {
+            run.step().unwrap();
+            steps += 1;
+            if run.sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                prof.add(&run.sim.sph().particles, x0, x1, dp);
+            }
+        }
+        let (t_eff, flux, slope) = prof.summary(x0, x1);
+        let (mu, q, k0, t0) = (0.1, 1e-3, 2.5e-8, 2e-3);
+        let closed = mu * q / (k0 * t0);
+        eprintln!(
+            "volume thickness {:.4} mm (skin 2 mm, {:+.2} %), flux {flux:.4e} m^2/s ({:+.2} % of Q), dp/dx {slope:.4e} Pa/m ({:+.2} % of the closed form)",
+            1e3 * t_eff,
+            100.0 * (t_eff / t0 - 1.0),
+            100.0 * (flux / q - 1.0),
+            100.0 * (slope / closed - 1.0)
+        );
+        assert!(
+            (t_eff / t0 - 1.0).abs() < 0.05,
+            "volume thickness {t_eff} m"
+        );
+        assert!((flux / q - 1.0).abs() < 0.05, "flux {flux} m^2/s");
+        assert!((slope / closed - 1.0).abs() < 0.10, "dp/dx {slope} Pa/m");
+    }
+}
+
+#[cfg(test)]
 mod diagnose_quick_row {
     /// The skin alone between two Adami walls (no core, no contact), the same gate, probe and
     /// filter: the probe pressure against the rigid closed form (ignored).
@@ -1006,6 +1049,18 @@ mod diagnose_rigid {
                 self.eta_over_rho0 += p.density[i] / p.porosity[i] / 1000.0;
                 self.n += 1.0;
             }
+        }
+
+        /// (volume thickness m, flux m^2/s, -dp/dx Pa/m) over `[x0, x1]`.
+        pub fn summary(&self, x0: f64, x1: f64) -> (f64, f64, f64) {
+            let len = x1 - x0;
+            let k = self.samples.max(1.0);
+            let [n, sx, sp, sxx, sxp] = self.fit;
+            (
+                self.vol.iter().sum::<f64>() / k / len,
+                self.flux / k / len,
+                -(n * sxp - sx * sp) / (n * sxx - sx * sx),
+            )
         }
 
         pub fn print(&self, x0: f64, x1: f64, dp: f64, (mu, q, k0, t0): (f64, f64, f64, f64)) {
