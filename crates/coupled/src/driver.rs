@@ -501,6 +501,7 @@ impl<const D: usize> CoupledSimulation<D> {
             fp.add_reaction_load(
                 &self.sph.particles,
                 self.sph.config.kernel,
+                &self.sph.config.periodic,
                 self.settings.face_load == FaceLoad::PorePressure,
                 &mut contact.node_forces,
             );

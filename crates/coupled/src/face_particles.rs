@@ -296,10 +296,13 @@ impl<const D: usize> FaceParticles<D> {
     /// [`crate::FaceLoad::PorePressure`]). Pressures `p` (Pa) and apparent densities `eta`
     /// (kg/m^3) as the last SPH step left them; `kernel` the SPH kernel, support 2h. The
     /// artificial viscosity's share of the pair force is left out (a tangential friction).
+    /// `periodic` are the SPH configuration's periodic axes (`(lo, hi)`, m): pairs across them
+    /// count through the images of the boundary particles.
     pub fn add_reaction_load(
         &self,
         particles: &Particles<D>,
         kernel: KernelKind,
+        periodic: &[Option<(f64, f64)>; D],
         pore_pressure: bool,
         node_forces: &mut [SVector<f64, D>],
     ) -> SVector<f64, D> {
@@ -307,12 +310,14 @@ impl<const D: usize> FaceParticles<D> {
             KernelKind::CubicSpline => self.reaction::<sph::CubicSpline>(
                 particles,
                 sph::CubicSpline,
+                periodic,
                 pore_pressure,
                 node_forces,
             ),
             KernelKind::WendlandC2 => self.reaction::<sph::WendlandC2>(
                 particles,
                 sph::WendlandC2,
+                periodic,
                 pore_pressure,
                 node_forces,
             ),
@@ -323,9 +328,25 @@ impl<const D: usize> FaceParticles<D> {
         &self,
         p: &Particles<D>,
         kernel: K,
+        periodic: &[Option<(f64, f64)>; D],
         pore_pressure: bool,
         node_forces: &mut [SVector<f64, D>],
     ) -> SVector<f64, D> {
+        // image shifts of the periodic axes (x and y)
+        let mut shifts = vec![SVector::<f64, D>::zeros()];
+        for (axis, per) in periodic.iter().enumerate().take(2) {
+            if let Some((lo, hi)) = per {
+                let mut more = Vec::new();
+                for s in &shifts {
+                    for sign in [-1.0, 1.0] {
+                        let mut t = *s;
+                        t[axis] += sign * (hi - lo);
+                        more.push(t);
+                    }
+                }
+                shifts.extend(more);
+            }
+        }
         // the boundary particles and their bounding box, grown by the support
         let walls: Vec<(usize, usize)> = (0..p.len())
             .filter_map(|i| {
@@ -341,8 +362,10 @@ impl<const D: usize> FaceParticles<D> {
         let mut lo = p.position[walls[0].0];
         let mut hi = lo;
         for &(i, _) in &walls {
-            lo = lo.inf(&p.position[i]);
-            hi = hi.sup(&p.position[i]);
+            for t in &shifts {
+                lo = lo.inf(&(p.position[i] + t));
+                hi = hi.sup(&(p.position[i] + t));
+            }
         }
         let grow = SVector::<f64, D>::from_element(support);
         let (lo, hi) = (lo - grow, hi + grow);
@@ -376,25 +399,27 @@ impl<const D: usize> FaceParticles<D> {
         let mut total = SVector::<f64, D>::zeros();
         for &(w, k) in &walls {
             let site = self.sites[k];
-            let xw = p.position[w];
-            let Some((cx, cy)) = cell(&xw) else { continue };
             let pw = p.pressure[w] / (p.density[w] * p.density[w]);
             let mut f = SVector::<f64, D>::zeros();
-            for jy in cy.saturating_sub(1)..(cy + 2).min(ny) {
-                for jx in cx.saturating_sub(1)..(cx + 2).min(nx) {
-                    let c = jy * nx + jx;
-                    for &a in &sorted[start[c]..start[c + 1]] {
-                        let r = p.position[a] - xw;
-                        let d = r.norm();
-                        let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
-                        if d >= 2.0 * h || d == 0.0 {
-                            continue;
+            for t in &shifts {
+                let xw = p.position[w] + t;
+                let Some((cx, cy)) = cell(&xw) else { continue };
+                for jy in cy.saturating_sub(1)..(cy + 2).min(ny) {
+                    for jx in cx.saturating_sub(1)..(cx + 2).min(nx) {
+                        let c = jy * nx + jx;
+                        for &a in &sorted[start[c]..start[c + 1]] {
+                            let r = p.position[a] - xw;
+                            let d = r.norm();
+                            let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
+                            if d >= 2.0 * h || d == 0.0 {
+                                continue;
+                            }
+                            let grad = r * kernel.gradient_factor(d, h);
+                            let pa = p.pressure[a] / (p.density[a] * p.density[a]);
+                            let share = if pore_pressure { 1.0 } else { p.porosity[a] };
+                            // minus the force on a: the face's share
+                            f += grad * (share * p.mass[a] * p.mass[w] * (pa + pw));
                         }
-                        let grad = r * kernel.gradient_factor(d, h);
-                        let pa = p.pressure[a] / (p.density[a] * p.density[a]);
-                        let share = if pore_pressure { 1.0 } else { p.porosity[a] };
-                        // minus the force on a: the face's share
-                        f += grad * (share * p.mass[a] * p.mass[w] * (pa + pw));
                     }
                 }
             }
