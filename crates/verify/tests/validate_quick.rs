@@ -35,7 +35,10 @@ const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/gate_strip
 /// dp = 0.5 mm the probe pressure is 10.15 % (max) / 5.25 % (rms) off the model, the fill time
 /// +9.4 % (passes) and the slope-change fit +12.4 % (0.25 mm: 10.06 % / 4.52 %, +4.0 %, +47.9 %):
 /// the probe carries a bias of the order of the tolerance already in the rigid phase (-15 to
-/// -24 %, where the model is exact). 3-7 min on 2 cores. See the README section "Sandwich
+/// -24 %, where the model is exact: the penalty face lets a dense particle row form, the skin
+/// holds 13 % more resin per length). With boundary particles on the face
+/// (`solid.contact.boundary_particles`, alpha 0.02; not the deck's default yet): 14.9 % / 9.7 %,
+/// fill +5.1 %, slope change +1.7 %. 3-7 min on 2 cores. See the README section "Sandwich
 /// moulding (paper 5.3)".
 #[test]
 #[ignore = "known failure: coupled sandwich probe pressure 10.2 % (max) off the transient 1D model and slope change +12 % at dp = 0.5 mm; the probe is biased in the rigid phase (minutes to run)"]
