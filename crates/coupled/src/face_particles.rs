@@ -375,7 +375,7 @@ impl<const D: usize> FaceParticles<D> {
             let cx = ((x[0] - lo[0]) / support).floor();
             let cy = ((x[1] - lo[1]) / support).floor();
             (cx >= 0.0 && cy >= 0.0 && (cx as usize) < nx && (cy as usize) < ny)
-                .then(|| (cx as usize, cy as usize))
+                .then_some((cx as usize, cy as usize))
         };
         let mut start = vec![0usize; nx * ny + 1];
         let mut fluid_cell = Vec::new();
