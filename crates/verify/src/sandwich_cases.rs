@@ -391,12 +391,18 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
 }
 
 fn inlet_pressure(quick: bool) -> Vec<Row> {
+    inlet_pressure_with(quick, &[])
+}
+
+/// The `sandwich/inlet_pressure` rows with deck overrides `extra` on top (diagnostics).
+fn inlet_pressure_with(quick: bool, extra: &[String]) -> Vec<Row> {
     const CASE: &str = "sandwich/inlet_pressure";
-    let overrides: Vec<String> = if quick {
+    let mut overrides: Vec<String> = if quick {
         vec!["solver.dp=5e-4".into()]
     } else {
         Vec::new()
     };
+    overrides.extend_from_slice(extra);
     let scene = match deck_model(&overrides) {
         Ok(s) => s,
         Err(e) => return failed(CASE, "scene of the deck", &e),
@@ -528,6 +534,59 @@ mod tests {
 }
 
 #[cfg(test)]
+mod rigid_phase {
+    /// The shipped deck at dp = 0.5 mm with boundary particles on the core face
+    /// (`solid.contact.boundary_particles`) and alpha = 0.02, in the rigid phase (t < 0.02 s,
+    /// where the 1D model is the closed form `dp/dx = mu Q / (K0 t0)`): over x in [3, 12] mm in
+    /// the last 2 ms before t = 0.016 s, the resin volume per length must fill the 2 mm skin
+    /// (volume thickness within 5 %: the penalty face alone gives +13 %, a dense particle row
+    /// along the face), the flux through it must be Q within 5 % and the pressure gradient the
+    /// closed form within 10 %. (Earlier, over [3, 8] mm before 0.012 s, the thickness reads
+    /// +6.3 %: the first 2 ms of the entry are not settled.) Known failure, not loosened:
+    /// volume thickness +5.26 % (5 %), flux -1.73 %, dp/dx +6.03 % (the penalty face alone:
+    /// +13 %, -1.5 %, +1.6 %).
+    #[test]
+    #[ignore = "known failure: volume thickness +5.26 % (5 %) with face boundary particles; penalty face +13 %"]
+    fn the_rigid_skin_holds_its_thickness_and_darcy_gradient() {
+        let dp = 5e-4;
+        let end = 0.016;
+        let mut scene = super::deck_model(&[
+            format!("solver.dp={dp}"),
+            "solid.0.contact.boundary_particles={face=\"ymin\"}".into(),
+            "fluid.artificial_viscosity.alpha=0.02".into(),
+        ])
+        .unwrap();
+        let mut run = scene.simulation().unwrap();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = super::diagnose_rigid::Profile::default();
+        let mut steps = 0u64;
+        while run.sim.time() < end {
+            run.step().unwrap();
+            steps += 1;
+            if run.sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                prof.add(&run.sim.sph().particles, x0, x1, dp);
+            }
+        }
+        let (t_eff, flux, slope) = prof.summary(x0, x1);
+        let (mu, q, k0, t0) = (0.1, 1e-3, 2.5e-8, 2e-3);
+        let closed = mu * q / (k0 * t0);
+        eprintln!(
+            "volume thickness {:.4} mm (skin 2 mm, {:+.2} %), flux {flux:.4e} m^2/s ({:+.2} % of Q), dp/dx {slope:.4e} Pa/m ({:+.2} % of the closed form)",
+            1e3 * t_eff,
+            100.0 * (t_eff / t0 - 1.0),
+            100.0 * (flux / q - 1.0),
+            100.0 * (slope / closed - 1.0)
+        );
+        assert!(
+            (t_eff / t0 - 1.0).abs() < 0.05,
+            "volume thickness {t_eff} m"
+        );
+        assert!((flux / q - 1.0).abs() < 0.05, "flux {flux} m^2/s");
+        assert!((slope / closed - 1.0).abs() < 0.10, "dp/dx {slope} Pa/m");
+    }
+}
+
+#[cfg(test)]
 mod diagnose_quick_row {
     /// The skin alone between two Adami walls (no core, no contact), the same gate, probe and
     /// filter: the probe pressure against the rigid closed form (ignored).
@@ -655,7 +714,11 @@ mod diagnose_quick_row {
     #[test]
     #[ignore]
     fn sandwich_full_rows() {
-        for r in super::inlet_pressure(false) {
+        let set: Vec<String> = std::env::var("SANDWICH_SET")
+            .ok()
+            .map(|v| v.split(',').map(String::from).collect())
+            .unwrap_or_default();
+        for r in super::inlet_pressure_with(false, &set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note
@@ -667,7 +730,11 @@ mod diagnose_quick_row {
     #[test]
     #[ignore]
     fn sandwich_quick_rows() {
-        for r in super::inlet_pressure(true) {
+        let set: Vec<String> = std::env::var("SANDWICH_SET")
+            .ok()
+            .map(|v| v.split(',').map(String::from).collect())
+            .unwrap_or_default();
+        for r in super::inlet_pressure_with(true, &set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note
@@ -693,7 +760,11 @@ mod diagnose {
             .ok()
             .and_then(|s| s.parse().ok())
             .unwrap_or(0.05);
-        let mut scene = super::deck_model(&[format!("solver.dp={dp}")]).unwrap();
+        let mut set = vec![format!("solver.dp={dp}")];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        let mut scene = super::deck_model(&set).unwrap();
         let model = scene.model.clone().unwrap();
         let length = super::skin_length(&scene);
         let tr = model.transient(length, 160, 800).unwrap();
@@ -730,7 +801,7 @@ mod diagnose {
                         sl.push(1.0 / p.porosity[i]);
                     }
                 }
-                let c = contact
+                let mut c = contact
                     .compute_with_face_load(
                         &xs,
                         &vs,
@@ -740,6 +811,11 @@ mod diagnose {
                         Some(&sl),
                     )
                     .unwrap();
+                if let Some(fp) = run.sim.face_particles() {
+                    let k = run.sim.sph().config.kernel;
+                    let per = run.sim.sph().config.periodic;
+                    fp.add_reaction_load(p, k, &per, true, &mut c.node_forces);
+                }
                 // face height per bin: face nodes' mean y
                 let mut face_y = vec![(0.0, 0usize); nb];
                 for &n in &face {
@@ -922,6 +998,323 @@ mod diagnose_rows {
                 rows = vec![[0.0f64; 4]; nrows];
                 (face_load, wall_load, k) = (0.0, 0.0, 0.0);
                 next += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod diagnose_rigid {
+    //! Rigid-phase structure of the skin (ignored): the particles' volume across the skin, the
+    //! flux through it, the pressure gradient along it and per row. `SANDWICH_DP` (m),
+    //! `SANDWICH_END` (s, default 0.016), `SANDWICH_SET` (deck overrides, comma separated).
+
+    /// Accumulated over samples, fluid particles with x in [x0, x1].
+    #[derive(Default)]
+    pub struct Profile {
+        pub samples: f64,
+        /// volume m/eta per y bin of dp/4 from y = -dp.
+        pub vol: Vec<f64>,
+        /// per row of dp from y = 0: p sum, count
+        pub rows: Vec<[f64; 2]>,
+        /// sum V phi u_x
+        pub flux: f64,
+        /// sums for the linear fit p(x): n, x, p, xx, xp
+        pub fit: [f64; 5],
+        pub y_max: f64,
+        pub y_min: f64,
+        pub eta_over_rho0: f64,
+        pub n: f64,
+    }
+
+    impl Profile {
+        pub fn add(&mut self, p: &sph::Particles<2>, x0: f64, x1: f64, dp: f64) {
+            let nb = ((3.5e-3 / dp) * 4.0) as usize;
+            if self.vol.is_empty() {
+                self.vol = vec![0.0; nb];
+                self.rows = vec![[0.0; 2]; (2.5e-3 / dp) as usize + 2];
+                self.y_max = f64::NEG_INFINITY;
+                self.y_min = f64::INFINITY;
+            }
+            self.samples += 1.0;
+            for i in 0..p.len() {
+                let x = p.position[i];
+                if p.kind[i] != sph::ParticleKind::Fluid || !(x0..x1).contains(&x[0]) {
+                    continue;
+                }
+                let v = p.mass[i] / p.density[i];
+                let b = (((x[1] + dp) / (0.25 * dp)).floor().max(0.0) as usize).min(nb - 1);
+                self.vol[b] += v;
+                let r = ((x[1] / dp).floor().max(0.0) as usize).min(self.rows.len() - 1);
+                self.rows[r][0] += p.pressure[i];
+                self.rows[r][1] += 1.0;
+                self.flux += v * p.porosity[i] * p.velocity[i][0];
+                let pr = p.pressure[i];
+                self.fit[0] += 1.0;
+                self.fit[1] += x[0];
+                self.fit[2] += pr;
+                self.fit[3] += x[0] * x[0];
+                self.fit[4] += x[0] * pr;
+                self.y_max = self.y_max.max(x[1]);
+                self.y_min = self.y_min.min(x[1]);
+                self.eta_over_rho0 += p.density[i] / p.porosity[i] / 1000.0;
+                self.n += 1.0;
+            }
+        }
+
+        /// (volume thickness m, flux m^2/s, -dp/dx Pa/m) over `[x0, x1]`.
+        pub fn summary(&self, x0: f64, x1: f64) -> (f64, f64, f64) {
+            let len = x1 - x0;
+            let k = self.samples.max(1.0);
+            let [n, sx, sp, sxx, sxp] = self.fit;
+            (
+                self.vol.iter().sum::<f64>() / k / len,
+                self.flux / k / len,
+                -(n * sxp - sx * sp) / (n * sxx - sx * sx),
+            )
+        }
+
+        pub fn print(&self, x0: f64, x1: f64, dp: f64, (mu, q, k0, t0): (f64, f64, f64, f64)) {
+            let len = x1 - x0;
+            let k = self.samples.max(1.0);
+            let t_eff: f64 = self.vol.iter().sum::<f64>() / k / len;
+            let flux = self.flux / k / len;
+            let [n, sx, sp, sxx, sxp] = self.fit;
+            let slope = (n * sxp - sx * sp) / (n * sxx - sx * sx);
+            let model = mu * q / (k0 * t0);
+            eprintln!(
+                "x in [{:.1}, {:.1}] mm, {k} samples: volume thickness t_eff {:.4} mm (skin {:.4} mm, ratio {:.4}); flux {:.4e} m^2/s (Q {q:.1e}, ratio {:.4}); dp/dx {:.4e} Pa/m (closed form {model:.4e}, ratio {:.4}); mu flux / (K0 t_eff) / closed form {:.4}; y range [{:.4}, {:.4}] mm; mean rho/rho0 {:.5}",
+                1e3 * x0,
+                1e3 * x1,
+                1e3 * t_eff,
+                1e3 * t0,
+                t_eff / t0,
+                flux,
+                flux / q,
+                -slope,
+                -slope / model,
+                mu * flux / (k0 * t_eff) / model,
+                1e3 * self.y_min,
+                1e3 * self.y_max,
+                self.eta_over_rho0 / self.n.max(1.0),
+            );
+            eprintln!("  y bins (dp/4): y_mm  volume fraction of the bin (1 = full)");
+            for (b, v) in self.vol.iter().enumerate() {
+                if *v > 0.0 {
+                    let y = -dp + (b as f64 + 0.5) * 0.25 * dp;
+                    eprintln!("  {:7.4} {:.3}", 1e3 * y, v / k / len / (0.25 * dp));
+                }
+            }
+            for (r, e) in self.rows.iter().enumerate() {
+                if e[1] > 0.0 {
+                    eprintln!(
+                        "  row {r} (y {:.2}-{:.2} mm): p {:.0} Pa, n/sample {:.1}",
+                        1e3 * r as f64 * dp,
+                        1e3 * (r + 1) as f64 * dp,
+                        e[0] / e[1],
+                        e[1] / k
+                    );
+                }
+            }
+        }
+    }
+
+    fn env(name: &str, default: f64) -> f64 {
+        std::env::var(name)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    }
+
+    fn sets(dp: f64) -> Vec<String> {
+        let mut set = vec![format!("solver.dp={dp}")];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        set
+    }
+
+    #[test]
+    #[ignore]
+    fn sandwich_rigid_phase_structure() {
+        let dp = env("SANDWICH_DP", 5e-4);
+        let end = env("SANDWICH_END", 0.016);
+        let mut scene = super::deck_model(&sets(dp)).unwrap();
+        eprintln!(
+            "contact thickness {:.3e} m ({:.3} dp), stiffness {:?}, steps/period {}",
+            scene.contact.thickness,
+            scene.contact.thickness / dp,
+            scene.contact.stiffness,
+            scene.contact.steps_per_period
+        );
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = scene.simulation().unwrap();
+        let mut contact = run.sim.contact().clone();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = Profile::default();
+        let (mut pen_sum, mut pen_max, mut pairs, mut face_y, mut nf, mut load): (
+            f64,
+            f64,
+            f64,
+            f64,
+            f64,
+            f64,
+        ) = (0.0, 0.0f64, 0.0, 0.0, 0.0, 0.0);
+        let mut steps = 0u64;
+        while run.sim.time() < end {
+            run.step().unwrap();
+            steps += 1;
+            if run.sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                let p = &run.sim.sph().particles;
+                prof.add(p, x0, x1, dp);
+                let fem = run.sim.fem();
+                let (mut xs, mut vs, mut ms) = (vec![], vec![], vec![]);
+                for i in 0..p.len() {
+                    if p.kind[i] == sph::ParticleKind::Fluid {
+                        xs.push(p.position[i]);
+                        vs.push(p.velocity[i]);
+                        ms.push(p.mass[i]);
+                    }
+                }
+                let c = contact
+                    .compute(&xs, &vs, &ms, fem.positions(), fem.velocities())
+                    .unwrap();
+                for pr in &c.pairs {
+                    if (x0..x1).contains(&xs[pr.particle][0]) {
+                        pen_sum += pr.penetration;
+                        pen_max = pen_max.max(pr.penetration);
+                        pairs += 1.0;
+                        load += pr.force[1];
+                    }
+                }
+                for &n in &face {
+                    if (x0..x1).contains(&fem.positions()[n][0]) {
+                        face_y += fem.positions()[n][1];
+                        nf += 1.0;
+                    }
+                }
+            }
+        }
+        let k = prof.samples;
+        eprintln!(
+            "dp {dp} m, t = {end} s: contact pairs in the band per sample {:.1}, mean penetration {:.3e} m ({:.4} dp), max {:.3e} m; face y {:.5} mm; contact load on the fluid / length {:.0} Pa (phi p)",
+            pairs / k,
+            pen_sum / pairs.max(1.0),
+            pen_sum / pairs.max(1.0) / dp,
+            pen_max,
+            1e3 * face_y / nf.max(1.0),
+            -load / k / (x1 - x0)
+        );
+        prof.print(x0, x1, dp, (0.1, 1e-3, 2.5e-8, 2e-3));
+    }
+
+    #[test]
+    #[ignore]
+    fn walls_rigid_phase_structure() {
+        let dp = env("SANDWICH_DP", 5e-4);
+        let end = env("SANDWICH_END", 0.016);
+        let start = super::DECK.find("[[solid]]").unwrap();
+        let stop = super::DECK.find("[[inlet]]").unwrap();
+        let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
+            .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
+            .replace(
+                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                "",
+            );
+        let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &sets(dp)).unwrap();
+        let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap()
+        {
+            case::Scene::Sph2(s) => s,
+            _ => panic!("expected a 2D SPH scene"),
+        };
+        let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
+        let (x0, x1) = (3e-3, end - 4e-3);
+        let mut prof = Profile::default();
+        let mut steps = 0u64;
+        while sim.time() < end {
+            sim.step().unwrap();
+            steps += 1;
+            if sim.time() > end - 2e-3 && steps.is_multiple_of(20) {
+                prof.add(&sim.particles, x0, x1, dp);
+            }
+        }
+        eprintln!("between two Adami walls, dp {dp} m, t = {end} s");
+        prof.print(x0, x1, dp, (0.1, 1e-3, 2.5e-8, 2e-3));
+    }
+}
+
+#[cfg(test)]
+mod diagnose_onset {
+    /// Face nodes and face particles around the onset of the core's deformation (ignored).
+    /// `SANDWICH_SET` as above, `SANDWICH_FROM` / `SANDWICH_END` (s).
+    #[test]
+    #[ignore]
+    fn sandwich_face_at_onset() {
+        let env = |n: &str, d: f64| {
+            std::env::var(n)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(d)
+        };
+        let (from, end) = (env("SANDWICH_FROM", 0.0185), env("SANDWICH_END", 0.0195));
+        let mut set = vec!["solver.dp=5e-4".to_string()];
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        let mut scene = super::deck_model(&set).unwrap();
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = scene.simulation().unwrap();
+        let mut k = 0u64;
+        while run.sim.time() < end {
+            let info = match run.step() {
+                Ok(i) => i,
+                Err(e) => {
+                    eprintln!("{e}");
+                    break;
+                }
+            };
+            k += 1;
+            if run.sim.time() > from && k.is_multiple_of(25) {
+                let fem = run.sim.fem();
+                let (mut vmax, mut nmax, mut umax) = (0.0f64, 0usize, 0.0f64);
+                for &n in &face {
+                    let v = fem.velocities()[n].norm();
+                    if v > vmax {
+                        vmax = v;
+                        nmax = n;
+                    }
+                    umax = umax.max(fem.displacements()[n][1]);
+                }
+                let p = &run.sim.sph().particles;
+                let (mut pw_min, mut pw_max) = (f64::INFINITY, f64::NEG_INFINITY);
+                if let Some(fp) = run.sim.face_particles() {
+                    let ids: std::collections::HashSet<u32> = fp
+                        .sites
+                        .iter()
+                        .filter(|s| s.layer == 0)
+                        .map(|s| s.id)
+                        .collect();
+                    for i in 0..p.len() {
+                        if ids.contains(&p.id[i]) && p.position[i][0] < 0.02 {
+                            pw_min = pw_min.min(p.pressure[i]);
+                            pw_max = pw_max.max(p.pressure[i]);
+                        }
+                    }
+                }
+                eprintln!(
+                    "t {:.6} dt {:.2e} (sph {:.2e} fem {:.2e} contact {:.2e}) face v max {:.3e} at node {nmax} x {:.4} mm, u_y max {:.3e} m, pairs {}, p_w layer 0 (x < 20 mm) [{:.0}, {:.0}] Pa",
+                    run.sim.time(),
+                    info.dt,
+                    info.dt_sph,
+                    info.dt_fem,
+                    info.dt_contact,
+                    vmax,
+                    1e3 * fem.positions()[nmax][0],
+                    umax,
+                    info.contact_pairs,
+                    pw_min,
+                    pw_max
+                );
             }
         }
     }
