@@ -130,6 +130,13 @@ pub struct SolverSection {
     /// Kernel-normalised continuity divergence (eq 13) where a particle's support is
     /// truncated (flow fronts): see `sph::SphConfig::continuity_correction`. Default false.
     pub continuity_correction: bool,
+    /// Wall particles keep their lattice volume (their mass follows the extrapolated wall
+    /// density): see `sph::SphConfig::wall_lattice_volume`. Default true.
+    pub wall_lattice_volume: bool,
+    /// Kinematic no-penetration guard on a mould's wall surface (outline and inserts): a fluid
+    /// particle that ends a step beyond it is put back on it with its velocity into the wall
+    /// removed; see `sph::SphConfig::wall_guard`. Default true.
+    pub wall_guard: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -198,6 +205,8 @@ impl Default for SolverSection {
             variable_h: false,
             kernel_gradient_correction: false,
             continuity_correction: false,
+            wall_lattice_volume: true,
+            wall_guard: true,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

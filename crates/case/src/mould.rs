@@ -617,3 +617,102 @@ mod tests {
         assert_eq!(m.distance_to_cavity([0.2, 0.2]), 0.0);
     }
 }
+
+/// The cavity's wall surface for the SPH no-penetration guard (`sph::SphConfig::wall_surface`):
+/// the outline polygon and the inserts (circles exact, boxes and polygons by their edges), m.
+#[derive(Debug, Clone)]
+pub struct MouldWalls {
+    outline: Shape,
+    inserts: Vec<Shape>,
+    /// Straight boundary edges (outline, boxes, polygons), m.
+    edges: Vec<([f64; 2], [f64; 2])>,
+    /// Circle boundaries: centre (m), radius (m).
+    circles: Vec<([f64; 2], f64)>,
+}
+
+impl MouldWalls {
+    /// The walls of `mould`; `None` when an insert is not a circle, box or polygon (the guard
+    /// then stays off).
+    pub fn new(mould: &MouldSection) -> Option<Self> {
+        let mut edges = Vec::new();
+        let mut push_loop = |points: &[[f64; 2]]| {
+            let n = points.len();
+            for i in 0..n {
+                edges.push((points[i], points[(i + 1) % n]));
+            }
+        };
+        push_loop(&mould.outline);
+        let mut circles = Vec::new();
+        for s in &mould.inserts {
+            match s {
+                Shape::Circle { center, radius } => circles.push((*center, *radius)),
+                Shape::Box { min, max } => push_loop(&[
+                    [min[0], min[1]],
+                    [max[0], min[1]],
+                    [max[0], max[1]],
+                    [min[0], max[1]],
+                ]),
+                Shape::Polygon { points } => push_loop(points),
+                _ => return None,
+            }
+        }
+        Some(Self {
+            outline: Shape::Polygon {
+                points: mould.outline.clone(),
+            },
+            inserts: mould.inserts.clone(),
+            edges,
+            circles,
+        })
+    }
+
+    /// Whether `p` (m) lies in the cavity (inside the outline, outside every insert).
+    fn in_cavity(&self, p: [f64; 2]) -> bool {
+        self.outline.contains(&p) && !self.inserts.iter().any(|s| s.contains(&p))
+    }
+}
+
+impl sph::WallSurface<2> for MouldWalls {
+    fn nearest_surface_point(
+        &self,
+        x: &nalgebra::Vector2<f64>,
+    ) -> Option<(nalgebra::Vector2<f64>, nalgebra::Vector2<f64>)> {
+        let p = [x[0], x[1]];
+        if self.in_cavity(p) {
+            return None;
+        }
+        let mut best = (f64::INFINITY, *x);
+        for &(a, b) in &self.edges {
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = dx * dx + dy * dy;
+            let t = if len2 > 0.0 {
+                (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let c = nalgebra::Vector2::new(a[0] + t * dx, a[1] + t * dy);
+            let d2 = (c - x).norm_squared();
+            if d2 < best.0 {
+                best = (d2, c);
+            }
+        }
+        for &(c, r) in &self.circles {
+            let c = nalgebra::Vector2::new(c[0], c[1]);
+            let rel = x - c;
+            let len = rel.norm();
+            if len == 0.0 {
+                continue;
+            }
+            let s = c + rel * (r / len);
+            let d2 = (s - x).norm_squared();
+            if d2 < best.0 {
+                best = (d2, s);
+            }
+        }
+        let (d2, s) = best;
+        if !(d2.is_finite() && d2 > 0.0) {
+            return None;
+        }
+        Some((s, (s - x) / d2.sqrt()))
+    }
+}

@@ -388,6 +388,8 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
     // Particles carry the apparent density eta = rho phi and mass rho0 phi dp^2 (eq 13-14).
     filling.particles.apply_porosity(medium.as_ref());
     config.porous = Some(medium);
+    config.wall_surface = crate::mould::MouldWalls::new(mould)
+        .map(|w| std::sync::Arc::new(w) as std::sync::Arc<dyn sph::WallSurface<2>>);
     // Darcy drag: the Newtonian viscosity, or a law's zero-shear value (None: mu_law(0))
     config.drag_viscosity = match f.rheology {
         Some(_) => None,
@@ -1060,6 +1062,8 @@ fn make_config<const D: usize>(
     config.variable_smoothing_length = s.variable_h;
     config.kernel_gradient_correction = s.kernel_gradient_correction;
     config.continuity_correction = s.continuity_correction;
+    config.wall_lattice_volume = s.wall_lattice_volume;
+    config.wall_guard = s.wall_guard;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;

@@ -685,6 +685,8 @@ fn run_sph<const D: usize>(
             "escaped_particles": d.escaped_particles,
             "vented_particles": d.vented_particles,
             "injected_particles": d.injected_particles,
+            "wall_corrections": d.wall_corrections,
+            "outside_walls": d.outside_walls,
         },
     });
     output::summary::write_summary(dir.join("summary.json"), &summary)?;

@@ -5,6 +5,7 @@ use crate::inlet::{Inlet, Vent};
 use crate::kernel::KernelKind;
 use crate::porous::PorousMedium;
 use crate::terms::{ArtificialViscosity, Viscosity};
+use crate::wall::WallSurface;
 use crate::SphError;
 use nalgebra::SVector;
 use std::sync::Arc;
@@ -150,6 +151,25 @@ pub struct SphConfig<const D: usize> {
     /// drawing particles into the wall layers (with tension allowed, a 2D sloshing box at
     /// dp = a/32 had particles 0.83 dp beyond the wall face; clamped 0.27 dp). Default on.
     pub clamp_wall_pressure: bool,
+    /// Wall particles keep the volume of their lattice, `V_w = m_w / eta_w` (m^3; m^2 in 2D):
+    /// the wall pass sets the wall mass `m_w = eta_w V_w` (kg) with the apparent density
+    /// `eta_w = phi rho(p_w)` of the extrapolated wall pressure (Adami, Hu & Adams 2012 use the
+    /// wall's volume, not a mass, in the pair sums). With a fixed mass `rho0 phi V_w` a wall
+    /// next to resin compressed to `rho` weighs `rho0 / rho` of its volume in the momentum
+    /// (eq 24) and continuity (eq 23) sums: its repulsion and the compression it causes fall
+    /// short by that factor and compressed resin leaks through it (case 5.1 with a soft EOS,
+    /// rho / rho0 ~ 2). Default on; off: fixed wall masses (the earlier behaviour).
+    pub wall_lattice_volume: bool,
+    /// The geometric surface of the walls (a mould's outline and inserts, m); `None`: none.
+    /// With it the fluid particles beyond the surface after a step (outside inlet regions and
+    /// vents) are counted ([`crate::Diagnostics::outside_walls`]) and, with `wall_guard`, put
+    /// back.
+    pub wall_surface: Option<Arc<dyn WallSurface<D>>>,
+    /// Kinematic no-penetration guard on `wall_surface`: a fluid particle that ends a step
+    /// beyond it is moved to the nearest surface point plus `1e-3 h` along the normal into the
+    /// fluid and loses its velocity component into the wall (counted in
+    /// [`crate::Diagnostics::wall_corrections`]). Default on (no effect without a surface).
+    pub wall_guard: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
     pub cells_per_support: usize,
@@ -203,6 +223,9 @@ impl<const D: usize> SphConfig<D> {
             mirror_planes: Vec::new(),
             variable_smoothing_length: false,
             clamp_wall_pressure: true,
+            wall_lattice_volume: true,
+            wall_surface: None,
+            wall_guard: true,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),

@@ -61,6 +61,7 @@ pub mod restart;
 pub mod simulation;
 pub mod terms;
 pub mod viscous_operator;
+pub mod wall;
 
 pub use config::{Execution, MirrorPlane, SphConfig, StartUpRamp, WallVelocity};
 pub use eos::Murnaghan;
@@ -79,6 +80,7 @@ pub use terms::{
     GeneralisedNewtonian, PowerLaw, Rheology, Viscosity, Xsph,
 };
 pub use viscous_operator::ViscousOperator;
+pub use wall::WallSurface;
 
 /// 2D particle store.
 pub type Particles2 = Particles<2>;

@@ -7,7 +7,8 @@
 //! 2. the neighbour grid is built on `r^n`;
 //! 3. EOS (eq 15): `p^n`, `c^n` of the fluid;
 //! 4. wall pass (Adami, Hu & Adams 2012): wall pressure, density and no-slip velocity from the
-//!    fluid neighbours;
+//!    fluid neighbours; wall masses follow the wall density at the lattice volume
+//!    ([`SphConfig::wall_lattice_volume`]);
 //! 5. (viscous runs) velocity gradient (eq 19) and viscous stress (eq 6) of every particle;
 //! 6. time step `dt^(n+1/2)` = [`Simulation::stable_time_step`];
 //! 7. momentum (eq 24): `u^(n+1/2) = u^(n-1/2) + dt^n a^n`, `dt^n = (dt^(n-1/2) + dt^(n+1/2))/2`,
@@ -29,6 +30,7 @@ use crate::terms::{pair_velocity_gradient, strain_rate, stress_with_viscosity, R
 use crate::viscous_operator::{
     laplacian_weight, morris_laplacian_pair, wall_curvature_coefficient, ViscousOperator,
 };
+use crate::wall::WallSurface;
 use crate::SphError;
 use nalgebra::{SMatrix, SVector};
 
@@ -110,6 +112,12 @@ pub struct Diagnostics {
     pub vented_particles: usize,
     /// Their mass (kg; kg/m in 2D).
     pub vented_mass: f64,
+    /// Fluid particles put back on the wall surface by the no-penetration guard since the
+    /// start of this run ([`SphConfig::wall_guard`]; not carried by restart files).
+    pub wall_corrections: usize,
+    /// Fluid particles beyond the wall surface after the last step (outside inlet regions and
+    /// vents; 0 with the guard on or without a [`SphConfig::wall_surface`]).
+    pub outside_walls: usize,
 }
 
 /// Running state of one inlet.
@@ -234,6 +242,10 @@ pub struct Simulation<const D: usize> {
     external_force: Vec<SVector<f64, D>>,
     /// Upper bound of the next step's dt set by [`Simulation::step_with_limit`] (s).
     dt_limit: f64,
+    /// Corrections of the wall guard since the start (see [`Diagnostics::wall_corrections`]).
+    wall_corrections: usize,
+    /// Fluid particles beyond the wall surface after the last step.
+    outside_walls: usize,
 }
 
 impl<const D: usize> Simulation<D> {
@@ -294,6 +306,8 @@ impl<const D: usize> Simulation<D> {
             counters: FlowCounters::default(),
             external_force: Vec::new(),
             dt_limit: f64::INFINITY,
+            wall_corrections: 0,
+            outside_walls: 0,
         };
         sim.wrap_periodic();
         sim.fill_inlets();
@@ -384,6 +398,8 @@ impl<const D: usize> Simulation<D> {
             injected_mass: self.counters.injected_mass,
             vented_particles: self.counters.vented,
             vented_mass: self.counters.vented_mass,
+            wall_corrections: self.wall_corrections,
+            outside_walls: self.outside_walls,
         };
         for i in 0..p.len() {
             if p.kind[i] == ParticleKind::Inflow {
@@ -722,6 +738,18 @@ impl<const D: usize> Simulation<D> {
         {
             let p = &mut self.particles;
             let s = &mut self.scratch;
+            if self.config.wall_lattice_volume {
+                // wall particles keep their lattice volume V_w = m_w / eta_w: m_w = eta_w V_w
+                // with the new eta_w = phi rho(p_w) (before the densities are overwritten)
+                let (mass, density, kind, phi) = (&mut p.mass, &p.density, &p.kind, &p.porosity);
+                let wall_p = &s.new_density;
+                fill_max(exec, &mut mass[..n_real], 0.0, |w, m| {
+                    if kind[w] == ParticleKind::Wall {
+                        *m *= eos.density(wall_p[w]) * phi[w] / density[w];
+                    }
+                    0.0
+                });
+            }
             {
                 let (pressure, density, kind, phi) =
                     (&mut p.pressure, &mut p.density, &p.kind, &p.porosity);
@@ -765,6 +793,7 @@ impl<const D: usize> Simulation<D> {
                 let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                 p.pressure[g] = p.pressure[src];
                 p.density[g] = p.density[src];
+                p.mass[g] = p.mass[src];
                 if viscous {
                     s.sound_speed[g] = s.sound_speed[src];
                     s.noslip_velocity[g] = r * s.noslip_velocity[src];
@@ -1149,6 +1178,9 @@ impl<const D: usize> Simulation<D> {
         self.particles.truncate(n_real);
         self.external_force.clear();
         self.wrap_periodic();
+        if let Some(surface) = self.config.wall_surface.clone() {
+            self.apply_wall_surface(surface.as_ref());
+        }
         self.previous_dt = dt;
         self.last_max_acceleration = max_acc;
         self.time += dt;
@@ -1206,6 +1238,44 @@ impl<const D: usize> Simulation<D> {
             *k = pr.inverse_permeability;
             0.0
         });
+    }
+
+    /// The kinematic no-penetration guard ([`SphConfig::wall_guard`]) on the committed
+    /// positions and velocities `u^(n+1/2)`: a fluid particle beyond `surface` (outside inlet
+    /// regions and vents, which handle their own particles) is moved to the nearest surface
+    /// point plus `1e-3 h` along the normal `n` into the fluid, and `u -= min(u . n, 0) n`.
+    /// Without the guard the particles beyond the surface are only counted.
+    fn apply_wall_surface(&mut self, surface: &dyn WallSurface<D>) {
+        let guard = self.config.wall_guard;
+        let (inlets, vents) = (&self.config.inlets, &self.config.vents);
+        let p = &mut self.particles;
+        let mut beyond = 0;
+        for i in 0..p.len() {
+            if p.kind[i] != ParticleKind::Fluid {
+                continue;
+            }
+            let x = p.position[i];
+            let Some((xs, n)) = surface.nearest_surface_point(&x) else {
+                continue;
+            };
+            if vents.iter().any(|v| v.contains(&x)) || Self::owner(inlets, &x).is_some() {
+                continue;
+            }
+            beyond += 1;
+            if guard {
+                p.position[i] = xs + n * (1e-3 * p.smoothing_length[i]);
+                let un = p.velocity[i].dot(&n);
+                if un < 0.0 {
+                    p.velocity[i] -= n * un;
+                }
+            }
+        }
+        if guard {
+            self.wall_corrections += beyond;
+            self.outside_walls = 0;
+        } else {
+            self.outside_walls = beyond;
+        }
     }
 
     /// Porosity of the medium at `x` (1 without a medium).

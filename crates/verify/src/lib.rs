@@ -18,6 +18,7 @@ mod rheology_cases;
 pub mod sandwich_cases;
 pub mod sph_bench;
 mod sph_cases;
+mod wall_cases;
 
 /// How the error of a row is measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,6 +141,7 @@ pub fn all_cases() -> Vec<Case> {
     cases.extend(coupled_cases::cases());
     cases.extend(sandwich_cases::cases());
     cases.extend(permeability_cases::cases());
+    cases.extend(wall_cases::cases());
     cases
 }
 

@@ -1,0 +1,199 @@
+//! Verification cases of the wall particles under strongly compressed resin (issue 3 item 9:
+//! case 5.1 with a soft EOS packs the resin at the gates to twice its rest density and, with
+//! fixed wall masses, it leaked through the walls).
+
+use crate::{failed_row, run_until, Case, ErrorKind, Row};
+use nalgebra::Vector2;
+use sph::{ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig};
+
+pub fn cases() -> Vec<Case> {
+    vec![Case {
+        name: "sph/compressed_column",
+        description: "soft-EOS column at rest on a wall, rho/rho0 = 2 at the wall: no particle crosses, p and height vs the integrated eq 15",
+        run: compressed_column,
+    }]
+}
+
+const RHO0: f64 = 1000.0;
+const G: f64 = 9.81;
+const GAMMA: f64 = 7.0;
+
+/// Hydrostatics of Murnaghan's eq 15 with `p0 = 0`: depth below the free surface (m) at which
+/// the pressure is `p` (Pa), from `dp/dz = rho(p) g`, `rho = rho0 (1 + p/B)^(1/gamma)`:
+/// `zeta(p) = B / (rho0 g) gamma / (gamma - 1) ((1 + p/B)^((gamma-1)/gamma) - 1)`.
+fn depth_at_pressure(p: f64, b: f64) -> f64 {
+    let e = (GAMMA - 1.0) / GAMMA;
+    b / (RHO0 * G) / e * ((1.0 + p / b).powf(e) - 1.0)
+}
+
+/// Pressure (Pa) at depth `zeta` (m) below the free surface: the inverse of
+/// [`depth_at_pressure`].
+fn pressure_at_depth(zeta: f64, b: f64) -> f64 {
+    let e = (GAMMA - 1.0) / GAMMA;
+    b * ((1.0 + e * RHO0 * G * zeta.max(0.0) / b).powf(1.0 / e) - 1.0)
+}
+
+/// What one run of the column gives.
+struct ColumnResult {
+    /// Deepest excursion of a fluid particle below the wall face over the run (m, >= 0).
+    penetration: f64,
+    /// Time-averaged pressure of the bottom fluid row (Pa) and its analytic value at the row's
+    /// time-averaged height (Pa).
+    bottom: (f64, f64),
+    /// Time-averaged density of the bottom fluid row over rho0.
+    bottom_density: f64,
+    /// Time-averaged height of the top row (m) and its analytic value (m).
+    top: (f64, f64),
+    /// Largest fluid speed at the end (m/s).
+    max_speed: f64,
+}
+
+/// A periodic column of `n` layers (uncompressed height `H0 = n dp`, width `nx dp`) on a
+/// 3-row wall, the EOS bulk modulus chosen so that the analytic density at the wall face is
+/// `2 rho0` (`p_face = rho0 g H0 = B (2^gamma - 1)`). The layers start at their analytic
+/// heights and densities (layer `k` from the top at the pressure `(k + 1/2) rho0 g dp` of the
+/// mass above it, vertical spacing `dp rho0 / rho`); Wendland C2 at `h = 1.3 dp` as case 5.1,
+/// artificial viscosity 0.1.
+fn column_run(n: usize, lattice_volume: bool, t_end: f64) -> Result<ColumnResult, String> {
+    let h0 = 0.1;
+    let dp = h0 / n as f64;
+    let nx = 10;
+    let width = nx as f64 * dp;
+    let p_face = RHO0 * G * h0;
+    let b = p_face / (2f64.powf(GAMMA) - 1.0);
+    let eos = Murnaghan::new(RHO0, 0.0, b, GAMMA).map_err(|e| e.to_string())?;
+    let hs = 1.3 * dp;
+    let zeta_face = depth_at_pressure(p_face, b);
+    let mut p = Particles::<2>::new();
+    for k in 0..n {
+        let pk = (k as f64 + 0.5) * RHO0 * G * dp;
+        let y = zeta_face - depth_at_pressure(pk, b);
+        let rho = eos.density(pk);
+        for i in 0..nx {
+            let x = Vector2::new((i as f64 + 0.5) * dp, y);
+            p.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                rho,
+                RHO0 * dp * dp,
+                hs,
+            );
+        }
+    }
+    crate::wall_block_2d(
+        &mut p,
+        0.0,
+        width,
+        -3.0 * dp,
+        0.0,
+        dp,
+        RHO0,
+        hs,
+        Vector2::zeros(),
+    );
+    let mut c = SphConfig::new(eos);
+    c.kernel = KernelKind::WendlandC2;
+    c.gravity = Vector2::new(0.0, -G);
+    c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
+    c.periodic[0] = Some((0.0, width));
+    c.wall_lattice_volume = lattice_volume;
+    let mut sim = Simulation::new(p, c).map_err(|e| e.to_string())?;
+    let fluid_rows = |s: &Simulation<2>| {
+        let p = &s.particles;
+        let mut ys: Vec<(f64, usize)> = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| (p.position[i][1], i))
+            .collect();
+        ys.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ys
+    };
+    let mut penetration = 0.0f64;
+    let t_avg = 0.5 * t_end;
+    let (mut samples, mut bottom_p, mut bottom_y, mut bottom_rho, mut top_y) =
+        (0.0, 0.0, 0.0, 0.0, 0.0);
+    let nx_f = nx as f64;
+    run_until(&mut sim, t_end, |s, _| {
+        let rows = fluid_rows(s);
+        penetration = penetration.max(-rows[0].0);
+        if s.time() >= t_avg {
+            let p = &s.particles;
+            samples += 1.0;
+            for &(y, i) in &rows[..nx] {
+                bottom_p += p.pressure[i] / nx_f;
+                bottom_y += y / nx_f;
+                bottom_rho += p.density[i] / RHO0 / nx_f;
+            }
+            for &(y, _) in &rows[rows.len() - nx..] {
+                top_y += y / nx_f;
+            }
+        }
+    })?;
+    let (bp, by) = (bottom_p / samples, bottom_y / samples);
+    let top = top_y / samples;
+    let top_ref = zeta_face - depth_at_pressure(0.5 * RHO0 * G * dp, b);
+    Ok(ColumnResult {
+        penetration,
+        bottom: (bp, pressure_at_depth(zeta_face - by, b)),
+        bottom_density: bottom_rho / samples,
+        top: (top, top_ref),
+        max_speed: sim.diagnostics().max_speed,
+    })
+}
+
+/// The compressed column with the walls at their lattice volume (the default), and the same
+/// column with fixed wall masses for comparison (note only).
+fn compressed_column(quick: bool) -> Vec<Row> {
+    let name = "sph/compressed_column";
+    let n = if quick { 20 } else { 40 };
+    let t_end = if quick { 1.0 } else { 2.0 };
+    let r = match column_run(n, true, t_end) {
+        Ok(r) => r,
+        Err(e) => return failed_row(name, "run", e),
+    };
+    let fixed = match column_run(n, false, t_end) {
+        Ok(f) => format!(
+            "with fixed wall masses (solver.wall_lattice_volume = false): {:.3} dp below the face, bottom row {:.0} Pa vs {:.0} Pa, rho/rho0 {:.3}",
+            f.penetration * n as f64 / 0.1,
+            f.bottom.0,
+            f.bottom.1,
+            f.bottom_density
+        ),
+        Err(e) => format!("with fixed wall masses (solver.wall_lattice_volume = false): {e}"),
+    };
+    let dp = 0.1 / n as f64;
+    vec![
+        Row::absolute(
+            name,
+            "deepest fluid particle below the wall face over the run (dp)",
+            0.0,
+            r.penetration / dp,
+            0.0,
+        )
+        .note(fixed),
+        Row::relative(
+            name,
+            &format!(
+                "bottom-row pressure, {:.1}-{t_end} s, vs eq 15 hydrostatics at its height (Pa)",
+                0.5 * t_end
+            ),
+            r.bottom.1,
+            r.bottom.0,
+            0.03,
+        )
+        .note(format!(
+            "bottom row rho/rho0 = {:.3} (analytic at the face 2.0); {n} layers, h = 1.3 dp; max speed at end {:.2e} m/s",
+            r.bottom_density, r.max_speed
+        )),
+        Row::with_error(
+            name,
+            "height of the top row (m) vs eq 15 hydrostatics (compressed column)",
+            r.top.1,
+            r.top.0,
+            (r.top.0 - r.top.1).abs() / dp,
+            ErrorKind::Absolute,
+            0.25,
+        )
+        .note("error in dp; uncompressed height 0.1 m, compressed 0.0579 m".to_string()),
+    ]
+}
