@@ -716,3 +716,64 @@ impl sph::WallSurface<2> for MouldWalls {
         Some((s, (s - x) / d2.sqrt()))
     }
 }
+
+#[cfg(test)]
+mod wall_surface_tests {
+    use super::*;
+    use nalgebra::Vector2;
+    use sph::WallSurface;
+
+    fn mould() -> MouldSection {
+        MouldSection {
+            outline: vec![[0.0, 0.0], [0.3, 0.0], [0.3, 0.15], [0.0, 0.15]],
+            inserts: vec![
+                Shape::Circle {
+                    center: [0.1, 0.05],
+                    radius: 0.02,
+                },
+                Shape::Box {
+                    min: vec![0.13, 0.015],
+                    max: vec![0.16, 0.07],
+                },
+            ],
+            thickness: 0.004,
+            wall_thickness: None,
+        }
+    }
+
+    #[test]
+    fn points_beyond_the_walls_go_to_the_nearest_surface_point() {
+        let w = MouldWalls::new(&mould()).unwrap();
+        // in the cavity: nothing to do
+        assert!(w.nearest_surface_point(&Vector2::new(0.05, 0.1)).is_none());
+        // below the bottom wall
+        let (s, n) = w
+            .nearest_surface_point(&Vector2::new(0.05, -0.004))
+            .unwrap();
+        assert!((s - Vector2::new(0.05, 0.0)).norm() < 1e-12 && (n - Vector2::y()).norm() < 1e-12);
+        // beyond a corner: the corner, normal along the diagonal
+        let (s, n) = w
+            .nearest_surface_point(&Vector2::new(-0.001, -0.001))
+            .unwrap();
+        assert!(s.norm() < 1e-12);
+        assert!((n - Vector2::new(1.0, 1.0).normalize()).norm() < 1e-12);
+        // inside the circle insert: out along the radius, exactly on the circle
+        let (s, n) = w.nearest_surface_point(&Vector2::new(0.1, 0.035)).unwrap();
+        assert!((s - Vector2::new(0.1, 0.03)).norm() < 1e-12);
+        assert!((n + Vector2::y()).norm() < 1e-12);
+        // inside the box insert near its left face
+        let (s, n) = w.nearest_surface_point(&Vector2::new(0.132, 0.04)).unwrap();
+        assert!((s - Vector2::new(0.13, 0.04)).norm() < 1e-12);
+        assert!((n + Vector2::x()).norm() < 1e-12);
+        // the corrected point plus a small step along n is in the cavity
+        let moved = s + n * 1e-6;
+        assert!(w.nearest_surface_point(&moved).is_none());
+    }
+
+    #[test]
+    fn unsupported_insert_shapes_give_no_surface() {
+        let mut m = mould();
+        m.inserts.push(Shape::Union { shapes: vec![] });
+        assert!(MouldWalls::new(&m).is_none());
+    }
+}

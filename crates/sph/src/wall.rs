@@ -18,6 +18,8 @@ pub trait WallSurface<const D: usize>: Send + Sync + std::fmt::Debug {
     /// For a point `x` (m) beyond the surface (inside a wall or an insert): the nearest point
     /// of the surface (m) and the unit normal there pointing into the fluid domain; `None` for
     /// a point in the fluid domain or on the surface.
-    fn nearest_surface_point(&self, x: &SVector<f64, D>)
-        -> Option<(SVector<f64, D>, SVector<f64, D>)>;
+    fn nearest_surface_point(
+        &self,
+        x: &SVector<f64, D>,
+    ) -> Option<(SVector<f64, D>, SVector<f64, D>)>;
 }

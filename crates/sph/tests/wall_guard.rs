@@ -47,10 +47,20 @@ fn the_guard_keeps_particles_on_the_fluid_side_and_counts_them() {
         sim.step().unwrap();
         let p = &sim.particles;
         for i in 0..p.len() {
-            assert!(p.position[i][1] >= 0.0, "particle {i} at {:?}", p.position[i]);
-            // the velocity into the wall is removed, the tangential one kept
-            if p.position[i][1] < 1e-4 {
-                assert!(p.velocity[i][1] >= 0.0 && (p.velocity[i][0] - 0.1).abs() < 1e-9);
+            assert!(
+                p.position[i][1] >= 0.0,
+                "particle {i} at {:?}",
+                p.position[i]
+            );
+            // a particle put back (at 1e-3 h) lost its velocity into the wall, kept the
+            // tangential one
+            if (p.position[i][1] - 1e-3 * p.smoothing_length[i]).abs() < 1e-15 {
+                assert_eq!(p.velocity[i][1], 0.0);
+                assert!(
+                    (p.velocity[i][0] - 0.1).abs() < 1e-12,
+                    "{:?}",
+                    p.velocity[i]
+                );
             }
         }
     }
@@ -79,9 +89,23 @@ fn wall_masses_follow_the_wall_density_at_the_lattice_volume() {
     for i in 0..6 {
         for j in 0..3 {
             let x = Vector2::new(i as f64 * dp, (j as f64 + 0.5) * dp);
-            p.push(ParticleKind::Fluid, x, Vector2::zeros(), 1.2 * RHO, RHO * dp * dp, 1.3 * dp);
+            p.push(
+                ParticleKind::Fluid,
+                x,
+                Vector2::zeros(),
+                1.2 * RHO,
+                RHO * dp * dp,
+                1.3 * dp,
+            );
             let w = Vector2::new(i as f64 * dp, -(j as f64 + 0.5) * dp);
-            p.push(ParticleKind::Wall, w, Vector2::zeros(), RHO, RHO * dp * dp, 1.3 * dp);
+            p.push(
+                ParticleKind::Wall,
+                w,
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                1.3 * dp,
+            );
         }
     }
     let eos = Murnaghan::with_sound_speed(RHO, 0.0, 10.0, 7.0).unwrap();

@@ -4,7 +4,9 @@
 
 use crate::{failed_row, run_until, Case, ErrorKind, Row};
 use nalgebra::Vector2;
-use sph::{ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig};
+use sph::{
+    ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, Simulation, SphConfig,
+};
 
 pub fn cases() -> Vec<Case> {
     vec![Case {
