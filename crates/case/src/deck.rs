@@ -133,6 +133,13 @@ pub struct SolverSection {
     /// Kernel-normalised pressure gradient (eq 14) of particles with a full support: see
     /// `sph::SphConfig::pressure_gradient_correction`. Viscous fluids only. Default false.
     pub pressure_gradient_correction: bool,
+    /// Wall particles keep their lattice volume (their mass follows the extrapolated wall
+    /// density): see `sph::SphConfig::wall_lattice_volume`. Default true.
+    pub wall_lattice_volume: bool,
+    /// Kinematic no-penetration guard on a mould's wall surface (outline and inserts): a fluid
+    /// particle that ends a step beyond it is put back on it with its velocity into the wall
+    /// removed; see `sph::SphConfig::wall_guard`. Default true.
+    pub wall_guard: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -202,6 +209,8 @@ impl Default for SolverSection {
             kernel_gradient_correction: false,
             continuity_correction: false,
             pressure_gradient_correction: false,
+            wall_lattice_volume: true,
+            wall_guard: true,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

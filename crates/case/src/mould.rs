@@ -617,3 +617,163 @@ mod tests {
         assert_eq!(m.distance_to_cavity([0.2, 0.2]), 0.0);
     }
 }
+
+/// The cavity's wall surface for the SPH no-penetration guard (`sph::SphConfig::wall_surface`):
+/// the outline polygon and the inserts (circles exact, boxes and polygons by their edges), m.
+#[derive(Debug, Clone)]
+pub struct MouldWalls {
+    outline: Shape,
+    inserts: Vec<Shape>,
+    /// Straight boundary edges (outline, boxes, polygons), m.
+    edges: Vec<([f64; 2], [f64; 2])>,
+    /// Circle boundaries: centre (m), radius (m).
+    circles: Vec<([f64; 2], f64)>,
+}
+
+impl MouldWalls {
+    /// The walls of `mould`; `None` when an insert is not a circle, box or polygon (the guard
+    /// then stays off).
+    pub fn new(mould: &MouldSection) -> Option<Self> {
+        let mut edges = Vec::new();
+        let mut push_loop = |points: &[[f64; 2]]| {
+            let n = points.len();
+            for i in 0..n {
+                edges.push((points[i], points[(i + 1) % n]));
+            }
+        };
+        push_loop(&mould.outline);
+        let mut circles = Vec::new();
+        for s in &mould.inserts {
+            match s {
+                Shape::Circle { center, radius } => circles.push((*center, *radius)),
+                Shape::Box { min, max } => push_loop(&[
+                    [min[0], min[1]],
+                    [max[0], min[1]],
+                    [max[0], max[1]],
+                    [min[0], max[1]],
+                ]),
+                Shape::Polygon { points } => push_loop(points),
+                _ => return None,
+            }
+        }
+        Some(Self {
+            outline: Shape::Polygon {
+                points: mould.outline.clone(),
+            },
+            inserts: mould.inserts.clone(),
+            edges,
+            circles,
+        })
+    }
+
+    /// Whether `p` (m) lies in the cavity (inside the outline, outside every insert).
+    fn in_cavity(&self, p: [f64; 2]) -> bool {
+        self.outline.contains(&p) && !self.inserts.iter().any(|s| s.contains(&p))
+    }
+}
+
+impl sph::WallSurface<2> for MouldWalls {
+    fn nearest_surface_point(
+        &self,
+        x: &nalgebra::Vector2<f64>,
+    ) -> Option<(nalgebra::Vector2<f64>, nalgebra::Vector2<f64>)> {
+        let p = [x[0], x[1]];
+        if self.in_cavity(p) {
+            return None;
+        }
+        let mut best = (f64::INFINITY, *x);
+        for &(a, b) in &self.edges {
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = dx * dx + dy * dy;
+            let t = if len2 > 0.0 {
+                (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let c = nalgebra::Vector2::new(a[0] + t * dx, a[1] + t * dy);
+            let d2 = (c - x).norm_squared();
+            if d2 < best.0 {
+                best = (d2, c);
+            }
+        }
+        for &(c, r) in &self.circles {
+            let c = nalgebra::Vector2::new(c[0], c[1]);
+            let rel = x - c;
+            let len = rel.norm();
+            if len == 0.0 {
+                continue;
+            }
+            let s = c + rel * (r / len);
+            let d2 = (s - x).norm_squared();
+            if d2 < best.0 {
+                best = (d2, s);
+            }
+        }
+        let (d2, s) = best;
+        if !(d2.is_finite() && d2 > 0.0) {
+            return None;
+        }
+        Some((s, (s - x) / d2.sqrt()))
+    }
+}
+
+#[cfg(test)]
+mod wall_surface_tests {
+    use super::*;
+    use nalgebra::Vector2;
+    use sph::WallSurface;
+
+    fn mould() -> MouldSection {
+        MouldSection {
+            outline: vec![[0.0, 0.0], [0.3, 0.0], [0.3, 0.15], [0.0, 0.15]],
+            inserts: vec![
+                Shape::Circle {
+                    center: [0.1, 0.05],
+                    radius: 0.02,
+                },
+                Shape::Box {
+                    min: vec![0.13, 0.015],
+                    max: vec![0.16, 0.07],
+                },
+            ],
+            thickness: 0.004,
+            wall_thickness: None,
+        }
+    }
+
+    #[test]
+    fn points_beyond_the_walls_go_to_the_nearest_surface_point() {
+        let w = MouldWalls::new(&mould()).unwrap();
+        // in the cavity: nothing to do
+        assert!(w.nearest_surface_point(&Vector2::new(0.05, 0.1)).is_none());
+        // below the bottom wall
+        let (s, n) = w
+            .nearest_surface_point(&Vector2::new(0.05, -0.004))
+            .unwrap();
+        assert!((s - Vector2::new(0.05, 0.0)).norm() < 1e-12 && (n - Vector2::y()).norm() < 1e-12);
+        // beyond a corner: the corner, normal along the diagonal
+        let (s, n) = w
+            .nearest_surface_point(&Vector2::new(-0.001, -0.001))
+            .unwrap();
+        assert!(s.norm() < 1e-12);
+        assert!((n - Vector2::new(1.0, 1.0).normalize()).norm() < 1e-12);
+        // inside the circle insert: out along the radius, exactly on the circle
+        let (s, n) = w.nearest_surface_point(&Vector2::new(0.1, 0.035)).unwrap();
+        assert!((s - Vector2::new(0.1, 0.03)).norm() < 1e-12);
+        assert!((n + Vector2::y()).norm() < 1e-12);
+        // inside the box insert near its left face
+        let (s, n) = w.nearest_surface_point(&Vector2::new(0.132, 0.04)).unwrap();
+        assert!((s - Vector2::new(0.13, 0.04)).norm() < 1e-12);
+        assert!((n + Vector2::x()).norm() < 1e-12);
+        // the corrected point plus a small step along n is in the cavity
+        let moved = s + n * 1e-6;
+        assert!(w.nearest_surface_point(&moved).is_none());
+    }
+
+    #[test]
+    fn unsupported_insert_shapes_give_no_surface() {
+        let mut m = mould();
+        m.inserts.push(Shape::Union { shapes: vec![] });
+        assert!(MouldWalls::new(&m).is_none());
+    }
+}
