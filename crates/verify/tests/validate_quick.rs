@@ -51,11 +51,12 @@ fn sandwich_inlet_pressure() {
 /// `solver.pressure_gradient_correction` (session 6: eq 14's lattice moment M_xx = 0.974 no
 /// longer makes the preform's gradient 2.7 % too steep) the inlet pressure, averaged over whole
 /// gate-layer periods (40 ms), reads -5.83 / -4.96 / -6.53 / -4.55 / -3.42 % over 0.5-0.9 of the
-/// fill (front 3.48 % behind) and the channel sits 55 Pa below the preform's line; the 2.7 %
+/// fill (front 3.48 % behind; on main with the session-6 wall guard -6.86 / -0.48 / -5.89 / -7.17 /
+/// -6.59 %, front 3.97 %) and the channel sits 55 Pa below the preform's line; the 2.7 %
 /// excess had been making up for the front lag (4.02 % before). See the README section "The strips' inlet-pressure
 /// offset".
 #[test]
-#[ignore = "known failure: open-channel inlet pressure -6.5 % (5 %), its front 3.5 % behind, no longer hidden by the preform's 2.7 % gradient excess"]
+#[ignore = "known failure: open-channel inlet pressure -7.2 % (5 %), its front 4.0 % behind, no longer hidden by the preform's 2.7 % gradient excess"]
 fn porous_open_channel() {
     run_case("porous/open_channel");
 }
