@@ -388,6 +388,12 @@ impl Default for DarcySection {
 
 /// Distance from point `p` to segment `[a, b]`, m.
 pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let [cx, cy] = closest_point_on_segment(p, a, b);
+    ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt()
+}
+
+/// The point of segment `[a, b]` closest to `p` (m).
+fn closest_point_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dy * dy;
     let t = if len2 > 0.0 {
@@ -395,8 +401,7 @@ pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    let (cx, cy) = (a[0] + t * dx, a[1] + t * dy);
-    ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt()
+    [a[0] + t * dx, a[1] + t * dy]
 }
 
 impl MouldSection {
@@ -683,14 +688,7 @@ impl sph::WallSurface<2> for MouldWalls {
         }
         let mut best = (f64::INFINITY, *x);
         for &(a, b) in &self.edges {
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let len2 = dx * dx + dy * dy;
-            let t = if len2 > 0.0 {
-                (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let c = nalgebra::Vector2::new(a[0] + t * dx, a[1] + t * dy);
+            let c = nalgebra::Vector2::from(closest_point_on_segment(p, a, b));
             let d2 = (c - x).norm_squared();
             if d2 < best.0 {
                 best = (d2, c);
