@@ -15,20 +15,7 @@ fn steel<const D: usize>() -> LinearElastic<D> {
 #[test]
 fn single_element_column_frequency_is_exact() {
     let l = 0.1;
-    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1]).unwrap();
-    let mat = steel::<3>();
-    let c = mat.dilatational_wave_speed();
-    let mut model = FeModel::new(mesh);
-    model.add_part("all", mat).unwrap();
-    for (set, comp) in [
-        ("xmin", 0),
-        ("xmax", 0),
-        ("ymin", 1),
-        ("ymax", 1),
-        ("zmin", 2),
-    ] {
-        model.fix(set, &[comp]).unwrap();
-    }
+    let (model, c) = one_element_column(l);
     let mut solver = FeSolver::new(model).unwrap();
     let top = solver.mesh().node_set("zmax").unwrap().to_vec();
     let mut u0 = vec![Vector3::zeros(); solver.mesh().n_nodes()];
@@ -36,24 +23,7 @@ fn single_element_column_frequency_is_exact() {
         u0[n].z = 1e-6;
     }
     solver.set_displacements(&u0).unwrap();
-    let omega = 2.0_f64.sqrt() * c / l;
-    let dt = 0.5 * solver.stable_time_step();
-    let omega_cd = 2.0 / dt * (omega * dt / 2.0).asin();
-    // zero crossings of the top displacement
-    let mut crossings = Vec::new();
-    let mut prev = 1e-6;
-    while crossings.len() < 21 {
-        solver.step(dt).unwrap();
-        let z = solver.displacements()[top[0]].z;
-        if prev > 0.0 && z <= 0.0 || prev < 0.0 && z >= 0.0 {
-            // time of z: solver.time(); linear interpolation between the two samples
-            let t = solver.time() - dt * z / (z - prev);
-            crossings.push(t);
-        }
-        prev = z;
-    }
-    let period = 2.0 * (crossings[20] - crossings[0]) / 20.0;
-    let expected = 2.0 * std::f64::consts::PI / omega_cd;
+    let (period, expected) = column_periods(&mut solver, top[0], 2.0_f64.sqrt() * c / l);
     assert!(
         ((period - expected) / expected).abs() < 1e-4,
         "period {period:e} vs {expected:e}"
@@ -617,20 +587,7 @@ fn support_inputs_are_checked() {
 #[test]
 fn nodal_masses_join_the_lumped_masses() {
     let l = 0.1;
-    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1]).unwrap();
-    let mat = steel::<3>();
-    let c = mat.dilatational_wave_speed();
-    let mut model = FeModel::new(mesh);
-    model.add_part("all", mat).unwrap();
-    for (set, comp) in [
-        ("xmin", 0),
-        ("xmax", 0),
-        ("ymin", 1),
-        ("ymax", 1),
-        ("zmin", 2),
-    ] {
-        model.fix(set, &[comp]).unwrap();
-    }
+    let (mut model, c) = one_element_column(l);
     let top = model.mesh.node_set("zmax").unwrap().to_vec();
     let lumped = 7800.0 * l * l * l / 8.0;
     for &n in &top {
@@ -651,23 +608,50 @@ fn nodal_masses_join_the_lumped_masses() {
     }
     solver.set_displacements(&u0).unwrap();
     // omega^2 = 2 c^2 / L^2 with the element's own mass, 4 times the mass here
-    let omega = 2.0_f64.sqrt() * c / l / 2.0;
+    let (period, expected) = column_periods(&mut solver, top[0], 2.0_f64.sqrt() * c / l / 2.0);
+    assert!(
+        ((period - expected) / expected).abs() < 1e-4,
+        "period {period:e} vs {expected:e}"
+    );
+}
+
+/// One steel hexahedron of side `l` (m) under 1D strain: rollers on the sides, base fixed.
+/// Returns the model and the dilatational wave speed (m/s).
+fn one_element_column(l: f64) -> (FeModel<3>, f64) {
+    let mesh = Mesh::<3>::block([0.0; 3], [l; 3], [1, 1, 1]).unwrap();
+    let mat = steel::<3>();
+    let c = mat.dilatational_wave_speed();
+    let mut model = FeModel::new(mesh);
+    model.add_part("all", mat).unwrap();
+    for (set, comp) in [
+        ("xmin", 0),
+        ("xmax", 0),
+        ("ymin", 1),
+        ("ymax", 1),
+        ("zmin", 2),
+    ] {
+        model.fix(set, &[comp]).unwrap();
+    }
+    (model, c)
+}
+
+/// Runs the displaced column at half its stable step for 10 periods of node `top`'s
+/// displacement and returns (measured period, the central difference's discrete period for
+/// `omega`) in s: sin(Omega dt / 2) = omega dt / 2.
+fn column_periods(solver: &mut FeSolver<3>, top: usize, omega: f64) -> (f64, f64) {
     let dt = 0.5 * solver.stable_time_step();
     let omega_cd = 2.0 / dt * (omega * dt / 2.0).asin();
+    // zero crossings of the top displacement, linearly interpolated between the two samples
     let mut crossings = Vec::new();
-    let mut prev = 1e-6;
+    let mut prev = solver.displacements()[top].z;
     while crossings.len() < 21 {
         solver.step(dt).unwrap();
-        let z = solver.displacements()[top[0]].z;
+        let z = solver.displacements()[top].z;
         if prev > 0.0 && z <= 0.0 || prev < 0.0 && z >= 0.0 {
             crossings.push(solver.time() - dt * z / (z - prev));
         }
         prev = z;
     }
     let period = 2.0 * (crossings[20] - crossings[0]) / 20.0;
-    let expected = 2.0 * std::f64::consts::PI / omega_cd;
-    assert!(
-        ((period - expected) / expected).abs() < 1e-4,
-        "period {period:e} vs {expected:e}"
-    );
+    (period, 2.0 * std::f64::consts::PI / omega_cd)
 }
