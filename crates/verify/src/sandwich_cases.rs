@@ -501,6 +501,29 @@ fn inlet_pressure_with(quick: bool, extra: &[String]) -> Vec<Row> {
     ]
 }
 
+/// The penalty contact of a coupled run's fluid particles with its FE faces, evaluated apart
+/// from the run (diagnostics): the fluid positions and the contact result.
+#[cfg(test)]
+fn fluid_contact(
+    sim: &coupled::CoupledSimulation<2>,
+    contact: &mut contact::PenaltyContact<2>,
+) -> (Vec<nalgebra::Vector2<f64>>, contact::ContactResult<2>) {
+    let p = &sim.sph().particles;
+    let fem = sim.fem();
+    let (mut xs, mut vs, mut ms) = (vec![], vec![], vec![]);
+    for i in 0..p.len() {
+        if p.kind[i] == sph::ParticleKind::Fluid {
+            xs.push(p.position[i]);
+            vs.push(p.velocity[i]);
+            ms.push(p.mass[i]);
+        }
+    }
+    let c = contact
+        .compute(&xs, &vs, &ms, fem.positions(), fem.velocities())
+        .unwrap();
+    (xs, c)
+}
+
 #[cfg(test)]
 mod tests {
     /// Regression: the sandwich deck at dp = 0.5 mm must not throw particles. With tension
@@ -926,17 +949,7 @@ mod diagnose_rows {
             if t > samples[next] - window && steps.is_multiple_of(10) {
                 let p = &run.sim.sph().particles;
                 let fem = run.sim.fem();
-                let (mut xs, mut vs, mut ms) = (vec![], vec![], vec![]);
-                for i in 0..p.len() {
-                    if p.kind[i] == sph::ParticleKind::Fluid {
-                        xs.push(p.position[i]);
-                        vs.push(p.velocity[i]);
-                        ms.push(p.mass[i]);
-                    }
-                }
-                let c = contact
-                    .compute(&xs, &vs, &ms, fem.positions(), fem.velocities())
-                    .unwrap();
+                let (_, c) = super::fluid_contact(&run.sim, &mut contact);
                 for &n in &face {
                     let x = fem.positions()[n][0];
                     if (x0..=x1).contains(&x) {
@@ -1168,17 +1181,7 @@ mod diagnose_rigid {
                 let p = &run.sim.sph().particles;
                 prof.add(p, x0, x1, dp);
                 let fem = run.sim.fem();
-                let (mut xs, mut vs, mut ms) = (vec![], vec![], vec![]);
-                for i in 0..p.len() {
-                    if p.kind[i] == sph::ParticleKind::Fluid {
-                        xs.push(p.position[i]);
-                        vs.push(p.velocity[i]);
-                        ms.push(p.mass[i]);
-                    }
-                }
-                let c = contact
-                    .compute(&xs, &vs, &ms, fem.positions(), fem.velocities())
-                    .unwrap();
+                let (xs, c) = super::fluid_contact(&run.sim, &mut contact);
                 for pr in &c.pairs {
                     if (x0..x1).contains(&xs[pr.particle][0]) {
                         pen_sum += pr.penetration;
