@@ -1271,20 +1271,35 @@ impl<const D: usize> Simulation<D> {
     fn apply_wall_surface(&mut self, surface: &dyn WallSurface<D>) {
         let guard = self.config.wall_guard;
         let (inlets, vents) = (&self.config.inlets, &self.config.vents);
-        let p = &mut self.particles;
-        let mut beyond = 0;
-        for i in 0..p.len() {
+        // the surface test (a point-in-cavity test per fluid particle) runs in parallel; the
+        // few particles beyond it are corrected in index order
+        let p = &self.particles;
+        let beyond_surface = |i: usize| {
             if p.kind[i] != ParticleKind::Fluid {
-                continue;
+                return None;
             }
             let x = p.position[i];
-            let Some((xs, n)) = surface.nearest_surface_point(&x) else {
-                continue;
-            };
+            let (xs, n) = surface.nearest_surface_point(&x)?;
             if vents.iter().any(|v| v.contains(&x)) || Self::owner(inlets, &x).is_some() {
-                continue;
+                return None;
             }
-            beyond += 1;
+            Some((i, xs, n))
+        };
+        let found: Vec<(usize, SVector<f64, D>, SVector<f64, D>)> = match self.config.execution {
+            crate::config::Execution::Sequential => {
+                (0..p.len()).filter_map(beyond_surface).collect()
+            }
+            crate::config::Execution::Parallel => {
+                use rayon::prelude::*;
+                (0..p.len())
+                    .into_par_iter()
+                    .filter_map(beyond_surface)
+                    .collect()
+            }
+        };
+        let beyond = found.len();
+        let p = &mut self.particles;
+        for (i, xs, n) in found {
             if guard {
                 p.position[i] = xs + n * (1e-3 * p.smoothing_length[i]);
                 let un = p.velocity[i].dot(&n);
