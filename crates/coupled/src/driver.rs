@@ -58,6 +58,13 @@ pub struct CoupledSettings {
     pub max_node_speed: Option<f64>,
     /// What the faces receive ([`FaceLoad::PorePressure`] by default).
     pub face_load: FaceLoad,
+    /// Darcy drag on the resin's motion relative to the fibre bed of the gap media (default
+    /// true): the bed relaxes with the gap ([`GapPorousMedium::fibre_velocity`]), and each
+    /// fluid particle in a gap medium receives the force `m phi^2 mu K^-1 v_s / eta` that turns
+    /// eq 14's drag on `u` into the drag on `u - v_s`. False: the fibres stay fixed (the drag
+    /// on `u`), and the resin flowing across the skin to fill an opening gap is braked as if it
+    /// crossed a fixed bed.
+    pub fibre_drag: bool,
 }
 
 impl Default for CoupledSettings {
@@ -69,6 +76,7 @@ impl Default for CoupledSettings {
             gap_refresh_interval: 1,
             max_node_speed: None,
             face_load: FaceLoad::PorePressure,
+            fibre_drag: true,
         }
     }
 }
@@ -157,6 +165,8 @@ pub struct CoupledSimulation<const D: usize> {
     slave_load: Vec<f64>,
     /// Boundary particles carried by FE faces (see [`crate::face_particles`]).
     face_particles: Option<FaceParticles<D>>,
+    /// Work array: the fibre bed's share of the drag, (particle, force N).
+    fibre_force: Vec<(usize, SVector<f64, D>)>,
 }
 
 impl<const D: usize> CoupledSimulation<D> {
@@ -202,6 +212,7 @@ impl<const D: usize> CoupledSimulation<D> {
             slave_mass: Vec::new(),
             slave_load: Vec::new(),
             face_particles: None,
+            fibre_force: Vec::new(),
         })
     }
 
@@ -444,6 +455,43 @@ impl<const D: usize> CoupledSimulation<D> {
             }
             _ => self.sample_porosity(),
         }
+        // 1b. the drag acts on the resin's motion relative to the fibre bed (Darcy's law in a
+        // deforming preform): the bed's velocity from the gap media sampled at t^n and at the
+        // FE positions a short time tau later
+        self.fibre_force.clear();
+        if let (true, Some(g)) = (self.settings.fibre_drag, &self.gap) {
+            let tau = if self.previous_dt > 0.0 {
+                self.previous_dt
+            } else {
+                1e-6
+            };
+            let later_x: Vec<SVector<f64, D>> = self
+                .fem
+                .positions()
+                .iter()
+                .zip(self.fem.velocities())
+                .map(|(x, v)| x + v * tau)
+                .collect();
+            let later = g
+                .resampled(&later_x)
+                .map_err(|e| self.unstable(Side::Gap, e.to_string()))?;
+            let mu = self.sph.config.drag_mu();
+            let p = &self.sph.particles;
+            for i in 0..p.len() {
+                if p.kind[i] != ParticleKind::Fluid {
+                    continue;
+                }
+                let vs = g.fibre_velocity(&later, tau, &p.position[i]);
+                if vs.iter().all(|&c| c == 0.0) || !(p.density[i] > 0.0) {
+                    continue;
+                }
+                // eq 14's implicit drag acts on u: this adds m (phi mu / rho) K^-1 v_s
+                let f = p.inverse_permeability[i]
+                    * vs
+                    * (p.mass[i] * p.porosity[i] * p.porosity[i] * mu / p.density[i]);
+                self.fibre_force.push((i, f));
+            }
+        }
         let seconds_gap = t0.elapsed().as_secs_f64();
         // 2. slaves and contact forces at t^n
         let t0 = Instant::now();
@@ -533,6 +581,9 @@ impl<const D: usize> CoupledSimulation<D> {
         {
             let f = self.sph.external_force_mut();
             for (&i, g) in self.slave_index.iter().zip(&contact.particle_forces) {
+                f[i] += g;
+            }
+            for &(i, g) in &self.fibre_force {
                 f[i] += g;
             }
         }

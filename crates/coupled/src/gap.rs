@@ -732,18 +732,55 @@ impl<const D: usize> GapPorousMedium<D> {
     }
 }
 
+impl<const D: usize> SampledBinding<D> {
+    /// Weight of the binding's own properties at `x` (the linear transition across the
+    /// region's borders, see [`GapBinding::transition_width`]).
+    fn weight(&self, x: &SVector<f64, D>) -> f64 {
+        let d = self.inside_distance(x);
+        let w = self.binding.transition_width;
+        if w > 0.0 {
+            (0.5 + d / w).clamp(0.0, 1.0)
+        } else if d >= 0.0 {
+            1.0
+        } else {
+            0.0
+        }
+    }
+}
+
+impl<const D: usize> GapPorousMedium<D> {
+    /// Velocity of the fibre bed at `x` (m/s), from this medium and `later`, the same bindings
+    /// sampled `tau` seconds later (e.g. at `x + v tau` of the FE nodes): the bed between the
+    /// mould wall and the face relaxes uniformly with the gap (the fibre conservation of the
+    /// gap law), so a point at height `z` above the wall moves along the wall normal at
+    /// `(z / g) dg/dt`, `g` the gap there (0 at the wall, the face's normal speed at the face;
+    /// `z / g` clamped to [0, 1]). Weighted as the properties across the region's borders; zero
+    /// outside every region. Darcy's law holds for the resin's motion relative to this bed.
+    pub fn fibre_velocity(&self, later: &Self, tau: f64, x: &SVector<f64, D>) -> SVector<f64, D> {
+        for (b, l) in self.bindings.iter().zip(&later.bindings) {
+            let t = b.weight(x);
+            if t <= 0.0 {
+                continue;
+            }
+            let g = b.gap_at(x);
+            if !(g > 0.0 && tau > 0.0) {
+                return SVector::zeros();
+            }
+            let rate = (l.gap_at(x) - g) / tau;
+            let c = b.compiled;
+            let z = c.sign * (x[c.axis] - b.binding.wall.point[c.axis]);
+            let mut v = SVector::<f64, D>::zeros();
+            v[c.axis] = t * c.sign * rate * (z / g).clamp(0.0, 1.0);
+            return v;
+        }
+        SVector::zeros()
+    }
+}
+
 impl<const D: usize> PorousMedium<D> for GapPorousMedium<D> {
     fn properties(&self, x: &SVector<f64, D>) -> PorousProperties<D> {
         for b in &self.bindings {
-            let d = b.inside_distance(x);
-            let w = b.binding.transition_width;
-            let t = if w > 0.0 {
-                (0.5 + d / w).clamp(0.0, 1.0)
-            } else if d >= 0.0 {
-                1.0
-            } else {
-                0.0
-            };
+            let t = b.weight(x);
             if t <= 0.0 {
                 continue;
             }

@@ -18,8 +18,8 @@
 //! CoupledState { sph: SimulationState<D>, fem: FeState<D>, step, previous_dt, gap_positions }
 //!     .to_sections() -> Vec<(String, sph::StateSection)>;  CoupledState::from_sections(&[..])
 //! CoupledSettings { slaves: SlaveParticles, contact_safety, max_dt, gap_refresh_interval,
-//!                   max_node_speed, face_load: FaceLoad::{PorePressure, FluidPhase} }
-//!                                             (Default: Fluid, 0.9, None, 1, None, PorePressure)
+//!                   max_node_speed, face_load: FaceLoad::{PorePressure, FluidPhase},
+//!                   fibre_drag }   (Default: Fluid, 0.9, None, 1, None, PorePressure, true)
 //! CoupledStepInfo { step, time, dt, dt_sph, dt_fem, dt_contact, contact_pairs,
 //!                   max_penetration, seconds_contact, seconds_sph, seconds_fem, seconds_gap,
 //!                   fem_redone }

@@ -1322,3 +1322,128 @@ mod diagnose_onset {
         }
     }
 }
+
+#[cfg(test)]
+mod core_foundation {
+    //! The FE core of the deck alone, loaded on its face with the transient 1D model's pressure
+    //! field (no particles): does it open as the model's Winkler foundation?
+    use nalgebra::Vector2;
+
+    /// Consistent nodal loads (N/m, +y into the core) of the pressure `p(x)` on the face nodes
+    /// `nodes` (sorted along x), Simpson on each linear segment.
+    fn face_loads(
+        x0: &[Vector2<f64>],
+        nodes: &[usize],
+        p: impl Fn(f64) -> f64,
+        out: &mut [Vector2<f64>],
+    ) {
+        for w in nodes.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let (xa, xb) = (x0[a][0], x0[b][0]);
+            let l = xb - xa;
+            let (pa, pm, pb) = (p(xa), p(0.5 * (xa + xb)), p(xb));
+            out[a][1] += l / 6.0 * (pa + 2.0 * pm);
+            out[b][1] += l / 6.0 * (2.0 * pm + pb);
+        }
+    }
+
+    /// Returns per face node (x, FE opening, model opening) at time `t_end` after applying the
+    /// model's pressure history (`history`) or its field at `t_end` held (relaxed 20 ms), with
+    /// `added` kg/m^2 of undamped mass on the face.
+    pub fn core_response(added: f64, history: bool) -> Vec<(f64, f64, f64)> {
+        let scene = super::deck_model(&["solver.dp=5e-4".into()]).unwrap();
+        let model = scene.model.clone().unwrap();
+        let length = super::skin_length(&scene);
+        let tr = model.transient(length, 160, 800).unwrap();
+        let t_end = tr.fill_time;
+        let mut fem_model = scene.fem_model.clone();
+        let x0: Vec<Vector2<f64>> = fem_model.mesh.nodes().to_vec();
+        let mut nodes: Vec<usize> = fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        nodes.sort_by(|a, b| x0[*a][0].total_cmp(&x0[*b][0]));
+        if added > 0.0 {
+            for w in nodes.windows(2) {
+                let l = x0[w[1]][0] - x0[w[0]][0];
+                fem_model.add_nodal_mass(w[0], 0.5 * added * l).unwrap();
+                fem_model.add_nodal_mass(w[1], 0.5 * added * l).unwrap();
+            }
+        }
+        let mut fem = fem::FeSolver::new(fem_model).unwrap();
+        let dt = fem.stable_time_step();
+        let (t_start, t_stop) = if history {
+            (0.0, t_end)
+        } else {
+            (t_end - 0.02, t_end)
+        };
+        let mut t = t_start;
+        let mut load = vec![Vector2::zeros(); x0.len()];
+        while t < t_stop {
+            let tl = if history { t } else { t_end };
+            load.iter_mut().for_each(|f| *f = Vector2::zeros());
+            face_loads(&x0, &nodes, |x| tr.pressure_at(x, tl), &mut load);
+            for (f, g) in fem.external_force_mut().iter_mut().zip(&load) {
+                *f += g;
+            }
+            fem.step(dt).unwrap();
+            t += dt;
+        }
+        nodes
+            .iter()
+            .map(|&n| {
+                let x = x0[n][0];
+                (
+                    x,
+                    fem.displacements()[n][1],
+                    model.gap(tr.pressure_at(x, t_end)) - model.skin_thickness,
+                )
+            })
+            .collect()
+    }
+
+    /// The FE core opens as the model's foundation: under the transient model's pressure at
+    /// its fill (held, relaxed 20 ms), under the model's pressure history, and with that history
+    /// and the face particles' 0.75 kg/m^2 of undamped resin rows on the face (dp = 0.5 mm, 3
+    /// rows at phi rho0), the face opening over the first 20 mm (where the model opens more than
+    /// a quarter of its inlet opening) is the model's `(p - sigma0) tc / E_oed` within 2 %
+    /// (measured: 0.999-1.007; at the inlet node 0.973, within 5 %). So neither the plane-strain
+    /// layer (shear between columns, the hourglass control, the unilateral support near the
+    /// lift-off point), the damping nor the added mass makes the core open less than the model
+    /// in the coupled run: the cause is on the load side.
+    #[test]
+    fn the_fe_core_opens_as_the_model_foundation_under_the_model_pressure() {
+        for (label, added, history) in [
+            ("held field at the fill, relaxed 20 ms", 0.0, false),
+            ("model history", 0.0, true),
+            (
+                "model history, 0.75 kg/m^2 undamped on the face",
+                0.75,
+                true,
+            ),
+        ] {
+            eprintln!("{label}:  x_mm  fe_um  model_um  ratio");
+            let r = core_response(added, history);
+            for (x, u, m) in r.iter().step_by(2) {
+                eprintln!(
+                    "  {:5.1} {:8.2} {:8.2} {:.4}",
+                    1e3 * x,
+                    1e6 * u,
+                    1e6 * m,
+                    u / m
+                );
+            }
+            let inlet = r[0].2;
+            for &(x, u, m) in &r {
+                if x == 0.0 {
+                    assert!(
+                        (u / m - 1.0).abs() < 0.05,
+                        "{label}: inlet node {u} vs {m} m"
+                    );
+                } else if m > 0.25 * inlet {
+                    assert!(
+                        (u / m - 1.0).abs() < 0.02,
+                        "{label}: x = {x} m: opening {u} m, model {m} m"
+                    );
+                }
+            }
+        }
+    }
+}
