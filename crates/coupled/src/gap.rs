@@ -888,6 +888,66 @@ mod tests {
     }
 
     #[test]
+    fn the_fibre_bed_relaxes_uniformly_with_the_gap() {
+        // face at y = 0.02 (block top), wall at y = 0.03 (normal -y): gap 0.01 m; the face
+        // moves away from the wall at 1e-3 m/s
+        let mesh = Mesh::<2>::block([0.0, 0.0], [0.1, 0.02], [5, 2]).unwrap();
+        let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
+        let nodes: Vec<Vector2<f64>> = mesh.nodes().to_vec();
+        let b = GapBinding::new(
+            faces,
+            MouldWall {
+                point: Vector2::new(0.0, 0.03),
+                normal: Vector2::new(0.0, -1.0),
+            },
+            GapRegion::Lateral {
+                min: Vector2::new(0.0, 0.0),
+                max: Vector2::new(0.1, 0.0),
+            },
+            GapLaw::FibreConservation {
+                fibre_volume_fraction_0: 0.5,
+                gap_0: 0.01,
+            },
+            PermeabilityLaw::KozenyCarman { constant: 1e-9 },
+            0.003,
+            0.004,
+        );
+        let m = GapPorousMedium::new(vec![b], None, &nodes).unwrap();
+        let tau = 1e-4;
+        let later: Vec<Vector2<f64>> = nodes
+            .iter()
+            .map(|x| Vector2::new(x[0], x[1] - 1e-3 * tau))
+            .collect();
+        let l = m.resampled(&later).unwrap();
+        // z from the wall: 0 at the wall, the face speed at the face, linear between
+        for (y, share) in [
+            (0.03, 0.0),
+            (0.0275, 0.25),
+            (0.025, 0.5),
+            (0.02, 1.0),
+            (0.01, 1.0),
+        ] {
+            let v = m.fibre_velocity(&l, tau, &Vector2::new(0.05, y));
+            assert!(
+                (v[1] + 1e-3 * share).abs() < 1e-12 && v[0] == 0.0,
+                "y = {y}: {v:?}"
+            );
+        }
+        // across the lateral border the transition weight (here 1/2 at x = 0), none outside
+        let v = m.fibre_velocity(&l, tau, &Vector2::new(0.0, 0.025));
+        assert!((v[1] + 0.25e-3).abs() < 1e-12, "{v:?}");
+        assert_eq!(
+            m.fibre_velocity(&l, tau, &Vector2::new(-0.01, 0.025)),
+            Vector2::zeros()
+        );
+        // a face at rest: no motion
+        assert_eq!(
+            m.fibre_velocity(&m, tau, &Vector2::new(0.05, 0.025)),
+            Vector2::zeros()
+        );
+    }
+
+    #[test]
     fn gap_follows_a_tilted_face() {
         let mesh = Mesh::<2>::block([0.0, 0.0], [0.1, 0.02], [5, 2]).unwrap();
         let faces = mesh.outer_faces_on_node_set("ymax").unwrap();

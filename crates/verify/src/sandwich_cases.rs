@@ -10,8 +10,9 @@
 //! * `sandwich/inlet_pressure`: the deck run by the coupled driver: the inlet pressure over the
 //!   second half of the fill vs the transient model within 10 %, the fill time within 10 %, and
 //!   the time at which `p_in(t)` changes slope (continuous two-segment least-squares fit of both
-//!   curves on the same samples) within 10 %. The quick version runs the deck at twice the
-//!   particle spacing.
+//!   curves on the same samples) within 10 %. The quick version ([`short_skin`]) runs the
+//!   deck's problem at half its length scale (25 mm skin, halved initial stress and core
+//!   modulus) at twice the deck's particle spacing (dp = 0.5 mm).
 
 use crate::{Case, Row};
 use case::sandwich_model::SandwichModel;
@@ -391,18 +392,38 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
 }
 
 fn inlet_pressure(quick: bool) -> Vec<Row> {
-    inlet_pressure_with(quick, &[])
+    let overrides = if quick { short_skin() } else { Vec::new() };
+    inlet_pressure_with(&overrides)
 }
 
-/// The `sandwich/inlet_pressure` rows with deck overrides `extra` on top (diagnostics).
-fn inlet_pressure_with(quick: bool, extra: &[String]) -> Vec<Row> {
+/// The quick version of the case: the deck's problem at half its length scale along the skin,
+/// at dp = 0.5 mm (4 particles across the 2 mm skin). The skin and the core are 25 mm long, the
+/// initial stress (20 kPa) and the core's modulus (0.5 MPa) are halved with the pressures
+/// (`p ~ mu Q L / (K t0)`), so that the core starts to deform at the same fraction of the fill
+/// (0.38) and opens the gap by the same amount; times are halved. A quarter of the cost of the
+/// full-length skin at the same dp.
+pub fn short_skin() -> Vec<String> {
+    [
+        "solver.dp=5e-4",
+        "case.end_time=0.04",
+        "mould.outline=[[0.0, 0.0], [0.025, 0.0], [0.025, 0.007], [0.0, 0.007]]",
+        "preform.0.shape={ type = \"box\", min = [0.0, 0.0], max = [0.025, 0.002] }",
+        "solid.0.mesh={ origin = [0.0, 0.002], size = [0.025, 0.005], divisions = [25, 5] }",
+        "solid.0.material.young_modulus=5.0e5",
+        "solid.0.material.initial_stress=[[0.0, 0.0], [0.0, -2.0e4]]",
+        "vent.0.segment=[[0.025, 0.0], [0.025, 0.002]]",
+        "output.frame_interval=0.002",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// The `sandwich/inlet_pressure` rows of the deck with `overrides` (diagnostics: the quick
+/// short skin, dp = 0.5 mm at full length, the deck itself).
+fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
     const CASE: &str = "sandwich/inlet_pressure";
-    let mut overrides: Vec<String> = if quick {
-        vec!["solver.dp=5e-4".into()]
-    } else {
-        Vec::new()
-    };
-    overrides.extend_from_slice(extra);
+    let overrides = overrides.to_vec();
     let scene = match deck_model(&overrides) {
         Ok(s) => s,
         Err(e) => return failed(CASE, "scene of the deck", &e),
@@ -741,7 +762,7 @@ mod diagnose_quick_row {
             .ok()
             .map(|v| v.split(',').map(String::from).collect())
             .unwrap_or_default();
-        for r in super::inlet_pressure_with(false, &set) {
+        for r in super::inlet_pressure_with(&set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note
@@ -749,15 +770,20 @@ mod diagnose_quick_row {
         }
     }
 
-    /// The quick `sandwich/inlet_pressure` rows (ignored: a minute or two).
+    /// The `sandwich/inlet_pressure` rows at dp = 0.5 mm over the deck's full 50 mm skin
+    /// (ignored: 5-7 minutes on 2 cores), or with `SANDWICH_SHORT=1` the quick short skin.
     #[test]
     #[ignore]
     fn sandwich_quick_rows() {
-        let set: Vec<String> = std::env::var("SANDWICH_SET")
-            .ok()
-            .map(|v| v.split(',').map(String::from).collect())
-            .unwrap_or_default();
-        for r in super::inlet_pressure_with(true, &set) {
+        let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
+            super::short_skin()
+        } else {
+            vec!["solver.dp=5e-4".into()]
+        };
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        for r in super::inlet_pressure_with(&set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
                 r.quantity, r.reference, r.result, r.error, r.tolerance, r.note

@@ -30,18 +30,20 @@ fn run_case(name: &str) {
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
 const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
 
-/// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance). With the
-/// core face receiving the pore pressure (`FaceLoad::PorePressure`) and the 2 ms filter, at
-/// dp = 0.5 mm the probe pressure is 10.15 % (max) / 5.25 % (rms) off the model, the fill time
-/// +9.4 % (passes) and the slope-change fit +12.4 % (0.25 mm: 10.06 % / 4.52 %, +4.0 %, +47.9 %):
-/// the probe carries a bias of the order of the tolerance already in the rigid phase (-15 to
-/// -24 %, where the model is exact: the penalty face lets a dense particle row form, the skin
-/// holds 13 % more resin per length). With boundary particles on the face
-/// (`solid.contact.boundary_particles`, alpha 0.02; not the deck's default yet): 14.9 % / 9.7 %,
-/// fill +5.1 %, slope change +1.7 %. 3-7 min on 2 cores. See the README section "Sandwich
-/// moulding (paper 5.3)".
+/// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance). The quick
+/// version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
+/// skin, dp = 0.5 mm; 40-73 CPU s) reads, with the deck's penalty face: probe 23.8 % (max) /
+/// 7.5 % (rms), fill +8.2 %, slope change -3.9 %; with face particles and alpha 0.02: 22.0 % /
+/// 14.8 %, +0.9 %, -21.9 % (2026-12-23). The deck's full 50 mm skin at dp = 0.5 mm (the
+/// previous quick version, `sandwich_quick_rows`, 5-15 min): penalty face 10.15 % / 5.25 %,
+/// fill +9.4 %, slope change +12.4 % (0.25 mm: 10.06 % / 4.52 %, +4.0 %, +47.9 %); face
+/// particles, alpha 0.02, with the fibre-bed drag (session 7): 18.5 % / 10.6 %, +5.4 %, -1.1 %.
+/// The FE core opens as the model's foundation (asserted in `sandwich_cases`), and in the run
+/// as much as or more than the model; the probe excess is a pressure excess within ~8 mm of the
+/// gate, split across the skin (middle rows high, face row low), cause not found. See the
+/// README section "Sandwich moulding (paper 5.3)".
 #[test]
-#[ignore = "known failure: coupled sandwich probe pressure 10.2 % (max) off the transient 1D model and slope change +12 % at dp = 0.5 mm; the probe is biased in the rigid phase (minutes to run)"]
+#[ignore = "known failure: quick sandwich (25 mm skin, dp 0.5 mm) probe pressure 23.8 % (max) off the transient 1D model (10 %); the excess sits within ~8 mm of the gate (minutes to run)"]
 fn sandwich_inlet_pressure() {
     run_case("sandwich/inlet_pressure");
 }
