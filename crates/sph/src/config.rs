@@ -124,7 +124,10 @@ pub struct SphConfig<const D: usize> {
     /// C2 at h = 1.3 dp on a square lattice) leaves the gradient 2.6 % low, so that a
     /// drag-dominated (Darcy) flow needs a pressure gradient 2.7 % steeper than Darcy's to move
     /// at its speed. Particles with a truncated support (a flow front) keep the plain symmetric
-    /// sum, whose zeroth-order term is the free-surface condition. Momentum is no longer
+    /// sum, whose zeroth-order term is the free-surface condition, and so do particles whose
+    /// support straddles a porosity change (the 4.2 transition; `s` is scaled by
+    /// [`crate::porous::uniform_porosity_weight`]), where that term's dipole must stay
+    /// balanced. Momentum is no longer
     /// conserved to round-off (the drag of a porous medium does not conserve it either).
     /// Viscous runs only (the filling decks always have a viscosity). Default off.
     pub pressure_gradient_correction: bool,

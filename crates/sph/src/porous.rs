@@ -186,22 +186,48 @@ pub(crate) fn drag_acceleration<const D: usize>(
 /// (m/s^2), `B_s = I + s (B - I)`, `B = M^-1` the particle's kernel correction (`correction`,
 /// dimensionless; identity where its support is too poor) and `s` rising linearly from 0 to 1
 /// as the smallest diagonal entry of `M` goes from [`crate::config::PRESSURE_CORRECTION_WINDOW`]
-/// `.0` to `.1`: a particle at a free surface (about 1/2) keeps the plain sum.
+/// `.0` to `.1`: a particle at a free surface (about 1/2) keeps the plain sum. `uniform` (0 to
+/// 1, [`uniform_porosity_weight`]) scales `s` further: a particle whose support straddles a
+/// porosity change (the 4.2 transition) keeps the plain sum.
 pub(crate) fn corrected_pressure_sum<const D: usize>(
     correction: &SMatrix<f64, D, D>,
     g: &SVector<f64, D>,
+    uniform: f64,
 ) -> SVector<f64, D> {
     let (none, full) = crate::config::PRESSURE_CORRECTION_WINDOW;
     let Some(m) = correction.try_inverse() else {
         return *g;
     };
     let lambda = (0..D).map(|i| m[(i, i)]).fold(f64::INFINITY, f64::min);
-    let s = ((lambda - none) / (full - none)).clamp(0.0, 1.0);
+    let s = ((lambda - none) / (full - none)).clamp(0.0, 1.0) * uniform.clamp(0.0, 1.0);
     if s.is_nan() || s <= 0.0 {
         return *g;
     }
     let b = SMatrix::<f64, D, D>::identity() + (correction - SMatrix::<f64, D, D>::identity()) * s;
     b.transpose() * g
+}
+
+/// Porosity variation `sum_b V_b W_ab |phi_b - phi_a| / phi_a` (dimensionless) above which
+/// [`crate::SphConfig::pressure_gradient_correction`] is off (see [`uniform_porosity_weight`]).
+pub const PRESSURE_CORRECTION_POROSITY_VARIATION: f64 = 0.02;
+
+/// Weight (0 to 1) of the pressure-gradient correction for a particle whose support holds the
+/// porosity variation `variation = sum_b V_b W_ab |phi_b - phi_a| / phi_a`: 1 in a uniform
+/// medium, falling linearly to 0 at [`PRESSURE_CORRECTION_POROSITY_VARIATION`]. Across a
+/// porosity change the symmetric sum of eq 14 holds a zeroth-order dipole: for a uniform p,
+/// `-phi_a sum_b m_b (p/eta_a^2 + p/eta_b^2) grad W` pushes the open side back and the porous
+/// side forward by equal and opposite amounts (`p (eta_2 - eta_1)(eta_1 + eta_2) / (2 eta_1
+/// eta_2)` per unit area on each side), a net zero only while both sides are summed alike.
+/// Scaling the porous side by `B^T = M^-T` (M is 0.86-0.87 in the band of `porous/open_channel`,
+/// whose particle volumes do not match their spacing) leaves a net force proportional to p,
+/// which the flow balances by a pressure step at the border: that channel sat 76 Pa below the
+/// preform's line at 1.25 kPa, 28 Pa with this weight (README, "The open channel's lag").
+pub(crate) fn uniform_porosity_weight(variation: f64) -> f64 {
+    if variation.is_finite() {
+        (1.0 - variation / PRESSURE_CORRECTION_POROSITY_VARIATION).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// A porous medium: porosity and inverse permeability as a function of position.
@@ -577,15 +603,32 @@ mod tests {
         let b = m.try_inverse().unwrap();
         assert!((m[(0, 0)] - 0.9739).abs() < 1e-3, "M_xx {}", m[(0, 0)]);
         assert!((g[0] / exact[0] - m[(0, 0)]).abs() < 1e-12);
-        let c = corrected_pressure_sum(&b, &g);
+        let c = corrected_pressure_sum(&b, &g, 1.0);
         assert!((c - exact).norm() < 1e-12 * exact.norm(), "{c:?}");
+        // a support straddling a porosity change: the plain sum, half-way between at half
+        // the variation limit
+        assert_eq!(corrected_pressure_sum(&b, &g, 0.0), g);
+        let half = uniform_porosity_weight(0.5 * PRESSURE_CORRECTION_POROSITY_VARIATION);
+        assert!((half - 0.5).abs() < 1e-12);
+        let c = corrected_pressure_sum(&b, &g, half);
+        let expected = (Matrix2::identity() + (b - Matrix2::identity()) * 0.5).transpose() * g;
+        assert!((c - expected).norm() < 1e-12 * g.norm(), "{c:?}");
+        assert_eq!(uniform_porosity_weight(0.0), 1.0);
+        assert_eq!(
+            uniform_porosity_weight(PRESSURE_CORRECTION_POROSITY_VARIATION),
+            0.0
+        );
+        assert_eq!(uniform_porosity_weight(f64::NAN), 0.0);
         // the leading row of a front (no neighbours ahead): smallest diagonal of M about 1/2,
         // below the window: the plain sum (the free-surface condition) is kept
         let (m, g) = lattice_pressure_sum(0);
         assert!(m[(0, 0)] < crate::config::PRESSURE_CORRECTION_WINDOW.0);
-        assert_eq!(corrected_pressure_sum(&m.try_inverse().unwrap(), &g), g);
+        assert_eq!(
+            corrected_pressure_sum(&m.try_inverse().unwrap(), &g, 1.0),
+            g
+        );
         // a singular correction leaves the sum alone
-        assert_eq!(corrected_pressure_sum(&Matrix2::zeros(), &g), g);
+        assert_eq!(corrected_pressure_sum(&Matrix2::zeros(), &g, 1.0), g);
     }
 
     #[test]

@@ -175,6 +175,10 @@ struct Scratch<const D: usize> {
     /// Kernel gradient correction `B_a = M_a^-1` of each particle
     /// ([`SphConfig::kernel_gradient_correction`] only).
     kernel_correction: Vec<SMatrix<f64, D, D>>,
+    /// Porosity variation within each particle's support, `sum_b V_b W_ab |phi_b - phi_a| /
+    /// phi_a` ([`SphConfig::pressure_gradient_correction`] only; see
+    /// [`crate::porous::uniform_porosity_weight`]).
+    porosity_variation: Vec<f64>,
     /// Laplacian of the velocity of each fluid particle (1/(m s); Morris walls with the
     /// curvature correction only), consistent with the corrected wall velocities.
     wall_laplacian: Vec<SVector<f64, D>>,
@@ -886,31 +890,44 @@ impl<const D: usize> Simulation<D> {
             let grid = &self.grid;
             let s = &mut self.scratch;
             s.kernel_correction.resize(n_total, SMatrix::identity());
-            fill_max(exec, &mut s.kernel_correction[..n_real], 0.0, |a, out| {
-                let xa = p.position[a];
-                let ha = p.smoothing_length[a];
-                let mut m = SMatrix::<f64, D, D>::zeros();
-                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
-                    let r_ab = grid.separation(&xa, &p.position[b]);
-                    let r2 = r_ab.norm_squared();
-                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
-                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
-                        return;
-                    }
-                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih) * p.mass[b] / p.density[b];
-                    m -= r_ab * (r_ab * f).transpose();
-                });
-                // identity where some direction has less than half a support of neighbours
-                let supported = (0..D).all(|i| m[(i, i)] >= 0.5);
-                *out = match m.try_inverse() {
-                    Some(b) if supported => b,
-                    _ => SMatrix::identity(),
-                };
-                0.0
-            });
+            s.porosity_variation.resize(n_total, 0.0);
+            fill2_max(
+                exec,
+                &mut s.kernel_correction[..n_real],
+                &mut s.porosity_variation[..n_real],
+                0.0,
+                |a, out, variation| {
+                    let xa = p.position[a];
+                    let ha = p.smoothing_length[a];
+                    let phi_a = p.porosity[a];
+                    let mut m = SMatrix::<f64, D, D>::zeros();
+                    let mut dphi = 0.0;
+                    grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                        let r_ab = grid.separation(&xa, &p.position[b]);
+                        let r2 = r_ab.norm_squared();
+                        let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                        if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
+                            return;
+                        }
+                        let (w, f) = kernel.value_and_gradient_factor_inv(r2.sqrt(), ih);
+                        let vb = p.mass[b] / p.density[b];
+                        m -= r_ab * (r_ab * (f * vb)).transpose();
+                        dphi += vb * w * (p.porosity[b] - phi_a).abs();
+                    });
+                    // identity where some direction has less than half a support of neighbours
+                    let supported = (0..D).all(|i| m[(i, i)] >= 0.5);
+                    *out = match m.try_inverse() {
+                        Some(b) if supported => b,
+                        _ => SMatrix::identity(),
+                    };
+                    *variation = dphi / phi_a;
+                    0.0
+                },
+            );
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let r = reflection(&self.config.mirror_planes[plane as usize].normal);
                 s.kernel_correction[n_real + g] = r * s.kernel_correction[src as usize] * r;
+                s.porosity_variation[n_real + g] = s.porosity_variation[src as usize];
             }
         }
 
@@ -1580,6 +1597,7 @@ impl<const D: usize> Simulation<D> {
         let corrected = self.config.kernel_gradient_correction;
         let pressure_corrected = self.config.pressure_gradient_correction;
         let kc = &s.kernel_correction;
+        let dphi = &s.porosity_variation;
         fill_max(
             self.config.execution,
             &mut s.new_velocity[..n_real],
@@ -1674,7 +1692,8 @@ impl<const D: usize> Simulation<D> {
                     }
                 });
                 if pressure_corrected && p.inverse_permeability[a].iter().any(|&k| k != 0.0) {
-                    acc += crate::porous::corrected_pressure_sum(&kc[a], &acc_p);
+                    let uniform = crate::porous::uniform_porosity_weight(dphi[a]);
+                    acc += crate::porous::corrected_pressure_sum(&kc[a], &acc_p, uniform);
                 } else {
                     acc += acc_p;
                 }
