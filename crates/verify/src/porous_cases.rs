@@ -1019,6 +1019,69 @@ struct StripRun {
     series: Vec<[f64; 3]>,
     /// Averaging window of the inlet pressure (s).
     window: f64,
+    #[cfg_attr(not(test), allow(dead_code))] // printed by the `strip_profiles` study
+    /// Where the resin is (text): the mass balance with the inflow layers' crossed share,
+    /// over the preform's fill, and the front read with the leading particles' own spacing.
+    budget: String,
+    #[cfg_attr(not(test), allow(dead_code))] // printed by the `strip_profiles` study
+    /// At the last sample, per bin of one dp along x: (mean and smallest diagonal of M_a, mean
+    /// weight of the pressure-gradient correction, mean weight of the continuity correction)
+    /// of the bin's fluid particles.
+    moments: Vec<[f64; 4]>,
+}
+
+/// Resin mass (kg/m) that has crossed the gate's exit `x = 0` of a strip `width` wide: the
+/// fluid particles plus the crossed share of every inflow particle, its extent along x being
+/// its volume `m / eta` over its lateral spacing `width / across`; and the number of fluid
+/// particles behind the exit (flowed back into the gate).
+fn crossed_mass(sim: &Simulation<2>, width: f64, across: usize) -> (f64, f64, usize) {
+    let p = &sim.particles;
+    let (mut fluid, mut partial, mut back) = (0.0, 0.0, 0usize);
+    for i in 0..p.len() {
+        match p.kind[i] {
+            ParticleKind::Fluid => {
+                fluid += p.mass[i];
+                if p.position[i][0] < 0.0 {
+                    back += 1;
+                }
+            }
+            ParticleKind::Inflow => {
+                let extent = p.mass[i] / p.density[i] / (width / across as f64);
+                let share = ((p.position[i][0] + 0.5 * extent) / extent).clamp(0.0, 1.0);
+                partial += share * p.mass[i];
+            }
+            _ => {}
+        }
+    }
+    (fluid, partial, back)
+}
+
+/// Per fluid particle: the smallest diagonal entry of `M_a = -sum_b V_b r_ab (x) grad W_ab`
+/// (all neighbours, as the solver's kernel correction), by brute force.
+fn smallest_moments(sim: &Simulation<2>, h: f64) -> Vec<(usize, f64)> {
+    use sph::Kernel;
+    let p = &sim.particles;
+    let kernel = sph::WendlandC2;
+    let ih = 1.0 / h;
+    let mut out = Vec::new();
+    for a in 0..p.len() {
+        if p.kind[a] != ParticleKind::Fluid {
+            continue;
+        }
+        let mut m = Matrix2::zeros();
+        for b in 0..p.len() {
+            let r_ab = p.position[a] - p.position[b];
+            let r = r_ab.norm();
+            if r == 0.0 || r * ih >= 2.0 {
+                continue;
+            }
+            let f = <sph::WendlandC2 as Kernel<2>>::gradient_factor_inv(&kernel, r, ih) * p.mass[b]
+                / p.density[b];
+            m -= r_ab * (r_ab * f).transpose();
+        }
+        out.push((a, m[(0, 0)].min(m[(1, 1)])));
+    }
+    out
 }
 
 /// A 2D strip `[0, length] x [0, width]` (m) built by the filling-deck path
@@ -1031,7 +1094,10 @@ struct StripRun {
 /// sized for 2 % compression at the final Darcy pressure.
 ///
 /// Front reference (a volume balance): `x_f = Q t / A` while in the channel, then
-/// `x_f = L0 + (Q t - L0 A) / (phi A)`. Inlet-pressure reference at the sampled particles'
+/// `x_f = L0 + (Q t - L0 A) / (phi A)`; the SPH front is the mean x of the leading `width / dp`
+/// particles plus half their row's extent along x (their mean volume `m / eta` over the
+/// lateral spacing: dp on the gate's lattice, 2 dp where resin from the open channel has
+/// entered the preform at twice its speed). Inlet-pressure reference at the sampled particles'
 /// mean position x_s (the fluid within 2h past the gate, as `inlet_pressures()` samples it):
 /// Darcy over the filled preform, `mu Q (x_f - max(L0, x_s)) / (K A)`, plus the channel's
 /// plane-Poiseuille drop `12 mu (Q / A) (L0 - x_s) / A^2` (A = width; a percent of the total
@@ -1141,6 +1207,11 @@ segment = [[{length}, 0.0], [{length}, {width}]]
     let mut series = Vec::new();
     let bins = (length / dp).round() as usize;
     let (mut mean_p, mut mean_n) = (vec![0.0; bins], vec![0.0; bins]);
+    // time integrals of the mass errors (fluid only, with the crossed inflow share), dt,
+    // extremes of the latter, most fluid particles behind the exit
+    let mut mass_track = [0.0, 0.0, 0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0];
+    let mut budget = String::new();
+    let mut moments = Vec::new();
     for s in 5..=9 {
         let t = t_channel + (t_fill - t_channel) * s as f64 / samples as f64;
         // inlet pressure: time mean over the last `window` s before the sample (acoustic
@@ -1150,6 +1221,15 @@ segment = [[{length}, 0.0], [{length}, {width}]]
             steps += 1;
             if sim.time() > t_channel {
                 series.push([sim.time(), sim.inlet_pressures()[0], dt]);
+                let (fluid, partial, back) = crossed_mass(sim, width, across);
+                let inflow = RHO * q * sim.time();
+                let (e_f, e_c) = (fluid / inflow - 1.0, (fluid + partial) / inflow - 1.0);
+                mass_track[0] += e_f * dt;
+                mass_track[1] += e_c * dt;
+                mass_track[2] += dt;
+                mass_track[3] = mass_track[3].min(e_c);
+                mass_track[4] = mass_track[4].max(e_c);
+                mass_track[5] = mass_track[5].max(back as f64);
             }
             if s == 9 && sim.time() > t - PROFILE_WINDOW {
                 let p = &sim.particles;
@@ -1168,16 +1248,22 @@ segment = [[{length}, 0.0], [{length}, {width}]]
             }
         })?;
         let p = &sim.particles;
-        let mut xs: Vec<f64> = (0..p.len())
+        let mut lead: Vec<(f64, f64)> = (0..p.len())
             .filter(|&i| p.kind[i] == ParticleKind::Fluid)
-            .map(|i| p.position[i][0])
+            .map(|i| (p.position[i][0], p.mass[i] / p.density[i]))
             .collect();
-        if xs.len() < across {
-            return Err(format!("only {} fluid particles at t = {t} s", xs.len()));
+        if lead.len() < across {
+            return Err(format!("only {} fluid particles at t = {t} s", lead.len()));
         }
-        xs.sort_by(|a, b| b.total_cmp(a));
-        let front = xs[..across].iter().sum::<f64>() / across as f64 + 0.5 * dp;
-        let x_lead = xs[across - 1];
+        lead.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let lead = &lead[..across];
+        // the leading row and its own extent along x: its particles' volume m/eta over their
+        // lateral spacing width/across (dp on the gate's lattice; 2 dp once resin from the
+        // open channel has crossed into the phi = 0.5 preform at twice the speed)
+        let x_row = lead.iter().map(|l| l.0).sum::<f64>() / across as f64;
+        let extent = lead.iter().map(|l| l.1).sum::<f64>() / width;
+        let front = x_row + 0.5 * extent;
+        let x_lead = lead[across - 1].0;
         let (mut volume, mut lead_rho, mut lead_n) = (0.0, 0.0, 0.0);
         for i in 0..p.len() {
             if p.kind[i] == ParticleKind::Fluid {
@@ -1226,6 +1312,50 @@ segment = [[{length}, 0.0], [{length}, {width}]]
                     v_preform += p.mass[i] / p.density[i];
                 }
             }
+            let (fluid, partial, _) = crossed_mass(&sim, width, across);
+            let half_dp_front = x_row + 0.5 * dp;
+            budget = format!(
+                "mass error over the preform's fill (time mean): fluid only {:+.3} %, with the inflow's crossed share {:+.3} % (range {:+.3} .. {:+.3} %, now {:+.3} %); most fluid particles behind the exit {}; leading row extent along x {:.3} dp: front {:.5} m vs {:.5} m ({:+.2} %; with 0.5 dp {:.5} m, {:+.2} %)",
+                100.0 * mass_track[0] / mass_track[2],
+                100.0 * mass_track[1] / mass_track[2],
+                100.0 * mass_track[3],
+                100.0 * mass_track[4],
+                100.0 * ((fluid + partial) / (RHO * q * sim.time()) - 1.0),
+                mass_track[5],
+                extent / dp,
+                front,
+                front_ref,
+                100.0 * (front / front_ref - 1.0),
+                half_dp_front,
+                100.0 * (half_dp_front / front_ref - 1.0),
+            );
+            let (none_p, full_p) = sph::PRESSURE_CORRECTION_WINDOW;
+            let mut acc_m = vec![[0.0f64, f64::INFINITY, 0.0, 0.0, 0.0]; bins];
+            for (i, lambda) in smallest_moments(&sim, h) {
+                let x = p.position[i][0];
+                if !(0.0..length).contains(&x) {
+                    continue;
+                }
+                let b = ((x / dp) as usize).min(bins - 1);
+                let porous = p.inverse_permeability[i].iter().any(|&k| k != 0.0);
+                let s_p = if porous {
+                    ((lambda - none_p) / (full_p - none_p)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                acc_m[b][0] += lambda;
+                acc_m[b][1] = acc_m[b][1].min(lambda);
+                acc_m[b][2] += s_p;
+                acc_m[b][3] += ((0.95 - lambda) / 0.2).clamp(0.0, 1.0);
+                acc_m[b][4] += 1.0;
+            }
+            moments = acc_m
+                .iter()
+                .map(|a| {
+                    let n = a[4].max(1.0);
+                    [a[0] / n, a[1], a[2] / n, a[3] / n]
+                })
+                .collect();
             let d = sim.diagnostics();
             balance = format!(
                 "fluid mass {mass:.6e} vs rho0 Q t {:.6e} ({:+.3} %); injected {} particles, mass {:.6e}; bulk volume / width: channel {:.5} m (mass / (rho0 width) {:.5} m), preform {:.5} m; fluid outside the cavity {outside}",
@@ -1295,6 +1425,8 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         series,
         window,
         balance,
+        budget,
+        moments,
     })
 }
 
@@ -1412,6 +1544,7 @@ mod tests {
             let r = super::gate_strip_run(1.0e-3, h_factor, channel, 0.03, variation).unwrap();
             println!("density_variation {variation}, h_factor {h_factor}");
             println!("  {}", r.balance);
+            println!("  {}", r.budget);
             println!(
                 "{name}: front {:.3} %, p_in {:.3} %",
                 100.0 * r.front_error,
@@ -1491,10 +1624,10 @@ mod tests {
                 zone(channel - h, channel + h),
                 zone(channel + h, front - 3e-3)
             );
-            println!("  x mm | p Pa | line Pa | p - line | phi | eta/phi | u_x | volume fraction");
-            for b in &r.profile {
+            println!("  x mm | p Pa | line Pa | p - line | phi | eta/phi | u_x | volume fraction | M mean | M min | s_pressure | s_continuity");
+            for (b, m) in r.profile.iter().zip(&r.moments) {
                 println!(
-                    "  {:5.1} | {:8.2} | {:8.2} | {:+7.2} | {:.3} | {:7.1} | {:.4} | {:.3}",
+                    "  {:5.1} | {:8.2} | {:8.2} | {:+7.2} | {:.3} | {:7.1} | {:.4} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2}",
                     1e3 * b[0],
                     b[1],
                     b[2],
@@ -1502,7 +1635,11 @@ mod tests {
                     b[3],
                     b[4],
                     b[5],
-                    b[6]
+                    b[6],
+                    m[0],
+                    m[1],
+                    m[2],
+                    m[3]
                 );
             }
         }
