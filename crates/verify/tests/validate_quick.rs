@@ -47,16 +47,18 @@ fn sandwich_inlet_pressure() {
 }
 
 /// Open resin channel (phi = 1, 10 mm) in front of a phi = 0.5 strip, SPH vs Darcy + the
-/// channel's Poiseuille drop (5 % tolerance). Since the strips' decks set
-/// `solver.pressure_gradient_correction` (session 6: eq 14's lattice moment M_xx = 0.974 no
-/// longer makes the preform's gradient 2.7 % too steep) the inlet pressure, averaged over whole
-/// gate-layer periods (40 ms), reads -5.83 / -4.96 / -6.53 / -4.55 / -3.42 % over 0.5-0.9 of the
-/// fill (front 3.48 % behind; on main with the session-6 wall guard -6.86 / -0.48 / -5.89 / -7.17 /
-/// -6.59 %, front 3.97 %) and the channel sits 55 Pa below the preform's line; the 2.7 %
-/// excess had been making up for the front lag (4.02 % before). See the README section "The strips' inlet-pressure
-/// offset".
+/// channel's Poiseuille drop (5 % tolerance). Session 7: the inflow feeds Q (the -2.13 % mass at
+/// 0.9 of the fill is the layer-release phase: -0.14 % in time mean over the preform's fill);
+/// the front is read with the leading row's own extent (2 dp in the preform, was 0.5 dp short);
+/// the pressure-gradient correction is weighted off where the support straddles the porosity
+/// change (`sph::porous::uniform_porosity_weight`): the channel's offset from the preform's
+/// line went from -75.7 to -28.1 Pa. Now front 3.15 % (passes), inlet pressure averaged over
+/// whole gate-layer periods (40 ms) -5.06 / -4.19 / -5.30 / -5.32 / -6.25 % over 0.5-0.9 of the
+/// fill (fails): low by about the front's lag (1.16 mm, of which the resin's compression
+/// explains about 0.55 mm) times the Darcy gradient, plus the rest of the offset. See the
+/// README section "The open channel's lag and its channel offset".
 #[test]
-#[ignore = "known failure: open-channel inlet pressure -7.2 % (5 %), its front 4.0 % behind, no longer hidden by the preform's 2.7 % gradient excess"]
+#[ignore = "known failure: open-channel inlet pressure -6.25 % (5 %): the front lags 3.15 % (half of it the resin's compression) and the channel sits 28 Pa below the preform's line"]
 fn porous_open_channel() {
     run_case("porous/open_channel");
 }
