@@ -2176,15 +2176,15 @@ impl CompactList {
 
     /// Appends `k + j` for the lanes `j` with `inside[j]`, in lane order.
     #[inline(always)]
-    fn append<const AVX512: bool>(&mut self, k: usize, inside: &[bool; LANES]) {
+    fn append<const SIMD: u8>(&mut self, k: usize, inside: &[bool; LANES]) {
         #[cfg(target_arch = "x86_64")]
-        if AVX512 && LANES == 16 {
+        if SIMD == SIMD_AVX512 && LANES == 16 {
             let mut bits = 0u32;
             for (j, &x) in inside.iter().enumerate() {
                 bits |= (x as u32) << j;
             }
-            // SAFETY: AVX512 is only set by the AVX-512 instantiations, run after detection;
-            // `n + LANES <= COMPACT + LANES` (the caller flushes when full).
+            // SAFETY: SIMD_AVX512 is only set by the AVX-512 instantiations, run after
+            // detection; `n + LANES <= COMPACT + LANES` (the caller flushes when full).
             unsafe { compress_indices(&mut self.idx, self.n, k as u32, bits as u16) };
             self.n += bits.count_ones() as usize;
             return;
@@ -2195,6 +2195,33 @@ impl CompactList {
         }
     }
 }
+
+/// Instruction-set levels of the vectorised pair loops (the `SIMD` const parameter): what the
+/// build target allows, AVX2, AVX-512F (see [`Isa`]).
+const SIMD_PORTABLE: u8 = 0;
+/// See [`SIMD_PORTABLE`].
+const SIMD_AVX2: u8 = 1;
+/// See [`SIMD_PORTABLE`].
+const SIMD_AVX512: u8 = 2;
+
+/// For each 4-bit mask, the positions of its set bits in order (the rest 0): the
+/// left-packing table of the AVX2 neighbour compaction ([`compact_chunk_avx2`]).
+const PACK4: [[u32; 4]; 16] = {
+    let mut t = [[0u32; 4]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut n, mut j) = (0, 0);
+        while j < 4 {
+            if m & (1 << j) != 0 {
+                t[m][n] = j as u32;
+                n += 1;
+            }
+            j += 1;
+        }
+        m += 1;
+    }
+    t
+};
 
 /// Stores `k + j` for the set bits `j` of `mask`, in order, at `idx[n..]` (16 entries written).
 ///
@@ -2234,7 +2261,7 @@ unsafe fn gather_lanes(src: &[f64], idx: &[u32]) -> [f64; LANES] {
 /// [`chunk_inside`]) appended to `list`, flushed through `flush` whenever it fills.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn compact_range<const D: usize, const AVX512: bool>(
+fn compact_range<const D: usize, const SIMD: u8>(
     f: &PairArrays<'_>,
     xd: &[f64; 3],
     ha: f64,
@@ -2245,15 +2272,22 @@ fn compact_range<const D: usize, const AVX512: bool>(
     mut flush: impl FnMut(&mut CompactList),
 ) {
     #[cfg(target_arch = "x86_64")]
-    if AVX512 && LANES == 16 && D == 3 && uniform_ih > 0.0 {
+    if SIMD != SIMD_PORTABLE && LANES == 16 && D == 3 && uniform_ih > 0.0 {
         let mut k = s;
         while k < e {
             if list.full() {
                 flush(list);
             }
-            // SAFETY: AVX512 is set only by the AVX-512 instantiations (detected CPU); the
-            // sorted arrays are padded by LANES past every range end; list has room.
-            unsafe { compact_chunk_avx512(f.x, xd, uniform_ih, k, e, list) };
+            // SAFETY: SIMD is set to AVX2 / AVX-512 only by the instantiations of that
+            // instruction set (detected CPU); the sorted arrays are padded by LANES past every
+            // range end; list has room.
+            unsafe {
+                if SIMD == SIMD_AVX512 {
+                    compact_chunk_avx512(f.x, xd, uniform_ih, k, e, list)
+                } else {
+                    compact_chunk_avx2(f.x, xd, uniform_ih, k, e, list)
+                }
+            };
             k += LANES;
         }
         return;
@@ -2266,8 +2300,75 @@ fn compact_range<const D: usize, const AVX512: bool>(
         if list.full() {
             flush(list);
         }
-        list.append::<AVX512>(k, &inside);
+        list.append::<SIMD>(k, &inside);
         k += LANES;
+    }
+}
+
+/// Phase 1 of [`compact_range`] for one chunk `k..min(k + 16, e)` in AVX2 (3D, uniform
+/// smoothing length): the separations, squares and support test of [`compact_chunk_avx512`]
+/// four lanes at a time, only for the quads that hold candidates (a range of 22 candidates
+/// costs 24 lanes, not 32), the inside lanes left-packed into `list` through [`PACK4`]. The
+/// list gets the same entries as from the 16-lane chunks of the other instruction sets.
+///
+/// # Safety
+/// The CPU must support AVX2; `x[d]` must be readable at `k..k + 16`; `list` not full.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+#[inline]
+unsafe fn compact_chunk_avx2(
+    x: &[Vec<f64>; 3],
+    xd: &[f64; 3],
+    ih: f64,
+    k: usize,
+    e: usize,
+    list: &mut CompactList,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
+    let vih = _mm256_set1_pd(ih);
+    let s2 = _mm256_set1_pd(SUPPORT2);
+    let zero = _mm256_setzero_pd();
+    let (c0, c1, c2) = (
+        _mm256_set1_pd(xd[0]),
+        _mm256_set1_pd(xd[1]),
+        _mm256_set1_pd(xd[2]),
+    );
+    let end = e.min(k + 16);
+    let mut o = k;
+    while o < end {
+        // SAFETY: o + 4 <= k + 16 <= x[d].len() (see the contract).
+        let (x0, x1, x2) = unsafe {
+            (
+                _mm256_loadu_pd(x[0].as_ptr().add(o)),
+                _mm256_loadu_pd(x[1].as_ptr().add(o)),
+                _mm256_loadu_pd(x[2].as_ptr().add(o)),
+            )
+        };
+        let r0 = _mm256_sub_pd(c0, x0);
+        let r1 = _mm256_sub_pd(c1, x1);
+        let r2v = _mm256_sub_pd(c2, x2);
+        // ((r0^2 + r1^2) + r2^2), as the scalar sum (0 + r0^2 = r0^2 exactly)
+        let qv = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
+            _mm256_mul_pd(r2v, r2v),
+        );
+        let t = _mm256_mul_pd(_mm256_mul_pd(qv, vih), vih);
+        let m = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(t, s2),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
+        );
+        let valid = end - o;
+        let tail = if valid >= 4 { 15 } else { (1u32 << valid) - 1 };
+        let bits = (_mm256_movemask_pd(m) as u32 & tail) as usize;
+        // SAFETY: PACK4 rows are 4 u32; list not full: n + 4 <= COMPACT + LANES.
+        unsafe {
+            let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
+            let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
+            _mm_storeu_si128(list.idx.as_mut_ptr().add(list.n) as *mut __m128i, idx);
+        }
+        list.n += bits.count_ones() as usize;
+        o += 4;
     }
 }
 
@@ -2457,7 +2558,7 @@ fn pressure_eval<const D: usize, K: Kernel<D>>(
 /// lane (a fixed order of summation: every instruction set gives bitwise the same sum).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // per-axis index loops
-fn pressure_sum_compact<const D: usize, K: Kernel<D>, const AVX512: bool>(
+fn pressure_sum_compact<const D: usize, K: Kernel<D>, const SIMD: u8>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
@@ -2483,7 +2584,7 @@ fn pressure_sum_compact<const D: usize, K: Kernel<D>, const AVX512: bool>(
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+        compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
             pressure_eval(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc)
         });
     });
@@ -2571,7 +2672,7 @@ fn continuity_eval<const D: usize, K: Kernel<D>>(
 /// group changes.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // per-axis index loops
-fn continuity_sum_compact<const D: usize, K: Kernel<D>, const XSPH: bool, const AVX512: bool>(
+fn continuity_sum_compact<const D: usize, K: Kernel<D>, const XSPH: bool, const SIMD: u8>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
@@ -2599,7 +2700,7 @@ fn continuity_sum_compact<const D: usize, K: Kernel<D>, const XSPH: bool, const 
                 xd[d] = a.x[d] - shift[d];
             }
         }
-        compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+        compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
             continuity_eval(
                 f, a, &xd, kernel, uniform_ih, with_xsph, l, &mut drho, &mut xsph,
             )
@@ -2641,7 +2742,7 @@ fn pressure_sum_isa<const D: usize, K: Kernel<D>>(
         use_av: bool,
         uniform_ih: f64,
     ) -> SVector<f64, D> {
-        pressure_sum_compact::<D, K, true>(grid, f, a, kernel, av, use_av, uniform_ih)
+        pressure_sum_compact::<D, K, SIMD_AVX512>(grid, f, a, kernel, av, use_av, uniform_ih)
     }
     /// # Safety
     /// The CPU must support AVX2.
@@ -2656,7 +2757,7 @@ fn pressure_sum_isa<const D: usize, K: Kernel<D>>(
         use_av: bool,
         uniform_ih: f64,
     ) -> SVector<f64, D> {
-        pressure_sum_compact::<D, K, false>(grid, f, a, kernel, av, use_av, uniform_ih)
+        pressure_sum_compact::<D, K, SIMD_AVX2>(grid, f, a, kernel, av, use_av, uniform_ih)
     }
     match isa {
         // SAFETY: `isa` was detected on this CPU.
@@ -2665,7 +2766,9 @@ fn pressure_sum_isa<const D: usize, K: Kernel<D>>(
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => unsafe { v256(grid, f, a, kernel, av, use_av, uniform_ih) },
-        _ => pressure_sum_compact::<D, K, false>(grid, f, a, kernel, av, use_av, uniform_ih),
+        _ => {
+            pressure_sum_compact::<D, K, SIMD_PORTABLE>(grid, f, a, kernel, av, use_av, uniform_ih)
+        }
     }
 }
 
@@ -2690,7 +2793,7 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
         kernel: K,
         uniform_ih: f64,
     ) -> (f64, SVector<f64, D>) {
-        continuity_sum_compact::<D, K, XSPH, true>(grid, f, a, kernel, uniform_ih)
+        continuity_sum_compact::<D, K, XSPH, SIMD_AVX512>(grid, f, a, kernel, uniform_ih)
     }
     /// # Safety
     /// The CPU must support AVX2.
@@ -2703,7 +2806,7 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
         kernel: K,
         uniform_ih: f64,
     ) -> (f64, SVector<f64, D>) {
-        continuity_sum_compact::<D, K, XSPH, false>(grid, f, a, kernel, uniform_ih)
+        continuity_sum_compact::<D, K, XSPH, SIMD_AVX2>(grid, f, a, kernel, uniform_ih)
     }
     match isa {
         // SAFETY: `isa` was detected on this CPU.
@@ -2712,7 +2815,7 @@ fn continuity_sum_isa<const D: usize, K: Kernel<D>, const XSPH: bool>(
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => unsafe { v256::<D, K, XSPH>(grid, f, a, kernel, uniform_ih) },
-        _ => continuity_sum_compact::<D, K, XSPH, false>(grid, f, a, kernel, uniform_ih),
+        _ => continuity_sum_compact::<D, K, XSPH, SIMD_PORTABLE>(grid, f, a, kernel, uniform_ih),
     }
 }
 
@@ -2929,7 +3032,7 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
 /// As [`pressure_eval_half`].
 #[inline(always)]
 #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
-unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
+unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
@@ -2963,7 +3066,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
         // fluid partners after a (the half shell), every wall partner
         let s = if group == 0 { s.max(ka + 1) } else { s };
         if s < e {
-            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+            compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     pressure_eval_half(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out)
@@ -2992,12 +3095,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const AVX512: bool>(
 /// As [`pressure_eval_half`].
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-unsafe fn continuity_sum_half<
-    const D: usize,
-    K: Kernel<D>,
-    const XSPH: bool,
-    const AVX512: bool,
->(
+unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, const SIMD: u8>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
@@ -3029,7 +3127,7 @@ unsafe fn continuity_sum_half<
         }
         let s = if group == 0 { s.max(ka + 1) } else { s };
         if s < e {
-            compact_range::<D, AVX512>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+            compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH>(
@@ -3100,7 +3198,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
-            pressure_sum_half::<D, K, true>(grid, f, a, ka, kernel, av, use_av, uniform_ih, out)
+            pressure_sum_half::<D, K, SIMD_AVX512>(
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out,
+            )
         }
     }
     /// # Safety
@@ -3121,7 +3221,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
-            pressure_sum_half::<D, K, false>(grid, f, a, ka, kernel, av, use_av, uniform_ih, out)
+            pressure_sum_half::<D, K, SIMD_AVX2>(
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out,
+            )
         }
     }
     let t = &targets;
@@ -3137,7 +3239,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
                     Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
-                    _ => pressure_sum_half::<D, K, false>(
+                    _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
                         grid, f, &a, k, kernel, av, use_av, uniform_ih, t,
                     ),
                 };
@@ -3193,7 +3295,9 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
         out: &HalfTargets<'_, D>,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
-        unsafe { continuity_sum_half::<D, K, XSPH, true>(grid, f, a, ka, kernel, uniform_ih, out) }
+        unsafe {
+            continuity_sum_half::<D, K, XSPH, SIMD_AVX512>(grid, f, a, ka, kernel, uniform_ih, out)
+        }
     }
     /// # Safety
     /// The CPU must support AVX2; the slab discipline holds.
@@ -3209,7 +3313,9 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
         out: &HalfTargets<'_, D>,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
-        unsafe { continuity_sum_half::<D, K, XSPH, false>(grid, f, a, ka, kernel, uniform_ih, out) }
+        unsafe {
+            continuity_sum_half::<D, K, XSPH, SIMD_AVX2>(grid, f, a, ka, kernel, uniform_ih, out)
+        }
     }
     let t = &targets;
     for_each_slab(exec, slabs, |lo, hi| {
@@ -3222,7 +3328,7 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
                     Isa::Avx512 => v512::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => v256::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
-                    _ => continuity_sum_half::<D, K, XSPH, false>(
+                    _ => continuity_sum_half::<D, K, XSPH, SIMD_PORTABLE>(
                         grid, f, &a, k, kernel, uniform_ih, t,
                     ),
                 };
@@ -3926,9 +4032,9 @@ mod tests {
         /// Entries of the compact lists of `a`'s walk (phase 1 only).
         ///
         /// # Safety
-        /// With `AVX512` the CPU must support AVX-512F.
-        #[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx512f,popcnt"))]
-        unsafe fn phase1<const AVX512: bool>(
+        /// The CPU must support the instruction set `SIMD`.
+        #[inline(always)]
+        unsafe fn phase1<const SIMD: u8>(
             g: &NeighbourGrid<3>,
             ctx: &PairArrays<'_>,
             a: &PairParticle<3>,
@@ -3938,32 +4044,62 @@ mod tests {
             let mut n = 0usize;
             g.for_each_range(&a.x, a.h, Groups::All, |s, e, _, shift| {
                 let xd = [a.x[0] - shift[0], a.x[1] - shift[1], a.x[2] - shift[2]];
-                compact_range::<3, AVX512>(ctx, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                compact_range::<3, SIMD>(ctx, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
                     n += l.n;
                     l.n = 0
                 });
             });
             (n + list.n) as f64
         }
-        let avx512 = Isa::detect() == Isa::Avx512;
+        /// # Safety
+        /// The CPU must support AVX-512F.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,popcnt")]
+        unsafe fn phase1_512(
+            g: &NeighbourGrid<3>,
+            ctx: &PairArrays<'_>,
+            a: &PairParticle<3>,
+            uniform_ih: f64,
+        ) -> f64 {
+            // SAFETY: the contract.
+            unsafe { phase1::<SIMD_AVX512>(g, ctx, a, uniform_ih) }
+        }
+        /// # Safety
+        /// The CPU must support AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,popcnt")]
+        unsafe fn phase1_256(
+            g: &NeighbourGrid<3>,
+            ctx: &PairArrays<'_>,
+            a: &PairParticle<3>,
+            uniform_ih: f64,
+        ) -> f64 {
+            // SAFETY: the contract.
+            unsafe { phase1::<SIMD_AVX2>(g, ctx, a, uniform_ih) }
+        }
+        let detected = Isa::detect();
+        let isa = detected;
         let (t_1, n_1) = time(&|k| {
             let a = sorted_particle(&sim, &c, k);
-            // SAFETY: AVX-512 only when detected.
+            // SAFETY: each instruction set only when detected.
             unsafe {
-                if avx512 {
-                    phase1::<true>(g, &ctx, &a, uniform_ih)
-                } else {
-                    phase1::<false>(g, &ctx, &a, uniform_ih)
+                match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx512 => phase1_512(g, &ctx, &a, uniform_ih),
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx2 => phase1_256(g, &ctx, &a, uniform_ih),
+                    _ => phase1::<SIMD_PORTABLE>(g, &ctx, &a, uniform_ih),
                 }
             }
         });
         println!(
-            "{fluid} fluid particles, {:.1} neighbours each: walk alone {t_w:.4} s, walk and phase 1 ({}) {t_1:.4} s",
+            "{fluid} fluid particles, {:.1} neighbours each: walk alone {t_w:.4} s, walk and phase 1 ({:?}) {t_1:.4} s",
             n_1 / fluid as f64,
-            if avx512 { "AVX-512" } else { "portable" }
+            isa
         );
         for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
-            if (isa == Isa::Avx512 && !avx512) || (isa == Isa::Avx2 && !have_avx2()) {
+            if (isa == Isa::Avx512 && detected != Isa::Avx512) || (isa == Isa::Avx2 && !have_avx2())
+            {
                 continue;
             }
             let (t_p, _) = time(&|k| {
