@@ -2255,6 +2255,9 @@ unsafe fn gather_lanes(src: &[f64], idx: &[u32]) -> [f64; LANES] {
     out
 }
 
+/// Number of set bits of each 4-bit mask (see [`PACK4`]).
+const PACK4_COUNT: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
+
 /// Phase 1 of a two-phase walk: the sorted indices of the candidates of the range `s..e`
 /// (separations from `xd = r_a - shift`, computed once per periodic image by the caller)
 /// inside the support of `a` (`|r_ab| < 2 h_ab`, self excluded; the same test as
@@ -2311,10 +2314,13 @@ fn compact_range<const D: usize, const SIMD: u8>(
 /// costs 24 lanes, not 32), the inside lanes left-packed into `list` through [`PACK4`]. The
 /// list gets the same entries as from the 16-lane chunks of the other instruction sets.
 ///
+/// Compiled for AVX2 alone (no POPCNT: the counts come from [`PACK4_COUNT`]), so that it is
+/// inlined into the AVX2 pair loops.
+///
 /// # Safety
 /// The CPU must support AVX2; `x[d]` must be readable at `k..k + 16`; `list` not full.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,popcnt")]
+#[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn compact_chunk_avx2(
     x: &[Vec<f64>; 3],
@@ -2367,7 +2373,7 @@ unsafe fn compact_chunk_avx2(
             let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
             _mm_storeu_si128(list.idx.as_mut_ptr().add(list.n) as *mut __m128i, idx);
         }
-        list.n += bits.count_ones() as usize;
+        list.n += PACK4_COUNT[bits] as usize;
         o += 4;
     }
 }
