@@ -140,6 +140,10 @@ pub struct SolverSection {
     /// particle that ends a step beyond it is put back on it with its velocity into the wall
     /// removed; see `sph::SphConfig::wall_guard`. Default true.
     pub wall_guard: bool,
+    /// With `wall_guard`: a fluid particle whose move of the step would end beyond the wall
+    /// surface loses its velocity into the wall before the continuity equation (its density
+    /// then follows the move it makes); see `sph::SphConfig::wall_guard_velocity`. Default true.
+    pub wall_guard_velocity: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -211,6 +215,7 @@ impl Default for SolverSection {
             pressure_gradient_correction: false,
             wall_lattice_volume: true,
             wall_guard: true,
+            wall_guard_velocity: true,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

@@ -1065,6 +1065,7 @@ fn make_config<const D: usize>(
     config.pressure_gradient_correction = s.pressure_gradient_correction;
     config.wall_lattice_volume = s.wall_lattice_volume;
     config.wall_guard = s.wall_guard;
+    config.wall_guard_velocity = s.wall_guard_velocity;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;

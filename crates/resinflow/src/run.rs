@@ -686,6 +686,7 @@ fn run_sph<const D: usize>(
             "vented_particles": d.vented_particles,
             "injected_particles": d.injected_particles,
             "wall_corrections": d.wall_corrections,
+            "wall_velocity_corrections": d.wall_velocity_corrections,
             "outside_walls": d.outside_walls,
         },
     });

@@ -189,6 +189,15 @@ pub struct SphConfig<const D: usize> {
     /// fluid and loses its velocity component into the wall (counted in
     /// [`crate::Diagnostics::wall_corrections`]). Default on (no effect without a surface).
     pub wall_guard: bool,
+    /// With `wall_guard`, the guard also acts on the velocity `u^(n+1/2)` before the continuity
+    /// equation (eq 23) and the position update (eq 25): a fluid particle whose move `x + dt u`
+    /// would end beyond the surface loses its velocity component into the wall first, so that
+    /// the density change of the step follows the move the particle makes (counted in
+    /// [`crate::Diagnostics::wall_velocity_corrections`]). Without it the guard only moves the
+    /// particle back after the step, and the compression eq 23 gave it for the approach into
+    /// the wall (against the walls' mirrored velocity) is kept while the approach is undone: a
+    /// particle sliding along a wall gains density at every correction. Default on.
+    pub wall_guard_velocity: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
     pub cells_per_support: usize,
@@ -246,6 +255,7 @@ impl<const D: usize> SphConfig<D> {
             wall_lattice_volume: true,
             wall_surface: None,
             wall_guard: true,
+            wall_guard_velocity: true,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),

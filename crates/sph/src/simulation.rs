@@ -115,6 +115,10 @@ pub struct Diagnostics {
     /// Fluid particles put back on the wall surface by the no-penetration guard since the
     /// start of this run ([`SphConfig::wall_guard`]; not carried by restart files).
     pub wall_corrections: usize,
+    /// Fluid particles whose velocity into the wall surface the guard removed before the
+    /// continuity equation since the start of this run ([`SphConfig::wall_guard_velocity`];
+    /// not carried by restart files).
+    pub wall_velocity_corrections: usize,
     /// Fluid particles beyond the wall surface after the last step (outside inlet regions and
     /// vents; 0 with the guard on or without a [`SphConfig::wall_surface`]).
     pub outside_walls: usize,
@@ -251,6 +255,9 @@ pub struct Simulation<const D: usize> {
     dt_limit: f64,
     /// Corrections of the wall guard since the start (see [`Diagnostics::wall_corrections`]).
     wall_corrections: usize,
+    /// Velocity corrections of the guard since the start (see
+    /// [`Diagnostics::wall_velocity_corrections`]).
+    wall_velocity_corrections: usize,
     /// Fluid particles beyond the wall surface after the last step.
     outside_walls: usize,
 }
@@ -314,6 +321,7 @@ impl<const D: usize> Simulation<D> {
             external_force: Vec::new(),
             dt_limit: f64::INFINITY,
             wall_corrections: 0,
+            wall_velocity_corrections: 0,
             outside_walls: 0,
         };
         sim.wrap_periodic();
@@ -406,6 +414,7 @@ impl<const D: usize> Simulation<D> {
             vented_particles: self.counters.vented,
             vented_mass: self.counters.vented_mass,
             wall_corrections: self.wall_corrections,
+            wall_velocity_corrections: self.wall_velocity_corrections,
             outside_walls: self.outside_walls,
         };
         for i in 0..p.len() {
@@ -1039,6 +1048,12 @@ impl<const D: usize> Simulation<D> {
         } else {
             self.momentum_pass_inviscid(kernel, n_real, dt_kick, uniform_ih)
         };
+        // 7a. the wall guard on u^(n+1/2), before eq 23 and eq 25 read it.
+        if self.config.wall_guard && self.config.wall_guard_velocity {
+            if let Some(surface) = self.config.wall_surface.clone() {
+                self.constrain_wall_velocity(surface.as_ref(), n_real, dt);
+            }
+        }
         {
             let s = &mut self.scratch;
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
@@ -1313,6 +1328,55 @@ impl<const D: usize> Simulation<D> {
             self.outside_walls = 0;
         } else {
             self.outside_walls = beyond;
+        }
+    }
+
+    /// The guard's constraint on the velocities `u^(n+1/2)` of the step (in
+    /// `scratch.new_velocity`, [`SphConfig::wall_guard_velocity`]): a fluid particle whose
+    /// move `x + dt u` (eq 25 without the XSPH term) ends beyond `surface` (outside inlet
+    /// regions and vents) gets `u -= (u . n) n` where `u . n < 0`, `n` the surface normal into
+    /// the fluid at the nearest surface point of the end point; repeated (at most three times)
+    /// while the new end point is still beyond, for corners. Its wall distance then stays that
+    /// of the start of the step and its tangential move is kept; the continuity equation
+    /// (eq 23), which runs after it, compresses it only for the move it makes.
+    fn constrain_wall_velocity(&mut self, surface: &dyn WallSurface<D>, n_real: usize, dt: f64) {
+        let (inlets, vents) = (&self.config.inlets, &self.config.vents);
+        let p = &self.particles;
+        let u_new = &self.scratch.new_velocity;
+        let constrained = |i: usize| {
+            if p.kind[i] != ParticleKind::Fluid {
+                return None;
+            }
+            let mut u = u_new[i];
+            let mut changed = false;
+            for _ in 0..3 {
+                let x = p.position[i] + u * dt;
+                let Some((_, n)) = surface.nearest_surface_point(&x) else {
+                    break;
+                };
+                if vents.iter().any(|v| v.contains(&x)) || Self::owner(inlets, &x).is_some() {
+                    break;
+                }
+                let un = u.dot(&n);
+                if un >= 0.0 {
+                    break;
+                }
+                u -= n * un;
+                changed = true;
+            }
+            changed.then_some((i, u))
+        };
+        let found: Vec<(usize, SVector<f64, D>)> = match self.config.execution {
+            crate::config::Execution::Sequential => (0..n_real).filter_map(constrained).collect(),
+            crate::config::Execution::Parallel => {
+                use rayon::prelude::*;
+                (0..n_real).into_par_iter().filter_map(constrained).collect()
+            }
+        };
+        self.wall_velocity_corrections += found.len();
+        let u_new = &mut self.scratch.new_velocity;
+        for (i, u) in found {
+            u_new[i] = u;
         }
     }
 
