@@ -144,6 +144,10 @@ pub struct SolverSection {
     /// surface loses its velocity into the wall before the continuity equation (its density
     /// then follows the move it makes); see `sph::SphConfig::wall_guard_velocity`. Default true.
     pub wall_guard_velocity: bool,
+    /// Wall particles take the mirrored velocity `2 u_w - u~` in the continuity equation
+    /// (true) or their own velocity (false); see `sph::SphConfig::continuity_wall_mirror`.
+    /// Default true.
+    pub continuity_wall_mirror: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -216,6 +220,7 @@ impl Default for SolverSection {
             wall_lattice_volume: true,
             wall_guard: true,
             wall_guard_velocity: true,
+            continuity_wall_mirror: true,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

@@ -198,6 +198,16 @@ pub struct SphConfig<const D: usize> {
     /// the wall (against the walls' mirrored velocity) is kept while the approach is undone: a
     /// particle sliding along a wall gains density at every correction. Default on.
     pub wall_guard_velocity: bool,
+    /// Velocity of the wall particles in the continuity equation (eq 23): true, the mirrored
+    /// `2 u_w - u~` of Adami, Hu & Adams (`u~` the Shepard average of the fluid velocities
+    /// around the wall particle: a fluid particle approaching a wall compresses as against its
+    /// mirror image); false, the wall's own velocity `u_w`, so that the wall terms of eq 23
+    /// change a fluid particle's density only by its motion relative to the wall particles
+    /// (the change of its kernel sum). The mirrored velocity makes a wall "move" with `-u~`
+    /// where it does not: next to a stagnation point on a wall or in a corner, where the fluid
+    /// flowing along the wall converges or diverges, it compresses a fluid particle that does
+    /// not approach anything. Default true.
+    pub continuity_wall_mirror: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
     pub cells_per_support: usize,
@@ -256,6 +266,7 @@ impl<const D: usize> SphConfig<D> {
             wall_surface: None,
             wall_guard: true,
             wall_guard_velocity: true,
+            continuity_wall_mirror: true,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),

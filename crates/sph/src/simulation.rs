@@ -1084,12 +1084,13 @@ impl<const D: usize> Simulation<D> {
                 p_rho2: &[],
                 c: &[],
             };
+            let mirrored = self.config.continuity_wall_mirror;
             fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return 0.0;
                 }
                 let xw = p.position[w];
-                if !grid.near_fluid(&xw) {
+                if !mirrored || !grid.near_fluid(&xw) {
                     // no fluid within the support: what the empty sums below give
                     *out = p.velocity[w];
                     return 0.0;

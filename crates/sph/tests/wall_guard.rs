@@ -2,10 +2,7 @@
 //! `wall_guard`) and the wall masses at their lattice volume (`wall_lattice_volume`).
 
 use nalgebra::Vector2;
-use sph::{
-    ArtificialViscosity, KernelKind, Murnaghan, ParticleKind, Particles, PorousProperties,
-    Simulation, SphConfig, Uniform, Viscosity, WallSurface,
-};
+use sph::{Murnaghan, ParticleKind, Particles, Simulation, SphConfig, WallSurface};
 use std::sync::Arc;
 
 const RHO: f64 = 1000.0;
@@ -174,131 +171,65 @@ fn wall_masses_follow_the_wall_density_at_the_lattice_volume() {
     }
 }
 
-/// What [`sliding_column`] measured.
-#[derive(Debug)]
-struct Sliding {
-    /// Largest intrinsic density `eta / phi` of a fluid particle over the run, over rho0.
-    max_density: f64,
-    /// Eq 15 density at the face pressure `rho0 g H0` (the densest a column at rest can be),
-    /// over rho0.
-    face_density: f64,
-    /// Lowest fluid height over the run (m).
-    lowest: f64,
-    /// Mean tangential speed of the fluid at the end (m/s).
-    slide_speed: f64,
-    /// Velocity and position corrections of the guard.
-    corrections: (usize, usize),
-}
-
-/// A porous resin column sliding along a wall: the drag-dominated flow along a wall of case
-/// 5.1. Periodic in x (10 dp), 10 layers on a 3-row wall, phi = 0.5, K = 1e-9 m^2, mu = 1e-3
-/// Pa s (drag time `rho0 K / (mu phi)` = 2 ms, about the time step), gravity `(g, -g)`: the
-/// column presses on the wall with its weight and slides along it at the Darcy speed
-/// `K rho0 g / (mu phi)` = 0.02 m/s. The EOS is soft (`B = rho0 g H0 / (2^7 - 1)`: eq 15 gives
-/// rho / rho0 = 2 at the wall face, as at the gates of the soft 5.1 runs); the layers start at
-/// their eq 15 hydrostatic heights and densities. Wendland C2 at h = 1.3 dp, artificial
-/// viscosity 0.1, the guard on the face y = 0.
-fn sliding_column(velocity_guard: bool, t_end: f64) -> Sliding {
-    let (dp, nx, ny, g, gamma) = (0.005, 10usize, 10usize, 9.81, 7.0);
-    let (phi, k) = (0.5, 1e-9);
-    let h0 = ny as f64 * dp;
-    let p_face = RHO * g * h0;
-    let b = p_face / (2f64.powf(gamma) - 1.0);
-    let eos = Murnaghan::new(RHO, 0.0, b, gamma).unwrap();
+/// One fluid particle `0.005 dp` above a 3-row wall, moving into it at 0.5 m/s (it would
+/// cross the face within the step), no gravity, inviscid; the guard on the face y = 0.
+/// Returns its height and density change over one step.
+fn one_step_into_the_wall(velocity_guard: bool) -> (f64, f64, f64) {
+    let dp = 0.01;
     let hs = 1.3 * dp;
-    // depth below the free surface at pressure p of eq 15 hydrostatics
-    let e = (gamma - 1.0) / gamma;
-    let depth = |p: f64| b / (RHO * g) / e * ((1.0 + p / b).powf(e) - 1.0);
     let mut p = Particles::<2>::new();
-    // a fixed pseudo-random disorder of +-0.2 dp per axis (the resin of a filling is not a
-    // lattice: its wall rows are pushed into the wall here and there)
-    let mut seed = 0x2545_f491_4f6c_dd1du64;
-    let mut jitter = || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        0.4 * dp * ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
-    };
-    for j in 0..ny {
-        let pj = (j as f64 + 0.5) * RHO * g * dp;
-        let y = depth(p_face) - depth(pj);
-        let eta = phi * eos.density(pj);
-        for i in 0..nx {
-            let (jx, jy) = (jitter(), jitter());
-            p.push(
-                ParticleKind::Fluid,
-                Vector2::new((i as f64 + 0.5) * dp + jx, (y + jy).max(0.05 * dp)),
-                Vector2::zeros(),
-                eta,
-                phi * RHO * dp * dp,
-                hs,
-            );
-        }
-    }
+    let y0 = 0.005 * dp;
+    p.push(
+        ParticleKind::Fluid,
+        Vector2::new(0.0, y0),
+        Vector2::new(0.0, -0.5),
+        RHO,
+        RHO * dp * dp,
+        hs,
+    );
     for j in 0..3 {
-        for i in 0..nx {
+        for i in -4..=4 {
             p.push(
                 ParticleKind::Wall,
-                Vector2::new((i as f64 + 0.5) * dp, -(j as f64 + 0.5) * dp),
+                Vector2::new(i as f64 * dp, -(j as f64 + 0.5) * dp),
                 Vector2::zeros(),
-                phi * RHO,
-                phi * RHO * dp * dp,
+                RHO,
+                RHO * dp * dp,
                 hs,
             );
         }
     }
+    let eos = Murnaghan::with_sound_speed(RHO, 0.0, 10.0, 7.0).unwrap();
     let mut c = SphConfig::new(eos);
-    c.kernel = KernelKind::WendlandC2;
-    c.viscosity = Viscosity::Newtonian { mu: 1e-3 };
-    c.artificial_viscosity = ArtificialViscosity::new(0.1, 0.0);
-    c.porous = Some(Arc::new(Uniform(
-        PorousProperties::isotropic(phi, k).unwrap(),
-    )));
-    c.gravity = Vector2::new(g, -g);
-    c.periodic[0] = Some((0.0, nx as f64 * dp));
     c.wall_surface = Some(Arc::new(Floor));
     c.wall_guard_velocity = velocity_guard;
     let mut sim = Simulation::new(p, c).unwrap();
-    let (mut max_density, mut lowest) = (0.0f64, f64::INFINITY);
-    while sim.time() < t_end {
-        sim.step().unwrap();
-        let p = &sim.particles;
-        for i in 0..p.len() {
-            if p.kind[i] == ParticleKind::Fluid {
-                max_density = max_density.max(p.density[i] / p.porosity[i] / RHO);
-                lowest = lowest.min(p.position[i][1]);
-            }
-        }
-    }
+    let dt = sim.step().unwrap().dt;
+    assert!(0.5 * dt > y0, "the step must cross the face: dt = {dt} s");
     let p = &sim.particles;
-    let fluid: Vec<usize> = (0..p.len())
-        .filter(|&i| p.kind[i] == ParticleKind::Fluid)
-        .collect();
-    let slide_speed = fluid.iter().map(|&i| p.velocity[i][0]).sum::<f64>() / fluid.len() as f64;
-    let d = sim.diagnostics();
-    Sliding {
-        max_density,
-        face_density: eos.density(p_face) / RHO,
-        lowest,
-        slide_speed,
-        corrections: (d.wall_velocity_corrections, d.wall_corrections),
-    }
+    let i = (0..p.len())
+        .find(|&i| p.kind[i] == ParticleKind::Fluid)
+        .unwrap();
+    (p.position[i][1], p.density[i] - RHO, p.velocity[i][1])
 }
 
-/// The clumps of the soft 5.1 runs: with the position guard alone every correction keeps the
-/// compression eq 23 gave the particle for its approach into the wall (against the walls'
-/// mirrored velocity) while the approach itself is undone, so the particles sliding along the
-/// wall gain density correction by correction. With the guard on the velocity no fluid particle
-/// of the sliding column gets denser than eq 15 at the face pressure allows (5 %: the
-/// kernel's lattice moment at h = 1.3 dp leaves the bottom row's pressure about 3 % off, see
-/// `sph/compressed_column`), none crosses the face, and the column slides at the Darcy speed.
+/// The seed of the clumps of the soft 5.1 runs. With the position guard alone the particle is
+/// put back at 1e-3 h, but it keeps the compression eq 23 gave it for the approach into the
+/// wall (against the walls' mirrored velocity `2 u_w - u~`): a particle that slides along a
+/// wall and is corrected step after step gains density at every correction. With the guard on
+/// the velocity its approach is stopped before eq 23 runs: it stays at its start-of-step
+/// height and its density does not change (no relative normal motion against the walls).
 #[test]
-fn a_porous_column_sliding_on_a_wall_stays_within_its_hydrostatic_density() {
-    let t_end = 2.0;
-    let old = sliding_column(false, t_end);
-    let new = sliding_column(true, t_end);
-    eprintln!("position guard only: {old:?}\nvelocity guard: {new:?}");
-    assert!(new.lowest >= 0.0, "{new:?}");
-    assert!(new.max_density <= 1.05 * new.face_density, "{new:?}");
-    assert!(new.corrections.0 > 0, "{new:?}");
+fn the_velocity_guard_gives_no_compression_for_an_approach_it_stops() {
+    let (y_pos, drho_pos, v_pos) = one_step_into_the_wall(false);
+    let (y_vel, drho_vel, v_vel) = one_step_into_the_wall(true);
+    let dp = 0.01;
+    // position guard: moved back to 1e-3 h, but compressed as if it had gone in
+    assert!((y_pos - 1.3e-3 * dp).abs() < 1e-15, "{y_pos}");
+    assert_eq!(v_pos, 0.0);
+    assert!(drho_pos > 1e-3 * RHO, "density change {drho_pos} kg/m^3");
+    // velocity guard: held at its height, no compression
+    assert_eq!(y_vel, 0.005 * dp);
+    assert_eq!(v_vel, 0.0);
+    assert!(drho_vel.abs() < 1e-9 * RHO, "density change {drho_vel} kg/m^3");
 }

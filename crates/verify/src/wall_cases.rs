@@ -9,11 +9,195 @@ use sph::{
 };
 
 pub fn cases() -> Vec<Case> {
-    vec![Case {
-        name: "sph/compressed_column",
-        description: "soft-EOS column at rest on a wall, rho/rho0 = 2 at the wall: no particle crosses, p and height vs the integrated eq 15",
-        run: compressed_column,
-    }]
+    vec![
+        Case {
+            name: "sph/compressed_column",
+            description: "soft-EOS column at rest on a wall, rho/rho0 = 2 at the wall: no particle crosses, p and height vs the integrated eq 15",
+            run: compressed_column,
+        },
+        Case {
+            name: "sph/wall_passage",
+            description: "soft resin filling 3-dp passages around a box insert (case 5.1's clumps): no particle denser than eq 15 at the injection pressure, none beyond the walls",
+            run: wall_passage,
+        },
+    ]
+}
+
+/// What one run of [`wall_passage_run`] measured.
+struct PassageResult {
+    /// Largest intrinsic density `eta / phi` of a fluid particle over the run, over rho0.
+    max_density: f64,
+    /// Eq 15 density at the largest injection pressure of the run, over rho0.
+    gate_density: f64,
+    /// Largest injection pressure (Pa) and the time of the largest density (s).
+    max_inlet_pressure: f64,
+    at: f64,
+    /// Fluid particles beyond the walls after the last step; velocity and position corrections
+    /// of the wall guard.
+    outside: usize,
+    corrections: (usize, usize),
+    /// Time step at the start and the end (s); steps.
+    dt: (f64, f64),
+    steps: usize,
+}
+
+/// A small mould of case 5.1's kind, built by the filling-deck path: a 0.12 x 0.06 m cavity
+/// with a 30 x 30 mm box insert leaving 15 mm (3 dp) passages above and below it, a 30 mm gate
+/// on the left side (0.05 m/s into phi = 0.5, K = 1e-10 m^2, mu = 1e-3 Pa s, as 5.1), the vent
+/// on the right side, dp = 5 mm, Wendland C2 at h = 1.3 dp, XSPH 0.3, artificial viscosity 0.1
+/// and the soft EOS of 5.1's item-9 runs at c0 = 10 max|u| = 1 m/s (B = 143 Pa,
+/// `min_pressure = 0`): the Darcy injection pressure (tens of kPa) compresses the resin to
+/// twice its rest density at the gate. `extra`: deck lines added to `[solver]`.
+fn wall_passage_run(t_end: f64, extra: &str) -> Result<PassageResult, String> {
+    let deck = format!(
+        r#"
+[case]
+name = "wall_passage"
+dimension = 2
+end_time = 10.0
+
+[solver]
+dp = 0.005
+h_factor = 1.3
+kernel = "wendland_c2"
+cfl = 0.2
+xsph = 0.3
+{extra}
+
+[fluid]
+density = 1000.0
+viscosity = 0.001
+
+[fluid.eos]
+gamma = 7.0
+max_velocity = 0.1
+sound_speed_factor = 10
+min_pressure = 0.0
+
+[fluid.artificial_viscosity]
+alpha = 0.1
+
+[mould]
+outline = [[0.0, 0.0], [0.12, 0.0], [0.12, 0.06], [0.0, 0.06]]
+inserts = [{{ type = "box", min = [0.05, 0.015], max = [0.08, 0.045] }}]
+thickness = 0.004
+
+[[preform]]
+name = "mat"
+shape = {{ type = "box", min = [0.0, 0.0], max = [0.12, 0.06] }}
+porosity = 0.5
+permeability = {{ k = 1e-10 }}
+
+[[inlet]]
+name = "left"
+segment = [[0.0, 0.015], [0.0, 0.045]]
+velocity = 0.05
+
+[[vent]]
+name = "vent"
+segment = [[0.12, 0.0], [0.12, 0.06]]
+"#
+    );
+    let loaded = case::parse(std::path::Path::new("<sph/wall_passage>"), &deck, &[])
+        .map_err(|e| e.to_string())?;
+    let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default())
+        .map_err(|e| e.to_string())?
+    {
+        case::Scene::Sph2(s) => s,
+        _ => return Err("the passage deck did not build a 2D SPH scene".into()),
+    };
+    let eos = scene.config.eos;
+    let mut sim = Simulation::new(scene.particles, scene.config).map_err(|e| e.to_string())?;
+    let (mut max_density, mut at, mut p_in_max) = (0.0f64, 0.0, 0.0f64);
+    let (mut dt0, mut dt_end, mut steps) = (f64::NAN, f64::NAN, 0usize);
+    run_until(&mut sim, t_end, |s, dt| {
+        steps += 1;
+        if dt0.is_nan() {
+            dt0 = dt;
+        }
+        dt_end = dt;
+        let p = &s.particles;
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid {
+                let r = p.density[i] / p.porosity[i] / RHO0;
+                if r > max_density {
+                    (max_density, at) = (r, s.time());
+                }
+            }
+        }
+        let p_in = s.inlet_pressures()[0];
+        if p_in.is_finite() {
+            p_in_max = p_in_max.max(p_in);
+        }
+    })?;
+    let d = sim.diagnostics();
+    Ok(PassageResult {
+        max_density,
+        gate_density: eos.density(p_in_max) / RHO0,
+        max_inlet_pressure: p_in_max,
+        at,
+        outside: d.outside_walls,
+        corrections: (d.wall_velocity_corrections, d.wall_corrections),
+        dt: (dt0, dt_end),
+        steps,
+    })
+}
+
+/// Case 5.1's clumps in a small mould (issue 3 item 9): in a Darcy fill the resin is densest at
+/// the gate, where the pressure is highest, so no fluid particle should be denser than eq 15
+/// at the injection pressure. The row compares the densest particle of the run with that
+/// density (5 %: the inlet pressure is a mean over the fluid within 2h of the gate, and a 5 %
+/// density excess is already 40 % in pressure at gamma = 7); a second row asserts that no
+/// particle is beyond the walls at the end. The note gives the same run with the mirrored wall
+/// velocity in the continuity equation (`solver.continuity_wall_mirror = true`, which seeded
+/// the clumps).
+fn wall_passage(quick: bool) -> Vec<Row> {
+    let name = "sph/wall_passage";
+    let t_end = if quick { 2.0 } else { 3.0 };
+    let r = match wall_passage_run(t_end, "continuity_wall_mirror = false") {
+        Ok(r) => r,
+        Err(e) => return failed_row(name, "run", e),
+    };
+    let describe = |r: &PassageResult| {
+        format!(
+            "densest particle rho/rho0 = {:.3} at t = {:.2} s vs {:.3} at the largest injection pressure {:.0} Pa; dt {:.2e} -> {:.2e} s in {} steps; guard: {} velocity / {} position corrections",
+            r.max_density,
+            r.at,
+            r.gate_density,
+            r.max_inlet_pressure,
+            r.dt.0,
+            r.dt.1,
+            r.steps,
+            r.corrections.0,
+            r.corrections.1
+        )
+    };
+    let mirrored = if quick {
+        "mirrored wall velocity in eq 23: not run in the quick version".to_string()
+    } else {
+        match wall_passage_run(t_end, "continuity_wall_mirror = true") {
+            Ok(m) => format!("with the mirrored wall velocity in eq 23: {}", describe(&m)),
+            Err(e) => format!("with the mirrored wall velocity in eq 23: {e}"),
+        }
+    };
+    vec![
+        Row::relative(
+            name,
+            &format!("densest fluid particle over 0-{t_end} s, rho/rho0, vs eq 15 at the largest injection pressure"),
+            r.gate_density,
+            r.max_density,
+            0.05,
+        )
+        .note(describe(&r)),
+        Row::absolute(
+            name,
+            "fluid particles beyond the walls at the end",
+            0.0,
+            r.outside as f64,
+            0.0,
+        )
+        .note(mirrored),
+    ]
 }
 
 const RHO0: f64 = 1000.0;

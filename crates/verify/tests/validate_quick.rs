@@ -91,6 +91,7 @@ quick_cases! {
     sph_mass_conservation => "sph/mass_conservation",
     sph_mirror => "sph/mirror",
     sph_compressed_column => "sph/compressed_column",
+    sph_wall_passage => "sph/wall_passage",
     sph_poiseuille_3d => "sph/poiseuille_3d",
     rheology_carreau_channel => "rheology/carreau_channel",
     rheology_power_law_channel => "rheology/power_law_channel",
