@@ -1371,7 +1371,10 @@ impl<const D: usize> Simulation<D> {
             crate::config::Execution::Sequential => (0..n_real).filter_map(constrained).collect(),
             crate::config::Execution::Parallel => {
                 use rayon::prelude::*;
-                (0..n_real).into_par_iter().filter_map(constrained).collect()
+                (0..n_real)
+                    .into_par_iter()
+                    .filter_map(constrained)
+                    .collect()
             }
         };
         self.wall_velocity_corrections += found.len();

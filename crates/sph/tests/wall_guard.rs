@@ -231,5 +231,8 @@ fn the_velocity_guard_gives_no_compression_for_an_approach_it_stops() {
     // velocity guard: held at its height, no compression
     assert_eq!(y_vel, 0.005 * dp);
     assert_eq!(v_vel, 0.0);
-    assert!(drho_vel.abs() < 1e-9 * RHO, "density change {drho_vel} kg/m^3");
+    assert!(
+        drho_vel.abs() < 1e-9 * RHO,
+        "density change {drho_vel} kg/m^3"
+    );
 }
