@@ -84,10 +84,9 @@ fn the_velocity_guard_stops_the_approach_at_the_start_of_step_distance() {
         let before: Vec<Vector2<f64>> = sim.particles.position.clone();
         let dt = sim.step().unwrap().dt;
         let p = &sim.particles;
-        for i in 0..p.len() {
+        for (i, x0) in before.iter().enumerate() {
             let y = p.position[i][1];
             assert!(y >= 0.0, "particle {i} at {:?}", p.position[i]);
-            let x0 = before[i];
             // under gravity only a held particle has no vertical velocity: it is at the
             // height of the start of the step and made its tangential move u_x dt
             if p.velocity[i][1] == 0.0 {
