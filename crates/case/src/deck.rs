@@ -140,6 +140,14 @@ pub struct SolverSection {
     /// particle that ends a step beyond it is put back on it with its velocity into the wall
     /// removed; see `sph::SphConfig::wall_guard`. Default true.
     pub wall_guard: bool,
+    /// With `wall_guard`: a fluid particle whose move of the step would end beyond the wall
+    /// surface loses its velocity into the wall before the continuity equation (its density
+    /// then follows the move it makes); see `sph::SphConfig::wall_guard_velocity`. Default true.
+    pub wall_guard_velocity: bool,
+    /// Wall particles take the mirrored velocity `2 u_w - u~` in the continuity equation
+    /// (true) or their own velocity (false); see `sph::SphConfig::continuity_wall_mirror`.
+    /// Default true.
+    pub continuity_wall_mirror: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -211,6 +219,8 @@ impl Default for SolverSection {
             pressure_gradient_correction: false,
             wall_lattice_volume: true,
             wall_guard: true,
+            wall_guard_velocity: true,
+            continuity_wall_mirror: true,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,
