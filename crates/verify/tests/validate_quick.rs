@@ -55,12 +55,13 @@ fn sandwich_inlet_pressure() {
 /// the pressure-gradient correction is weighted off where the support straddles the porosity
 /// change (`sph::porous::uniform_porosity_weight`): the channel's offset from the preform's
 /// line went from -75.7 to -28.1 Pa. Now front 3.15 % (passes), inlet pressure averaged over
-/// whole gate-layer periods (40 ms) -5.06 / -4.19 / -5.30 / -5.32 / -6.25 % over 0.5-0.9 of the
+/// whole gate-layer periods (40 ms; session 7, branch chan, before the merge of the velocity
+/// wall guard; on the merged main the largest sample reads -8.82 %, front 3.18 %) -5.06 / -4.19 / -5.30 / -5.32 / -6.25 % over 0.5-0.9 of the
 /// fill (fails): low by about the front's lag (1.16 mm, of which the resin's compression
 /// explains about 0.55 mm) times the Darcy gradient, plus the rest of the offset. See the
 /// README section "The open channel's lag and its channel offset".
 #[test]
-#[ignore = "known failure: open-channel inlet pressure -6.25 % (5 %): the front lags 3.15 % (half of it the resin's compression) and the channel sits 28 Pa below the preform's line"]
+#[ignore = "known failure: open-channel inlet pressure -8.8 % on main (-6.25 % before the velocity wall guard; 5 %): the front lags 3.2 % (half of it the resin's compression) and the channel sits 28 Pa below the preform's line"]
 fn porous_open_channel() {
     run_case("porous/open_channel");
 }
