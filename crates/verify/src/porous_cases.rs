@@ -1028,6 +1028,11 @@ struct StripRun {
     /// weight of the pressure-gradient correction, mean weight of the continuity correction)
     /// of the bin's fluid particles.
     moments: Vec<[f64; 4]>,
+    #[cfg_attr(not(test), allow(dead_code))] // printed by the `strip_profiles` study
+    /// The wall guard's work (text): its counters and, per dp bin along x, the fluid particles
+    /// whose wall distance a step left exactly unchanged next to a wall (the velocity guard's
+    /// `u . n = 0`, `xsph = 0`) and those it put back on the surface.
+    guard: String,
 }
 
 /// Resin mass (kg/m) that has crossed the gate's exit `x = 0` of a strip `width` wide: the
@@ -1115,6 +1120,7 @@ fn gate_strip_run(
     channel: f64,
     preform_length: f64,
     density_variation: f64,
+    solver_extra: &str,
 ) -> Result<StripRun, String> {
     let width = 0.02;
     let length = channel + preform_length;
@@ -1124,6 +1130,22 @@ fn gate_strip_run(
     let p_end =
         mu * q * preform_length / (k * width) + 12.0 * mu * (q / width) * channel / (width * width);
     let pgc = STRIP_PRESSURE_CORRECTION;
+    // the `[solver]` keys the strips set, unless `solver_extra` (lines `key = value`) sets them
+    let solver = [
+        ("kernel", "\"wendland_c2\"".to_string()),
+        ("cfl", "0.2".to_string()),
+        ("xsph", "0.0".to_string()),
+        ("continuity_correction", "true".to_string()),
+        ("pressure_gradient_correction", pgc.to_string()),
+    ]
+    .iter()
+    .filter(|(key, _)| {
+        !solver_extra
+            .lines()
+            .any(|l| l.split('=').next().map(str::trim) == Some(*key))
+    })
+    .map(|(key, value)| format!("{key} = {value}\n"))
+    .collect::<String>();
     let deck = format!(
         r#"
 [case]
@@ -1134,11 +1156,7 @@ end_time = 10.0
 [solver]
 dp = {dp}
 h_factor = {h_factor}
-kernel = "wendland_c2"
-cfl = 0.2
-xsph = 0.0
-continuity_correction = true
-pressure_gradient_correction = {pgc}
+{solver}{solver_extra}
 
 [fluid]
 density = {RHO}
@@ -1212,13 +1230,42 @@ segment = [[{length}, 0.0], [{length}, {width}]]
     let mut mass_track = [0.0, 0.0, 0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0];
     let mut budget = String::new();
     let mut moments = Vec::new();
+    // the guard's hits per dp bin: (wall distance unchanged by a step, put back on the surface)
+    let mut prev_y: std::collections::HashMap<u32, f64> = std::collections::HashMap::new();
+    let mut hits = vec![[0usize; 2]; bins];
+    let mut hit_steps = 0usize;
+    // every step's (time s, inlet pressure Pa, dt s): the probe windows of successive samples
+    // overlap (30 ms apart on the strips, window 40 ms)
+    let mut probe: Vec<[f64; 3]> = Vec::new();
     for s in 5..=9 {
         let t = t_channel + (t_fill - t_channel) * s as f64 / samples as f64;
         // inlet pressure: time mean over the last `window` s before the sample (acoustic
         // oscillations of a few ms ride on it), against the reference at the window's mid-time
-        let (mut p_sum, mut p_span) = (0.0, 0.0);
         run_until(&mut sim, t, |sim, dt| {
             steps += 1;
+            {
+                let p = &sim.particles;
+                let mut any = false;
+                for i in 0..p.len() {
+                    if p.kind[i] != ParticleKind::Fluid {
+                        continue;
+                    }
+                    let (x, y) = (p.position[i][0], p.position[i][1]);
+                    let wall = y.min(width - y);
+                    if wall < 0.5 * dp && (0.0..length).contains(&x) {
+                        let b = ((x / dp) as usize).min(bins - 1);
+                        if prev_y.get(&p.id[i]) == Some(&y) {
+                            hits[b][0] += 1;
+                            any = true;
+                        }
+                        if (wall - 1e-3 * h).abs() < 1e-12 {
+                            hits[b][1] += 1;
+                        }
+                    }
+                    prev_y.insert(p.id[i], y);
+                }
+                hit_steps += any as usize;
+            }
             if sim.time() > t_channel {
                 series.push([sim.time(), sim.inlet_pressures()[0], dt]);
                 let (fluid, partial, back) = crossed_mass(sim, width, across);
@@ -1242,11 +1289,12 @@ segment = [[{length}, 0.0], [{length}, {width}]]
                     }
                 }
             }
-            if sim.time() > t - window {
-                p_sum += sim.inlet_pressures()[0] * dt;
-                p_span += dt;
-            }
+            probe.push([sim.time(), sim.inlet_pressures()[0], dt]);
         })?;
+        let (p_sum, p_span) = probe
+            .iter()
+            .filter(|e| e[0] > t - window)
+            .fold((0.0, 0.0), |(ps, ts), e| (ps + e[1] * e[2], ts + e[2]));
         let p = &sim.particles;
         let mut lead: Vec<(f64, f64)> = (0..p.len())
             .filter(|&i| p.kind[i] == ParticleKind::Fluid)
@@ -1427,6 +1475,21 @@ segment = [[{length}, 0.0], [{length}, {width}]]
         balance,
         budget,
         moments,
+        guard: {
+            let d = sim.diagnostics();
+            let bins: Vec<String> = hits
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c[0] + c[1] > 0)
+                .map(|(b, c)| format!("{b}:{}/{}", c[0], c[1]))
+                .collect();
+            format!(
+                "guard: position corrections {}, velocity corrections {} in {steps} steps; wall distance unchanged in {hit_steps} steps; per mm bin (unchanged / put back): {}",
+                d.wall_corrections,
+                d.wall_velocity_corrections,
+                bins.join(" ")
+            )
+        },
     })
 }
 
@@ -1481,7 +1544,7 @@ fn strip_rows(name: &str, what: &str, r: &StripRun, tolerance: f64) -> Vec<Row> 
 fn gate_strip(quick: bool) -> Vec<Row> {
     let name = "porous/gate_strip";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };
-    match gate_strip_run(dp, 1.3, 0.0, 0.03, 0.02) {
+    match gate_strip_run(dp, 1.3, 0.0, 0.03, 0.02, "") {
         Ok(r) => strip_rows(
             name,
             &format!("gate on a phi = 0.5 strip, dp = {dp} m"),
@@ -1499,7 +1562,7 @@ fn gate_strip(quick: bool) -> Vec<Row> {
 fn open_channel(quick: bool) -> Vec<Row> {
     let name = "porous/open_channel";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };
-    match gate_strip_run(dp, 1.3, 0.01, 0.03, 0.02) {
+    match gate_strip_run(dp, 1.3, 0.01, 0.03, 0.02, "") {
         Ok(r) => strip_rows(
             name,
             &format!("10 mm open channel, then a phi = 0.5 strip, dp = {dp} m"),
@@ -1541,8 +1604,14 @@ mod tests {
             if !only.is_empty() && only != name {
                 continue;
             }
-            let r = super::gate_strip_run(1.0e-3, h_factor, channel, 0.03, variation).unwrap();
-            println!("density_variation {variation}, h_factor {h_factor}");
+            // extra `[solver]` lines of the deck, e.g. `STRIP_SOLVER="wall_guard_velocity = false"`
+            let extra = std::env::var("STRIP_SOLVER")
+                .unwrap_or_default()
+                .replace(';', "\n");
+            let r =
+                super::gate_strip_run(1.0e-3, h_factor, channel, 0.03, variation, &extra).unwrap();
+            println!("density_variation {variation}, h_factor {h_factor}, solver extra {extra:?}");
+            println!("  {}", r.guard);
             println!("  {}", r.balance);
             println!("  {}", r.budget);
             println!(
@@ -1575,7 +1644,7 @@ mod tests {
                         // reference linear in time: its value at the window's mid-time
                         let slope = (r.samples[1][2] - r.samples[0][2])
                             / (r.samples[1][0] - r.samples[0][0]);
-                        let pref = smp[2] - slope * 0.5 * (w - super::PROBE_WINDOW);
+                        let pref = smp[2] - slope * 0.5 * (w - r.window);
                         format!("{:+.2}", 100.0 * (ps / ts / pref - 1.0))
                     })
                     .collect();
