@@ -983,6 +983,14 @@ const PROBE_WINDOW: f64 = 0.04;
 /// inlet-pressure offset").
 const STRIP_PRESSURE_CORRECTION: bool = true;
 
+/// The strips' decks set `solver.continuity_wall_mirror = false`: the walls enter eq 23 with
+/// their own velocity. Adami's mirrored `2 u_w - u~` makes a wall move with `-u~`; where the
+/// resin along a wall accelerates (the open channel's speed doubles across the phi 1 -> 0.5
+/// border) these fictitious wall velocities converge on the fluid next to it and compress it
+/// though it approaches nothing (README, "The open channel's lag: the walls' mirrored velocity
+/// in eq 23").
+const STRIP_CONTINUITY_WALL_MIRROR: bool = false;
+
 /// Time over which [`StripRun::profile`]'s pressures are averaged (s).
 const PROFILE_WINDOW: f64 = 0.04;
 
@@ -1112,8 +1120,10 @@ fn smallest_moments(sim: &Simulation<2>, h: f64) -> Vec<(usize, f64)> {
 /// every `dp / u_gate` (20 ms at the open channel's 0.05 m/s, 10 ms in the preform's 0.1 m/s)
 /// and the probe next to it pulses with that period, irregularly (+-300 Pa pulses in the open
 /// channel, where no drag damps them): the window is the smallest whole number of layer
-/// periods covering [`PROBE_WINDOW`] (40 ms). `h_factor`: smoothing length / dp;
-/// `density_variation`: the EOS's compression at the final Darcy pressure.
+/// periods covering [`PROBE_WINDOW`] (40 ms), over every step in it (the samples' windows
+/// overlap). `h_factor`: smoothing length / dp; `density_variation`: the EOS's compression at
+/// the final Darcy pressure; `solver_extra`: `[solver]` lines `key = value` added to the deck,
+/// replacing the strips' own keys of the same name (diagnostics; "" for the cases).
 fn gate_strip_run(
     dp: f64,
     h_factor: f64,
@@ -1137,6 +1147,10 @@ fn gate_strip_run(
         ("xsph", "0.0".to_string()),
         ("continuity_correction", "true".to_string()),
         ("pressure_gradient_correction", pgc.to_string()),
+        (
+            "continuity_wall_mirror",
+            STRIP_CONTINUITY_WALL_MIRROR.to_string(),
+        ),
     ]
     .iter()
     .filter(|(key, _)| {
@@ -1558,7 +1572,9 @@ fn gate_strip(quick: bool) -> Vec<Row> {
 /// An open resin channel (phi = 1, L0 = 10 mm) between the gate and a phi = 0.5 preform: the
 /// genuine open -> porous transition of paper 4.2 inside the cavity. Front
 /// `L0 + (Q t - L0 A)/(phi A)` once past L0; inlet pressure = Darcy over the filled preform +
-/// the channel's Poiseuille drop; 5 % over the second half of the preform's fill.
+/// the channel's Poiseuille drop; 5 % over the second half of the preform's fill. The walls
+/// enter eq 23 with their own velocity ([`STRIP_CONTINUITY_WALL_MIRROR`]): with the mirrored one
+/// the front lagged 1.16 mm at 0.9 of the fill (inlet pressure -6.8 %), now 0.58 mm.
 fn open_channel(quick: bool) -> Vec<Row> {
     let name = "porous/open_channel";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };

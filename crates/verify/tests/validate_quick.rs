@@ -28,7 +28,7 @@ fn run_case(name: &str) {
 
 /// Cases that fail their tolerance today. They stay in `resinflow validate` (which prints FAIL and
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
-const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
+const KNOWN_FAILURES: [&str; 1] = ["sandwich/inlet_pressure"];
 
 /// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance). The quick
 /// version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
@@ -46,24 +46,6 @@ const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_chann
 #[ignore = "known failure: quick sandwich (25 mm skin, dp 0.5 mm) probe pressure 23.8 % (max) off the transient 1D model (10 %); the excess sits within ~8 mm of the gate (minutes to run)"]
 fn sandwich_inlet_pressure() {
     run_case("sandwich/inlet_pressure");
-}
-
-/// Open resin channel (phi = 1, 10 mm) in front of a phi = 0.5 strip, SPH vs Darcy + the
-/// channel's Poiseuille drop (5 % tolerance). Session 7: the inflow feeds Q (the -2.13 % mass at
-/// 0.9 of the fill is the layer-release phase: -0.14 % in time mean over the preform's fill);
-/// the front is read with the leading row's own extent (2 dp in the preform, was 0.5 dp short);
-/// the pressure-gradient correction is weighted off where the support straddles the porosity
-/// change (`sph::porous::uniform_porosity_weight`): the channel's offset from the preform's
-/// line went from -75.7 to -28.1 Pa. Now front 3.15 % (passes), inlet pressure averaged over
-/// whole gate-layer periods (40 ms; session 7, branch chan, before the merge of the velocity
-/// wall guard; on the merged main the largest sample reads -8.82 %, front 3.18 %) -5.06 / -4.19 / -5.30 / -5.32 / -6.25 % over 0.5-0.9 of the
-/// fill (fails): low by about the front's lag (1.16 mm, of which the resin's compression
-/// explains about 0.55 mm) times the Darcy gradient, plus the rest of the offset. See the
-/// README section "The open channel's lag and its channel offset".
-#[test]
-#[ignore = "known failure: open-channel inlet pressure -8.8 % on main (-6.25 % before the velocity wall guard; 5 %): the front lags 3.2 % (half of it the resin's compression) and the channel sits 28 Pa below the preform's line"]
-fn porous_open_channel() {
-    run_case("porous/open_channel");
 }
 
 macro_rules! quick_cases {
@@ -110,6 +92,15 @@ quick_cases! {
     porous_transition => "porous/transition",
     porous_compressibility => "porous/compressibility",
     porous_gate_strip => "porous/gate_strip",
+    // Open resin channel (phi = 1, 10 mm) in front of a phi = 0.5 strip, SPH vs Darcy + the
+    // channel's Poiseuille drop (5 %). Session 8: the inlet probe averages its whole 40 ms
+    // window (2 gate-layer periods; 30 ms before) and the strips' decks set
+    // `continuity_wall_mirror = false` (the walls' mirrored velocity in eq 23 compressed the
+    // resin along the side walls where it accelerates across the porosity border: the front's
+    // lag was 1.16 mm, now 0.58 mm, about the resin's compression). Front 1.58 %, inlet
+    // pressure -2.43 / +0.12 / +0.64 / -1.11 / -3.50 % over 0.5-0.9 of the fill (2026-12-23).
+    // README section "The open channel's lag: the walls' mirrored velocity in eq 23".
+    porous_open_channel => "porous/open_channel",
     darcy_rect_const_pressure => "darcy/rect_const_pressure",
     darcy_rect_const_flow => "darcy/rect_const_flow",
     darcy_radial_const_pressure => "darcy/radial_const_pressure",
