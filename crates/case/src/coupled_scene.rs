@@ -66,6 +66,13 @@ pub struct GapSpec {
     /// Lateral extent of the region (the preform's box), m.
     pub region_min: [f64; 2],
     pub region_max: [f64; 2],
+    /// Lateral extent of the gap binding, m: the region, grown over the inflow boxes (and one
+    /// smoothing length behind them) of the gates that open onto it when `gate_medium` is
+    /// `gap`.
+    pub binding_min: [f64; 2],
+    pub binding_max: [f64; 2],
+    /// `preform.gap.gate_medium`.
+    pub gate_medium: crate::solid::GateMedium,
     pub porosity_law: crate::sandwich_model::GapPorosityLaw,
     pub permeability_law: crate::sandwich_model::PermeabilityLaw,
     /// m
@@ -458,6 +465,9 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
             wall_normal,
             region_min: [min[0], min[1]],
             region_max: [max[0], max[1]],
+            binding_min: [min[0], min[1]],
+            binding_max: [max[0], max[1]],
+            gate_medium: g.gate_medium,
             porosity_law,
             permeability_law,
             sample_spacing,
@@ -485,7 +495,7 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
             }
         }
     }
-    carry_gap_preforms_into_gates(d, &mut sph, &gaps)?;
+    carry_gap_preforms_into_gates(d, &mut sph, &mut gaps)?;
     let model_1d = sandwich_model(d, &mesh, &material, &supports, &gaps);
     Ok(CoupledScene {
         sph,
@@ -540,11 +550,14 @@ impl sph::PorousMedium<2> for GateCarriedMedium {
     }
 }
 
-/// Installs [`GateCarriedMedium`] for the gates whose exit opens onto a gap-bound preform.
+/// Installs [`GateCarriedMedium`] for the gates whose exit opens onto a gap-bound preform (the
+/// medium before the coupled driver installs the gap medium, and with `gate_medium = "static"`
+/// after), and with `gate_medium = "gap"` grows the preform's gap binding over those gates'
+/// boxes (see [`GapSpec::binding_min`]).
 fn carry_gap_preforms_into_gates(
     d: &LoadedDeck,
     sph: &mut SphScene<2>,
-    gaps: &[GapSpec],
+    gaps: &mut [GapSpec],
 ) -> Result<(), DeckError> {
     let Some(inner) = sph.config.porous.clone() else {
         return Ok(());
@@ -568,11 +581,22 @@ fn carry_gap_preforms_into_gates(
         };
         let ahead = exit_centre + direction * (0.01 * sph.dp);
         let Some(g) = gaps
-            .iter()
+            .iter_mut()
             .find(|g| (0..2).all(|k| ahead[k] >= g.region_min[k] && ahead[k] <= g.region_max[k]))
         else {
             continue;
         };
+        if g.gate_medium == crate::solid::GateMedium::Gap {
+            // the box lies behind the exit, against the inflow direction (a coordinate axis
+            // for a gate on a box region's border; others keep the static medium)
+            for k in 0..2 {
+                if direction[k] > 0.5 {
+                    g.binding_min[k] = g.binding_min[k].min(exit_centre[k] - depth - h);
+                } else if direction[k] < -0.5 {
+                    g.binding_max[k] = g.binding_max[k].max(exit_centre[k] + depth + h);
+                }
+            }
+        }
         let Some((i, p)) = d
             .deck
             .preform
@@ -758,8 +782,8 @@ impl GapSpec {
                 normal: Vector2::new(self.wall_normal[0], self.wall_normal[1]),
             },
             coupled::GapRegion::Lateral {
-                min: Vector2::new(self.region_min[0], self.region_min[1]),
-                max: Vector2::new(self.region_max[0], self.region_max[1]),
+                min: Vector2::new(self.binding_min[0], self.binding_min[1]),
+                max: Vector2::new(self.binding_max[0], self.binding_max[1]),
             },
             porosity_law,
             permeability_law,
@@ -870,6 +894,59 @@ impl CoupledScene {
 
 #[cfg(test)]
 mod tests {
+    /// `preform.gap.gate_medium`: with `gap` (the default) the skin's gap medium reaches over
+    /// the gate's inflow box, the gap taken at the exit; with `static` the box keeps the deck's
+    /// porosity. Core face lifted by 0.2 mm: fibre conservation gives phi = 1 - 0.5 x 2 / 2.2.
+    #[test]
+    fn the_gate_box_carries_the_gap_medium_at_its_exit() {
+        use fem::nalgebra::Vector2;
+        let text = include_str!("../../../cases/paper_5_3_sandwich.toml");
+        let opened = 1.0 - 0.5 * 2.0 / 2.2;
+        for (set, in_box) in [(None, opened), (Some("static"), 0.5)] {
+            let mut o = vec!["solver.dp=5e-4".to_string()];
+            if let Some(v) = set {
+                o.push(format!("preform.0.gap.gate_medium=\"{v}\""));
+            }
+            let d =
+                crate::parse(std::path::Path::new("paper_5_3_sandwich.toml"), text, &o).unwrap();
+            let s = match crate::scene::build_with(&d, &crate::BuildOptions::default()).unwrap() {
+                crate::Scene::Coupled(s) => s,
+                _ => panic!("coupled scene"),
+            };
+            let face = s.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+            let mut x: Vec<Vector2<f64>> = s.fem_model.mesh.nodes().to_vec();
+            for &n in &face {
+                x[n][1] += 2e-4;
+            }
+            let m = coupled::GapPorousMedium::new(
+                vec![s.gaps[0].binding()],
+                s.sph.config.porous.clone(),
+                &x,
+            )
+            .unwrap();
+            use sph::PorousMedium;
+            // inside the inflow box (depth 3 dp = 1.5 mm) and in the skin next to the exit
+            // (with `static` the exit lies in the transition band: not checked there)
+            let points: &[(f64, f64)] = if set.is_none() {
+                &[(-1.25e-3, in_box), (-0.25e-3, in_box), (0.1e-3, opened)]
+            } else {
+                &[(-1.25e-3, in_box), (-0.25e-3, in_box)]
+            };
+            for &(px, want) in points {
+                for &py in &[0.25e-3, 1.0e-3, 1.75e-3] {
+                    let p = m.properties(&Vector2::new(px, py));
+                    assert!(
+                        (p.porosity - want).abs() < 1e-9,
+                        "{set:?}: phi({px}, {py}) = {}, expected {want}",
+                        p.porosity
+                    );
+                }
+            }
+            // the skin's length for the 1D model stays the preform's box
+            assert_eq!(s.gaps[0].region_min[0], 0.0);
+        }
+    }
+
     #[test]
     fn the_sandwich_gate_carries_the_skin_without_bands() {
         let text = include_str!("../../../cases/paper_5_3_sandwich.toml");

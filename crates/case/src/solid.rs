@@ -202,6 +202,26 @@ pub struct PreformGapSection {
     /// Width of the linear transition at the region's borders, m (paper 4.2). Default: the
     /// smoothing length.
     pub transition_width: Option<f64>,
+    /// Medium of the inflow boxes of the gates that open onto the preform. Default
+    /// [`GateMedium::Gap`].
+    #[serde(default)]
+    pub gate_medium: GateMedium,
+}
+
+/// `preform.gap.gate_medium`: what the inflow box of a gate opening onto a gap-bound preform
+/// carries (its particles' porosity, so their mass `rho0 phi dp^D`, and the drag in their
+/// pressure extrapolation).
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GateMedium {
+    /// The gap medium at the exit, following the deforming face (the binding reaches over the
+    /// box, the gap taken at the exit): the resin enters with the skin's current porosity and
+    /// no transition band lies across the exit.
+    #[default]
+    Gap,
+    /// The preform's deck properties (the skin at rest), blended with the gap medium over
+    /// `transition_width` across the exit.
+    Static,
 }
 
 impl PorosityLawSection {

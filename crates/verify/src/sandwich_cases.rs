@@ -1473,3 +1473,231 @@ mod core_foundation {
         }
     }
 }
+
+#[cfg(test)]
+mod diagnose_gate {
+    //! Where the gate-zone pressure excess sits in the rigid phase (ignored): the deck at
+    //! dp = 0.5 mm to `SANDWICH_END` (s, default 0.018, before the core's onset at 0.020 s),
+    //! the last 2 ms averaged in bins of dp along the skin and rows of dp across it, against
+    //! the closed form `p = mu Q (x_f - x) / (K0 t0)`, `x_f = Q t / (phi0 t0)`.
+    //! `SANDWICH_SET` (deck overrides, comma separated); `SANDWICH_WALLS=1`: the same skin
+    //! between two Adami walls (no core, no contact, no gap medium).
+
+    /// Bins of dp along x from `x_min`, rows of dp across the skin from y = 0.
+    pub struct GateProfile {
+        pub dp: f64,
+        pub x_min: f64,
+        pub nx: usize,
+        pub nrows: usize,
+        /// per (bin, row): p sum, count, volume sum, phi V u_x sum, eta/phi sum
+        pub acc: Vec<[f64; 5]>,
+        /// inflow particles: per row, p sum and count
+        pub inflow: Vec<[f64; 2]>,
+        pub samples: f64,
+        pub time_sum: f64,
+        pub front_sum: f64,
+        /// per bin: core face y sum and count (coupled runs)
+        pub face: Vec<[f64; 2]>,
+    }
+
+    impl GateProfile {
+        pub fn new(dp: f64, x_min: f64, x_max: f64) -> Self {
+            let nx = ((x_max - x_min) / dp).ceil() as usize;
+            let nrows = (2.6e-3 / dp).ceil() as usize;
+            Self {
+                dp,
+                x_min,
+                nx,
+                nrows,
+                acc: vec![[0.0; 5]; nx * nrows],
+                inflow: vec![[0.0; 2]; nrows],
+                samples: 0.0,
+                time_sum: 0.0,
+                front_sum: 0.0,
+                face: vec![[0.0; 2]; nx],
+            }
+        }
+
+        pub fn add(&mut self, p: &sph::Particles<2>, t: f64) {
+            self.samples += 1.0;
+            self.time_sum += t;
+            let mut front = f64::NEG_INFINITY;
+            for i in 0..p.len() {
+                let x = p.position[i];
+                let r = ((x[1] / self.dp).floor().max(0.0) as usize).min(self.nrows - 1);
+                match p.kind[i] {
+                    sph::ParticleKind::Inflow => {
+                        self.inflow[r][0] += p.pressure[i];
+                        self.inflow[r][1] += 1.0;
+                    }
+                    sph::ParticleKind::Fluid => {
+                        front = front.max(x[0]);
+                        let b = (x[0] - self.x_min) / self.dp;
+                        if b < 0.0 || b >= self.nx as f64 {
+                            continue;
+                        }
+                        let v = p.mass[i] / p.density[i];
+                        let e = &mut self.acc[b as usize * self.nrows + r];
+                        e[0] += p.pressure[i];
+                        e[1] += 1.0;
+                        e[2] += v;
+                        e[3] += p.porosity[i] * v * p.velocity[i][0];
+                        e[4] += p.density[i] / p.porosity[i];
+                    }
+                    _ => {}
+                }
+            }
+            self.front_sum += front;
+        }
+
+        /// Adds the deformed face node positions (m) to the bins' face heights.
+        pub fn add_face(&mut self, nodes: &[nalgebra::Vector2<f64>]) {
+            for x in nodes {
+                let b = (x[0] - self.x_min) / self.dp;
+                if b >= 0.0 && b < self.nx as f64 {
+                    self.face[b as usize][0] += x[1];
+                    self.face[b as usize][1] += 1.0;
+                }
+            }
+        }
+
+        pub fn print(&self) {
+            self.print_with(&|_, _| f64::NAN);
+        }
+
+        /// As [`GateProfile::print`] with a second reference `p(x, t)` (Pa; the transient
+        /// model of a deforming run) printed after the closed form.
+        pub fn print_with(&self, model: &dyn Fn(f64, f64) -> f64) {
+            let (mu, q, k0, t0, phi0) = (0.1, 1e-3, 2.5e-8, 2e-3, 0.5);
+            let k = self.samples.max(1.0);
+            let t = self.time_sum / k;
+            let xf = q * t / (phi0 * t0);
+            let g = mu * q / (k0 * t0);
+            eprintln!(
+                "mean t {t:.5} s, model front {:.3} mm, particle front {:.3} mm; G = {g:.4e} Pa/m",
+                1e3 * xf,
+                1e3 * self.front_sum / k
+            );
+            let inflow: Vec<String> = self
+                .inflow
+                .iter()
+                .filter(|e| e[1] > 0.0)
+                .map(|e| format!("{:.0}", e[0] / e[1]))
+                .collect();
+            eprintln!(
+                "  inflow particles' pressure per row (wall to face): {}",
+                inflow.join(" ")
+            );
+            eprintln!("  x_mm p_closed p_transient p_sph (ratio to transient, else closed) | rows p (wall..face) | n/sample vol_thick_mm flux/Q rho/rho0 face_y_mm");
+            for b in 0..self.nx {
+                let xc = self.x_min + (b as f64 + 0.5) * self.dp;
+                let cells = &self.acc[b * self.nrows..(b + 1) * self.nrows];
+                let n: f64 = cells.iter().map(|e| e[1]).sum();
+                if n == 0.0 {
+                    continue;
+                }
+                let pm = (g * (xf - xc)).max(0.0);
+                let pt = model(xc, t);
+                let ps = cells.iter().map(|e| e[0]).sum::<f64>() / n;
+                let rows: Vec<String> = cells
+                    .iter()
+                    .filter(|e| e[1] > 0.0)
+                    .map(|e| format!("{:6.0}", e[0] / e[1]))
+                    .collect();
+                let vol = cells.iter().map(|e| e[2]).sum::<f64>() / k / self.dp;
+                let flux = cells.iter().map(|e| e[3]).sum::<f64>() / k / self.dp;
+                let rho = cells.iter().map(|e| e[4]).sum::<f64>() / n / 1000.0;
+                let fy = self.face[b];
+                eprintln!(
+                    "  {:6.2} {:7.0} {:7.0} {:7.0} ({:6.3}) | {} | {:5.1} {:6.4} {:6.4} {:7.5} {:7.4}",
+                    1e3 * xc,
+                    pm,
+                    pt,
+                    ps,
+                    ps / if pt.is_finite() { pt } else { pm },
+                    rows.join(" "),
+                    n / k,
+                    1e3 * vol,
+                    flux / q,
+                    rho,
+                    if fy[1] > 0.0 { 1e3 * fy[0] / fy[1] } else { f64::NAN }
+                );
+            }
+        }
+    }
+
+    fn sets(dp: f64) -> Vec<String> {
+        let mut set = if std::env::var("SANDWICH_SHORT").is_ok() {
+            super::short_skin()
+        } else {
+            Vec::new()
+        };
+        set.push(format!("solver.dp={dp}"));
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        set
+    }
+
+    #[test]
+    #[ignore]
+    fn gate_zone_rigid_profile() {
+        let env = |n: &str, d: f64| {
+            std::env::var(n)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(d)
+        };
+        let dp = env("SANDWICH_DP", 5e-4);
+        let end = env("SANDWICH_END", 0.018);
+        let x_max = 1e-3 * env("SANDWICH_XMAX_MM", 14.0);
+        let mut prof = GateProfile::new(dp, 0.0, x_max);
+        let mut steps = 0u64;
+        if std::env::var("SANDWICH_WALLS").is_ok() {
+            let start = super::DECK.find("[[solid]]").unwrap();
+            let stop = super::DECK.find("[[inlet]]").unwrap();
+            let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
+                .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
+                .replace(
+                    "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                    "",
+                );
+            let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &sets(dp)).unwrap();
+            let scene =
+                match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap() {
+                    case::Scene::Sph2(s) => s,
+                    _ => panic!("expected a 2D SPH scene"),
+                };
+            let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
+            while sim.time() < end {
+                sim.step().unwrap();
+                steps += 1;
+                if sim.time() > end - 2e-3 && steps.is_multiple_of(10) {
+                    prof.add(&sim.particles, sim.time());
+                }
+            }
+            eprintln!("between two Adami walls, dp {dp} m, {steps} steps");
+        } else {
+            let mut scene = super::deck_model(&sets(dp)).unwrap();
+            let model = scene.model.clone().unwrap();
+            let tr = model
+                .transient(super::skin_length(&scene), 160, 800)
+                .unwrap();
+            let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+            let mut run = scene.simulation().unwrap();
+            while run.sim.time() < end {
+                run.step().unwrap();
+                steps += 1;
+                if run.sim.time() > end - 2e-3 && steps.is_multiple_of(10) {
+                    prof.add(&run.sim.sph().particles, run.sim.time());
+                    let x: Vec<_> = face.iter().map(|&n| run.sim.fem().positions()[n]).collect();
+                    prof.add_face(&x);
+                }
+            }
+            eprintln!("sandwich deck, dp {dp} m, {steps} steps");
+            prof.print_with(&|x, t| tr.pressure_at(x, t));
+            return;
+        }
+        prof.print();
+    }
+}
