@@ -926,11 +926,12 @@ mod tests {
             .unwrap();
             use sph::PorousMedium;
             // inside the inflow box (depth 3 dp = 1.5 mm) and in the skin next to the exit
-            // (with `static` the exit lies in the transition band: not checked there)
+            // (with `static` the transition band reaches h/2 = 0.325 mm either side of the
+            // exit: checked behind it only)
             let points: &[(f64, f64)] = if set.is_none() {
                 &[(-1.25e-3, in_box), (-0.25e-3, in_box), (0.1e-3, opened)]
             } else {
-                &[(-1.25e-3, in_box), (-0.25e-3, in_box)]
+                &[(-1.25e-3, in_box), (-0.5e-3, in_box)]
             };
             for &(px, want) in points {
                 for &py in &[0.25e-3, 1.0e-3, 1.75e-3] {
