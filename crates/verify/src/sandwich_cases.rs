@@ -646,7 +646,7 @@ mod diagnose_quick_row {
         let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
             .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
             .replace(
-                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 }, gate_medium = \"gap\" }",
                 "",
             );
         let loaded = case::parse(
@@ -1247,7 +1247,7 @@ mod diagnose_rigid {
         let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
             .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
             .replace(
-                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 }, gate_medium = \"gap\" }",
                 "",
             );
         let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &sets(dp)).unwrap();
@@ -1659,7 +1659,7 @@ mod diagnose_gate {
             let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
                 .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
                 .replace(
-                    "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 } }",
+                    "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 }, gate_medium = \"gap\" }",
                     "",
                 );
             let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &sets(dp)).unwrap();
