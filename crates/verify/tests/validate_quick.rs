@@ -28,25 +28,7 @@ fn run_case(name: &str) {
 
 /// Cases that fail their tolerance today. They stay in `resinflow validate` (which prints FAIL and
 /// exits non-zero) and run here with `cargo test -- --ignored`; the tolerance is not loosened.
-const KNOWN_FAILURES: [&str; 2] = ["sandwich/inlet_pressure", "porous/open_channel"];
-
-/// Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance). The quick
-/// version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
-/// skin, dp = 0.5 mm; 40-73 CPU s) reads, with the deck's penalty face: probe 23.8 % (max) /
-/// 7.5 % (rms), fill +8.2 %, slope change -3.9 %; with face particles and alpha 0.02: 22.0 % /
-/// 14.8 %, +0.9 %, -21.9 % (2026-12-23). The deck's full 50 mm skin at dp = 0.5 mm (the
-/// previous quick version, `sandwich_quick_rows`, 5-15 min): penalty face 10.15 % / 5.25 %,
-/// fill +9.4 %, slope change +12.4 % (0.25 mm: 10.06 % / 4.52 %, +4.0 %, +47.9 %); face
-/// particles, alpha 0.02, with the fibre-bed drag (session 7): 18.5 % / 10.6 %, +5.4 %, -1.1 %.
-/// The FE core opens as the model's foundation (asserted in `sandwich_cases`), and in the run
-/// as much as or more than the model; the probe excess is a pressure excess within ~8 mm of the
-/// gate, split across the skin (middle rows high, face row low), cause not found. See the
-/// README section "Sandwich moulding (paper 5.3)".
-#[test]
-#[ignore = "known failure: quick sandwich (25 mm skin, dp 0.5 mm) probe pressure 23.8 % (max) off the transient 1D model (10 %); the excess sits within ~8 mm of the gate (minutes to run)"]
-fn sandwich_inlet_pressure() {
-    run_case("sandwich/inlet_pressure");
-}
+const KNOWN_FAILURES: [&str; 1] = ["porous/open_channel"];
 
 /// Open resin channel (phi = 1, 10 mm) in front of a phi = 0.5 strip, SPH vs Darcy + the
 /// channel's Poiseuille drop (5 % tolerance). Session 7: the inflow feeds Q (the -2.13 % mass at
@@ -131,6 +113,16 @@ quick_cases! {
     coupled_block_hits_plate => "coupled/block_hits_plate",
     coupled_gap_porosity => "coupled/gap_porosity",
     sandwich_model => "sandwich/model",
+    // Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance), quick
+    // version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
+    // skin, dp = 0.5 mm; 66 CPU s). Passes since the gate's inflow box carries the skin's gap
+    // medium (`preform.gap.gate_medium = "gap"`, session 8): penalty face (the deck) probe
+    // 9.10 % (max) / 6.20 % (rms), fill +7.36 %, slope change -3.06 % (one thread,
+    // 2026-12-24); before (static gate medium) 23.84 % / 7.52 %, +8.19 %, -3.90 %. The margin
+    // of the probe row is small and the row is sensitive to small changes of the run (face
+    // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants): see
+    // the README section "Sandwich moulding (paper 5.3)".
+    sandwich_inlet_pressure => "sandwich/inlet_pressure",
     permeability_cylinders_square => "permeability/cylinders_square",
     permeability_gebart_hexagonal => "permeability/gebart_hexagonal",
     permeability_steady_state => "permeability/steady_state",
