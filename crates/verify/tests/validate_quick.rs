@@ -117,7 +117,7 @@ quick_cases! {
     // version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
     // skin, dp = 0.5 mm; 66 CPU s). Passes since the gate's inflow box carries the skin's gap
     // medium (`preform.gap.gate_medium = "gap"`, session 8): penalty face (the deck) probe
-    // 9.10 % (max) / 6.20 % (rms), fill +7.36 %, slope change -3.06 % (one thread,
+    // 9.10 % (max) / 6.20 % (rms), fill +7.36 %, slope change -3.06 % (one or two threads,
     // 2026-12-24); before (static gate medium) 23.84 % / 7.52 %, +8.19 %, -3.90 %. The margin
     // of the probe row is small and the row is sensitive to small changes of the run (face
     // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants): see
