@@ -120,7 +120,9 @@ quick_cases! {
     // 9.10 % (max) / 6.20 % (rms), fill +7.36 %, slope change -3.06 % (one or two threads,
     // 2026-12-24); before (static gate medium) 23.84 % / 7.52 %, +8.19 %, -3.90 %. The margin
     // of the probe row is small and the row is sensitive to small changes of the run (face
-    // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants): see
+    // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants), and
+    // the full 50 mm skin at dp = 0.5 mm fails its slope-change row (-24.0 %; probe 8.65 %,
+    // fill +8.48 %): see
     // the README section "Sandwich moulding (paper 5.3)".
     sandwich_inlet_pressure => "sandwich/inlet_pressure",
     permeability_cylinders_square => "permeability/cylinders_square",
