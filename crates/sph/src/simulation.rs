@@ -2196,9 +2196,16 @@ fn chunk_h(ha: f64, hs: &[f64], uniform_ih: f64) -> ([f64; LANES], [f64; LANES])
 /// Lanes of a chunk inside the pair support, `|r_ab| < 2 h_ab`, self excluded.
 #[inline(always)]
 fn chunk_inside(r2: &[f64; LANES], ih: &[f64; LANES]) -> [bool; LANES] {
+    chunk_inside_from(r2, ih, 0.0)
+}
+
+/// Lanes of a chunk inside the pair support with `r2 > floor` (m^2; see
+/// [`compact_range_from`]).
+#[inline(always)]
+fn chunk_inside_from(r2: &[f64; LANES], ih: &[f64; LANES], floor: f64) -> [bool; LANES] {
     let mut inside = [false; LANES];
     for j in 0..LANES {
-        inside[j] = (r2[j] * ih[j] * ih[j] < SUPPORT2) & (r2[j] > 0.0);
+        inside[j] = (r2[j] * ih[j] * ih[j] < SUPPORT2) & (r2[j] > floor);
     }
     inside
 }
@@ -2359,6 +2366,25 @@ fn compact_range<const D: usize, const SIMD: u8>(
     e: usize,
     uniform_ih: f64,
     list: &mut CompactList,
+    flush: impl FnMut(&mut CompactList),
+) {
+    compact_range_from::<D, SIMD>(f, xd, ha, s, e, uniform_ih, 0.0, list, flush)
+}
+
+/// [`compact_range`] with the lower bound `floor` of the squared separations kept (m^2):
+/// `r2 > floor` and inside the support; 0 excludes self (the pair sums), a negative floor
+/// keeps coincident particles (the wall sums).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn compact_range_from<const D: usize, const SIMD: u8>(
+    f: &PairArrays<'_>,
+    xd: &[f64; 3],
+    ha: f64,
+    s: usize,
+    e: usize,
+    uniform_ih: f64,
+    floor: f64,
+    list: &mut CompactList,
     mut flush: impl FnMut(&mut CompactList),
 ) {
     #[cfg(target_arch = "x86_64")]
@@ -2373,9 +2399,9 @@ fn compact_range<const D: usize, const SIMD: u8>(
             // range end; list has room.
             unsafe {
                 if SIMD == SIMD_AVX512 {
-                    compact_chunk_avx512(f.x, xd, uniform_ih, k, e, list)
+                    compact_chunk_avx512(f.x, xd, uniform_ih, floor, k, e, list)
                 } else {
-                    compact_chunk_avx2(f.x, xd, uniform_ih, k, e, list)
+                    compact_chunk_avx2(f.x, xd, uniform_ih, floor, k, e, list)
                 }
             };
             k += LANES;
@@ -2386,7 +2412,7 @@ fn compact_range<const D: usize, const SIMD: u8>(
     while k < e {
         let (_, r2) = chunk_separation_from::<D>(f.x, xd, k, e);
         let (_, ih) = chunk_h(ha, &f.h[k..k + LANES], uniform_ih);
-        let inside = chunk_inside(&r2, &ih);
+        let inside = chunk_inside_from(&r2, &ih, floor);
         if list.full() {
             flush(list);
         }
@@ -2413,6 +2439,7 @@ unsafe fn compact_chunk_avx2(
     x: &[Vec<f64>; 3],
     xd: &[f64; 3],
     ih: f64,
+    floor: f64,
     k: usize,
     e: usize,
     list: &mut CompactList,
@@ -2421,7 +2448,7 @@ unsafe fn compact_chunk_avx2(
     debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
     let vih = _mm256_set1_pd(ih);
     let s2 = _mm256_set1_pd(SUPPORT2);
-    let zero = _mm256_setzero_pd();
+    let zero = _mm256_set1_pd(floor);
     let (c0, c1, c2) = (
         _mm256_set1_pd(xd[0]),
         _mm256_set1_pd(xd[1]),
@@ -2478,6 +2505,7 @@ unsafe fn compact_chunk_avx512(
     x: &[Vec<f64>; 3],
     xd: &[f64; 3],
     ih: f64,
+    floor: f64,
     k: usize,
     e: usize,
     list: &mut CompactList,
@@ -2486,7 +2514,7 @@ unsafe fn compact_chunk_avx512(
     debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
     let vih = _mm512_set1_pd(ih);
     let s2 = _mm512_set1_pd(SUPPORT2);
-    let zero = _mm512_setzero_pd();
+    let zero = _mm512_set1_pd(floor);
     let mut mask: u32 = 0;
     for half in 0..2 {
         let o = k + 8 * half;
@@ -2937,7 +2965,7 @@ struct HalfTargets<'a, const D: usize> {
 /// The caller holds the slab discipline of [`for_each_slab`] for the partners' accumulators.
 #[inline(always)]
 #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
-unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
+unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
     xd: &[f64; 3],
@@ -2949,6 +2977,15 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
     acc: &mut [[f64; LANES]; 3],
     out: &HalfTargets<'_, D>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
+        // SAFETY: SIMD_AVX2 only in the AVX2 instantiations (detected CPU); the caller's
+        // contract for the rest.
+        unsafe {
+            pressure_eval_half_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
+        };
+        return;
+    }
     let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
     let mut o = 0;
     while o < list.n {
@@ -3020,6 +3057,173 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
     list.n = 0;
 }
 
+/// The four sorted-order values `src[i[0..4]]` as one AVX2 vector (lane j = `src[i[j]]`).
+///
+/// # Safety
+/// The CPU must support AVX2; every `i[j] < src.len()`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather4(src: &[f64], i: &[usize; 4]) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    // SAFETY: the contract.
+    unsafe {
+        let p = src.as_ptr();
+        _mm256_set_pd(*p.add(i[3]), *p.add(i[2]), *p.add(i[1]), *p.add(i[0]))
+    }
+}
+
+/// [`pressure_eval_half`] in AVX2 (3D, uniform smoothing length): the same per-lane
+/// arithmetic, in the same order and without FMA contraction (so bitwise the same lane sums
+/// and partner shares as the portable form), four lanes at a time in registers, only over the
+/// quads of a 16-chunk that hold list entries; the neighbour fields are loaded lane by lane
+/// into the vectors (no stack round trip of 16-lane arrays).
+///
+/// # Safety
+/// The CPU must support AVX2; `D == 3`; the contract of [`pressure_eval_half`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut [[f64; LANES]; 3],
+    out: &HalfTargets<'_, D>,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(D == 3 && uniform_ih > 0.0);
+    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
+    let h = 1.0 / uniform_ih;
+    let (vh, vih) = (_mm256_set1_pd(h), _mm256_set1_pd(uniform_ih));
+    let (zero, half, s2) = (
+        _mm256_setzero_pd(),
+        _mm256_set1_pd(0.5),
+        _mm256_set1_pd(SUPPORT2),
+    );
+    let c = [
+        _mm256_set1_pd(xd[0]),
+        _mm256_set1_pd(xd[1]),
+        _mm256_set1_pd(xd[2]),
+    ];
+    let u = [
+        _mm256_set1_pd(a.u[0]),
+        _mm256_set1_pd(a.u[1]),
+        _mm256_set1_pd(a.u[2]),
+    ];
+    let (pa, ca, rhoa, ma) = (
+        _mm256_set1_pd(a.p_rho2),
+        _mm256_set1_pd(a.c),
+        _mm256_set1_pd(a.rho),
+        _mm256_set1_pd(a.m),
+    );
+    // (eps h) h as the portable `eps * h[j] * h[j]`
+    let eps_hh = _mm256_set1_pd(eps * h * h);
+    let (vbeta, valpha) = (_mm256_set1_pd(beta), _mm256_set1_pd(alpha));
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let mut q = 0;
+        while q < m {
+            let l = o + q;
+            let i = [
+                list.idx[l] as usize,
+                list.idx[l + 1] as usize,
+                list.idx[l + 2] as usize,
+                list.idx[l + 3] as usize,
+            ];
+            // SAFETY: the list holds sorted indices (or 0) and every sorted array is padded
+            // beyond them; TAIL_MASK has 2 LANES entries and LANES - m + q + 4 <= 2 LANES.
+            unsafe {
+                let r = [
+                    _mm256_sub_pd(c[0], gather4(&f.x[0], &i)),
+                    _mm256_sub_pd(c[1], gather4(&f.x[1], &i)),
+                    _mm256_sub_pd(c[2], gather4(&f.x[2], &i)),
+                ];
+                let mut r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
+                    _mm256_mul_pd(r[2], r[2]),
+                );
+                r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(LANES - m + q)));
+                let inside = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2),
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
+                );
+                let mut coef = _mm256_add_pd(pa, gather4(f.p_rho2, &i));
+                if use_av {
+                    let (rhos, cs) = (gather4(f.rho, &i), gather4(f.c, &i));
+                    let mut vr = zero;
+                    for d in 0..3 {
+                        let du = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
+                        vr = _mm256_add_pd(vr, _mm256_mul_pd(du, r[d]));
+                    }
+                    let q2 = _mm256_add_pd(r2, eps_hh);
+                    let c_ab = _mm256_mul_pd(half, _mm256_add_pd(ca, cs));
+                    let rho_ab = _mm256_mul_pd(half, _mm256_add_pd(rhoa, rhos));
+                    let hv = _mm256_mul_pd(vh, vr);
+                    let pi = _mm256_div_pd(
+                        _mm256_mul_pd(
+                            hv,
+                            _mm256_sub_pd(
+                                _mm256_mul_pd(vbeta, hv),
+                                _mm256_mul_pd(_mm256_mul_pd(valpha, c_ab), q2),
+                            ),
+                        ),
+                        _mm256_mul_pd(_mm256_mul_pd(q2, q2), rho_ab),
+                    );
+                    coef = _mm256_add_pd(
+                        coef,
+                        _mm256_and_pd(pi, _mm256_cmp_pd::<_CMP_LT_OQ>(vr, zero)),
+                    );
+                }
+                let mut rs = [0.0f64; 4];
+                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
+                let mut fw = [0.0f64; 4];
+                for j in 0..4 {
+                    fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
+                }
+                let t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), coef), inside);
+                let tm = _mm256_mul_pd(t, gather4(f.m, &i));
+                for d in 0..3 {
+                    let p = acc[d].as_mut_ptr().add(q);
+                    _mm256_storeu_pd(
+                        p,
+                        _mm256_sub_pd(_mm256_loadu_pd(p), _mm256_mul_pd(r[d], tm)),
+                    );
+                }
+                // the partner's share, in lane order (as the portable form)
+                let mut rb = [[0.0f64; 4]; 3];
+                for d in 0..3 {
+                    _mm256_storeu_pd(rb[d].as_mut_ptr(), r[d]);
+                }
+                let mut w = [0.0f64; 4];
+                _mm256_storeu_pd(w.as_mut_ptr(), _mm256_mul_pd(t, ma));
+                for j in 0..(m - q).min(4) {
+                    let kb = i[j];
+                    if kb >= out.wall_start {
+                        continue;
+                    }
+                    // SAFETY: as in `pressure_eval_half`.
+                    let b = *out.sorted.get_unchecked(kb) as usize;
+                    let v = out.vector.get(b);
+                    for d in 0..3 {
+                        v[d] += rb[d][j] * w[j];
+                    }
+                }
+            }
+            q += 4;
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
 /// Phase 2 of the symmetric continuity sum (see [`pressure_eval_half`]): per pair
 /// `m_b (u_a - u_b) . grad_a W_ab` to `a` and `m_a (u_a - u_b) . grad_a W_ab` to `b` (eq 23,
 /// the same sign: `(u_b - u_a) . grad_b W_ba` is the same product); with `XSPH`, the eq 26
@@ -3030,7 +3234,7 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>>(
 /// As [`pressure_eval_half`].
 #[inline(always)]
 #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
-unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
+unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool, const SIMD: u8>(
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
     xd: &[f64; 3],
@@ -3041,6 +3245,17 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
     xsph: &mut [[f64; LANES]; 3],
     out: &HalfTargets<'_, D>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
+        // SAFETY: SIMD_AVX2 only in the AVX2 instantiations (detected CPU); the caller's
+        // contract for the rest.
+        unsafe {
+            continuity_eval_half_avx2::<D, K, XSPH>(
+                f, a, xd, kernel, uniform_ih, list, drho, xsph, out,
+            )
+        };
+        return;
+    }
     let mut o = 0;
     while o < list.n {
         let m = (list.n - o).min(LANES);
@@ -3116,6 +3331,157 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool>(
     list.n = 0;
 }
 
+/// [`continuity_eval_half`] in AVX2 (3D, uniform smoothing length; see
+/// [`pressure_eval_half_avx2`]): the same per-lane arithmetic in the same order, bitwise the
+/// same lane sums and partner shares as the portable form.
+///
+/// # Safety
+/// The CPU must support AVX2; `D == 3`; the contract of [`pressure_eval_half`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    drho: &mut [f64; LANES],
+    xsph: &mut [[f64; LANES]; 3],
+    out: &HalfTargets<'_, D>,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(D == 3 && uniform_ih > 0.0);
+    let vih = _mm256_set1_pd(uniform_ih);
+    let (zero, s2, two) = (
+        _mm256_setzero_pd(),
+        _mm256_set1_pd(SUPPORT2),
+        _mm256_set1_pd(2.0),
+    );
+    let c = [
+        _mm256_set1_pd(xd[0]),
+        _mm256_set1_pd(xd[1]),
+        _mm256_set1_pd(xd[2]),
+    ];
+    let u = [
+        _mm256_set1_pd(a.u[0]),
+        _mm256_set1_pd(a.u[1]),
+        _mm256_set1_pd(a.u[2]),
+    ];
+    let (rhoa, ma) = (_mm256_set1_pd(a.rho), _mm256_set1_pd(a.m));
+    let wall_start = _mm_set1_epi32(out.wall_start.min(i32::MAX as usize) as i32);
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let mut q = 0;
+        while q < m {
+            let l = o + q;
+            let i = [
+                list.idx[l] as usize,
+                list.idx[l + 1] as usize,
+                list.idx[l + 2] as usize,
+                list.idx[l + 3] as usize,
+            ];
+            // SAFETY: as in `pressure_eval_half_avx2`.
+            unsafe {
+                let r = [
+                    _mm256_sub_pd(c[0], gather4(&f.x[0], &i)),
+                    _mm256_sub_pd(c[1], gather4(&f.x[1], &i)),
+                    _mm256_sub_pd(c[2], gather4(&f.x[2], &i)),
+                ];
+                let mut r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
+                    _mm256_mul_pd(r[2], r[2]),
+                );
+                r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(LANES - m + q)));
+                let inside = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2),
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
+                );
+                let ms = gather4(f.m, &i);
+                let mut du = [zero; 3];
+                let mut dot = zero;
+                for d in 0..3 {
+                    du[d] = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
+                    dot = _mm256_add_pd(dot, _mm256_mul_pd(du[d], r[d]));
+                }
+                let mut rs = [0.0f64; 4];
+                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
+                let t;
+                let mut xw = zero;
+                if XSPH {
+                    let mut wk = [0.0f64; 4];
+                    let mut fw = [0.0f64; 4];
+                    for j in 0..4 {
+                        (wk[j], fw[j]) =
+                            kernel.value_and_gradient_factor_inv_branchless(rs[j], uniform_ih);
+                    }
+                    // eq 26 over the fluid partners only
+                    let iv = _mm_loadu_si128(list.idx.as_ptr().add(l) as *const __m128i);
+                    let fluid =
+                        _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpgt_epi32(wall_start, iv)));
+                    let rhos = gather4(f.rho, &i);
+                    xw = _mm256_and_pd(
+                        _mm256_div_pd(
+                            _mm256_mul_pd(two, _mm256_loadu_pd(wk.as_ptr())),
+                            _mm256_add_pd(rhoa, rhos),
+                        ),
+                        _mm256_and_pd(inside, fluid),
+                    );
+                    t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), dot), inside);
+                    let xm = _mm256_mul_pd(xw, ms);
+                    for d in 0..3 {
+                        let p = xsph[d].as_mut_ptr().add(q);
+                        _mm256_storeu_pd(
+                            p,
+                            _mm256_add_pd(_mm256_loadu_pd(p), _mm256_mul_pd(du[d], xm)),
+                        );
+                    }
+                } else {
+                    let mut fw = [0.0f64; 4];
+                    for j in 0..4 {
+                        fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
+                    }
+                    t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), dot), inside);
+                }
+                let p = drho.as_mut_ptr().add(q);
+                _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), _mm256_mul_pd(t, ms)));
+                // the partner's share, in lane order (as the portable form)
+                let mut tb = [0.0f64; 4];
+                _mm256_storeu_pd(tb.as_mut_ptr(), _mm256_mul_pd(t, ma));
+                let mut wb = [0.0f64; 4];
+                let mut ub = [[0.0f64; 4]; 3];
+                if XSPH {
+                    _mm256_storeu_pd(wb.as_mut_ptr(), _mm256_mul_pd(xw, ma));
+                    for d in 0..3 {
+                        _mm256_storeu_pd(ub[d].as_mut_ptr(), du[d]);
+                    }
+                }
+                for j in 0..(m - q).min(4) {
+                    let kb = i[j];
+                    if kb >= out.wall_start {
+                        continue;
+                    }
+                    // SAFETY: as in `pressure_eval_half`.
+                    let b = *out.sorted.get_unchecked(kb) as usize;
+                    *out.scalar.get(b) += tb[j];
+                    if XSPH {
+                        let v = out.vector.get(b);
+                        for d in 0..3 {
+                            v[d] += ub[d][j] * wb[j];
+                        }
+                    }
+                }
+            }
+            q += 4;
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
 /// The symmetric momentum walk of the fluid particle `a` at sorted index `ka`: the fluid
 /// partners after `a` in the grid order (the half shell, both shares) and every wall and
 /// inflow partner (`a`'s share only: walls take no momentum) in one compact list through
@@ -3147,7 +3513,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         if *shift != cur {
             // SAFETY: the caller's contract.
             unsafe {
-                pressure_eval_half(
+                pressure_eval_half::<D, K, SIMD>(
                     f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
                 )
             };
@@ -3162,14 +3528,16 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
-                    pressure_eval_half(f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out)
+                    pressure_eval_half::<D, K, SIMD>(
+                        f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                    )
                 }
             });
         }
     });
     // SAFETY: the caller's contract.
     unsafe {
-        pressure_eval_half(
+        pressure_eval_half::<D, K, SIMD>(
             f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
         )
     };
@@ -3209,7 +3577,7 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
         if *shift != cur {
             // SAFETY: the caller's contract.
             unsafe {
-                continuity_eval_half::<D, K, XSPH>(
+                continuity_eval_half::<D, K, XSPH, SIMD>(
                     f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
                 )
             };
@@ -3223,7 +3591,7 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
             compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
-                    continuity_eval_half::<D, K, XSPH>(
+                    continuity_eval_half::<D, K, XSPH, SIMD>(
                         f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
                     )
                 }
@@ -3232,7 +3600,7 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
     });
     // SAFETY: the caller's contract.
     unsafe {
-        continuity_eval_half::<D, K, XSPH>(
+        continuity_eval_half::<D, K, XSPH, SIMD>(
             f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
         )
     };
@@ -3435,15 +3803,198 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     });
 }
 
+/// Lane sums of [`wall_sums`]: `sum W`, `sum p W`, `sum r rho W`, `sum u W`, one accumulator
+/// per lane of the compact-list chunks.
+struct WallLanes {
+    w: [f64; LANES],
+    p: [f64; LANES],
+    rr: [[f64; LANES]; 3],
+    u: [[f64; LANES]; 3],
+}
+
+/// Phase 2 of [`wall_sums`]: the kernel-weighted terms of the list entries (separations from
+/// `xd = x_w - shift`) added to the lane sums; empties the list. The AVX2 form
+/// ([`wall_eval_avx2`]) gives bitwise the same lane sums.
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+fn wall_eval<
+    const D: usize,
+    K: Kernel<D>,
+    const WITH_P: bool,
+    const WITH_U: bool,
+    const SIMD: u8,
+>(
+    f: &PairArrays<'_>,
+    xd: &[f64; 3],
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut WallLanes,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
+        // SAFETY: SIMD_AVX2 only in the AVX2 instantiation (detected CPU); the list holds
+        // sorted indices and the sorted arrays are padded beyond them.
+        unsafe { wall_eval_avx2::<D, K, WITH_P, WITH_U>(f, xd, kernel, uniform_ih, list, acc) };
+        return;
+    }
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let idx = &list.idx[o..o + LANES];
+        // SAFETY: the list holds indices of sorted particles (or 0), and every sorted array
+        // is padded beyond them.
+        let ((r, r2), (_, ih)) = unsafe {
+            (
+                compact_separation::<D>(f.x, xd, idx, m),
+                compact_h(hw, f.h, idx, uniform_ih),
+            )
+        };
+        let mut w = [0.0f64; LANES];
+        for j in 0..LANES {
+            let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
+            let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
+            w[j] = if inside { wk } else { 0.0 };
+        }
+        for j in 0..LANES {
+            acc.w[j] += w[j];
+        }
+        if WITH_P {
+            // SAFETY: as above.
+            let (ps, rhos) = unsafe { (gather_lanes(f.p_rho2, idx), gather_lanes(f.rho, idx)) };
+            let mut rw = [0.0f64; LANES];
+            for j in 0..LANES {
+                acc.p[j] += ps[j] * w[j];
+                rw[j] = rhos[j] * w[j];
+            }
+            for d in 0..D {
+                for j in 0..LANES {
+                    acc.rr[d][j] += r[d][j] * rw[j];
+                }
+            }
+        }
+        if WITH_U {
+            for d in 0..D {
+                // SAFETY: as above.
+                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                for j in 0..LANES {
+                    acc.u[d][j] += vs[j] * w[j];
+                }
+            }
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
+/// [`wall_eval`] in AVX2 (3D, uniform smoothing length), four lanes at a time over the quads
+/// holding list entries: the same per-lane arithmetic in the same order.
+///
+/// # Safety
+/// The CPU must support AVX2; `D == 3`; the list holds sorted indices and the sorted arrays
+/// are padded beyond them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::needless_range_loop)]
+unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+    f: &PairArrays<'_>,
+    xd: &[f64; 3],
+    kernel: K,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut WallLanes,
+) {
+    use std::arch::x86_64::*;
+    let vih = _mm256_set1_pd(uniform_ih);
+    let s2 = _mm256_set1_pd(SUPPORT2);
+    let c = [
+        _mm256_set1_pd(xd[0]),
+        _mm256_set1_pd(xd[1]),
+        _mm256_set1_pd(xd[2]),
+    ];
+    let add_to = |dst: &mut [f64; LANES], q: usize, v: __m256d| {
+        // SAFETY: q + 4 <= LANES; AVX2 (the enclosing function's contract).
+        unsafe {
+            let p = dst.as_mut_ptr().add(q);
+            _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), v));
+        }
+    };
+    let mut o = 0;
+    while o < list.n {
+        let m = (list.n - o).min(LANES);
+        let mut q = 0;
+        while q < m {
+            let l = o + q;
+            let i = [
+                list.idx[l] as usize,
+                list.idx[l + 1] as usize,
+                list.idx[l + 2] as usize,
+                list.idx[l + 3] as usize,
+            ];
+            // SAFETY: the contract; TAIL_MASK has 2 LANES entries, LANES - m + q + 4 <= 2 LANES.
+            unsafe {
+                let r = [
+                    _mm256_sub_pd(c[0], gather4(&f.x[0], &i)),
+                    _mm256_sub_pd(c[1], gather4(&f.x[1], &i)),
+                    _mm256_sub_pd(c[2], gather4(&f.x[2], &i)),
+                ];
+                let mut r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
+                    _mm256_mul_pd(r[2], r[2]),
+                );
+                r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(LANES - m + q)));
+                let inside =
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2);
+                let mut rs = [0.0f64; 4];
+                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
+                let mut wk = [0.0f64; 4];
+                for j in 0..4 {
+                    wk[j] = kernel
+                        .value_and_gradient_factor_inv_branchless(rs[j], uniform_ih)
+                        .0;
+                }
+                let w = _mm256_and_pd(_mm256_loadu_pd(wk.as_ptr()), inside);
+                add_to(&mut acc.w, q, w);
+                if WITH_P {
+                    let (ps, rhos) = (gather4(f.p_rho2, &i), gather4(f.rho, &i));
+                    add_to(&mut acc.p, q, _mm256_mul_pd(ps, w));
+                    let rw = _mm256_mul_pd(rhos, w);
+                    for d in 0..3 {
+                        add_to(&mut acc.rr[d], q, _mm256_mul_pd(r[d], rw));
+                    }
+                }
+                if WITH_U {
+                    for d in 0..3 {
+                        add_to(&mut acc.u[d], q, _mm256_mul_pd(gather4(&f.v[d], &i), w));
+                    }
+                }
+            }
+            q += 4;
+        }
+        o += LANES;
+    }
+    list.n = 0;
+}
+
 /// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
 /// with smoothing length `hw` (m), for the Adami et al. (2012) extrapolation: `sum W_wf`
 /// (m^-D), with `WITH_P` `sum p_f W_wf` (Pa m^-D) and `sum r_wf rho_f W_wf` (kg m^-2D+1 ...,
 /// `r_wf = x_w - x_f`), with `WITH_U` `sum u_f W_wf` (m^(1-D)/s). The fluid fields are read in
-/// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity), [`LANES`]
-/// candidates at a time (masked by the support, like the phase 1 test).
+/// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity). A two-phase walk
+/// as the pair sums: phase 1 ([`compact_range_from`], coincident particles kept) lists the
+/// fluid candidates inside the support, phase 2 ([`wall_eval`]) weights them [`LANES`] at a
+/// time, one accumulator per lane (every instruction set bitwise the same sums).
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
-fn wall_sums<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
+fn wall_sums<
+    const D: usize,
+    K: Kernel<D>,
+    const WITH_P: bool,
+    const WITH_U: bool,
+    const SIMD: u8,
+>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     xw: &SVector<f64, D>,
@@ -3451,61 +4002,42 @@ fn wall_sums<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: boo
     kernel: K,
     uniform_ih: f64,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-    let mut sw = [0.0f64; LANES];
-    let mut sp = [0.0f64; LANES];
-    let mut srr = [[0.0f64; LANES]; 3];
-    let mut su = [[0.0f64; LANES]; 3];
+    let mut acc = WallLanes {
+        w: [0.0; LANES],
+        p: [0.0; LANES],
+        rr: [[0.0; LANES]; 3],
+        u: [[0.0; LANES]; 3],
+    };
+    let mut list = CompactList::new();
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = xw[d];
+    }
+    let mut cur = [0.0f64; 3];
+    // r2 > -1 m^2: every candidate inside the support, a coincident one included
+    let floor = -1.0;
     grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
-        let mut k = s;
-        while k < e {
-            let (r, r2) = chunk_separation(f.x, xw, shift, k, e);
-            let (_, ih) = chunk_h(hw, &f.h[k..k + LANES], uniform_ih);
-            let mut w = [0.0f64; LANES];
-            let mut any = false;
-            for j in 0..LANES {
-                let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
-                any |= inside;
-                let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
-                w[j] = if inside { wk } else { 0.0 };
+        if *shift != cur {
+            wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
+                f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc,
+            );
+            cur = *shift;
+            for d in 0..D {
+                xd[d] = xw[d] - shift[d];
             }
-            if !any {
-                k += LANES;
-                continue;
-            }
-            for j in 0..LANES {
-                sw[j] += w[j];
-            }
-            if WITH_P {
-                let (ps, rhos) = (&f.p_rho2[k..k + LANES], &f.rho[k..k + LANES]);
-                let mut rw = [0.0f64; LANES];
-                for j in 0..LANES {
-                    sp[j] += ps[j] * w[j];
-                    rw[j] = rhos[j] * w[j];
-                }
-                for d in 0..D {
-                    for j in 0..LANES {
-                        srr[d][j] += r[d][j] * rw[j];
-                    }
-                }
-            }
-            if WITH_U {
-                for d in 0..D {
-                    let vs = &f.v[d][k..k + LANES];
-                    for j in 0..LANES {
-                        su[d][j] += vs[j] * w[j];
-                    }
-                }
-            }
-            k += LANES;
         }
+        compact_range_from::<D, SIMD>(f, &xd, hw, s, e, uniform_ih, floor, &mut list, |l| {
+            wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, l, &mut acc)
+        });
     });
+    wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc);
     let mut rr = SVector::<f64, D>::zeros();
     let mut u = SVector::<f64, D>::zeros();
     for d in 0..D {
-        rr[d] = srr[d].iter().sum();
-        u[d] = su[d].iter().sum();
+        rr[d] = acc.rr[d].iter().sum();
+        u[d] = acc.u[d].iter().sum();
     }
-    (sw.iter().sum(), sp.iter().sum(), rr, u)
+    (acc.w.iter().sum(), acc.p.iter().sum(), rr, u)
 }
 
 /// [`wall_sums`], compiled for AVX2 where the CPU has it.
@@ -3531,7 +4063,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         kernel: K,
         uniform_ih: f64,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U>(grid, f, xw, hw, kernel, uniform_ih)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
@@ -3540,7 +4072,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
             return avx2_version::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih);
         }
     }
-    wall_sums::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih)
+    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
@@ -3932,6 +4464,82 @@ mod tests {
             dx = dx.max(sx);
         }
         (da / ma, dr / mr, dx / mx)
+    }
+
+    /// The two-phase wall sums (Adami extrapolation of the wall pass, the Shepard velocity of
+    /// pass 7b) agree with a plain per-pair sum to round-off on the dam break after 3 steps,
+    /// and the portable and AVX2 builds give bitwise the same sums.
+    #[test]
+    fn two_phase_wall_sums_match_the_per_pair_sums() {
+        let (p, c) = dam_break_3d(0.02);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..3 {
+            sim.step().unwrap();
+        }
+        let g = &sim.grid;
+        let s = &sim.scratch;
+        let ctx = PairArrays {
+            x: g.sorted_positions(),
+            h: g.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &[],
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &[],
+        };
+        let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
+        let (x, h) = (ctx.x, ctx.h);
+        let (mut worst, mut largest, mut walls) = ([0.0f64; 4], [0.0f64; 4], 0);
+        for k in g.wall_block_start()..g.sorted().len() {
+            let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
+            if !g.near_fluid(&xw) {
+                continue;
+            }
+            walls += 1;
+            let got = wall_sums_dispatch::<3, _, true, true>(
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+            );
+            if have_avx2() {
+                let avx2 = wall_sums_dispatch::<3, _, true, true>(
+                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+                );
+                assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
+            }
+            // plain per-pair reference
+            let (mut sw, mut sp, mut rr, mut su) = (0.0, 0.0, Vector3::zeros(), Vector3::zeros());
+            g.for_each_range(&xw, h[k], Groups::Fluid, |s0, e, _, shift| {
+                for b in s0..e {
+                    let r = xw
+                        - Vector3::new(x[0][b] + shift[0], x[1][b] + shift[1], x[2][b] + shift[2]);
+                    let r2 = r.norm_squared();
+                    if r2 * uniform_ih * uniform_ih >= SUPPORT2 {
+                        continue;
+                    }
+                    let w = Kernel::<3>::value_inv(&WendlandC2, r2.sqrt(), uniform_ih);
+                    sw += w;
+                    sp += ctx.p_rho2[b] * w;
+                    rr += r * (ctx.rho[b] * w);
+                    su += Vector3::new(ctx.v[0][b], ctx.v[1][b], ctx.v[2][b]) * w;
+                }
+            });
+            let d = [
+                (got.0 - sw).abs(),
+                (got.1 - sp).abs(),
+                (got.2 - rr).norm(),
+                (got.3 - su).norm(),
+            ];
+            let m = [sw.abs(), sp.abs(), rr.norm(), su.norm()];
+            for i in 0..4 {
+                worst[i] = worst[i].max(d[i]);
+                largest[i] = largest[i].max(m[i]);
+            }
+        }
+        assert!(walls > 100, "{walls} walls near the fluid");
+        for i in 0..4 {
+            let rel = worst[i] / largest[i].max(f64::MIN_POSITIVE);
+            println!("wall sum {i}: largest difference {rel:.2e} relative ({walls} walls)");
+            assert!(rel < 1e-12, "wall sum {i}: {rel:.2e}");
+        }
     }
 
     /// The two-phase pair sums (compact neighbour list, then the full interaction, 16 lane
