@@ -2147,7 +2147,9 @@ fn chunk_separation_from<const D: usize>(
 }
 
 /// Separations `r_ab = r_a - (r_b + shift)` (m) of the chunk `k..k + LANES` and their squares;
-/// lanes at or past `end` get an infinite square (outside every support).
+/// lanes at or past `end` get an infinite square (outside every support). (Test builds only:
+/// the f32 precision measurement; the wall sums are two-phase since session 8.)
+#[cfg(test)]
 #[inline(always)]
 fn chunk_separation<const D: usize>(
     x: &[Vec<f64>; 3],
@@ -4470,6 +4472,7 @@ mod tests {
     /// pass 7b) agree with a plain per-pair sum to round-off on the dam break after 3 steps,
     /// and the portable and AVX2 builds give bitwise the same sums.
     #[test]
+    #[allow(clippy::needless_range_loop)] // per-sum index loops
     fn two_phase_wall_sums_match_the_per_pair_sums() {
         let (p, c) = dam_break_3d(0.02);
         let mut sim = Simulation::new(p, c).unwrap();
