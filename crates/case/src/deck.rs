@@ -148,6 +148,9 @@ pub struct SolverSection {
     /// (true) or their own velocity (false); see `sph::SphConfig::continuity_wall_mirror`.
     /// Default true.
     pub continuity_wall_mirror: bool,
+    /// The continuity equation uses the velocity the particles move with, XSPH included; see
+    /// `sph::SphConfig::xsph_continuity`. Default false.
+    pub xsph_continuity: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
     /// A particle faster than this (m/s) stops the run as unstable. Default: the reference sound speed c0.
@@ -221,6 +224,7 @@ impl Default for SolverSection {
             wall_guard: true,
             wall_guard_velocity: true,
             continuity_wall_mirror: true,
+            xsph_continuity: false,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

@@ -1067,6 +1067,7 @@ fn make_config<const D: usize>(
     config.wall_guard = s.wall_guard;
     config.wall_guard_velocity = s.wall_guard_velocity;
     config.continuity_wall_mirror = s.continuity_wall_mirror;
+    config.xsph_continuity = s.xsph_continuity;
     config.reorder_interval = s.reorder_interval as u64;
     if let Some(v) = s.max_speed {
         config.max_speed = v;

@@ -211,6 +211,18 @@ pub struct SphConfig<const D: usize> {
     /// flowing along the wall converges or diverges, it compresses a fluid particle that does
     /// not approach anything. Default true.
     pub continuity_wall_mirror: bool,
+    /// Continuity (eq 23) with the velocity the particles move with (eq 25): with XSPH
+    /// (`xsph_epsilon > 0`) a fluid particle moves by `u + eps xsph` (eq 26) but eq 23 alone
+    /// compresses it by `u`, so its density drifts from its packing (its kernel sum) wherever
+    /// the XSPH moves do not cancel pairwise. The interior keeps them balanced; next to a wall,
+    /// whose particles do not move, they do not cancel, and case 5.1 at c0 = 2 m/s piled resin
+    /// on the top wall at 0.2-0.005 of the density of its packing, at zero pressure, until a
+    /// density went negative. True adds the XSPH share `eps sum_b m_b (xsph_a - xsph_b) .
+    /// grad_a W_ab` (walls and inflow particles: no XSPH move) to eq 23, and, with
+    /// `wall_guard`, removes the part of the XSPH move into the wall surface of a particle
+    /// whose full move would end beyond it (counted with the velocity corrections). Default
+    /// false (as before).
+    pub xsph_continuity: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
     pub cells_per_support: usize,
@@ -270,6 +282,7 @@ impl<const D: usize> SphConfig<D> {
             wall_guard: true,
             wall_guard_velocity: true,
             continuity_wall_mirror: true,
+            xsph_continuity: false,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),

@@ -162,6 +162,9 @@ struct Scratch<const D: usize> {
     /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
     /// the positions are updated in place after the stability check.
     xsph: Vec<SVector<f64, D>>,
+    /// XSPH move `eps xsph` (m/s) of every particle, ghosts included, read by the XSPH share
+    /// of eq 23 ([`SphConfig::xsph_continuity`] only).
+    xsph_move: Vec<SVector<f64, D>>,
     /// Sound speed (m/s) of every particle (viscous runs only).
     sound_speed: Vec<f64>,
     /// `1 / rho^2` of every particle (after the wall pass; viscous runs only).
@@ -1148,6 +1151,15 @@ impl<const D: usize> Simulation<D> {
         } else {
             self.continuity_pass_fast::<K, false>(kernel, n_real, dt, uniform_ih, !viscous);
         }
+        // 8a. eq 23 with the velocity of eq 25: the XSPH share (`SphConfig::xsph_continuity`).
+        if self.config.xsph_epsilon > 0.0 && self.config.xsph_continuity {
+            if self.config.wall_guard {
+                if let Some(surface) = self.config.wall_surface.clone() {
+                    self.constrain_wall_xsph(surface.as_ref(), n_real, dt);
+                }
+            }
+            self.xsph_continuity_pass(kernel, n_real, dt, uniform_ih);
+        }
 
         // Walls keep their prescribed velocity.
         {
@@ -1311,11 +1323,7 @@ impl<const D: usize> Simulation<D> {
             if p.kind[i] != ParticleKind::Fluid {
                 return None;
             }
-            let x = p.position[i];
-            let (xs, n) = surface.nearest_surface_point(&x)?;
-            if vents.iter().any(|v| v.contains(&x)) || Self::owner(inlets, &x).is_some() {
-                return None;
-            }
+            let (xs, n) = Self::guarded_surface_point(surface, inlets, vents, &p.position[i])?;
             Some((i, xs, n))
         };
         let found: Vec<(usize, SVector<f64, D>, SVector<f64, D>)> = match self.config.execution {
@@ -1369,12 +1377,9 @@ impl<const D: usize> Simulation<D> {
             let mut changed = false;
             for _ in 0..3 {
                 let x = p.position[i] + u * dt;
-                let Some((_, n)) = surface.nearest_surface_point(&x) else {
+                let Some((_, n)) = Self::guarded_surface_point(surface, inlets, vents, &x) else {
                     break;
                 };
-                if vents.iter().any(|v| v.contains(&x)) || Self::owner(inlets, &x).is_some() {
-                    break;
-                }
                 let un = u.dot(&n);
                 if un >= 0.0 {
                     break;
@@ -1399,6 +1404,144 @@ impl<const D: usize> Simulation<D> {
         for (i, u) in found {
             u_new[i] = u;
         }
+    }
+
+    /// The guard on the XSPH part of the move (`SphConfig::xsph_continuity` with
+    /// `wall_guard`): a fluid particle whose full move `x + dt (u + eps xsph)` (eq 25-26) ends
+    /// beyond the guarded surface loses the XSPH component into it (at most three times, for
+    /// corners), so that eq 23's XSPH share counts the move it makes and the position guard
+    /// has nothing left to undo. `u` is the velocity already guarded by
+    /// [`Simulation::constrain_wall_velocity`].
+    fn constrain_wall_xsph(&mut self, surface: &dyn WallSurface<D>, n_real: usize, dt: f64) {
+        let (inlets, vents) = (&self.config.inlets, &self.config.vents);
+        let eps = self.config.xsph_epsilon;
+        let p = &self.particles;
+        let (u_new, xsph) = (&self.scratch.new_velocity, &self.scratch.xsph);
+        let constrained = |i: usize| {
+            if p.kind[i] != ParticleKind::Fluid {
+                return None;
+            }
+            let mut m = xsph[i];
+            let mut changed = false;
+            for _ in 0..3 {
+                let x = p.position[i] + (u_new[i] + m * eps) * dt;
+                let Some((_, n)) = Self::guarded_surface_point(surface, inlets, vents, &x) else {
+                    break;
+                };
+                let mn = m.dot(&n);
+                if mn >= 0.0 {
+                    break;
+                }
+                m -= n * mn;
+                changed = true;
+            }
+            changed.then_some((i, m))
+        };
+        let found: Vec<(usize, SVector<f64, D>)> = match self.config.execution {
+            crate::config::Execution::Sequential => (0..n_real).filter_map(constrained).collect(),
+            crate::config::Execution::Parallel => {
+                use rayon::prelude::*;
+                (0..n_real)
+                    .into_par_iter()
+                    .filter_map(constrained)
+                    .collect()
+            }
+        };
+        self.wall_velocity_corrections += found.len();
+        for (i, m) in found {
+            self.scratch.xsph[i] = m;
+        }
+    }
+
+    /// The XSPH share of eq 23 (`SphConfig::xsph_continuity`): eq 23 with the velocity
+    /// `u + eps xsph` the particles move with (eq 25-26) is the plain sum over `u` (the
+    /// continuity pass) plus `eps sum_b m_b (xsph_a - xsph_b) . grad_a W_ab`, added here to
+    /// `eta^(n+1)` of every fluid particle (walls and inflow particles make no XSPH move;
+    /// mirror ghosts the reflected move of their source), on the positions `r^n` of the pass.
+    fn xsph_continuity_pass<K: Kernel<D>>(
+        &mut self,
+        kernel: K,
+        n_real: usize,
+        dt: f64,
+        uniform_ih: f64,
+    ) {
+        let exec = self.config.execution;
+        let eps = self.config.xsph_epsilon;
+        let p = &self.particles;
+        let grid = &self.grid;
+        let s = &mut self.scratch;
+        let n_total = p.len();
+        let mut moves = std::mem::take(&mut s.xsph_move);
+        moves.clear();
+        moves.resize(n_total, SVector::zeros());
+        for (i, m) in moves.iter_mut().enumerate().take(n_real) {
+            if p.kind[i] == ParticleKind::Fluid {
+                *m = s.xsph[i] * eps;
+            }
+        }
+        for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
+            let src = src as usize;
+            if p.kind[src] == ParticleKind::Fluid {
+                let r = reflection(&self.config.mirror_planes[plane as usize].normal);
+                moves[n_real + g] = r * moves[src];
+            }
+        }
+        {
+            let moves = &moves;
+            fill_max(exec, &mut s.new_density[..n_real], 0.0, |a, rho| {
+                if p.kind[a] != ParticleKind::Fluid {
+                    return 0.0;
+                }
+                let xa = p.position[a];
+                let ha = p.smoothing_length[a];
+                let va = moves[a];
+                let mut sum = 0.0;
+                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                    let r_ab = grid.separation(&xa, &p.position[b]);
+                    let r2 = r_ab.norm_squared();
+                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
+                        return;
+                    }
+                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
+                    sum += p.mass[b] * f * (va - moves[b]).dot(&r_ab);
+                });
+                *rho += dt * sum;
+                0.0
+            });
+        }
+        s.xsph_move = moves;
+    }
+
+    /// Where the wall guard puts a fluid particle at `x` (m) back, and the unit normal into the
+    /// fluid there: `None` for a point in the cavity, in a vent, or in an inflow region at or
+    /// past its exit face (released resin, `0 <= s < 2 dp`); for a point behind an inlet's exit
+    /// face (`s < 0` within the region) the exit face (`x - s n`, `n` the inflow direction):
+    /// the inflow particles are a piston moving into the mould (paper 4.3) and resin cannot
+    /// flow back through it; otherwise the nearest point of the wall surface. Without the
+    /// exit face, resin pushed back into a gate (case 5.1 at c0 = 1 m/s, at the bottom gate's
+    /// end: a lateral pressure drop toward the dead corner beside it) lay among the inflow
+    /// particles, where the preform's drag and the guard do not hold it: it expanded to zero
+    /// pressure, the inflow particles extrapolated that pressure and drew more resin back, and
+    /// the run ended unstable with resin at 2 m/s 13 mm deep in the gate.
+    fn guarded_surface_point(
+        surface: &dyn WallSurface<D>,
+        inlets: &[Inlet<D>],
+        vents: &[crate::inlet::Vent<D>],
+        x: &SVector<f64, D>,
+    ) -> Option<(SVector<f64, D>, SVector<f64, D>)> {
+        if vents.iter().any(|v| v.contains(x)) {
+            return None;
+        }
+        if let Some(j) = Self::owner(inlets, x) {
+            let (s, _) = inlets[j].exit_coordinate(x);
+            if s >= 0.0 {
+                return None;
+            }
+            let n = inlets[j].direction_at(x);
+            return Some((x - n * s, n));
+        }
+        surface.nearest_surface_point(x)
     }
 
     /// Porosity of the medium at `x` (1 without a medium).

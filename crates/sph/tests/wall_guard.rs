@@ -235,3 +235,168 @@ fn the_velocity_guard_gives_no_compression_for_an_approach_it_stops() {
         "density change {drho_vel} kg/m^3"
     );
 }
+
+/// Resin pushed back into a gate (case 5.1 at c0 = 1 m/s, the bottom gate's end): the guard
+/// holds a fluid particle at the inlet's exit face as at a wall, so that it cannot go back
+/// among the inflow particles (where, outside the guard and the preform, it expanded to zero
+/// pressure and drew more resin back until the run blew up). One fluid particle `0.005 dp`
+/// past the exit of a gate in the floor y = 0, moving back into it at 0.5 m/s (it would cross
+/// the face within the step). Returns its height after one step, its vertical velocity and
+/// whether it is still a fluid particle.
+fn one_step_back_into_a_gate(velocity_guard: bool) -> (f64, f64, bool) {
+    use sph::{InflowRate, Inlet, InletGeometry};
+    let dp = 0.01;
+    let hs = 1.3 * dp;
+    let mut p = Particles::<2>::new();
+    let y0 = 0.005 * dp;
+    p.push(
+        ParticleKind::Fluid,
+        Vector2::new(0.0, y0),
+        Vector2::new(0.0, -0.5),
+        RHO,
+        RHO * dp * dp,
+        hs,
+    );
+    let eos = Murnaghan::with_sound_speed(RHO, 0.0, 10.0, 7.0).unwrap();
+    let mut c = SphConfig::new(eos);
+    c.wall_surface = Some(Arc::new(Floor));
+    c.wall_guard_velocity = velocity_guard;
+    c.inlets.push(Inlet {
+        geometry: InletGeometry::Gate {
+            exit_centre: Vector2::zeros(),
+            direction: Vector2::new(0.0, 1.0),
+            face_half_axes: vec![Vector2::new(3.0 * dp, 0.0)],
+            depth: 3.0 * dp,
+        },
+        rate: InflowRate::Velocity(0.05),
+        open_time: 0.0,
+        close_time: f64::INFINITY,
+        spacing: dp,
+        smoothing_length: hs,
+    });
+    let mut sim = Simulation::new(p, c).unwrap();
+    let dt = sim.step().unwrap().dt;
+    assert!(0.5 * dt > y0, "the step must cross the face: dt = {dt} s");
+    let p = &sim.particles;
+    let i = (0..p.len()).find(|&i| p.id[i] == 0).unwrap();
+    (
+        p.position[i][1],
+        p.velocity[i][1],
+        p.kind[i] == ParticleKind::Fluid,
+    )
+}
+
+#[test]
+fn the_guard_holds_resin_at_a_gates_exit_face() {
+    let dp = 0.01;
+    // the velocity guard (default): held at its start-of-step height
+    let (y, v, fluid) = one_step_back_into_a_gate(true);
+    assert!(fluid);
+    assert_eq!(y, 0.005 * dp);
+    assert_eq!(v, 0.0);
+    // the position guard alone: put back on the exit face at 1e-3 h
+    let (y, v, fluid) = one_step_back_into_a_gate(false);
+    assert!(fluid);
+    assert!((y - 1.3e-3 * dp).abs() < 1e-15, "{y}");
+    assert!(v >= 0.0, "{v}");
+}
+
+/// Kernel sum `sum_b m_b W_ab` (kg/m^3, Wendland C2 at the particles' h) of particle `a`.
+fn kernel_sum(p: &Particles<2>, a: usize) -> f64 {
+    use sph::{Kernel, WendlandC2};
+    (0..p.len())
+        .map(|b| {
+            let r = (p.position[a] - p.position[b]).norm();
+            p.mass[b] * WendlandC2.value(r, 0.5 * (p.smoothing_length[a] + p.smoothing_length[b]))
+        })
+        .sum()
+}
+
+/// Two fluid rows over a 3-row wall (periodic in x), the upper row moving down at 0.05 m/s
+/// onto the lower one at rest, XSPH 0.3: the XSPH moves (the lower row pulled toward the wall,
+/// the upper one held back) do not cancel against the wall particles, which do not move.
+/// Returns, over one step, the largest `|d eta - d(kernel sum)|` of the lower row and the
+/// largest `|d(kernel sum)|` (kg/m^3).
+fn xsph_next_to_a_wall(xsph_continuity: bool) -> (f64, f64) {
+    let dp = 0.01;
+    let hs = 1.3 * dp;
+    let n = 8;
+    let mut p = Particles::<2>::new();
+    for i in 0..n {
+        let x = (i as f64 + 0.5) * dp;
+        for (j, v) in [(0, 0.0), (1, -0.05)] {
+            p.push(
+                ParticleKind::Fluid,
+                Vector2::new(x, (j as f64 + 0.5) * dp),
+                Vector2::new(0.0, v),
+                RHO,
+                RHO * dp * dp,
+                hs,
+            );
+        }
+        for j in 0..3 {
+            p.push(
+                ParticleKind::Wall,
+                Vector2::new(x, -(j as f64 + 0.5) * dp),
+                Vector2::zeros(),
+                RHO,
+                RHO * dp * dp,
+                hs,
+            );
+        }
+    }
+    let eos = Murnaghan::with_sound_speed(RHO, 0.0, 10.0, 7.0).unwrap();
+    let mut c = SphConfig::new(eos);
+    c.kernel = sph::KernelKind::WendlandC2;
+    c.periodic[0] = Some((0.0, n as f64 * dp));
+    c.xsph_epsilon = 0.3;
+    c.xsph_continuity = xsph_continuity;
+    c.continuity_wall_mirror = false;
+    c.wall_surface = Some(Arc::new(Floor));
+    let mut sim = Simulation::new(p, c).unwrap();
+    let before = sim.particles.clone();
+    sim.step().unwrap();
+    let after = &sim.particles;
+    // the kernel sums before and after the move with the masses of the step (the wall pass
+    // set the wall masses before eq 23)
+    let mut moved = before.clone();
+    moved.mass.clone_from(&after.mass);
+    let mut at_start = before.clone();
+    at_start.mass.clone_from(&after.mass);
+    moved.position.clone_from(&after.position);
+    let (mut err, mut change) = (0.0f64, 0.0f64);
+    for a in 0..after.len() {
+        if after.kind[a] != ParticleKind::Fluid || before.position[a][1] > dp {
+            continue;
+        }
+        // periodic images: shift the whole store so that `a` is mid-strip
+        let shift = |q: &Particles<2>| {
+            let mut q = q.clone();
+            let w = n as f64 * dp;
+            let xa = q.position[a][0];
+            for x in q.position.iter_mut() {
+                x[0] = (x[0] - xa + 1.5 * w).rem_euclid(w) - 0.5 * w;
+            }
+            q
+        };
+        let dk = kernel_sum(&shift(&moved), a) - kernel_sum(&shift(&at_start), a);
+        let drho = after.density[a] - before.density[a];
+        err = err.max((drho - dk).abs());
+        change = change.max(dk.abs());
+    }
+    (err, change)
+}
+
+/// With `xsph_continuity` eq 23 compresses the particle by the move it makes (eq 25 with
+/// XSPH), so its density follows its kernel sum to second order in dt; without it the XSPH
+/// part of the move next to the wall is missing from eq 23 (case 5.1's resin on the top wall
+/// reached 0.2-0.005 of the density of its packing).
+#[test]
+fn the_xsph_share_of_continuity_keeps_the_density_on_the_packing_next_to_a_wall() {
+    let (err_with, change) = xsph_next_to_a_wall(true);
+    let (err_without, _) = xsph_next_to_a_wall(false);
+    eprintln!("with: {err_with:e}, without: {err_without:e}, kernel-sum change {change:e} kg/m^3");
+    assert!(change > 0.0);
+    assert!(err_without > 0.05 * change, "{err_without} vs {change}");
+    assert!(err_with < 0.01 * err_without, "{err_with} vs {err_without}");
+}
