@@ -35,6 +35,14 @@ struct PassageResult {
     /// Fluid particles beyond the walls after the last step; velocity and position corrections
     /// of the wall guard.
     outside: usize,
+    /// Fluid particles outside the cavity at the end, gates included (resin pushed back into
+    /// the gate behind its exit face).
+    outside_cavity: usize,
+    /// Smallest `eta_a / sum_b m_b W_ab` (density over the kernel sum of its neighbours and
+    /// walls, self included) of a fluid particle with a wall particle in its support, at the
+    /// end: 1 where eq 23 keeps the density on the packing (about 0.96 for Wendland C2 at
+    /// h = 1.3 dp on a lattice, its lattice moment).
+    min_packing: f64,
     corrections: (usize, usize),
     /// Time step at the start and the end (s); steps.
     dt: (f64, f64),
@@ -131,12 +139,39 @@ segment = [[0.12, 0.0], [0.12, 0.06]]
         }
     })?;
     let d = sim.diagnostics();
+    let p = &sim.particles;
+    let kernel = sph::WendlandC2;
+    let mut min_packing = f64::INFINITY;
+    let mut outside_cavity = 0;
+    for a in 0..p.len() {
+        if p.kind[a] != ParticleKind::Fluid {
+            continue;
+        }
+        let x = p.position[a];
+        if x[0] < 0.0 || x[0] > 0.12 || x[1] < 0.0 || x[1] > 0.06 {
+            outside_cavity += 1;
+        }
+        let (mut sum, mut wall) = (0.0, false);
+        for b in 0..p.len() {
+            let r = (p.position[b] - x).norm();
+            let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[b]);
+            if r < 2.0 * h {
+                sum += p.mass[b] * sph::Kernel::<2>::value(&kernel, r, h);
+                wall |= p.kind[b] == ParticleKind::Wall;
+            }
+        }
+        if wall {
+            min_packing = min_packing.min(p.density[a] / sum);
+        }
+    }
     Ok(PassageResult {
         max_density,
         gate_density: eos.density(p_in_max) / RHO0,
         max_inlet_pressure: p_in_max,
         at,
         outside: d.outside_walls,
+        outside_cavity,
+        min_packing,
         corrections: (d.wall_velocity_corrections, d.wall_corrections),
         dt: (dt0, dt_end),
         steps,
@@ -148,29 +183,43 @@ segment = [[0.12, 0.0], [0.12, 0.06]]
 /// at the injection pressure. The row compares the densest particle of the run with that
 /// density (5 %: the inlet pressure is a mean over the fluid within 2h of the gate, and a 5 %
 /// density excess is already 40 % in pressure at gamma = 7); a second row asserts that no
-/// particle is beyond the walls at the end. The note gives the same run with the mirrored wall
-/// velocity in the continuity equation (`solver.continuity_wall_mirror = true`, which seeded
-/// the clumps).
+/// particle is beyond the walls or behind the gate's exit face at the end; a third that the
+/// density of the resin next to the walls follows its packing: the smallest density over kernel
+/// sum of a fluid particle with a wall particle in its support, against 1 (10 %: the lattice
+/// moment of Wendland C2 at h = 1.3 dp is 0.96-0.97). The run has the walls' own velocity and
+/// the XSPH move in eq 23 (`continuity_wall_mirror = false`, `xsph_continuity = true`); the
+/// notes give the same run without the XSPH share (whose wall resin drifts below its packing:
+/// on 5.1 at c0 = 2 m/s it reached zero pressure on the top wall and a negative density) and,
+/// in the full version, with the mirrored wall velocity (which seeded the clumps).
 fn wall_passage(quick: bool) -> Vec<Row> {
     let name = "sph/wall_passage";
     let t_end = if quick { 2.0 } else { 3.0 };
-    let r = match wall_passage_run(t_end, "continuity_wall_mirror = false") {
+    let r = match wall_passage_run(
+        t_end,
+        "continuity_wall_mirror = false\nxsph_continuity = true",
+    ) {
         Ok(r) => r,
         Err(e) => return failed_row(name, "run", e),
     };
     let describe = |r: &PassageResult| {
         format!(
-            "densest particle rho/rho0 = {:.3} at t = {:.2} s vs {:.3} at the largest injection pressure {:.0} Pa; dt {:.2e} -> {:.2e} s in {} steps; guard: {} velocity / {} position corrections",
+            "densest particle rho/rho0 = {:.3} at t = {:.2} s vs {:.3} at the largest injection pressure {:.0} Pa; wall resin density / kernel sum >= {:.3}; {} fluid particles outside the cavity (gates included); dt {:.2e} -> {:.2e} s in {} steps; guard: {} velocity / {} position corrections",
             r.max_density,
             r.at,
             r.gate_density,
             r.max_inlet_pressure,
+            r.min_packing,
+            r.outside_cavity,
             r.dt.0,
             r.dt.1,
             r.steps,
             r.corrections.0,
             r.corrections.1
         )
+    };
+    let plain = match wall_passage_run(t_end, "continuity_wall_mirror = false") {
+        Ok(m) => format!("without the XSPH share of eq 23: {}", describe(&m)),
+        Err(e) => format!("without the XSPH share of eq 23: {e}"),
     };
     let mirrored = if quick {
         "mirrored wall velocity in eq 23: not run in the quick version".to_string()
@@ -191,12 +240,20 @@ fn wall_passage(quick: bool) -> Vec<Row> {
         .note(describe(&r)),
         Row::absolute(
             name,
-            "fluid particles beyond the walls at the end",
+            "fluid particles beyond the walls or behind the gate's exit face at the end",
             0.0,
-            r.outside as f64,
+            (r.outside + r.outside_cavity) as f64,
             0.0,
         )
         .note(mirrored),
+        Row::relative(
+            name,
+            &format!("smallest density / kernel sum of the resin next to a wall at {t_end} s"),
+            1.0,
+            r.min_packing,
+            0.1,
+        )
+        .note(plain),
     ]
 }
 
