@@ -364,8 +364,7 @@ fn xsph_next_to_a_wall(xsph_continuity: bool) -> (f64, f64) {
         .iter()
         .map(|id| before.id.iter().position(|b| b == id).unwrap())
         .collect();
-    let reordered = |v: &[Vector2<f64>]| order.iter().map(|&k| v[k]).collect::<Vec<_>>();
-    before.position = reordered(&before.position);
+    before.position = order.iter().map(|&k| before.position[k]).collect();
     before.density = order.iter().map(|&k| before.density[k]).collect();
     before.kind = order.iter().map(|&k| before.kind[k]).collect();
     before.smoothing_length = order.iter().map(|&k| before.smoothing_length[k]).collect();
