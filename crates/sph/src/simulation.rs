@@ -1369,36 +1369,14 @@ impl<const D: usize> Simulation<D> {
         let (inlets, vents) = (&self.config.inlets, &self.config.vents);
         let p = &self.particles;
         let u_new = &self.scratch.new_velocity;
-        let constrained = |i: usize| {
-            if p.kind[i] != ParticleKind::Fluid {
-                return None;
-            }
-            let mut u = u_new[i];
-            let mut changed = false;
-            for _ in 0..3 {
-                let x = p.position[i] + u * dt;
-                let Some((_, n)) = Self::guarded_surface_point(surface, inlets, vents, &x) else {
-                    break;
-                };
-                let un = u.dot(&n);
-                if un >= 0.0 {
-                    break;
-                }
-                u -= n * un;
-                changed = true;
-            }
-            changed.then_some((i, u))
-        };
-        let found: Vec<(usize, SVector<f64, D>)> = match self.config.execution {
-            crate::config::Execution::Sequential => (0..n_real).filter_map(constrained).collect(),
-            crate::config::Execution::Parallel => {
-                use rayon::prelude::*;
-                (0..n_real)
-                    .into_par_iter()
-                    .filter_map(constrained)
-                    .collect()
-            }
-        };
+        let zero = SVector::<f64, D>::zeros();
+        let found = self.guard_pass(n_real, |i| {
+            let guarded = |x: &SVector<f64, D>| {
+                Self::guarded_surface_point(surface, inlets, vents, x).map(|(_, n)| n)
+            };
+            Self::strip_wall_approach(guarded, &p.position[i], &zero, u_new[i], 1.0, dt)
+                .map(|u| (i, u))
+        });
         self.wall_velocity_corrections += found.len();
         let u_new = &mut self.scratch.new_velocity;
         for (i, u) in found {
@@ -1417,40 +1395,67 @@ impl<const D: usize> Simulation<D> {
         let eps = self.config.xsph_epsilon;
         let p = &self.particles;
         let (u_new, xsph) = (&self.scratch.new_velocity, &self.scratch.xsph);
-        let constrained = |i: usize| {
-            if p.kind[i] != ParticleKind::Fluid {
-                return None;
-            }
-            let mut m = xsph[i];
-            let mut changed = false;
-            for _ in 0..3 {
-                let x = p.position[i] + (u_new[i] + m * eps) * dt;
-                let Some((_, n)) = Self::guarded_surface_point(surface, inlets, vents, &x) else {
-                    break;
-                };
-                let mn = m.dot(&n);
-                if mn >= 0.0 {
-                    break;
-                }
-                m -= n * mn;
-                changed = true;
-            }
-            changed.then_some((i, m))
-        };
-        let found: Vec<(usize, SVector<f64, D>)> = match self.config.execution {
-            crate::config::Execution::Sequential => (0..n_real).filter_map(constrained).collect(),
-            crate::config::Execution::Parallel => {
-                use rayon::prelude::*;
-                (0..n_real)
-                    .into_par_iter()
-                    .filter_map(constrained)
-                    .collect()
-            }
-        };
+        let found = self.guard_pass(n_real, |i| {
+            let guarded = |x: &SVector<f64, D>| {
+                Self::guarded_surface_point(surface, inlets, vents, x).map(|(_, n)| n)
+            };
+            Self::strip_wall_approach(guarded, &p.position[i], &u_new[i], xsph[i], eps, dt)
+                .map(|m| (i, m))
+        });
         self.wall_velocity_corrections += found.len();
         for (i, m) in found {
             self.scratch.xsph[i] = m;
         }
+    }
+
+    /// The fluid particles among the first `n_real` for which `constrained` returns a
+    /// correction, in index order (parallel or sequential as the configuration says).
+    fn guard_pass<F>(&self, n_real: usize, constrained: F) -> Vec<(usize, SVector<f64, D>)>
+    where
+        F: Fn(usize) -> Option<(usize, SVector<f64, D>)> + Sync + Send,
+    {
+        let kind = &self.particles.kind;
+        let fluid = |i: usize| {
+            if kind[i] != ParticleKind::Fluid {
+                return None;
+            }
+            constrained(i)
+        };
+        match self.config.execution {
+            crate::config::Execution::Sequential => (0..n_real).filter_map(fluid).collect(),
+            crate::config::Execution::Parallel => {
+                use rayon::prelude::*;
+                (0..n_real).into_par_iter().filter_map(fluid).collect()
+            }
+        }
+    }
+
+    /// The wall guard's projection: `v` loses its component into the guarded surface while
+    /// the move `x + dt (base + scale v)` ends beyond it (at most three times, for corners);
+    /// `Some(v)` if it changed. `normal_beyond` gives the surface normal into the fluid at the
+    /// nearest surface point of a point beyond the surface, `None` elsewhere.
+    fn strip_wall_approach(
+        normal_beyond: impl Fn(&SVector<f64, D>) -> Option<SVector<f64, D>>,
+        x: &SVector<f64, D>,
+        base: &SVector<f64, D>,
+        mut v: SVector<f64, D>,
+        scale: f64,
+        dt: f64,
+    ) -> Option<SVector<f64, D>> {
+        let mut changed = false;
+        for _ in 0..3 {
+            let end = x + (base + v * scale) * dt;
+            let Some(n) = normal_beyond(&end) else {
+                break;
+            };
+            let vn = v.dot(&n);
+            if vn >= 0.0 {
+                break;
+            }
+            v -= n * vn;
+            changed = true;
+        }
+        changed.then_some(v)
     }
 
     /// The XSPH share of eq 23 (`SphConfig::xsph_continuity`): eq 23 with the velocity
@@ -3202,6 +3207,49 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     list.n = 0;
 }
 
+/// One quad of list entries in the AVX2 phase 2 of the symmetric sums: the separations
+/// `x_a - x_b`, their squared length (the lanes beyond the list pushed out of the support by
+/// `TAIL_MASK[tail..]`) and the support mask (inside 2h and beyond the coincidence floor `zero`).
+///
+/// # Safety
+/// As [`gather4`] for every `x[d]`; `tail + 4 <= TAIL_MASK.len()`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn quad_separation(
+    c: &[std::arch::x86_64::__m256d; 3],
+    x: &[Vec<f64>; 3],
+    i: &[usize; 4],
+    tail: usize,
+    vih: std::arch::x86_64::__m256d,
+    s2: std::arch::x86_64::__m256d,
+    zero: std::arch::x86_64::__m256d,
+) -> (
+    [std::arch::x86_64::__m256d; 3],
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY: the contract.
+    unsafe {
+        let r = [
+            _mm256_sub_pd(c[0], gather4(&x[0], i)),
+            _mm256_sub_pd(c[1], gather4(&x[1], i)),
+            _mm256_sub_pd(c[2], gather4(&x[2], i)),
+        ];
+        let mut r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
+            _mm256_mul_pd(r[2], r[2]),
+        );
+        r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(tail)));
+        let inside = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
+        );
+        (r, r2, inside)
+    }
+}
+
 /// The four sorted-order values `src[i[0..4]]` as one AVX2 vector (lane j = `src[i[j]]`).
 ///
 /// # Safety
@@ -3286,20 +3334,7 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
             // SAFETY: the list holds sorted indices (or 0) and every sorted array is padded
             // beyond them; TAIL_MASK has 2 LANES entries and LANES - m + q + 4 <= 2 LANES.
             unsafe {
-                let r = [
-                    _mm256_sub_pd(c[0], gather4(&f.x[0], &i)),
-                    _mm256_sub_pd(c[1], gather4(&f.x[1], &i)),
-                    _mm256_sub_pd(c[2], gather4(&f.x[2], &i)),
-                ];
-                let mut r2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
-                    _mm256_mul_pd(r[2], r[2]),
-                );
-                r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(LANES - m + q)));
-                let inside = _mm256_and_pd(
-                    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2),
-                    _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
-                );
+                let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
                 let mut coef = _mm256_add_pd(pa, gather4(f.p_rho2, &i));
                 if use_av {
                     let (rhos, cs) = (gather4(f.rho, &i), gather4(f.c, &i));
@@ -3531,20 +3566,7 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
             ];
             // SAFETY: as in `pressure_eval_half_avx2`.
             unsafe {
-                let r = [
-                    _mm256_sub_pd(c[0], gather4(&f.x[0], &i)),
-                    _mm256_sub_pd(c[1], gather4(&f.x[1], &i)),
-                    _mm256_sub_pd(c[2], gather4(&f.x[2], &i)),
-                ];
-                let mut r2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(r[0], r[0]), _mm256_mul_pd(r[1], r[1])),
-                    _mm256_mul_pd(r[2], r[2]),
-                );
-                r2 = _mm256_add_pd(r2, _mm256_loadu_pd(TAIL_MASK.as_ptr().add(LANES - m + q)));
-                let inside = _mm256_and_pd(
-                    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_mul_pd(_mm256_mul_pd(r2, vih), vih), s2),
-                    _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
-                );
+                let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
                 let ms = gather4(f.m, &i);
                 let mut du = [zero; 3];
                 let mut dot = zero;
