@@ -3207,6 +3207,20 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     list.n = 0;
 }
 
+#[cfg(target_arch = "x86_64")]
+impl CompactList {
+    /// The four list entries from `l` (the quad of an AVX2 phase-2 step) as indices.
+    #[inline(always)]
+    fn quad(&self, l: usize) -> [usize; 4] {
+        [
+            self.idx[l] as usize,
+            self.idx[l + 1] as usize,
+            self.idx[l + 2] as usize,
+            self.idx[l + 3] as usize,
+        ]
+    }
+}
+
 /// One quad of list entries in the AVX2 phase 2 of the symmetric sums: the separations
 /// `x_a - x_b`, their squared length (the lanes beyond the list pushed out of the support by
 /// `TAIL_MASK[tail..]`) and the support mask (inside 2h and beyond the coincidence floor `zero`).
@@ -3325,12 +3339,7 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
         let mut q = 0;
         while q < m {
             let l = o + q;
-            let i = [
-                list.idx[l] as usize,
-                list.idx[l + 1] as usize,
-                list.idx[l + 2] as usize,
-                list.idx[l + 3] as usize,
-            ];
+            let i = list.quad(l);
             // SAFETY: the list holds sorted indices (or 0) and every sorted array is padded
             // beyond them; TAIL_MASK has 2 LANES entries and LANES - m + q + 4 <= 2 LANES.
             unsafe {
@@ -3558,12 +3567,7 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
         let mut q = 0;
         while q < m {
             let l = o + q;
-            let i = [
-                list.idx[l] as usize,
-                list.idx[l + 1] as usize,
-                list.idx[l + 2] as usize,
-                list.idx[l + 3] as usize,
-            ];
+            let i = list.quad(l);
             // SAFETY: as in `pressure_eval_half_avx2`.
             unsafe {
                 let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
@@ -4094,12 +4098,7 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
         let mut q = 0;
         while q < m {
             let l = o + q;
-            let i = [
-                list.idx[l] as usize,
-                list.idx[l + 1] as usize,
-                list.idx[l + 2] as usize,
-                list.idx[l + 3] as usize,
-            ];
+            let i = list.quad(l);
             // SAFETY: the contract; TAIL_MASK has 2 LANES entries, LANES - m + q + 4 <= 2 LANES.
             unsafe {
                 let r = [
