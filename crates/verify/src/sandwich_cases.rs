@@ -630,17 +630,20 @@ mod rigid_phase {
     }
 }
 
+/// The skin alone between two Adami walls (no core, no contact, no gap medium), the deck's
+/// gate, probe and filter, in the rigid phase where the 1D model is the closed form
+/// `p = mu Q (x_f - x) / (K0 t0)`, `x_f = Q t / (phi0 t0)` (tests and diagnostics).
 #[cfg(test)]
-mod diagnose_quick_row {
-    /// The skin alone between two Adami walls (no core, no contact), the same gate, probe and
-    /// filter: the probe pressure against the rigid closed form (ignored).
-    #[test]
-    #[ignore]
-    fn rigid_skin_between_walls() {
-        let dp: f64 = std::env::var("SANDWICH_DP")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(5e-4);
+pub mod between_walls {
+    /// Runs the skin between two walls at `dp` (m) to `end` (s) with the deck `overrides`;
+    /// `darcy`: the paper's eq 3 in the skin (no viscous stress, the drag keeps mu). Returns
+    /// the filtered probe series `(t, p_probe, p_closed)` (s, Pa, Pa).
+    pub fn probe_series(
+        dp: f64,
+        end: f64,
+        overrides: &[String],
+        darcy: bool,
+    ) -> Vec<(f64, f64, f64)> {
         let start = super::DECK.find("[[solid]]").unwrap();
         let stop = super::DECK.find("[[inlet]]").unwrap();
         let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
@@ -649,20 +652,15 @@ mod diagnose_quick_row {
                 "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 }, gate_medium = \"gap\" }",
                 "",
             );
-        let loaded = case::parse(
-            std::path::Path::new("skin.toml"),
-            &deck,
-            &[format!("solver.dp={dp}"), "case.end_time=0.03".into()]
-                .into_iter()
-                .chain(
-                    std::env::var("SANDWICH_SET")
-                        .ok()
-                        .into_iter()
-                        .flat_map(|v| v.split(',').map(String::from).collect::<Vec<_>>()),
-                )
-                .collect::<Vec<_>>(),
-        )
-        .unwrap();
+        assert!(
+            !deck.contains("[[solid]]")
+                && !deck.contains("gap = {")
+                && deck.contains("[0.05, 0.002], [0.0, 0.002]"),
+            "the between-walls deck no longer strips the core from the shipped deck"
+        );
+        let mut set = vec![format!("solver.dp={dp}"), format!("case.end_time={end}")];
+        set.extend(overrides.iter().cloned());
+        let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &set).unwrap();
         let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap()
         {
             case::Scene::Sph2(s) => s,
@@ -670,12 +668,18 @@ mod diagnose_quick_row {
         };
         let h = scene.particles.smoothing_length[0];
         let (a, b) = super::probe_band(h, dp);
-        let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
+        let mut config = scene.config;
+        if darcy {
+            // the paper's eq 3: no viscous stress in the porous skin, the drag keeps mu
+            config.drag_viscosity = Some(config.drag_mu());
+            config.viscosity = sph::Viscosity::Inviscid;
+        }
+        let mut sim = sph::Simulation::new(scene.particles, config).unwrap();
         let (mu, q, k0, t0, phi0) = (0.1, 1e-3, 2.5e-8, 2e-3, 0.5);
         let (mut sum, mut span, mut start_t) = (0.0, 0.0, 0.0);
         let mut next = 4e-4;
         let (mut ts, mut ps) = (vec![], vec![]);
-        while sim.time() < 0.03 {
+        while sim.time() < end {
             let info = sim.step().unwrap();
             if let Some(v) = super::band_pressure(&sim.particles, a, b) {
                 sum += v * info.dt;
@@ -696,16 +700,109 @@ mod diagnose_quick_row {
             case::sandwich_model::moving_mean(&t, k),
             case::sandwich_model::moving_mean(&p, k),
         );
-        for i in (0..tf.len()).step_by(4) {
-            let xf = q * tf[i] / (phi0 * t0);
-            let pm = (mu * q * (xf - 0.5 * (a + b)) / (k0 * t0)).max(0.0);
-            eprintln!(
-                "{:.5} {:.0} {:.0} {:.4}",
-                tf[i],
-                pf[i],
-                pm,
-                pf[i] / pm - 1.0
-            );
+        tf.iter()
+            .zip(&pf)
+            .map(|(&t, &p)| {
+                let xf = q * t / (phi0 * t0);
+                (t, p, (mu * q * (xf - 0.5 * (a + b)) / (k0 * t0)).max(0.0))
+            })
+            .collect()
+    }
+
+    /// Root-mean-square of `p / p_closed - 1` over the samples in `[from, to]` (s).
+    fn rms_error(series: &[(f64, f64, f64)], from: f64, to: f64) -> f64 {
+        let e: Vec<f64> = series
+            .iter()
+            .filter(|s| s.0 >= from && s.0 <= to)
+            .map(|s| s.1 / s.2 - 1.0)
+            .collect();
+        assert!(e.len() >= 10, "{} samples in the window", e.len());
+        (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
+    }
+
+    fn print(series: &[(f64, f64, f64)]) {
+        for s in series.iter().step_by(4) {
+            eprintln!("{:.5} {:.0} {:.0} {:+.4}", s.0, s.1, s.2, s.1 / s.2 - 1.0);
+        }
+    }
+
+    /// Regression (session 9): the skin between two Adami walls, which carry the preform up to
+    /// them, with the paper's eq 3 in the skin (the Darcy drag, no viscous stress) and
+    /// alpha = 0.02: the filtered probe pressure meets the rigid closed form, rms relative
+    /// error over t in [10, 22] ms (front 10-22 mm) within 5 % (session 9: 4.25 %, samples
+    /// +2.8 to +4.7 %; most of it is the lattice moment of eq 14, 2.7 %, see
+    /// `solver.pressure_gradient_correction`). With the deck's eq 2 (viscous stress) the same
+    /// skin reads +14 to +16 % (the ignored test below), with alpha = 0.1 (the deck) +13 %
+    /// (eq 3) and +25 % (eq 2): a tolerance that catches the +13 % of issue 6's report.
+    #[test]
+    fn the_darcy_skin_between_two_walls_meets_the_closed_form() {
+        let s = probe_series(
+            5e-4,
+            0.024,
+            &["fluid.artificial_viscosity.alpha=0.02".into()],
+            true,
+        );
+        print(&s);
+        let e = rms_error(&s, 0.010, 0.022);
+        eprintln!("rms p / p_closed - 1 over [10, 22] ms: {e:.4}");
+        assert!(
+            e < 0.05,
+            "between-walls probe off the closed form by {e} (rms)"
+        );
+    }
+
+    /// The same skin with the deck's eq 2 (the viscous stress of mu in the porous skin, no-slip
+    /// Adami walls: a Brinkman layer of width ~ sqrt(K / phi) = 0.22 mm at each wall, which the
+    /// 1D Darcy model does not have), alpha = 0.02. Known failure, not loosened: +14 to +16 %
+    /// (session 9). Session 6 read +0.7 to +3.7 % only because the walls were then open space
+    /// to the porous map (the 4.2 transition band straddled them: a first row of lower drag
+    /// along each wall that hid the Brinkman excess); since the walls carry the preform
+    /// (83b7d0d) it shows.
+    #[test]
+    #[ignore = "known failure: +14 to +16 % of the closed form (5 %): the viscous stress at no-slip walls (a Brinkman layer) in the porous skin"]
+    fn the_viscous_skin_between_two_walls_meets_the_closed_form() {
+        let s = probe_series(
+            5e-4,
+            0.024,
+            &["fluid.artificial_viscosity.alpha=0.02".into()],
+            false,
+        );
+        print(&s);
+        let e = rms_error(&s, 0.010, 0.022);
+        eprintln!("rms p / p_closed - 1 over [10, 22] ms: {e:.4}");
+        assert!(
+            e < 0.05,
+            "between-walls probe off the closed form by {e} (rms)"
+        );
+    }
+}
+
+#[cfg(test)]
+mod diagnose_quick_row {
+    /// The skin alone between two Adami walls (no core, no contact), the same gate, probe and
+    /// filter: the probe pressure against the rigid closed form to t = 0.03 s (ignored).
+    /// `SANDWICH_DP` (m), `SANDWICH_SET` (deck overrides), `SANDWICH_DARCY=1` the paper's
+    /// eq 3 in the skin (no viscous stress, the drag keeps mu).
+    #[test]
+    #[ignore]
+    fn rigid_skin_between_walls() {
+        let dp: f64 = std::env::var("SANDWICH_DP")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(5e-4);
+        let set: Vec<String> = std::env::var("SANDWICH_SET")
+            .ok()
+            .into_iter()
+            .flat_map(|v| v.split(',').map(String::from).collect::<Vec<_>>())
+            .collect();
+        let s = super::between_walls::probe_series(
+            dp,
+            0.03,
+            &set,
+            std::env::var("SANDWICH_DARCY").is_ok(),
+        );
+        for x in s.iter().step_by(4) {
+            eprintln!("{:.5} {:.0} {:.0} {:.4}", x.0, x.1, x.2, x.1 / x.2 - 1.0);
         }
     }
 
@@ -1346,6 +1443,97 @@ mod diagnose_onset {
                 );
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod diagnose_opening {
+    /// The probe pressure and the core face's opening against the transient model through the
+    /// fill (ignored: the full skin at dp = 0.5 mm, ~3 CPU minutes; `SANDWICH_SHORT=1` the
+    /// quick short skin, `SANDWICH_SET` deck overrides). Per history interval: mid-time, probe
+    /// interval mean, the model at the probe, and the face opening `u_y` (interval mean) at the
+    /// face nodes x = 0, 1, 2, 4, 8 mm with the model's `max(0, p - sigma0) tc / E_oed` there.
+    /// Written to `SANDWICH_OUT` (default `target/sandwich_opening.txt`).
+    #[test]
+    #[ignore]
+    fn sandwich_opening_series() {
+        let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
+            super::short_skin()
+        } else {
+            vec!["solver.dp=5e-4".into()]
+        };
+        if let Ok(v) = std::env::var("SANDWICH_SET") {
+            set.extend(v.split(',').map(String::from));
+        }
+        let mut scene = super::deck_model(&set).unwrap();
+        let model = scene.model.clone().unwrap();
+        let length = super::skin_length(&scene);
+        let tr = model.transient(length, 160, 800).unwrap();
+        let h = scene.sph.particles.smoothing_length[0];
+        let (a, b) = super::probe_band(h, scene.sph.dp);
+        let every = scene.sph.output.history_interval;
+        let end = scene.sph.end_time.min(1.05 * tr.fill_time);
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let xs = [0.0, 1e-3, 2e-3, 4e-3, 8e-3];
+        let nodes: Vec<usize> = xs
+            .iter()
+            .map(|&x| {
+                *face
+                    .iter()
+                    .min_by(|&&m, &&n| {
+                        let fx = |k: usize| (scene.fem_model.mesh.nodes()[k][0] - x).abs();
+                        fx(m).total_cmp(&fx(n))
+                    })
+                    .unwrap()
+            })
+            .collect();
+        let mut run = scene.simulation().unwrap();
+        let (mut sum, mut span, mut start) = (0.0, 0.0, 0.0);
+        let mut usum = [0.0; 5];
+        let mut next = every;
+        let mut out = String::from(
+            "# t p_probe p_model_probe u0 u1 u2 u4 u8 (m, run) m0 m1 m2 m4 m8 (m, model)\n",
+        );
+        while run.sim.time() < end {
+            let info = run.step().unwrap();
+            if let Some(v) = super::band_pressure(&run.sim.sph().particles, a, b) {
+                sum += v * info.dt;
+                span += info.dt;
+            }
+            let u = run.sim.fem().displacements();
+            for (k, &n) in nodes.iter().enumerate() {
+                usum[k] += u[n][1] * info.dt;
+            }
+            if info.time >= next {
+                let tm = 0.5 * (start + info.time);
+                let span_all = info.time - start;
+                let mut line = format!(
+                    "{tm:.6} {:.1} {:.1}",
+                    if span > 0.0 { sum / span } else { f64::NAN },
+                    tr.pressure_at(0.5 * (a + b), tm)
+                );
+                for us in &usum {
+                    line += &format!(" {:.4e}", us / span_all);
+                }
+                for &x in &xs {
+                    let p = tr.pressure_at(x, tm);
+                    line += &format!(" {:.4e}", model.gap(p) - model.skin_thickness);
+                }
+                out += &line;
+                out.push('\n');
+                (sum, span, start) = (0.0, 0.0, info.time);
+                usum = [0.0; 5];
+                next += every;
+            }
+        }
+        let path = std::env::var("SANDWICH_OUT")
+            .unwrap_or_else(|_| "../../target/sandwich_opening.txt".into());
+        std::fs::write(&path, out).unwrap();
+        eprintln!(
+            "wrote {path}; model onset {:.5} s, fill {:.5} s",
+            model.onset(64).time,
+            tr.fill_time
+        );
     }
 }
 
