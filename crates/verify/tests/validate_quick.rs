@@ -113,8 +113,11 @@ quick_cases! {
     // of the probe row is small and the row is sensitive to small changes of the run (face
     // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants), and
     // the full 50 mm skin at dp = 0.5 mm fails its slope-change row (-24.0 %; probe 8.65 %,
-    // fill +8.48 %): see
-    // the README section "Sandwich moulding (paper 5.3)".
+    // fill +8.48 %; session 9: the run's p(t) kinks at the onset where the model bends
+    // gradually, the core opening early and then 15-25 % more than the model), and with the
+    // SPH flip `continuity_wall_mirror = false`, `xsph_continuity = true` the quick probe row
+    // fails (22.67 %; fill +8.78 %, slope -7.41 %): see the README section "Sandwich moulding
+    // (paper 5.3)".
     sandwich_inlet_pressure => "sandwich/inlet_pressure",
     permeability_cylinders_square => "permeability/cylinders_square",
     permeability_gebart_hexagonal => "permeability/gebart_hexagonal",
