@@ -253,6 +253,23 @@ pub struct FluidSection {
     pub eos: Option<EosSection>,
     #[serde(default)]
     pub artificial_viscosity: ArtificialViscositySection,
+    /// `fluid.momentum`: the momentum equation in the preforms of a `[mould]` filling deck,
+    /// `"brinkman"` (the default: eq 2, viscous stress and drag) or `"darcy"` (the paper's
+    /// eq 3: the viscous stress dropped, the viscosity acts through the drag only).
+    #[serde(default)]
+    pub momentum: MomentumForm,
+}
+
+/// `fluid.momentum`: which momentum equation the resin obeys in a filling deck.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum MomentumForm {
+    /// Paper eq 2: the viscous stress (eq 6, 18) and the Darcy drag.
+    #[default]
+    Brinkman,
+    /// Paper eq 3: no viscous stress term; the viscosity acts through the drag of the
+    /// preforms ("the viscous term can be, in most cases, neglected").
+    Darcy,
 }
 
 impl FluidSection {

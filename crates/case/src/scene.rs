@@ -395,6 +395,11 @@ fn build_sph_mould(d: &LoadedDeck, opts: &BuildOptions) -> Result<SphScene<2>, D
         Some(_) => None,
         None => Some(f.newtonian_viscosity()),
     };
+    if f.momentum == crate::deck::MomentumForm::Darcy {
+        // eq 3: no viscous stress; the drag keeps the viscosity (a law's zero-shear value)
+        config.drag_viscosity = Some(config.drag_mu());
+        config.viscosity = sph::Viscosity::Inviscid;
+    }
     config.inlets = filling.inlets;
     config.vents = filling.vents;
     Ok(SphScene {
@@ -1105,6 +1110,12 @@ fn build_sph<const D: usize>(
     let deck = &d.deck;
     let s = &deck.solver;
     let f = &deck.fluid;
+    if f.momentum == crate::deck::MomentumForm::Darcy {
+        return Err(d.invalid(
+            "fluid.momentum",
+            "\"darcy\" (eq 3: the viscosity acts through the preforms' drag only) needs a [mould] filling deck with preforms; found a [[region]] deck, which has no drag: remove the key or use \"brinkman\"",
+        ));
+    }
     let gravity = check_scalars::<D>(d)?;
     let dp = s.dp.unwrap_or(f64::NAN);
     let h = s.h_factor * dp;
@@ -1324,6 +1335,44 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
             Scene::Sph2(s) => s,
             _ => panic!("2D SPH"),
         }
+    }
+
+    /// `fluid.momentum = "darcy"` (eq 3): no viscous stress, the drag keeps the deck's mu; a
+    /// `[[region]]` deck (no drag) refuses it, naming the key.
+    #[test]
+    fn darcy_momentum_drops_the_viscous_stress_and_keeps_the_drag_viscosity() {
+        let text = include_str!("../../../cases/paper_5_1_isotropic.toml");
+        let build = |set: &[String]| {
+            let d = crate::parse(Path::new("5_1.toml"), text, set).unwrap();
+            match build_with(&d, &no_limit()).unwrap() {
+                Scene::Sph2(s) => s.config,
+                _ => panic!("2D SPH"),
+            }
+        };
+        let brinkman = build(&[]);
+        assert!(matches!(brinkman.viscosity, sph::Viscosity::Newtonian { mu } if mu == 0.001));
+        assert_eq!(brinkman.drag_mu(), 0.001);
+        let darcy = build(&["fluid.momentum=\"darcy\"".to_string()]);
+        assert!(matches!(darcy.viscosity, sph::Viscosity::Inviscid));
+        assert_eq!(darcy.drag_mu(), 0.001);
+        let e = err(
+            &DECK.replace("density = 1000.0", "density = 1000.0\nmomentum = \"darcy\""),
+            &no_limit(),
+        );
+        assert!(e.contains("fluid.momentum") && e.contains("[mould]"), "{e}");
+        let d = crate::parse(
+            Path::new("t.toml"),
+            &DECK.replace(
+                "density = 1000.0",
+                "density = 1000.0\nmomentum = \"stokes\"",
+            ),
+            &[],
+        );
+        let e = d
+            .err()
+            .expect("an unknown momentum form is an error")
+            .to_string();
+        assert!(e.contains("momentum") || e.contains("stokes"), "{e}");
     }
 
     #[test]
