@@ -983,6 +983,14 @@ const PROBE_WINDOW: f64 = 0.04;
 /// inlet-pressure offset").
 const STRIP_PRESSURE_CORRECTION: bool = true;
 
+/// The strips' decks set `solver.continuity_wall_mirror = false`: the walls enter eq 23 with
+/// their own velocity. Adami's mirrored `2 u_w - u~` makes a wall move with `-u~`; where the
+/// resin along a wall accelerates (the open channel's speed doubles across the phi 1 -> 0.5
+/// border) these fictitious wall velocities converge on the fluid next to it and compress it
+/// though it approaches nothing (README, "The open channel's lag: the walls' mirrored velocity
+/// in eq 23").
+const STRIP_CONTINUITY_WALL_MIRROR: bool = false;
+
 /// Time over which [`StripRun::profile`]'s pressures are averaged (s).
 const PROFILE_WINDOW: f64 = 0.04;
 
@@ -1139,6 +1147,10 @@ fn gate_strip_run(
         ("xsph", "0.0".to_string()),
         ("continuity_correction", "true".to_string()),
         ("pressure_gradient_correction", pgc.to_string()),
+        (
+            "continuity_wall_mirror",
+            STRIP_CONTINUITY_WALL_MIRROR.to_string(),
+        ),
     ]
     .iter()
     .filter(|(key, _)| {
@@ -1561,9 +1573,8 @@ fn gate_strip(quick: bool) -> Vec<Row> {
 /// genuine open -> porous transition of paper 4.2 inside the cavity. Front
 /// `L0 + (Q t - L0 A)/(phi A)` once past L0; inlet pressure = Darcy over the filled preform +
 /// the channel's Poiseuille drop; 5 % over the second half of the preform's fill. The walls
-/// enter eq 23 with their own velocity (`solver.continuity_wall_mirror = false`, the default
-/// since session 9; the strips set it explicitly before): with the mirrored one the front
-/// lagged 1.16 mm at 0.9 of the fill (inlet pressure -6.8 %), now 0.58 mm.
+/// enter eq 23 with their own velocity ([`STRIP_CONTINUITY_WALL_MIRROR`]): with the mirrored one
+/// the front lagged 1.16 mm at 0.9 of the fill (inlet pressure -6.8 %), now 0.58 mm.
 fn open_channel(quick: bool) -> Vec<Row> {
     let name = "porous/open_channel";
     let dp = if quick { 1.0e-3 } else { 0.5e-3 };

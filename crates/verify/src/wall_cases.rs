@@ -187,8 +187,8 @@ segment = [[0.12, 0.0], [0.12, 0.06]]
 /// density of the resin next to the walls follows its packing: the smallest density over kernel
 /// sum of a fluid particle with a wall particle in its support, against 1 (10 %: the lattice
 /// moment of Wendland C2 at h = 1.3 dp is 0.96-0.97). The run has the walls' own velocity and
-/// the XSPH move in eq 23 (`continuity_wall_mirror = false`, `xsph_continuity = true`, the
-/// defaults since session 9, set explicitly here); the notes give the same run without the XSPH share (whose wall resin drifts below its packing:
+/// the XSPH move in eq 23 (`continuity_wall_mirror = false`, `xsph_continuity = true`); the
+/// notes give the same run without the XSPH share (whose wall resin drifts below its packing:
 /// on 5.1 at c0 = 2 m/s it reached zero pressure on the top wall and a negative density) and,
 /// in the full version, with the mirrored wall velocity (which seeded the clumps).
 fn wall_passage(quick: bool) -> Vec<Row> {
@@ -217,20 +217,14 @@ fn wall_passage(quick: bool) -> Vec<Row> {
             r.corrections.1
         )
     };
-    let plain = match wall_passage_run(
-        t_end,
-        "continuity_wall_mirror = false\nxsph_continuity = false",
-    ) {
+    let plain = match wall_passage_run(t_end, "continuity_wall_mirror = false") {
         Ok(m) => format!("without the XSPH share of eq 23: {}", describe(&m)),
         Err(e) => format!("without the XSPH share of eq 23: {e}"),
     };
     let mirrored = if quick {
         "mirrored wall velocity in eq 23: not run in the quick version".to_string()
     } else {
-        match wall_passage_run(
-            t_end,
-            "continuity_wall_mirror = true\nxsph_continuity = false",
-        ) {
+        match wall_passage_run(t_end, "continuity_wall_mirror = true") {
             Ok(m) => format!("with the mirrored wall velocity in eq 23: {}", describe(&m)),
             Err(e) => format!("with the mirrored wall velocity in eq 23: {e}"),
         }
