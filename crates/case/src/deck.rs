@@ -146,10 +146,10 @@ pub struct SolverSection {
     pub wall_guard_velocity: bool,
     /// Wall particles take the mirrored velocity `2 u_w - u~` in the continuity equation
     /// (true) or their own velocity (false); see `sph::SphConfig::continuity_wall_mirror`.
-    /// Default false.
+    /// Default true.
     pub continuity_wall_mirror: bool,
     /// The continuity equation uses the velocity the particles move with, XSPH included; see
-    /// `sph::SphConfig::xsph_continuity`. Default true.
+    /// `sph::SphConfig::xsph_continuity`. Default false.
     pub xsph_continuity: bool,
     /// Particles are reordered by cell every this many steps (0 = never).
     pub reorder_interval: usize,
@@ -223,8 +223,8 @@ impl Default for SolverSection {
             wall_lattice_volume: true,
             wall_guard: true,
             wall_guard_velocity: true,
-            continuity_wall_mirror: false,
-            xsph_continuity: true,
+            continuity_wall_mirror: true,
+            xsph_continuity: false,
             reorder_interval: 20,
             max_speed: None,
             lattice_origin: None,

@@ -209,8 +209,7 @@ pub struct SphConfig<const D: usize> {
     /// (the change of its kernel sum). The mirrored velocity makes a wall "move" with `-u~`
     /// where it does not: next to a stagnation point on a wall or in a corner, where the fluid
     /// flowing along the wall converges or diverges, it compresses a fluid particle that does
-    /// not approach anything. Default false (session 9: item 9's soft 5.1 runs reach the fill
-    /// only without the mirror; README, "Walls under compressed resin").
+    /// not approach anything. Default true.
     pub continuity_wall_mirror: bool,
     /// Continuity (eq 23) with the velocity the particles move with (eq 25): with XSPH
     /// (`xsph_epsilon > 0`) a fluid particle moves by `u + eps xsph` (eq 26) but eq 23 alone
@@ -222,7 +221,7 @@ pub struct SphConfig<const D: usize> {
     /// grad_a W_ab` (walls and inflow particles: no XSPH move) to eq 23, and, with
     /// `wall_guard`, removes the part of the XSPH move into the wall surface of a particle
     /// whose full move would end beyond it (counted with the velocity corrections). Default
-    /// true (session 9; README, "The late wall failures").
+    /// false (as before).
     pub xsph_continuity: bool,
     /// Neighbour-grid cells per kernel support (1: cells of the support `2 h_max`; 2: cells of
     /// `h_max`, fewer candidates per particle; the default).
@@ -282,8 +281,8 @@ impl<const D: usize> SphConfig<D> {
             wall_surface: None,
             wall_guard: true,
             wall_guard_velocity: true,
-            continuity_wall_mirror: false,
-            xsph_continuity: true,
+            continuity_wall_mirror: true,
+            xsph_continuity: false,
             cells_per_support: 2,
             reorder_interval: 20,
             max_speed: eos.reference_sound_speed(),
