@@ -292,6 +292,7 @@ impl<const D: usize> CoupledSimulation<D> {
             return;
         };
         let p = &mut self.sph.particles;
+        p.enable_inverse_permeability();
         let sample = |((x, phi), kinv): ((&SVector<f64, D>, &mut f64), &mut SMatrix<f64, D, D>)| {
             let pr = medium.properties(x);
             *phi = pr.porosity.clamp(f64::MIN_POSITIVE, 1.0);

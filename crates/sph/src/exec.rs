@@ -68,18 +68,26 @@ pub(crate) fn for_each_slab<F>(exec: Execution, bounds: &[usize], f: F)
 where
     F: Fn(usize, usize) + Sync + Send,
 {
+    for_each_slab_indexed(exec, bounds, |_, lo, hi| f(lo, hi));
+}
+
+/// [`for_each_slab`] with the slab's number: `f(slab, lo, hi)` (each slab once per call).
+pub(crate) fn for_each_slab_indexed<F>(exec: Execution, bounds: &[usize], f: F)
+where
+    F: Fn(usize, usize, usize) + Sync + Send,
+{
     let n = bounds.len().saturating_sub(1);
     for parity in 0..2 {
         match exec {
             Execution::Sequential => {
                 for s in (parity..n).step_by(2) {
-                    f(bounds[s], bounds[s + 1]);
+                    f(s, bounds[s], bounds[s + 1]);
                 }
             }
             Execution::Parallel => (parity..n)
                 .into_par_iter()
                 .step_by(2)
-                .for_each(|s| f(bounds[s], bounds[s + 1])),
+                .for_each(|s| f(s, bounds[s], bounds[s + 1])),
         }
     }
 }

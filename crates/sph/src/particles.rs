@@ -46,11 +46,17 @@ pub struct Particles<const D: usize> {
     /// `SphConfig::porous`.
     pub porosity: Vec<f64>,
     /// Inverse permeability K_a^-1 (1/m^2; zero in open space), refreshed every step from
-    /// `SphConfig::porous`.
+    /// `SphConfig::porous`. Porous scenes only: EMPTY (every K^-1 zero, 72 B per particle in
+    /// 3D not allocated) until [`Particles::enable_inverse_permeability`] (called by
+    /// [`Particles::apply_porosity`] and by `Simulation` when `SphConfig::porous` is set);
+    /// afterwards one entry per particle. Read it through
+    /// [`Particles::inverse_permeability_at`] where it may be absent.
     pub inverse_permeability: Vec<SMatrix<f64, D, D>>,
     /// Stable identifier (assigned by `push` in insertion order).
     pub id: Vec<u32>,
     pub(crate) next_id: u32,
+    /// Whether `inverse_permeability` is stored (one entry per particle).
+    pub(crate) porous_storage: bool,
 }
 
 impl<const D: usize> Particles<D> {
@@ -68,6 +74,7 @@ impl<const D: usize> Particles<D> {
             inverse_permeability: Vec::new(),
             id: Vec::new(),
             next_id: 0,
+            porous_storage: false,
         }
     }
 
@@ -82,9 +89,10 @@ impl<const D: usize> Particles<D> {
             smoothing_length: Vec::with_capacity(n),
             kind: Vec::with_capacity(n),
             porosity: Vec::with_capacity(n),
-            inverse_permeability: Vec::with_capacity(n),
+            inverse_permeability: Vec::new(),
             id: Vec::with_capacity(n),
             next_id: 0,
+            porous_storage: false,
         }
     }
 
@@ -130,7 +138,9 @@ impl<const D: usize> Particles<D> {
         self.smoothing_length.push(smoothing_length);
         self.kind.push(kind);
         self.porosity.push(1.0);
-        self.inverse_permeability.push(SMatrix::zeros());
+        if self.porous_storage {
+            self.inverse_permeability.push(SMatrix::zeros());
+        }
         self.id.push(id);
         self.next_id = self.next_id.max(id.saturating_add(1));
         self.position.len() - 1
@@ -165,9 +175,17 @@ impl<const D: usize> Particles<D> {
             ("smoothing_length", self.smoothing_length.len()),
             ("kind", self.kind.len()),
             ("porosity", self.porosity.len()),
-            ("inverse_permeability", self.inverse_permeability.len()),
             ("id", self.id.len()),
         ];
+        let kinv = self.inverse_permeability.len();
+        if kinv != 0 || self.porous_storage {
+            if kinv != n {
+                return Err(SphError::InvalidParticles(format!(
+                    "field `inverse_permeability` has {kinv} entries, expected {n} (the number \
+                     of positions) or none (no porous medium)"
+                )));
+            }
+        }
         for (name, l) in lens {
             if l != n {
                 return Err(SphError::InvalidParticles(format!(
@@ -251,6 +269,28 @@ impl<const D: usize> Particles<D> {
         filter(&mut self.id, keep);
     }
 
+    /// Whether the inverse permeabilities are stored (porous scenes; see
+    /// [`Particles::inverse_permeability`]).
+    #[inline]
+    pub fn has_inverse_permeability(&self) -> bool {
+        self.porous_storage
+    }
+
+    /// Stores the inverse permeabilities from now on (zero for every particle that has none
+    /// yet); nothing happens if they are stored already.
+    pub fn enable_inverse_permeability(&mut self) {
+        self.porous_storage = true;
+        self.inverse_permeability
+            .resize(self.position.len(), SMatrix::zeros());
+    }
+
+    /// K_a^-1 of particle `i` (1/m^2), or `None` in a scene without porous storage (every
+    /// K^-1 zero).
+    #[inline]
+    pub fn inverse_permeability_at(&self, i: usize) -> Option<&SMatrix<f64, D, D>> {
+        self.inverse_permeability.get(i)
+    }
+
     /// The next id `push` hands out.
     pub fn next_id(&self) -> u32 {
         self.next_id
@@ -262,6 +302,7 @@ impl<const D: usize> Particles<D> {
     /// `eta = rho0 phi`. Call it once, on particles built with open-space values (walls
     /// included: their `m / eta` stays the lattice volume); `Simulation::new` does not.
     pub fn apply_porosity(&mut self, medium: &dyn crate::PorousMedium<D>) {
+        self.enable_inverse_permeability();
         for i in 0..self.len() {
             let pr = medium.properties(&self.position[i]);
             self.mass[i] *= pr.porosity;
@@ -280,7 +321,7 @@ impl<const D: usize> Particles<D> {
     /// growth per particle), 2D: 209. See [`Particles::bytes_per_particle_viscous`].
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
-        let stored = 2 * v + 5 * 8 + D * D * 8 + 1 + 4;
+        let stored = 2 * v + 5 * 8 + 1 + 4;
         let scratch = v + 8 + v + 3 * 8;
         let grid = 4 + v + 8 + 8;
         stored + scratch + grid
@@ -390,10 +431,10 @@ mod tests {
     fn memory_estimate_is_within_budget() {
         // the issue's limit at 1e6 particles (inviscid 3D dam break), and the figures of the
         // doc comments
-        assert_eq!(Particles::<3>::bytes_per_particle(), 289);
+        assert_eq!(Particles::<3>::bytes_per_particle(), 217);
         assert!(Particles::<3>::bytes_per_particle() <= 300);
-        assert_eq!(Particles::<2>::bytes_per_particle(), 209);
-        assert_eq!(Particles::<3>::bytes_per_particle_viscous(), 289 + 200);
+        assert_eq!(Particles::<2>::bytes_per_particle(), 177);
+        assert_eq!(Particles::<3>::bytes_per_particle_viscous(), 217 + 200);
         assert!(Particles::<2>::bytes_per_particle() < Particles::<3>::bytes_per_particle());
     }
 }

@@ -570,6 +570,11 @@ impl<const D: usize> SimulationState<D> {
                     })
             })
             .collect::<Result<Vec<_>, _>>()?;
+        // K^-1 is stored by porous runs only (an empty section otherwise)
+        let kinv = match get("sph.inverse_permeability")? {
+            StateSection::F64(v) if v.is_empty() => &v[..],
+            _ => floats("sph.inverse_permeability", n * D * D)?,
+        };
         let particles = Particles {
             position: vectors("sph.position")?,
             velocity: vectors("sph.velocity")?,
@@ -579,12 +584,13 @@ impl<const D: usize> SimulationState<D> {
             smoothing_length: floats("sph.smoothing_length", n)?.to_vec(),
             kind,
             porosity: floats("sph.porosity", n)?.to_vec(),
-            inverse_permeability: floats("sph.inverse_permeability", n * D * D)?
+            inverse_permeability: kinv
                 .chunks_exact(D * D)
                 .map(SMatrix::<f64, D, D>::from_column_slice)
                 .collect(),
             id,
             next_id,
+            porous_storage: !kinv.is_empty(),
         };
         let newest = floats("sph.inlet_newest", ni)?;
         let speed = floats("sph.inlet_speed", ni)?;

@@ -21,7 +21,9 @@
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
 use crate::config::{MirrorPlane, SphConfig, WallVelocity};
-use crate::exec::{fill2_max, fill_max, for_each_slab, min_over, SlabAccumulators};
+use crate::exec::{
+    fill2_max, fill_max, for_each_slab, for_each_slab_indexed, min_over, SlabAccumulators,
+};
 use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
@@ -207,6 +209,37 @@ struct Scratch<const D: usize> {
     slabs: Vec<usize>,
     /// Forces the gather form of the pair sums (the A/B timing of the tests; false in runs).
     gather_only: bool,
+    /// The support masks of the symmetric momentum pass's phase 1, read back by the
+    /// continuity pass of the same step ([`Phase1Masks`]).
+    phase1: Phase1Masks,
+    /// Whether `phase1` holds the masks of this step's positions and slabs (set by the
+    /// symmetric momentum pass, cleared when read and at every step's momentum pass).
+    phase1_valid: bool,
+    /// The continuity pass does its own phase 1 (the A/B timing and the bitwise check of the
+    /// tests; false in runs).
+    unshared_phase1: bool,
+}
+
+/// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
+/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`): for every
+/// clipped walk range of every particle, one `u16` per 16-candidate chunk with a bit per
+/// candidate inside the support, one stream per slab in the slab's index order. The
+/// continuity pass walks the same ranges and rebuilds each compact list from the bits (no
+/// separations, no support test), with the same entries and flush points, so its sums are
+/// bitwise those of its own phase 1. 2 bytes per 16 candidates of the half shell: ~44 bytes
+/// per fluid particle in the reference dam break.
+#[derive(Debug, Clone, Default)]
+struct Phase1Masks {
+    /// One stream per slab of [`NeighbourGrid::fluid_slabs`].
+    slabs: Vec<Vec<u16>>,
+}
+
+impl Phase1Masks {
+    /// Number of recorded masks (entries of every stream).
+    #[cfg(test)]
+    fn len(&self) -> usize {
+        self.slabs.iter().map(Vec::len).sum()
+    }
 }
 
 /// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
@@ -541,7 +574,9 @@ impl<const D: usize> Simulation<D> {
                     let g = p.push_with_id(kind, x, u, rho, m, h, id);
                     p.pressure[g] = p.pressure[i];
                     p.porosity[g] = p.porosity[i];
-                    p.inverse_permeability[g] = r * p.inverse_permeability[i] * r;
+                    if p.porous_storage {
+                        p.inverse_permeability[g] = r * p.inverse_permeability[i] * r;
+                    }
                     self.scratch.ghost_source.push((i as u32, k as u32));
                 }
             }
@@ -748,12 +783,12 @@ impl<const D: usize> Simulation<D> {
                     if sum_w > 0.0 {
                         // an inflow particle moves resin through the preform of its exit: the
                         // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
-                        let body = match drag_mu {
-                            Some(mu) if p.kind[w] == ParticleKind::Inflow => {
+                        let body = match (drag_mu, p.inverse_permeability_at(w)) {
+                            (Some(mu), Some(kinv)) if p.kind[w] == ParticleKind::Inflow => {
                                 gravity
                                     - crate::porous::drag_acceleration(
                                         p.porosity[w],
-                                        &p.inverse_permeability[w],
+                                        kinv,
                                         mu,
                                         p.density[w] / p.porosity[w],
                                         &p.velocity[w],
@@ -1063,6 +1098,7 @@ impl<const D: usize> Simulation<D> {
         }
 
         // 7. momentum (eq 24).
+        self.scratch.phase1_valid = false;
         let max_acc = if viscous {
             self.momentum_pass::<K, true>(kernel, n_real, dt_kick, uniform_ih)
         } else {
@@ -1298,6 +1334,7 @@ impl<const D: usize> Simulation<D> {
         };
         let exec = self.config.execution;
         let p = &mut self.particles;
+        p.enable_inverse_permeability();
         let pos = &p.position;
         let kinv = &mut p.inverse_permeability;
         fill2_max(exec, &mut p.porosity, kinv, 0.0, |i, phi, k| {
@@ -1907,7 +1944,10 @@ impl<const D: usize> Simulation<D> {
                         }
                     }
                 });
-                if pressure_corrected && p.inverse_permeability[a].iter().any(|&k| k != 0.0) {
+                if pressure_corrected
+                    && p.inverse_permeability_at(a)
+                        .is_some_and(|k| k.iter().any(|&k| k != 0.0))
+                {
                     let uniform = crate::porous::uniform_porosity_weight(dphi[a]);
                     acc += crate::porous::corrected_pressure_sum(&kc[a], &acc_p, uniform);
                 } else {
@@ -1919,7 +1959,7 @@ impl<const D: usize> Simulation<D> {
                     &(acc * p.porosity[a] + gravity),
                     impulse.as_ref(),
                     p.porosity[a],
-                    &p.inverse_permeability[a],
+                    p.inverse_permeability_at(a),
                     mu_drag,
                     rho_a,
                     dt,
@@ -2011,7 +2051,9 @@ impl<const D: usize> Simulation<D> {
                 use_av,
                 uniform_ih,
                 &mut s.new_velocity,
+                &mut s.phase1,
             );
+            s.phase1_valid = !s.unshared_phase1;
             return fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |a, out| {
                 if p.kind[a] != ParticleKind::Fluid {
                     *out = p.velocity[a];
@@ -2024,7 +2066,7 @@ impl<const D: usize> Simulation<D> {
                     &(*out * p.porosity[a] + gravity),
                     impulse.as_ref(),
                     p.porosity[a],
-                    &p.inverse_permeability[a],
+                    p.inverse_permeability_at(a),
                     mu_drag,
                     p.density[a],
                     dt,
@@ -2060,7 +2102,7 @@ impl<const D: usize> Simulation<D> {
                     &(acc * p.porosity[a] + gravity),
                     impulse.as_ref(),
                     p.porosity[a],
-                    &p.inverse_permeability[a],
+                    p.inverse_permeability_at(a),
                     mu_drag,
                     rho_a,
                     dt,
@@ -2125,6 +2167,8 @@ impl<const D: usize> Simulation<D> {
                     c: 0.0,
                 }
             };
+            // the momentum pass's phase 1 (same positions, same slabs) when it was symmetric
+            let masks = s.phase1_valid.then_some(&s.phase1);
             continuity_sums_symmetric::<D, K, XSPH>(
                 exec,
                 isa,
@@ -2136,7 +2180,9 @@ impl<const D: usize> Simulation<D> {
                 uniform_ih,
                 &mut s.new_density,
                 &mut s.xsph,
+                masks,
             );
+            s.phase1_valid = false;
             fill_max(exec, &mut s.new_density[..n_real], 0.0, |a, rho_out| {
                 *rho_out = if p.kind[a] == ParticleKind::Fluid {
                     p.density[a] + dt * *rho_out
@@ -2438,6 +2484,49 @@ impl CompactList {
             self.n += x as usize;
         }
     }
+
+    /// Appends `k + j` for the set bits `j` of `mask` (a 16-chunk's support mask), in order:
+    /// the entries [`CompactList::append`] gives for the same lanes. Entries past `n` may be
+    /// overwritten with indices of the chunk (readable, as the contract of the list asks).
+    #[inline(always)]
+    fn append_mask<const SIMD: u8>(&mut self, k: usize, mask: u16) {
+        debug_assert!(!self.full());
+        #[cfg(target_arch = "x86_64")]
+        if SIMD == SIMD_AVX512 && LANES == 16 {
+            // SAFETY: SIMD_AVX512 is only set by the AVX-512 instantiations, run after
+            // detection; the list is not full (n + 16 <= COMPACT + LANES).
+            unsafe { compress_indices(&mut self.idx, self.n, k as u32, mask) };
+            self.n += mask.count_ones() as usize;
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if LANES == 16 {
+            // SSE2 (x86-64 baseline): each quad left-packed through PACK4, one 128-bit store
+            use std::arch::x86_64::*;
+            let mut m = mask as usize;
+            let mut o = k;
+            while m != 0 {
+                let bits = m & 15;
+                // SAFETY: PACK4 rows are 4 u32; the list is not full: n + 16 <= COMPACT +
+                // LANES, and at most 16 entries are appended.
+                unsafe {
+                    let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
+                    let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
+                    _mm_storeu_si128(self.idx.as_mut_ptr().add(self.n) as *mut __m128i, idx);
+                }
+                self.n += PACK4_COUNT[bits] as usize;
+                m >>= 4;
+                o += 4;
+            }
+            return;
+        }
+        let mut m = mask;
+        while m != 0 {
+            self.idx[self.n] = (k + m.trailing_zeros() as usize) as u32;
+            self.n += 1;
+            m &= m - 1;
+        }
+    }
 }
 
 /// Instruction-set levels of the vectorised pair loops (the `SIMD` const parameter): what the
@@ -2518,7 +2607,49 @@ fn compact_range<const D: usize, const SIMD: u8>(
     list: &mut CompactList,
     flush: impl FnMut(&mut CompactList),
 ) {
-    compact_range_from::<D, SIMD>(f, xd, ha, s, e, uniform_ih, 0.0, list, flush)
+    compact_range_from::<D, SIMD>(f, xd, ha, s, e, uniform_ih, 0.0, list, flush, |_| {})
+}
+
+/// [`compact_range`] that also hands the support mask of every 16-chunk, in order, to
+/// `record` (bit `j`: candidate `k + j` inside; see [`Phase1Masks`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn compact_range_recorded<const D: usize, const SIMD: u8>(
+    f: &PairArrays<'_>,
+    xd: &[f64; 3],
+    ha: f64,
+    s: usize,
+    e: usize,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    flush: impl FnMut(&mut CompactList),
+    record: impl FnMut(u16),
+) {
+    compact_range_from::<D, SIMD>(f, xd, ha, s, e, uniform_ih, 0.0, list, flush, record)
+}
+
+/// The compact list of the range `s..e` rebuilt from the masks that
+/// [`compact_range_recorded`] gave for it (read from `masks[*cursor..]`, `cursor` advanced):
+/// the same entries, appended chunk by chunk with the same flush points.
+#[inline(always)]
+fn replay_range<const SIMD: u8>(
+    masks: &[u16],
+    cursor: &mut usize,
+    s: usize,
+    e: usize,
+    list: &mut CompactList,
+    mut flush: impl FnMut(&mut CompactList),
+) {
+    let mut k = s;
+    while k < e {
+        if list.full() {
+            flush(list);
+        }
+        let m = masks[*cursor];
+        *cursor += 1;
+        list.append_mask::<SIMD>(k, m);
+        k += LANES;
+    }
 }
 
 /// [`compact_range`] with the lower bound `floor` of the squared separations kept (m^2):
@@ -2536,6 +2667,7 @@ fn compact_range_from<const D: usize, const SIMD: u8>(
     floor: f64,
     list: &mut CompactList,
     mut flush: impl FnMut(&mut CompactList),
+    mut record: impl FnMut(u16),
 ) {
     #[cfg(target_arch = "x86_64")]
     if SIMD != SIMD_PORTABLE && LANES == 16 && D == 3 && uniform_ih > 0.0 {
@@ -2547,13 +2679,14 @@ fn compact_range_from<const D: usize, const SIMD: u8>(
             // SAFETY: SIMD is set to AVX2 / AVX-512 only by the instantiations of that
             // instruction set (detected CPU); the sorted arrays are padded by LANES past every
             // range end; list has room.
-            unsafe {
+            let mask = unsafe {
                 if SIMD == SIMD_AVX512 {
                     compact_chunk_avx512(f.x, xd, uniform_ih, floor, k, e, list)
                 } else {
                     compact_chunk_avx2(f.x, xd, uniform_ih, floor, k, e, list)
                 }
             };
+            record(mask as u16);
             k += LANES;
         }
         return;
@@ -2567,6 +2700,11 @@ fn compact_range_from<const D: usize, const SIMD: u8>(
             flush(list);
         }
         list.append::<SIMD>(k, &inside);
+        let mut mask = 0u16;
+        for (j, &x) in inside.iter().enumerate() {
+            mask |= (x as u16) << j;
+        }
+        record(mask);
         k += LANES;
     }
 }
@@ -2593,7 +2731,7 @@ unsafe fn compact_chunk_avx2(
     k: usize,
     e: usize,
     list: &mut CompactList,
-) {
+) -> u32 {
     use std::arch::x86_64::*;
     debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
     let vih = _mm256_set1_pd(ih);
@@ -2606,6 +2744,7 @@ unsafe fn compact_chunk_avx2(
     );
     let end = e.min(k + 16);
     let mut o = k;
+    let mut mask = 0u32;
     while o < end {
         // SAFETY: o + 4 <= k + 16 <= x[d].len() (see the contract).
         let (x0, x1, x2) = unsafe {
@@ -2638,8 +2777,10 @@ unsafe fn compact_chunk_avx2(
             _mm_storeu_si128(list.idx.as_mut_ptr().add(list.n) as *mut __m128i, idx);
         }
         list.n += PACK4_COUNT[bits] as usize;
+        mask |= (bits as u32) << (o - k);
         o += 4;
     }
+    mask
 }
 
 /// Phase 1 of [`compact_range`] for one chunk `k..k + 16` in AVX-512 (3D, uniform smoothing
@@ -2659,7 +2800,7 @@ unsafe fn compact_chunk_avx512(
     k: usize,
     e: usize,
     list: &mut CompactList,
-) {
+) -> u32 {
     use std::arch::x86_64::*;
     debug_assert!(k + 16 <= x[0].len() && k + 16 <= x[1].len() && k + 16 <= x[2].len());
     let vih = _mm512_set1_pd(ih);
@@ -2698,6 +2839,7 @@ unsafe fn compact_chunk_avx512(
     // SAFETY: list not full: n + 16 <= COMPACT + LANES.
     unsafe { compress_indices(&mut list.idx, list.n, k as u32, mask as u16) };
     list.n += mask.count_ones() as usize;
+    mask
 }
 
 /// Separations `r_ab = (r_a - shift) - r_b` (m) and their squares of the compact-list chunk
@@ -3672,6 +3814,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     use_av: bool,
     uniform_ih: f64,
     out: &HalfTargets<'_, D>,
+    masks: &mut Vec<u16>,
 ) -> SVector<f64, D> {
     let mut acc = [[0.0f64; LANES]; 3];
     let mut list = CompactList::new();
@@ -3696,14 +3839,24 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         // fluid partners after a (the half shell), every wall partner
         let s = if group == 0 { s.max(ka + 1) } else { s };
         if s < e {
-            compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
-                // SAFETY: the caller's contract.
-                unsafe {
-                    pressure_eval_half::<D, K, SIMD>(
-                        f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
-                    )
-                }
-            });
+            compact_range_recorded::<D, SIMD>(
+                f,
+                &xd,
+                a.h,
+                s,
+                e,
+                uniform_ih,
+                &mut list,
+                |l| {
+                    // SAFETY: the caller's contract.
+                    unsafe {
+                        pressure_eval_half::<D, K, SIMD>(
+                            f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                        )
+                    }
+                },
+                |m| masks.push(m),
+            );
         }
     });
     // SAFETY: the caller's contract.
@@ -3727,7 +3880,13 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
 /// As [`pressure_eval_half`].
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, const SIMD: u8>(
+unsafe fn continuity_sum_half<
+    const D: usize,
+    K: Kernel<D>,
+    const XSPH: bool,
+    const SIMD: u8,
+    const REPLAY: bool,
+>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
     a: &PairParticle<D>,
@@ -3735,6 +3894,8 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
     kernel: K,
     uniform_ih: f64,
     out: &HalfTargets<'_, D>,
+    masks: &[u16],
+    cursor: &mut usize,
 ) -> (f64, SVector<f64, D>) {
     let mut drho = [0.0f64; LANES];
     let mut xsph = [[0.0f64; LANES]; 3];
@@ -3759,14 +3920,20 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
         }
         let s = if group == 0 { s.max(ka + 1) } else { s };
         if s < e {
-            compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+            let flush = |l: &mut CompactList| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
                         f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
                     )
                 }
-            });
+            };
+            if REPLAY {
+                // the momentum pass's support masks of this range (no separations)
+                replay_range::<SIMD>(masks, cursor, s, e, &mut list, flush);
+            } else {
+                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, flush);
+            }
         }
     });
     // SAFETY: the caller's contract.
@@ -3788,7 +3955,8 @@ unsafe fn continuity_sum_half<const D: usize, K: Kernel<D>, const XSPH: bool, co
 /// [`NeighbourGrid::fluid_slabs`] run by [`for_each_slab`] (even slabs, then odd ones), so
 /// that the sums are lock-free and their order of summation fixed: bitwise the same under
 /// either policy, any thread count and every instruction set. `particle(k)` is the particle
-/// at sorted index `k`.
+/// at sorted index `k`. The support masks of phase 1 are kept in `masks` (one stream per
+/// slab, [`Phase1Masks`]) for [`continuity_sums_symmetric`].
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     exec: crate::config::Execution,
@@ -3802,10 +3970,15 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     use_av: bool,
     uniform_ih: f64,
     out: &mut [SVector<f64, D>],
+    masks: &mut Phase1Masks,
 ) {
     let sorted = grid.sorted();
     assert!(out.len() >= sorted.len(), "one accumulator per particle");
     out.fill(SVector::zeros());
+    masks
+        .slabs
+        .resize_with(slabs.len().saturating_sub(1), Vec::new);
+    let streams = SlabAccumulators::new(&mut masks.slabs);
     let targets = HalfTargets {
         sorted,
         wall_start: grid.wall_block_start(),
@@ -3827,11 +4000,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         use_av: bool,
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
+        masks: &mut Vec<u16>,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX512>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
             )
         }
     }
@@ -3850,16 +4024,21 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         use_av: bool,
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
+        masks: &mut Vec<u16>,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX2>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
             )
         }
     }
     let t = &targets;
-    for_each_slab(exec, slabs, |lo, hi| {
+    let streams = &streams;
+    for_each_slab_indexed(exec, slabs, |slab, lo, hi| {
+        // SAFETY: each slab runs once per call: its stream is written by this call only.
+        let m = unsafe { streams.get(slab) };
+        m.clear();
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
@@ -3868,11 +4047,11 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             unsafe {
                 let own = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t),
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
                     _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t,
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m,
                     ),
                 };
                 *t.vector.get(sorted[k] as usize) += own;
@@ -3883,7 +4062,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
 
 /// The symmetric continuity sums of eq 23 (kg m^-3 s^-1, into `drho`) and, with `XSPH`, the
 /// eq 26 sums over the fluid partners (m/s, into `xsph`) of every fluid particle of the grid
-/// (particle order, zeroed first): see [`pressure_sums_symmetric`].
+/// (particle order, zeroed first): see [`pressure_sums_symmetric`]. With `masks` (those that
+/// [`pressure_sums_symmetric`] recorded on the same grid, positions and slabs) phase 1 is
+/// rebuilt from them instead of testing the candidates: bitwise the same sums.
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     exec: crate::config::Execution,
@@ -3896,6 +4077,54 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     uniform_ih: f64,
     drho: &mut [f64],
     xsph: &mut [SVector<f64, D>],
+    masks: Option<&Phase1Masks>,
+) {
+    match masks {
+        Some(m) => {
+            assert_eq!(
+                m.slabs.len(),
+                slabs.len().saturating_sub(1),
+                "one mask stream per slab"
+            );
+            continuity_sums_symmetric_with::<D, K, XSPH, true>(
+                exec, isa, grid, f, slabs, particle, kernel, uniform_ih, drho, xsph, &m.slabs,
+            )
+        }
+        None => continuity_sums_symmetric_with::<D, K, XSPH, false>(
+            exec,
+            isa,
+            grid,
+            f,
+            slabs,
+            particle,
+            kernel,
+            uniform_ih,
+            drho,
+            xsph,
+            &[],
+        ),
+    }
+}
+
+/// [`continuity_sums_symmetric`], phase 1 from the mask streams `masks` (`REPLAY`) or tested.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn continuity_sums_symmetric_with<
+    const D: usize,
+    K: Kernel<D>,
+    const XSPH: bool,
+    const REPLAY: bool,
+>(
+    exec: crate::config::Execution,
+    isa: Isa,
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    slabs: &[usize],
+    particle: impl Fn(usize) -> PairParticle<D> + Sync + Send,
+    kernel: K,
+    uniform_ih: f64,
+    drho: &mut [f64],
+    xsph: &mut [SVector<f64, D>],
+    masks: &[Vec<u16>],
 ) {
     let sorted = grid.sorted();
     assert!(drho.len() >= sorted.len(), "one accumulator per particle");
@@ -3917,7 +4146,8 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
     /// The CPU must support AVX-512F; the slab discipline holds.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,popcnt")]
-    unsafe fn v512<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn v512<const D: usize, K: Kernel<D>, const XSPH: bool, const REPLAY: bool>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
         a: &PairParticle<D>,
@@ -3925,17 +4155,22 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
         kernel: K,
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
+        masks: &[u16],
+        cursor: &mut usize,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
-            continuity_sum_half::<D, K, XSPH, SIMD_AVX512>(grid, f, a, ka, kernel, uniform_ih, out)
+            continuity_sum_half::<D, K, XSPH, SIMD_AVX512, REPLAY>(
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+            )
         }
     }
     /// # Safety
     /// The CPU must support AVX2; the slab discipline holds.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn v256<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn v256<const D: usize, K: Kernel<D>, const XSPH: bool, const REPLAY: bool>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
         a: &PairParticle<D>,
@@ -3943,25 +4178,36 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
         kernel: K,
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
+        masks: &[u16],
+        cursor: &mut usize,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
-            continuity_sum_half::<D, K, XSPH, SIMD_AVX2>(grid, f, a, ka, kernel, uniform_ih, out)
+            continuity_sum_half::<D, K, XSPH, SIMD_AVX2, REPLAY>(
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+            )
         }
     }
     let t = &targets;
-    for_each_slab(exec, slabs, |lo, hi| {
+    for_each_slab_indexed(exec, slabs, |slab, lo, hi| {
+        let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
+        let mut cur = 0usize;
+        let c = &mut cur;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: as in `pressure_sums_symmetric`.
             unsafe {
                 let (own, own_x) = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
+                    Isa::Avx512 => {
+                        v512::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                    }
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256::<D, K, XSPH>(grid, f, &a, k, kernel, uniform_ih, t),
-                    _ => continuity_sum_half::<D, K, XSPH, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, uniform_ih, t,
+                    Isa::Avx2 => {
+                        v256::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                    }
+                    _ => continuity_sum_half::<D, K, XSPH, SIMD_PORTABLE, REPLAY>(
+                        grid, f, &a, k, kernel, uniform_ih, t, m, c,
                     ),
                 };
                 let i = sorted[k] as usize;
@@ -3971,6 +4217,11 @@ fn continuity_sums_symmetric<const D: usize, K: Kernel<D>, const XSPH: bool>(
                 }
             }
         }
+        assert!(
+            !REPLAY || cur == m.len(),
+            "slab {slab}: {cur} of {} phase-1 masks read (not the momentum pass's walk)",
+            m.len()
+        );
     });
 }
 
@@ -4192,9 +4443,20 @@ fn wall_sums<
                 xd[d] = xw[d] - shift[d];
             }
         }
-        compact_range_from::<D, SIMD>(f, &xd, hw, s, e, uniform_ih, floor, &mut list, |l| {
-            wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, l, &mut acc)
-        });
+        compact_range_from::<D, SIMD>(
+            f,
+            &xd,
+            hw,
+            s,
+            e,
+            uniform_ih,
+            floor,
+            &mut list,
+            |l| {
+                wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, l, &mut acc)
+            },
+            |_| {},
+        );
     });
     wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc);
     let mut rr = SVector::<f64, D>::zeros();
@@ -4252,7 +4514,7 @@ fn implicit_drag_kick<const D: usize>(
     accel: &SVector<f64, D>,
     impulse: Option<&SVector<f64, D>>,
     porosity: f64,
-    inverse_permeability: &SMatrix<f64, D, D>,
+    inverse_permeability: Option<&SMatrix<f64, D, D>>,
     drag_viscosity: f64,
     apparent_density: f64,
     dt: f64,
@@ -4261,6 +4523,9 @@ fn implicit_drag_kick<const D: usize>(
     if let Some(j) = impulse {
         rhs += j;
     }
+    let Some(inverse_permeability) = inverse_permeability else {
+        return rhs;
+    };
     if drag_viscosity > 0.0 && inverse_permeability.iter().any(|&k| k != 0.0) {
         let m = SMatrix::<f64, D, D>::identity()
             + inverse_permeability * (dt * porosity * porosity * drag_viscosity / apparent_density);
@@ -4449,6 +4714,34 @@ mod tests {
     }
 
     /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
+    /// The continuity pass on the momentum pass's phase 1 (session 9) gives bitwise the
+    /// steps of its own phase 1: dam break with XSPH, sequential and parallel.
+    #[test]
+    fn shared_phase1_steps_are_bitwise_identical() {
+        for exec in [
+            crate::config::Execution::Sequential,
+            crate::config::Execution::Parallel,
+        ] {
+            let run = |unshared: bool| {
+                let (p, mut c) = dam_break_3d(0.02);
+                c.execution = exec;
+                c.xsph_epsilon = 0.3;
+                let mut sim = Simulation::new(p, c).unwrap();
+                sim.scratch.unshared_phase1 = unshared;
+                for _ in 0..4 {
+                    sim.step().unwrap();
+                }
+                assert_eq!(sim.scratch.phase1.slabs.is_empty(), false);
+                sim
+            };
+            let (a, b) = (run(false), run(true));
+            assert_eq!(a.particles.position, b.particles.position, "{exec:?}");
+            assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
+            assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
+            assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+        }
+    }
+
     fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
         let s = &sim.scratch;
         let x = sim.grid.sorted_positions();
@@ -4586,17 +4879,52 @@ mod tests {
                     let mut acc = vec![Vector3::zeros(); n];
                     let (mut drho, mut xsph) = (vec![0.0; n], vec![Vector3::zeros(); n]);
                     let (mut drho2, mut none) = (vec![0.0; n], Vec::new());
+                    let mut masks = Phase1Masks::default();
                     pressure_sums_symmetric(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, &av, true,
-                        uniform_ih, &mut acc,
+                        uniform_ih, &mut acc, &mut masks,
                     );
                     continuity_sums_symmetric::<3, _, true>(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
-                        &mut drho, &mut xsph,
+                        &mut drho, &mut xsph, None,
                     );
                     continuity_sums_symmetric::<3, _, false>(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
-                        &mut drho2, &mut none,
+                        &mut drho2, &mut none, None,
+                    );
+                    // phase 1 shared: the momentum pass's masks give bitwise the same sums
+                    assert!(masks.len() > 0);
+                    let (mut drho_s, mut xsph_s) = (vec![0.0; n], vec![Vector3::zeros(); n]);
+                    let mut drho2_s = vec![0.0; n];
+                    continuity_sums_symmetric::<3, _, true>(
+                        exec,
+                        isa,
+                        &sim.grid,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        uniform_ih,
+                        &mut drho_s,
+                        &mut xsph_s,
+                        Some(&masks),
+                    );
+                    continuity_sums_symmetric::<3, _, false>(
+                        exec,
+                        isa,
+                        &sim.grid,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        uniform_ih,
+                        &mut drho2_s,
+                        &mut none,
+                        Some(&masks),
+                    );
+                    assert!(
+                        drho_s == drho && xsph_s == xsph && drho2_s == drho2,
+                        "{isa:?} {exec:?}: the shared phase 1 differs"
                     );
                     match &first {
                         None => first = Some((acc, drho, xsph, drho2)),
@@ -5000,6 +5328,8 @@ mod tests {
                 let particle = |k: usize| sorted_particle(&sim, &c, k);
                 let (t_sp, _) = time(&|_| 0.0);
                 let mut best = (f64::INFINITY, f64::INFINITY);
+                let mut masks = Phase1Masks::default();
+                let mut best_shared = f64::INFINITY;
                 for _ in 0..5 {
                     let t = cpu();
                     pressure_sums_symmetric(
@@ -5014,6 +5344,7 @@ mod tests {
                         true,
                         uniform_ih,
                         &mut acc,
+                        &mut masks,
                     );
                     let t1 = cpu();
                     continuity_sums_symmetric::<3, _, false>(
@@ -5027,10 +5358,31 @@ mod tests {
                         uniform_ih,
                         &mut drho,
                         &mut none,
+                        None,
                     );
-                    best = (best.0.min(t1 - t), best.1.min(cpu() - t1));
+                    let t2 = cpu();
+                    continuity_sums_symmetric::<3, _, false>(
+                        crate::config::Execution::Sequential,
+                        isa,
+                        g,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        uniform_ih,
+                        &mut drho,
+                        &mut none,
+                        Some(&masks),
+                    );
+                    best = (best.0.min(t1 - t), best.1.min(t2 - t1));
+                    best_shared = best_shared.min(cpu() - t2);
                 }
                 let _ = t_sp;
+                println!(
+                    "{isa:?}: symmetric continuity with the momentum pass's phase 1 {best_shared:.4} s ({} masks, {:.1} B per fluid particle)",
+                    masks.len(),
+                    2.0 * masks.len() as f64 / g.wall_block_start() as f64
+                );
                 best
             } else {
                 (f64::NAN, f64::NAN)
@@ -5046,6 +5398,13 @@ mod tests {
     #[test]
     #[ignore]
     fn symmetric_step_speed() {
+        // RESINFLOW_UNSHARED_PHASE1=1: the continuity pass does its own phase 1 (the code
+        // before session 9), for the A/B of the shared phase 1
+        let unshared = std::env::var("RESINFLOW_UNSHARED_PHASE1").is_ok_and(|v| v == "1");
+        println!(
+            "continuity phase 1 shared with the momentum pass: {}",
+            !unshared
+        );
         let cpu = || {
             let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
             let f: Vec<f64> = s
@@ -5062,11 +5421,16 @@ mod tests {
             .num_threads(2)
             .build()
             .unwrap();
+        // RESINFLOW_XSPH_CONTINUITY=1: with the XSPH share of eq 23 (`xsph_continuity`)
+        let xsph_continuity = std::env::var("RESINFLOW_XSPH_CONTINUITY").is_ok_and(|v| v == "1");
+        println!("xsph_continuity: {xsph_continuity}");
         let run = |gather: bool| {
             let (p, mut c) = dam_break_3d(0.01);
             c.execution = crate::config::Execution::Parallel;
+            c.xsph_continuity = xsph_continuity;
             let mut sim = Simulation::new(p, c).unwrap();
             sim.scratch.gather_only = gather;
+            sim.scratch.unshared_phase1 = unshared;
             pool.install(|| sim.step().unwrap());
             let (t0, w0) = (cpu(), Instant::now());
             pool.install(|| {
