@@ -58,21 +58,13 @@ where
     }
 }
 
-/// Runs `f(start, end)` for the slabs `bounds[s]..bounds[s + 1]` of a symmetric pair pass:
-/// first every even slab, then every odd one, each slab sequentially in index order (in
+/// Runs `f(s, start, end)` for the slabs `s`, `bounds[s]..bounds[s + 1]`, of a symmetric pair
+/// pass: first every even slab, then every odd one, each slab sequentially in index order (in
 /// parallel, the slabs of one parity on the rayon pool). A slab may write to its own particles
 /// and to those of the next slab only, so that no two running slabs write the same particle;
 /// the order of the writes to each particle is the same under either policy and any number of
 /// threads (bitwise the same sums).
 pub(crate) fn for_each_slab<F>(exec: Execution, bounds: &[usize], f: F)
-where
-    F: Fn(usize, usize) + Sync + Send,
-{
-    for_each_slab_indexed(exec, bounds, |_, lo, hi| f(lo, hi));
-}
-
-/// [`for_each_slab`] with the slab's number: `f(slab, lo, hi)` (each slab once per call).
-pub(crate) fn for_each_slab_indexed<F>(exec: Execution, bounds: &[usize], f: F)
 where
     F: Fn(usize, usize, usize) + Sync + Send,
 {

@@ -178,13 +178,11 @@ impl<const D: usize> Particles<D> {
             ("id", self.id.len()),
         ];
         let kinv = self.inverse_permeability.len();
-        if kinv != 0 || self.porous_storage {
-            if kinv != n {
-                return Err(SphError::InvalidParticles(format!(
-                    "field `inverse_permeability` has {kinv} entries, expected {n} (the number \
-                     of positions) or none (no porous medium)"
-                )));
-            }
+        if (kinv != 0 || self.porous_storage) && kinv != n {
+            return Err(SphError::InvalidParticles(format!(
+                "field `inverse_permeability` has {kinv} entries, expected {n} (the number of \
+                 positions) or none (no porous medium)"
+            )));
         }
         for (name, l) in lens {
             if l != n {
@@ -312,13 +310,15 @@ impl<const D: usize> Particles<D> {
         }
     }
 
-    /// Estimated memory per particle in bytes of an inviscid run without XSPH (f64 storage):
-    /// the stored fields (position, velocity, density, pressure, mass, smoothing length,
-    /// kind, porosity, K^-1, id), the step's scratch (new velocity and density, the grid-order
-    /// velocity, mass, density and `p/rho^2` of the vectorised pair loops) and the neighbour
-    /// grid (sorted index, sorted position and h, about 8 bytes of cell arrays). 3D: 289
-    /// bytes (the 1.1e6-particle dam break of `resinflow bench` measures 289 bytes of resident
-    /// growth per particle), 2D: 209. See [`Particles::bytes_per_particle_viscous`].
+    /// Estimated memory per particle in bytes of an inviscid run without XSPH and without a
+    /// porous medium (f64 storage): the stored fields (position, velocity, density, pressure,
+    /// mass, smoothing length, kind, porosity, id; K^-1 is stored in porous scenes only, +D^2 x 8
+    /// bytes), the step's scratch (new velocity and density, the grid-order velocity, mass,
+    /// density and `p/rho^2` of the vectorised pair loops) and the neighbour grid (sorted
+    /// index, sorted position and h, about 8 bytes of cell arrays). 3D: 217 bytes, 2D: 177.
+    /// Not counted: the phase-1 support masks shared by the two symmetric pair passes (2 bytes
+    /// per 16 half-shell candidates, about 44 bytes per fluid particle in the 3D dam break, 25
+    /// per particle at the 1.1e6-particle bench). See [`Particles::bytes_per_particle_viscous`].
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
         let stored = 2 * v + 5 * 8 + 1 + 4;
@@ -330,7 +330,7 @@ impl<const D: usize> Particles<D> {
     /// Upper estimate of the memory per particle (bytes) of a viscous run:
     /// [`Particles::bytes_per_particle`] plus the viscous scratch (sound speed, 1/rho^2,
     /// no-slip velocity, velocity gradient, viscosity), the Morris wall normal, distance and
-    /// curvature Laplacian, and the XSPH correction. 3D: 289 + 200 bytes.
+    /// curvature Laplacian, and the XSPH correction. 3D: 217 + 200 bytes.
     pub const fn bytes_per_particle_viscous() -> usize {
         let v = D * 8;
         let viscous = 8 + 8 + v + D * D * 8 + 8;

@@ -21,9 +21,7 @@
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
 use crate::config::{MirrorPlane, SphConfig, WallVelocity};
-use crate::exec::{
-    fill2_max, fill_max, for_each_slab, for_each_slab_indexed, min_over, SlabAccumulators,
-};
+use crate::exec::{fill2_max, fill_max, for_each_slab, min_over, SlabAccumulators};
 use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
@@ -3879,7 +3877,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
 /// # Safety
 /// As [`pressure_eval_half`].
 #[inline(always)]
-#[allow(clippy::needless_range_loop)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 unsafe fn continuity_sum_half<
     const D: usize,
     K: Kernel<D>,
@@ -4035,7 +4033,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     }
     let t = &targets;
     let streams = &streams;
-    for_each_slab_indexed(exec, slabs, |slab, lo, hi| {
+    for_each_slab(exec, slabs, |slab, lo, hi| {
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
         m.clear();
@@ -4189,7 +4187,7 @@ fn continuity_sums_symmetric_with<
         }
     }
     let t = &targets;
-    for_each_slab_indexed(exec, slabs, |slab, lo, hi| {
+    for_each_slab(exec, slabs, |slab, lo, hi| {
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
         let c = &mut cur;
@@ -4731,7 +4729,7 @@ mod tests {
                 for _ in 0..4 {
                     sim.step().unwrap();
                 }
-                assert_eq!(sim.scratch.phase1.slabs.is_empty(), false);
+                assert!(!sim.scratch.phase1.slabs.is_empty());
                 sim
             };
             let (a, b) = (run(false), run(true));

@@ -385,13 +385,20 @@ mod tests {
         println!("{r:?}");
     }
 
-    /// Memory and throughput of the full bench's 3D case (1.1e6 particles):
+    /// Memory and throughput of the full bench's 3D case (1.1e6 particles), asserting the
+    /// issue's limit of 300 bytes per particle (resident growth; 244.9 B on 2026-12-24):
     /// `cargo test -p verify --release --lib dam_break_memory -- --ignored --nocapture`.
     #[test]
     #[ignore]
     fn dam_break_memory() {
         let r = dam_break_3d(0.005, 2);
         println!("{r:?}");
+        assert!(
+            r.bytes_per_particle <= 300.0,
+            "{:.1} B/particle at {} particles (limit 300)",
+            r.bytes_per_particle,
+            r.particles
+        );
     }
 
     /// The reference case's throughput:
