@@ -58,28 +58,28 @@ where
     }
 }
 
-/// Runs `f(start, end)` for the slabs `bounds[s]..bounds[s + 1]` of a symmetric pair pass:
-/// first every even slab, then every odd one, each slab sequentially in index order (in
+/// Runs `f(s, start, end)` for the slabs `s`, `bounds[s]..bounds[s + 1]`, of a symmetric pair
+/// pass: first every even slab, then every odd one, each slab sequentially in index order (in
 /// parallel, the slabs of one parity on the rayon pool). A slab may write to its own particles
 /// and to those of the next slab only, so that no two running slabs write the same particle;
 /// the order of the writes to each particle is the same under either policy and any number of
 /// threads (bitwise the same sums).
 pub(crate) fn for_each_slab<F>(exec: Execution, bounds: &[usize], f: F)
 where
-    F: Fn(usize, usize) + Sync + Send,
+    F: Fn(usize, usize, usize) + Sync + Send,
 {
     let n = bounds.len().saturating_sub(1);
     for parity in 0..2 {
         match exec {
             Execution::Sequential => {
                 for s in (parity..n).step_by(2) {
-                    f(bounds[s], bounds[s + 1]);
+                    f(s, bounds[s], bounds[s + 1]);
                 }
             }
             Execution::Parallel => (parity..n)
                 .into_par_iter()
                 .step_by(2)
-                .for_each(|s| f(bounds[s], bounds[s + 1])),
+                .for_each(|s| f(s, bounds[s], bounds[s + 1])),
         }
     }
 }
