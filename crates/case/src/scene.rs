@@ -1368,10 +1368,10 @@ shape = { type = "box", min = [0.0, 0.0], max = [0.1, 0.1] }
             ),
             &[],
         );
-        let e = d
-            .err()
-            .expect("an unknown momentum form is an error")
-            .to_string();
+        let Err(e) = d else {
+            panic!("an unknown momentum form is an error")
+        };
+        let e = e.to_string();
         assert!(e.contains("momentum") || e.contains("stokes"), "{e}");
     }
 
