@@ -660,6 +660,10 @@ pub mod between_walls {
         );
         let mut set = vec![format!("solver.dp={dp}"), format!("case.end_time={end}")];
         set.extend(overrides.iter().cloned());
+        if darcy {
+            // the paper's eq 3: no viscous stress in the porous skin, the drag keeps mu
+            set.push("fluid.momentum=\"darcy\"".into());
+        }
         let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &set).unwrap();
         let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap()
         {
@@ -668,13 +672,12 @@ pub mod between_walls {
         };
         let h = scene.particles.smoothing_length[0];
         let (a, b) = super::probe_band(h, dp);
-        let mut config = scene.config;
-        if darcy {
-            // the paper's eq 3: no viscous stress in the porous skin, the drag keeps mu
-            config.drag_viscosity = Some(config.drag_mu());
-            config.viscosity = sph::Viscosity::Inviscid;
-        }
-        let mut sim = sph::Simulation::new(scene.particles, config).unwrap();
+        assert_eq!(
+            matches!(scene.config.viscosity, sph::Viscosity::Inviscid),
+            darcy,
+            "fluid.momentum = \"darcy\" drops the viscous stress (eq 3), \"brinkman\" keeps it"
+        );
+        let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
         let (mu, q, k0, t0, phi0) = (0.1, 1e-3, 2.5e-8, 2e-3, 0.5);
         let (mut sum, mut span, mut start_t) = (0.0, 0.0, 0.0);
         let mut next = 4e-4;
@@ -736,19 +739,7 @@ pub mod between_walls {
     /// (eq 3) and +25 % (eq 2): a tolerance that catches the +13 % of issue 6's report.
     #[test]
     fn the_darcy_skin_between_two_walls_meets_the_closed_form() {
-        let s = probe_series(
-            5e-4,
-            0.024,
-            &["fluid.artificial_viscosity.alpha=0.02".into()],
-            true,
-        );
-        print(&s);
-        let e = rms_error(&s, 0.010, 0.022);
-        eprintln!("rms p / p_closed - 1 over [10, 22] ms: {e:.4}");
-        assert!(
-            e < 0.05,
-            "between-walls probe off the closed form by {e} (rms)"
-        );
+        assert_skin_between_walls_meets_the_closed_form(true);
     }
 
     /// The same skin with the deck's eq 2 (the viscous stress of mu in the porous skin, no-slip
@@ -761,11 +752,17 @@ pub mod between_walls {
     #[test]
     #[ignore = "known failure: +14 to +16 % of the closed form (5 %): the viscous stress at no-slip walls (a Brinkman layer) in the porous skin"]
     fn the_viscous_skin_between_two_walls_meets_the_closed_form() {
+        assert_skin_between_walls_meets_the_closed_form(false);
+    }
+
+    /// The rigid skin between two walls at dp 0.5 mm, alpha 0.02, eq 3 (`darcy`) or eq 2:
+    /// rms relative error of the filtered probe against the closed form over [10, 22] ms < 5 %.
+    fn assert_skin_between_walls_meets_the_closed_form(darcy: bool) {
         let s = probe_series(
             5e-4,
             0.024,
             &["fluid.artificial_viscosity.alpha=0.02".into()],
-            false,
+            darcy,
         );
         print(&s);
         let e = rms_error(&s, 0.010, 0.022);
