@@ -633,6 +633,21 @@ mod rigid_phase {
 /// The skin alone between two Adami walls (no core, no contact, no gap medium), the deck's
 /// gate, probe and filter, in the rigid phase where the 1D model is the closed form
 /// `p = mu Q (x_f - x) / (K0 t0)`, `x_f = Q t / (phi0 t0)` (tests and diagnostics).
+/// The deck overrides of the ignored sandwich diagnostics: `SANDWICH_SHORT=1` the quick short
+/// skin (else the deck at dp = 0.5 mm), plus `SANDWICH_SET` (comma-separated `key=value`).
+#[cfg(test)]
+fn diagnostic_overrides() -> Vec<String> {
+    let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
+        short_skin()
+    } else {
+        vec!["solver.dp=5e-4".into()]
+    };
+    if let Ok(v) = std::env::var("SANDWICH_SET") {
+        set.extend(v.split(',').map(String::from));
+    }
+    set
+}
+
 #[cfg(test)]
 pub mod between_walls {
     /// Runs the skin between two walls at `dp` (m) to `end` (s) with the deck `overrides`;
@@ -869,14 +884,7 @@ mod diagnose_quick_row {
     #[test]
     #[ignore]
     fn sandwich_quick_rows() {
-        let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
-            super::short_skin()
-        } else {
-            vec!["solver.dp=5e-4".into()]
-        };
-        if let Ok(v) = std::env::var("SANDWICH_SET") {
-            set.extend(v.split(',').map(String::from));
-        }
+        let set = super::diagnostic_overrides();
         for r in super::inlet_pressure_with(&set) {
             eprintln!(
                 "{} | ref {:.4e} | run {:.4e} | err {:.4} (tol {}) | {}",
@@ -1454,14 +1462,7 @@ mod diagnose_opening {
     #[test]
     #[ignore]
     fn sandwich_opening_series() {
-        let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
-            super::short_skin()
-        } else {
-            vec!["solver.dp=5e-4".into()]
-        };
-        if let Ok(v) = std::env::var("SANDWICH_SET") {
-            set.extend(v.split(',').map(String::from));
-        }
+        let set = super::diagnostic_overrides();
         let mut scene = super::deck_model(&set).unwrap();
         let model = scene.model.clone().unwrap();
         let length = super::skin_length(&scene);
