@@ -5324,7 +5324,22 @@ mod tests {
             let (mut drho, mut none) = (vec![0.0; n], Vec::new());
             let (t_sp, t_sc) = if g.fluid_slabs(&mut slabs) {
                 let particle = |k: usize| sorted_particle(&sim, &c, k);
-                let (t_sp, _) = time(&|_| 0.0);
+                // the symmetric continuity pass, with its own phase 1 (None) or the masks
+                let mut continuity = |masks: Option<&Phase1Masks>| {
+                    continuity_sums_symmetric::<3, _, false>(
+                        crate::config::Execution::Sequential,
+                        isa,
+                        g,
+                        &ctx,
+                        &slabs,
+                        particle,
+                        WendlandC2,
+                        uniform_ih,
+                        &mut drho,
+                        &mut none,
+                        masks,
+                    )
+                };
                 let mut best = (f64::INFINITY, f64::INFINITY);
                 let mut masks = Phase1Masks::default();
                 let mut best_shared = f64::INFINITY;
@@ -5345,37 +5360,12 @@ mod tests {
                         &mut masks,
                     );
                     let t1 = cpu();
-                    continuity_sums_symmetric::<3, _, false>(
-                        crate::config::Execution::Sequential,
-                        isa,
-                        g,
-                        &ctx,
-                        &slabs,
-                        particle,
-                        WendlandC2,
-                        uniform_ih,
-                        &mut drho,
-                        &mut none,
-                        None,
-                    );
+                    continuity(None);
                     let t2 = cpu();
-                    continuity_sums_symmetric::<3, _, false>(
-                        crate::config::Execution::Sequential,
-                        isa,
-                        g,
-                        &ctx,
-                        &slabs,
-                        particle,
-                        WendlandC2,
-                        uniform_ih,
-                        &mut drho,
-                        &mut none,
-                        Some(&masks),
-                    );
+                    continuity(Some(&masks));
                     best = (best.0.min(t1 - t), best.1.min(t2 - t1));
                     best_shared = best_shared.min(cpu() - t2);
                 }
-                let _ = t_sp;
                 println!(
                     "{isa:?}: symmetric continuity with the momentum pass's phase 1 {best_shared:.4} s ({} masks, {:.1} B per fluid particle)",
                     masks.len(),
