@@ -262,6 +262,14 @@ impl<const D: usize> CoupledSimulation<D> {
         self.face_particles.as_ref()
     }
 
+    /// The fibre bed's share of the drag applied in the last step, (particle index, force N;
+    /// N/m in 2D), `m phi^2 mu K^-1 v_s / eta` per fluid particle in a gap medium (see
+    /// [`CoupledSettings::fibre_drag`]; empty when it is off or the bed is at rest). Read-only,
+    /// for diagnostics of the face load balance.
+    pub fn fibre_forces(&self) -> &[(usize, SVector<f64, D>)] {
+        &self.fibre_force
+    }
+
     /// Adds a gap-dependent porous medium (sampled now on the current FE positions and then at
     /// every refresh). Its fallback is the SPH configuration's medium at construction.
     pub fn add_gap_medium(&mut self, binding: GapBinding<D>) -> Result<(), CoupledError> {

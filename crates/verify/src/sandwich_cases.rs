@@ -1536,6 +1536,437 @@ mod diagnose_opening {
 }
 
 #[cfg(test)]
+mod diagnose_face_load {
+    //! The load the core face receives against the pressure next to it (ignored: the full skin
+    //! at dp = 0.5 mm, ~4 CPU minutes; `SANDWICH_SHORT=1` the quick short skin, `SANDWICH_SET`
+    //! deck overrides, `SANDWICH_BIN` the bin length along the face, m, default 2e-3). At six
+    //! times around the model's onset `t_on` (0.6, 0.8, 1, 1.25, 1.5, 2 t_on) and near the fill,
+    //! means over the last `t_on / 20` (every 5th step) in bins along the face, all as pressures
+    //! (N/m over the bin length, Pa; y components, up = into the core):
+    //! * `pen/phi`: the penalty contact's face load (`compute_with_face_load` with `1 / phi`,
+    //!   binned by the slave's x), `pen`: the same without `1 / phi` (the force that holds the
+    //!   fluid, its fluid phase), `nodes`: the contact's node forces plus the face particles'
+    //!   reaction (`add_reaction_load`) spread over the nodes' tributary lengths, `fp`: that
+    //!   reaction alone;
+    //! * `wall/phi`, `wall`: the pressure part of eq 14's pair force of the mould wall's Adami
+    //!   particles (y < 0) on the fluid, `phi_a m_a m_w (p_a / eta_a^2 + p_w / eta_w^2) grad W`
+    //!   (binned by the fluid particle's x; with `1 / phi_a`: the pore pressure on the wall);
+    //! * `p_all`, `p_face`, `p_wall`: the mean EOS pressure of the fluid particles in the bin
+    //!   (the whole skin, the row within dp of the face, the row within dp of the wall), `phi`
+    //!   their mean porosity, `pw_fp` the face particles' mean extrapolated pressure (layer 0);
+    //! * `fibre`, `drag`: the fibre bed's share of the drag and eq 14's drag on `u_y`
+    //!   (`m phi^2 mu (K^-1 u)_y / eta`), summed over the bin's fluid particles;
+    //! * `f_int`, `react`: the FE internal force and the support reaction at the face nodes
+    //!   (spread as `nodes`), `u_y` the face nodes' mean opening and `p_of_u` the pressure that
+    //!   opens a Winkler foundation by it, `sigma0 + u_y E_oed / tc`; `p_model` the transient
+    //!   model's pressure at the bin centre.
+    //! Also a series every history interval of the first bin (written to `SANDWICH_OUT`,
+    //! default `target/sandwich_face_load.txt`).
+    use nalgebra::Vector2;
+    use sph::{Kernel, KernelKind, ParticleKind};
+
+    const NQ: usize = 24;
+    // accumulator slots per bin
+    const PEN_PHI: usize = 0;
+    const PEN: usize = 1;
+    const NODES: usize = 2;
+    const FP: usize = 3;
+    const WALL_PHI: usize = 4;
+    const WALL: usize = 5;
+    const P_ALL: usize = 6;
+    const N_ALL: usize = 7;
+    const P_FACE: usize = 8;
+    const N_FACE: usize = 9;
+    const P_WALL: usize = 10;
+    const N_WALL: usize = 11;
+    const PHI: usize = 12;
+    const PW_FP: usize = 13;
+    const N_FP: usize = 14;
+    const FIBRE: usize = 15;
+    const DRAG: usize = 16;
+    const F_INT: usize = 17;
+    const REACT: usize = 18;
+    const U_Y: usize = 19;
+    const N_U: usize = 20;
+
+    fn kernel_gradient(kind: KernelKind, d: f64, h: f64) -> f64 {
+        match kind {
+            KernelKind::CubicSpline => Kernel::<2>::gradient_factor(&sph::CubicSpline, d, h),
+            KernelKind::WendlandC2 => Kernel::<2>::gradient_factor(&sph::WendlandC2, d, h),
+        }
+    }
+
+    /// Adds `value` of a point load spread over `[lo, hi]` (m) to the bins of length `bw`.
+    fn spread(acc: &mut [[f64; NQ]], slot: usize, bw: f64, lo: f64, hi: f64, value: f64) {
+        let nb = acc.len();
+        let len = hi - lo;
+        if !(len > 0.0) {
+            return;
+        }
+        for (b, e) in acc.iter_mut().enumerate().take(nb) {
+            let (a, c) = (b as f64 * bw, (b + 1) as f64 * bw);
+            let overlap = (hi.min(c) - lo.max(a)).max(0.0);
+            if overlap > 0.0 {
+                e[slot] += value * overlap / len;
+            }
+        }
+    }
+
+    /// One sample of every bin (see the module docs).
+    fn sample(
+        run: &case::coupled_scene::CoupledRun,
+        contact: &mut contact::PenaltyContact<2>,
+        face: &[usize],
+        bw: f64,
+        dp: f64,
+        acc: &mut [[f64; NQ]],
+    ) {
+        let nb = acc.len();
+        let sim = &run.sim;
+        let p = &sim.sph().particles;
+        let fem = sim.fem();
+        let bin = |x: f64| -> Option<usize> {
+            (x >= 0.0 && x < nb as f64 * bw).then(|| ((x / bw) as usize).min(nb - 1))
+        };
+        // the face height at x (the face nodes are in x order)
+        let mut fx: Vec<Vector2<f64>> = face.iter().map(|&n| fem.positions()[n]).collect();
+        fx.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        let face_y = |x: f64| -> f64 {
+            match fx.iter().position(|v| v[0] >= x) {
+                Some(0) => fx[0][1],
+                Some(k) => {
+                    let (a, b) = (fx[k - 1], fx[k]);
+                    a[1] + (b[1] - a[1]) * (x - a[0]) / (b[0] - a[0])
+                }
+                None => fx[fx.len() - 1][1],
+            }
+        };
+        // (b) penalty contact, slaves = fluid particles, face load 1 / phi
+        let (mut xs, mut vs, mut ms, mut sl, mut idx) = (vec![], vec![], vec![], vec![], vec![]);
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid {
+                xs.push(p.position[i]);
+                vs.push(p.velocity[i]);
+                ms.push(p.mass[i]);
+                sl.push(1.0 / p.porosity[i]);
+                idx.push(i);
+            }
+        }
+        let mut c = contact
+            .compute_with_face_load(&xs, &vs, &ms, fem.positions(), fem.velocities(), Some(&sl))
+            .unwrap();
+        for pair in &c.pairs {
+            if let Some(b) = bin(xs[pair.particle][0]) {
+                acc[b][PEN] += pair.force[1];
+                acc[b][PEN_PHI] += pair.force[1] * sl[pair.particle];
+            }
+        }
+        // (a) the face particles' reaction
+        let mut fp_forces = vec![Vector2::zeros(); fem.positions().len()];
+        let cfg = &sim.sph().config;
+        if let Some(fp) = sim.face_particles() {
+            fp.add_reaction_load(p, cfg.kernel, &cfg.periodic, true, &mut fp_forces);
+            fp.add_reaction_load(p, cfg.kernel, &cfg.periodic, true, &mut c.node_forces);
+        }
+        // node quantities over the tributary lengths (the face is "ymin": outward normal -y,
+        // a load into the core is +y)
+        for (k, v) in fx.iter().enumerate() {
+            let n = *face.iter().find(|&&n| fem.positions()[n] == *v).unwrap();
+            let lo = if k > 0 {
+                0.5 * (fx[k - 1][0] + v[0])
+            } else {
+                v[0]
+            };
+            let hi = if k + 1 < fx.len() {
+                0.5 * (v[0] + fx[k + 1][0])
+            } else {
+                v[0]
+            };
+            spread(acc, NODES, bw, lo, hi, c.node_forces[n][1]);
+            spread(acc, FP, bw, lo, hi, fp_forces[n][1]);
+            spread(
+                acc,
+                F_INT,
+                bw,
+                lo,
+                hi,
+                fem.internal_forces_last_step()[n][1],
+            );
+            spread(acc, REACT, bw, lo, hi, fem.reaction_forces()[n][1]);
+            if let Some(b) = bin(fem.mesh().nodes()[n][0]) {
+                acc[b][U_Y] += fem.displacements()[n][1];
+                acc[b][N_U] += 1.0;
+            }
+        }
+        // mould wall (y < 0) on the fluid: pressure part of eq 14's pair force
+        let h_max = p.smoothing_length.iter().fold(0.0f64, |a, &b| a.max(b));
+        let mut walls: Vec<usize> = (0..p.len())
+            .filter(|&w| p.kind[w] == ParticleKind::Wall && p.position[w][1] < 0.0)
+            .collect();
+        walls.sort_by(|&a, &b| p.position[a][0].total_cmp(&p.position[b][0]));
+        let wx: Vec<f64> = walls.iter().map(|&w| p.position[w][0]).collect();
+        let mu = cfg.drag_mu();
+        for &a in &idx {
+            let xa = p.position[a];
+            let Some(b) = bin(xa[0]) else { continue };
+            let e = &mut acc[b];
+            let phi = p.porosity[a];
+            e[P_ALL] += p.pressure[a];
+            e[N_ALL] += 1.0;
+            e[PHI] += phi;
+            if xa[1] > face_y(xa[0]) - dp {
+                e[P_FACE] += p.pressure[a];
+                e[N_FACE] += 1.0;
+            }
+            if xa[1] < dp {
+                e[P_WALL] += p.pressure[a];
+                e[N_WALL] += 1.0;
+            }
+            if let Some(kinv) = p.inverse_permeability_at(a) {
+                let f = kinv * p.velocity[a] * (p.mass[a] * phi * phi * mu / p.density[a]);
+                e[DRAG] -= f[1];
+            }
+            if xa[1] < 2.0 * h_max {
+                let pa = p.pressure[a] / (p.density[a] * p.density[a]);
+                let from = wx.partition_point(|&x| x < xa[0] - 2.0 * h_max);
+                let mut f = 0.0;
+                for &w in walls[from..].iter() {
+                    let r = xa - p.position[w];
+                    if r[0] < -2.0 * h_max {
+                        break;
+                    }
+                    let d = r.norm();
+                    let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
+                    if d >= 2.0 * h || d == 0.0 {
+                        continue;
+                    }
+                    let pw = p.pressure[w] / (p.density[w] * p.density[w]);
+                    // force on a: -phi_a m_a m_w (pa + pw) grad_a W
+                    f -= r[1]
+                        * kernel_gradient(cfg.kernel, d, h)
+                        * (phi * p.mass[a] * p.mass[w] * (pa + pw));
+                }
+                e[WALL] += f;
+                e[WALL_PHI] += f / phi;
+            }
+        }
+        for &(i, f) in sim.fibre_forces() {
+            if let Some(b) = bin(p.position[i][0]) {
+                acc[b][FIBRE] += f[1];
+            }
+        }
+        if let Some(fp) = sim.face_particles() {
+            let ids: std::collections::HashSet<u32> = fp
+                .sites
+                .iter()
+                .filter(|s| s.layer == 0)
+                .map(|s| s.id)
+                .collect();
+            for i in 0..p.len() {
+                if p.kind[i] == ParticleKind::Wall && ids.contains(&p.id[i]) {
+                    if let Some(b) = bin(p.position[i][0]) {
+                        acc[b][PW_FP] += p.pressure[i];
+                        acc[b][N_FP] += 1.0;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    #[ignore]
+    fn sandwich_face_load_balance() {
+        let set = super::diagnostic_overrides();
+        let mut scene = super::deck_model(&set).unwrap();
+        let model = scene.model.clone().unwrap();
+        let length = super::skin_length(&scene);
+        let tr = model.transient(length, 160, 800).unwrap();
+        let dp = scene.sph.dp;
+        let h = scene.sph.particles.smoothing_length[0];
+        let (pa, pb) = super::probe_band(h, dp);
+        let every = scene.sph.output.history_interval;
+        let bw: f64 = std::env::var("SANDWICH_BIN")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(2e-3);
+        let nb = (length / bw).round() as usize;
+        let face: Vec<usize> = scene.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let t_on = model.onset(64).time;
+        let mut samples: Vec<f64> = [0.6, 0.8, 1.0, 1.25, 1.5, 2.0]
+            .iter()
+            .map(|f| f * t_on)
+            .filter(|&t| t < 0.95 * tr.fill_time)
+            .collect();
+        samples.push(0.95 * tr.fill_time);
+        let window = t_on / 20.0;
+        let sigma0 = model.core_initial_stress;
+        let winkler = model.core_thickness / model.core_oedometric_modulus;
+        let mut run = scene.simulation().unwrap();
+        let mut contact = run.sim.contact().clone();
+        let mut acc = vec![[0.0; NQ]; nb];
+        let mut count = 0.0f64;
+        let (mut probe_sum, mut probe_span) = (0.0, 0.0);
+        // series of the first bin: one accumulator per history interval
+        let mut series_acc = vec![[0.0; NQ]; nb];
+        let mut series_count = 0.0f64;
+        let mut next_hist = every;
+        let mut hist_start = 0.0;
+        let mut out = String::from(
+            "# t p_model(x=bw/2) p_all pen/phi wall/phi nodes f_int react u_y(um) p_of_u (first bin, Pa)\n",
+        );
+        let mut next = 0usize;
+        let mut steps = 0u64;
+        let end = *samples.last().unwrap();
+        let started = cpu_seconds();
+        while run.sim.time() < end + 1e-9 && next < samples.len() {
+            let info = run.step().unwrap();
+            steps += 1;
+            let t = info.time;
+            if let Some(v) = super::band_pressure(&run.sim.sph().particles, pa, pb) {
+                if t > samples[next] - window {
+                    probe_sum += v * info.dt;
+                    probe_span += info.dt;
+                }
+            }
+            if steps.is_multiple_of(5) {
+                let mut one = vec![[0.0; NQ]; nb];
+                sample(&run, &mut contact, &face, bw, dp, &mut one);
+                for b in 0..nb {
+                    for q in 0..NQ {
+                        series_acc[b][q] += one[b][q];
+                        if t > samples[next] - window {
+                            acc[b][q] += one[b][q];
+                        }
+                    }
+                }
+                series_count += 1.0;
+                if t > samples[next] - window {
+                    count += 1.0;
+                }
+            }
+            if t >= next_hist {
+                let k = series_count.max(1.0);
+                let e = &series_acc[0];
+                let tm = 0.5 * (hist_start + t);
+                let u = e[U_Y] / e[N_U].max(1.0);
+                out += &format!(
+                    "{tm:.6} {:.0} {:.0} {:.0} {:.0} {:.0} {:.0} {:.0} {:.2} {:.0}\n",
+                    tr.pressure_at(0.5 * bw, tm),
+                    e[P_ALL] / e[N_ALL].max(1.0),
+                    e[PEN_PHI] / k / bw,
+                    e[WALL_PHI] / k / bw,
+                    e[NODES] / k / bw,
+                    e[F_INT] / k / bw,
+                    e[REACT] / k / bw,
+                    1e6 * u,
+                    if u > 0.0 {
+                        sigma0 + u / winkler
+                    } else {
+                        f64::NAN
+                    },
+                );
+                series_acc = vec![[0.0; NQ]; nb];
+                series_count = 0.0;
+                hist_start = t;
+                next_hist += every;
+            }
+            if t >= samples[next] {
+                let ts = samples[next];
+                let tm = ts - 0.5 * window;
+                let k = count.max(1.0);
+                let mut text = format!(
+                    "t = {ts:.5} s = {:.2} t_on (means over {window:.2e} s, {count} samples, dp {dp} m, {steps} steps, {:.0} CPU s): probe {:.0} Pa (model {:.0} Pa at x = {:.2} mm), model front {:.2} mm, inlet {:.0} Pa\n",
+                    ts / t_on,
+                    cpu_seconds() - started,
+                    probe_sum / probe_span.max(1e-300),
+                    tr.pressure_at(0.5 * (pa + pb), tm),
+                    0.5e3 * (pa + pb),
+                    1e3 * tr.state_at_time(tm).front,
+                    tr.state_at_time(tm).inlet_pressure,
+                );
+                text += "  x_mm p_model  p_all p_face p_wall   phi pen/phi    pen  nodes     fp wall/phi   wall  pw_fp  fibre   drag  f_int  react  u_y_um p_of_u u_model_um\n";
+                let mut tot = [0.0f64; 8];
+                for (b, e) in acc.iter().enumerate() {
+                    let xc = (b as f64 + 0.5) * bw;
+                    let pm = tr.pressure_at(xc, tm);
+                    let n = e[N_ALL].max(1.0);
+                    let u = e[U_Y] / e[N_U].max(1.0);
+                    let per = |q: usize| e[q] / k / bw;
+                    if e[N_ALL] > 0.0 {
+                        let pall = e[P_ALL] / n;
+                        for (s, v) in tot.iter_mut().zip([
+                            pm,
+                            pall,
+                            per(PEN_PHI),
+                            per(PEN),
+                            per(NODES),
+                            per(WALL_PHI),
+                            per(WALL),
+                            per(F_INT),
+                        ]) {
+                            *s += v * bw;
+                        }
+                    }
+                    text += &format!(
+                        "  {:5.1} {:6.0} {:6.0} {:6.0} {:6.0} {:5.3} {:7.0} {:6.0} {:6.0} {:6.0} {:8.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:7.2} {:6.0} {:7.2}\n",
+                        1e3 * xc,
+                        pm,
+                        e[P_ALL] / n,
+                        e[P_FACE] / e[N_FACE].max(1.0),
+                        e[P_WALL] / e[N_WALL].max(1.0),
+                        e[PHI] / n,
+                        per(PEN_PHI),
+                        per(PEN),
+                        per(NODES),
+                        per(FP),
+                        per(WALL_PHI),
+                        per(WALL),
+                        e[PW_FP] / e[N_FP].max(1.0),
+                        per(FIBRE),
+                        per(DRAG),
+                        per(F_INT),
+                        per(REACT),
+                        1e6 * u,
+                        if u > 0.0 { sigma0 + u / winkler } else { f64::NAN },
+                        1e6 * (model.gap(pm) - model.skin_thickness),
+                    );
+                }
+                text += &format!(
+                    "  integrals over the wet bins (N/m): model {:.1}, p_all {:.1}, pen/phi {:.1}, pen {:.1}, nodes {:.1}, wall/phi {:.1}, wall {:.1}, f_int {:.1}\n",
+                    tot[0], tot[1], tot[2], tot[3], tot[4], tot[5], tot[6], tot[7]
+                );
+                eprint!("{text}");
+                out += &format!("#{}", text.replace('\n', "\n#"));
+                out.push('\n');
+                acc = vec![[0.0; NQ]; nb];
+                count = 0.0;
+                (probe_sum, probe_span) = (0.0, 0.0);
+                next += 1;
+            }
+        }
+        let path = std::env::var("SANDWICH_OUT")
+            .unwrap_or_else(|_| "../../target/sandwich_face_load.txt".into());
+        std::fs::write(&path, out).unwrap();
+        eprintln!(
+            "wrote {path}; model onset {t_on:.5} s, fill {:.5} s",
+            tr.fill_time
+        );
+    }
+
+    /// CPU seconds of this process (user + system).
+    fn cpu_seconds() -> f64 {
+        let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+        let f: Vec<&str> = s
+            .rsplit_once(')')
+            .map(|(_, r)| r.split_whitespace().collect())
+            .unwrap_or_default();
+        let tick = 100.0;
+        let get = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+        (get(11) + get(12)) / tick
+    }
+}
+
+#[cfg(test)]
 mod core_foundation {
     //! The FE core of the deck alone, loaded on its face with the transient 1D model's pressure
     //! field (no particles): does it open as the model's Winkler foundation?
