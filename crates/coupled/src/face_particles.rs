@@ -523,4 +523,66 @@ mod tests {
             FaceParticles::<2>::seed(&faces, &x, 0.0, 1, 1000.0, 1.0, |_| 1.0, &mut p).is_err()
         );
     }
+
+    /// The reaction's pair sum (eq 14's pressure part between the fluid and the face
+    /// particles) under a uniform pore pressure on a lattice: the face receives `p L`, the
+    /// closed form of a uniform pressure on the face, to the lattice moment of the pair sum
+    /// (measured -2.61 % with the Wendland C2 kernel at h = 1.3 dp, +1.05 % with the cubic
+    /// spline; tolerance 3 %: the pair sum does not inflate the load), whatever the porosity,
+    /// and the fluid phase's share `phi p L`. Periodic along the face, so that the face's ends
+    /// do not count.
+    #[test]
+    fn a_uniform_pore_pressure_on_the_fluid_side_loads_the_face_through_the_reaction_with_p_times_its_length(
+    ) {
+        let length = 2e-3;
+        let mesh = fem::Mesh::<2>::block([0.0, 0.0], [length, 1e-3], [2, 1]).unwrap();
+        let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
+        let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
+        let dp = 2.5e-4;
+        let h = 1.3 * dp;
+        let (phi, rho0, p0) = (0.5, 1000.0, 4e4);
+        let mut p = Particles::<2>::new();
+        let fp = FaceParticles::seed(&faces, &x, dp, 3, rho0, h, |_| phi, &mut p).unwrap();
+        for i in 0..p.len() {
+            p.pressure[i] = p0;
+        }
+        // fluid lattice above the face (first row dp/2 in front of it, beyond the support)
+        let nx = (length / dp).round() as usize;
+        for j in 0..6 {
+            for k in 0..nx {
+                let xa = Vector2::new((k as f64 + 0.5) * dp, 1e-3 + (j as f64 + 0.5) * dp);
+                let i = p.push(
+                    ParticleKind::Fluid,
+                    xa,
+                    Vector2::zeros(),
+                    phi * rho0,
+                    phi * rho0 * dp * dp,
+                    h,
+                );
+                p.porosity[i] = phi;
+                p.pressure[i] = p0;
+            }
+        }
+        let periodic = [Some((0.0, length)), None];
+        for kernel in [KernelKind::WendlandC2, KernelKind::CubicSpline] {
+            let mut f = vec![Vector2::zeros(); x.len()];
+            let total = fp.add_reaction_load(&p, kernel, &periodic, true, &mut f);
+            // into the block (-y): p L = 80 N/m
+            let closed = -p0 * length;
+            eprintln!(
+                "{kernel:?}: reaction / (p L) - 1 = {:.4e}",
+                total[1] / closed - 1.0
+            );
+            assert!(
+                (total[1] / closed - 1.0).abs() < 0.03 && total[0].abs() < 1e-9 * p0 * length,
+                "{kernel:?}: reaction {:?} N/m against p L = {closed} N/m",
+                total
+            );
+            let sum: Vector2<f64> = f.iter().sum();
+            assert!((sum - total).norm() < 1e-9 * p0 * length);
+            let mut g = vec![Vector2::zeros(); x.len()];
+            let fluid = fp.add_reaction_load(&p, kernel, &periodic, false, &mut g);
+            assert!((fluid[1] - phi * total[1]).abs() < 1e-9 * p0 * length);
+        }
+    }
 }

@@ -1560,6 +1560,7 @@ mod diagnose_face_load {
     //!   (spread as `nodes`), `u_y` the face nodes' mean opening and `p_of_u` the pressure that
     //!   opens a Winkler foundation by it, `sigma0 + u_y E_oed / tc`; `p_model` the transient
     //!   model's pressure at the bin centre.
+    //!
     //! Also a series every history interval of the first bin (written to `SANDWICH_OUT`,
     //! default `target/sandwich_face_load.txt`).
     use nalgebra::Vector2;
@@ -1588,6 +1589,7 @@ mod diagnose_face_load {
     const REACT: usize = 18;
     const U_Y: usize = 19;
     const N_U: usize = 20;
+    const OTHER_PHI: usize = 21;
 
     fn kernel_gradient(kind: KernelKind, d: f64, h: f64) -> f64 {
         match kind {
@@ -1600,7 +1602,7 @@ mod diagnose_face_load {
     fn spread(acc: &mut [[f64; NQ]], slot: usize, bw: f64, lo: f64, hi: f64, value: f64) {
         let nb = acc.len();
         let len = hi - lo;
-        if !(len > 0.0) {
+        if len.is_nan() || len <= 0.0 {
             return;
         }
         for (b, e) in acc.iter_mut().enumerate().take(nb) {
@@ -1705,6 +1707,19 @@ mod diagnose_face_load {
             .collect();
         walls.sort_by(|&a, &b| p.position[a][0].total_cmp(&p.position[b][0]));
         let wx: Vec<f64> = walls.iter().map(|&w| p.position[w][0]).collect();
+        let face_ids: std::collections::HashSet<u32> = sim
+            .face_particles()
+            .map(|fp| fp.sites.iter().map(|s| s.id).collect())
+            .unwrap_or_default();
+        let mut others: Vec<usize> = (0..p.len())
+            .filter(|&w| {
+                p.kind[w] != ParticleKind::Fluid
+                    && !(p.kind[w] == ParticleKind::Wall && p.position[w][1] < 0.0)
+                    && !face_ids.contains(&p.id[w])
+            })
+            .collect();
+        others.sort_by(|&a, &b| p.position[a][0].total_cmp(&p.position[b][0]));
+        let ox: Vec<f64> = others.iter().map(|&w| p.position[w][0]).collect();
         let mu = cfg.drag_mu();
         for &a in &idx {
             let xa = p.position[a];
@@ -1749,6 +1764,27 @@ mod diagnose_face_load {
                 e[WALL] += f;
                 e[WALL_PHI] += f / phi;
             }
+            // the other boundary particles (inflow, the mould walls beside the gate and the
+            // core, not the face particles): the same pair force
+            let from = ox.partition_point(|&x| x < xa[0] - 2.0 * h_max);
+            let mut f = 0.0;
+            for &w in others[from..].iter() {
+                let r = xa - p.position[w];
+                if r[0] < -2.0 * h_max {
+                    break;
+                }
+                let d = r.norm();
+                let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
+                if d >= 2.0 * h || d == 0.0 {
+                    continue;
+                }
+                let pa = p.pressure[a] / (p.density[a] * p.density[a]);
+                let pw = p.pressure[w] / (p.density[w] * p.density[w]);
+                f -= r[1]
+                    * kernel_gradient(cfg.kernel, d, h)
+                    * (phi * p.mass[a] * p.mass[w] * (pa + pw));
+            }
+            e[OTHER_PHI] += f / phi;
         }
         for &(i, f) in sim.fibre_forces() {
             if let Some(b) = bin(p.position[i][0]) {
@@ -1884,7 +1920,7 @@ mod diagnose_face_load {
                     1e3 * tr.state_at_time(tm).front,
                     tr.state_at_time(tm).inlet_pressure,
                 );
-                text += "  x_mm p_model  p_all p_face p_wall   phi pen/phi    pen  nodes     fp wall/phi   wall  pw_fp  fibre   drag  f_int  react  u_y_um p_of_u u_model_um\n";
+                text += "  x_mm p_model  p_all p_face p_wall   phi pen/phi    pen  nodes     fp wall/phi   wall  pw_fp  fibre   drag  f_int  react  u_y_um p_of_u u_model_um other/phi\n";
                 let mut tot = [0.0f64; 8];
                 for (b, e) in acc.iter().enumerate() {
                     let xc = (b as f64 + 0.5) * bw;
@@ -1908,7 +1944,7 @@ mod diagnose_face_load {
                         }
                     }
                     text += &format!(
-                        "  {:5.1} {:6.0} {:6.0} {:6.0} {:6.0} {:5.3} {:7.0} {:6.0} {:6.0} {:6.0} {:8.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:7.2} {:6.0} {:7.2}\n",
+                        "  {:5.1} {:6.0} {:6.0} {:6.0} {:6.0} {:5.3} {:7.0} {:6.0} {:6.0} {:6.0} {:8.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:7.2} {:6.0} {:7.2} {:8.0}\n",
                         1e3 * xc,
                         pm,
                         e[P_ALL] / n,
@@ -1929,6 +1965,7 @@ mod diagnose_face_load {
                         1e6 * u,
                         if u > 0.0 { sigma0 + u / winkler } else { f64::NAN },
                         1e6 * (model.gap(pm) - model.skin_thickness),
+                        per(OTHER_PHI),
                     );
                 }
                 text += &format!(

@@ -114,7 +114,12 @@ quick_cases! {
     // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants), and
     // the full 50 mm skin at dp = 0.5 mm fails its slope-change row (-24.0 %; probe 8.65 %,
     // fill +8.48 %; session 9: the run's p(t) kinks at the onset where the model bends
-    // gradually, the core opening early and then 15-25 % more than the model), and with the
+    // gradually, the core opening early and then 15-25 % more than the model; session 10: the
+    // face gets the column's y-momentum flux, the mould wall's load within 1-3 %, 6-14 % above
+    // the rows' mean EOS pressure because the row at the penalty face reads 25-40 % of the
+    // others; eq 3 + alpha 0.02 + face particles pass the full skin's three rows, 7.58 % /
+    // +2.84 % / -4.69 %, but fail this quick case, 15.93 % / -1.86 % / -11.40 %; session 10
+    // reran this case with the deck: 9.19 % / +7.24 % / -2.17 %, as session 9), and with the
     // SPH flip `continuity_wall_mirror = false`, `xsph_continuity = true` the quick probe row
     // fails (22.67 %; fill +8.78 %, slope -7.41 %): see the README section "Sandwich moulding
     // (paper 5.3)".
