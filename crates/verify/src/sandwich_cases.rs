@@ -1551,6 +1551,8 @@ mod diagnose_face_load {
     //! * `wall/phi`, `wall`: the pressure part of eq 14's pair force of the mould wall's Adami
     //!   particles (y < 0) on the fluid, `phi_a m_a m_w (p_a / eta_a^2 + p_w / eta_w^2) grad W`
     //!   (binned by the fluid particle's x; with `1 / phi_a`: the pore pressure on the wall);
+    //!   `other/phi` the same of all other boundary particles (the gate's inflow box and the
+    //!   mould walls beside the gate, not the face particles), `inflow/phi` its inflow share;
     //! * `p_all`, `p_face`, `p_wall`: the mean EOS pressure of the fluid particles in the bin
     //!   (the whole skin, the row within dp of the face, the row within dp of the wall), `phi`
     //!   their mean porosity, `pw_fp` the face particles' mean extrapolated pressure (layer 0);
@@ -1590,6 +1592,7 @@ mod diagnose_face_load {
     const U_Y: usize = 19;
     const N_U: usize = 20;
     const OTHER_PHI: usize = 21;
+    const INFLOW_PHI: usize = 22;
 
     fn kernel_gradient(kind: KernelKind, d: f64, h: f64) -> f64 {
         match kind {
@@ -1768,6 +1771,7 @@ mod diagnose_face_load {
             // core, not the face particles): the same pair force
             let from = ox.partition_point(|&x| x < xa[0] - 2.0 * h_max);
             let mut f = 0.0;
+            let mut f_inflow = 0.0;
             for &w in others[from..].iter() {
                 let r = xa - p.position[w];
                 if r[0] < -2.0 * h_max {
@@ -1780,11 +1784,16 @@ mod diagnose_face_load {
                 }
                 let pa = p.pressure[a] / (p.density[a] * p.density[a]);
                 let pw = p.pressure[w] / (p.density[w] * p.density[w]);
-                f -= r[1]
+                let fw = r[1]
                     * kernel_gradient(cfg.kernel, d, h)
                     * (phi * p.mass[a] * p.mass[w] * (pa + pw));
+                f -= fw;
+                if p.kind[w] == ParticleKind::Inflow {
+                    f_inflow -= fw;
+                }
             }
             e[OTHER_PHI] += f / phi;
+            e[INFLOW_PHI] += f_inflow / phi;
         }
         for &(i, f) in sim.fibre_forces() {
             if let Some(b) = bin(p.position[i][0]) {
@@ -1920,7 +1929,7 @@ mod diagnose_face_load {
                     1e3 * tr.state_at_time(tm).front,
                     tr.state_at_time(tm).inlet_pressure,
                 );
-                text += "  x_mm p_model  p_all p_face p_wall   phi pen/phi    pen  nodes     fp wall/phi   wall  pw_fp  fibre   drag  f_int  react  u_y_um p_of_u u_model_um other/phi\n";
+                text += "  x_mm p_model  p_all p_face p_wall   phi pen/phi    pen  nodes     fp wall/phi   wall  pw_fp  fibre   drag  f_int  react  u_y_um p_of_u u_model_um other/phi inflow/phi\n";
                 let mut tot = [0.0f64; 8];
                 for (b, e) in acc.iter().enumerate() {
                     let xc = (b as f64 + 0.5) * bw;
@@ -1944,7 +1953,7 @@ mod diagnose_face_load {
                         }
                     }
                     text += &format!(
-                        "  {:5.1} {:6.0} {:6.0} {:6.0} {:6.0} {:5.3} {:7.0} {:6.0} {:6.0} {:6.0} {:8.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:7.2} {:6.0} {:7.2} {:8.0}\n",
+                        "  {:5.1} {:6.0} {:6.0} {:6.0} {:6.0} {:5.3} {:7.0} {:6.0} {:6.0} {:6.0} {:8.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:6.0} {:7.2} {:6.0} {:7.2} {:8.0} {:8.0}\n",
                         1e3 * xc,
                         pm,
                         e[P_ALL] / n,
@@ -1966,6 +1975,7 @@ mod diagnose_face_load {
                         if u > 0.0 { sigma0 + u / winkler } else { f64::NAN },
                         1e6 * (model.gap(pm) - model.skin_thickness),
                         per(OTHER_PHI),
+                        per(INFLOW_PHI),
                     );
                 }
                 text += &format!(
