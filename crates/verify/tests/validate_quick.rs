@@ -116,8 +116,8 @@ quick_cases! {
     // fill +8.48 %; session 9: the run's p(t) kinks at the onset where the model bends
     // gradually, the core opening early and then 15-25 % more than the model; session 10: the
     // face gets the column's y-momentum flux, the mould wall's load within 1-3 %, 6-14 % above
-    // the rows' mean EOS pressure because the row at the penalty face reads 25-40 % of the
-    // others; eq 3 + alpha 0.02 + face particles pass the full skin's three rows, 7.58 % /
+    // the rows' mean EOS pressure because the row at the penalty face reads 30-60 % of the
+    // mean; eq 3 + alpha 0.02 + face particles pass the full skin's three rows, 7.58 % /
     // +2.84 % / -4.69 %, but fail this quick case, 15.93 % / -1.86 % / -11.40 %; session 10
     // reran this case with the deck: 9.19 % / +7.24 % / -2.17 %, as session 9), and with the
     // SPH flip `continuity_wall_mirror = false`, `xsph_continuity = true` the quick probe row
