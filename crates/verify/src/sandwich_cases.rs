@@ -38,7 +38,93 @@ pub fn cases() -> Vec<Case> {
                 "Paper 5.3 sandwich: coupled FE-SPH inlet pressure and slope change vs the 1D model",
             run: inlet_pressure,
         },
+        Case {
+            name: "sandwich/skin_between_walls",
+            description: "the sandwich skin between two rigid Adami walls with the paper's eq 3 (Darcy drag, no viscous stress): probe pressure vs the rigid closed form mu Q (x_f - x_probe) / (K t0)",
+            run: skin_between_walls,
+        },
     ]
+}
+
+/// `sandwich/skin_between_walls`: the skin of the deck with its core replaced by a rigid wall
+/// (the closed form of the rigid phase holds at every time), the paper's eq 3 in the skin and
+/// alpha = 0.02, at dp = 0.5 mm (quick; the full version also at the deck's dp = 0.25 mm): the
+/// rms relative error of the filtered probe pressure against the closed form over t in
+/// [10, 22] ms (front 10-22 mm) within 5 % (session 9: 4.25 % at 0.5 mm, samples +2.8 to
+/// +4.7 %; most of it is the lattice moment of eq 14, ~2.7 %). With the deck's eq 2 the same
+/// skin reads +14 to +16 % (the viscous stress at no-slip walls is a Brinkman layer of width
+/// sqrt(K / phi) = 0.22 mm that the 1D model does not have; ignored test
+/// `between_walls::the_viscous_skin_between_two_walls_meets_the_closed_form`), with alpha = 0.1
+/// +13 % (eq 3): the tolerance catches either.
+fn skin_between_walls(quick: bool) -> Vec<Row> {
+    let spacings: &[f64] = if quick { &[5e-4] } else { &[5e-4, 2.5e-4] };
+    skin_between_walls_rows(spacings, true)
+}
+
+/// The rows of `sandwich/skin_between_walls` at each of `spacings` (m), with the paper's eq 3
+/// (`darcy`) or the deck's eq 2 in the skin.
+fn skin_between_walls_rows(spacings: &[f64], darcy: bool) -> Vec<Row> {
+    const CASE: &str = "sandwich/skin_between_walls";
+    let mut rows = Vec::new();
+    for &dp in spacings {
+        let quantity = format!(
+            "rms of p_probe / p_closed - 1 over t = 10-22 ms, eq {}, alpha 0.02, dp = {} mm",
+            if darcy { 3 } else { 2 },
+            dp * 1e3
+        );
+        let series = match between_walls::probe_series(
+            dp,
+            0.024,
+            &["fluid.artificial_viscosity.alpha=0.02".into()],
+            darcy,
+        ) {
+            Ok(s) => s,
+            Err(e) => {
+                rows.extend(failed(CASE, &quantity, &e));
+                continue;
+            }
+        };
+        let window: Vec<f64> = series
+            .iter()
+            .filter(|s| s.0 >= 0.010 && s.0 <= 0.022)
+            .map(|s| s.1 / s.2 - 1.0)
+            .collect();
+        if window.len() < 10 {
+            rows.extend(failed(
+                CASE,
+                &quantity,
+                &format!(
+                    "{} filtered samples in [10, 22] ms, expected >= 10",
+                    window.len()
+                ),
+            ));
+            continue;
+        }
+        let rms = (window.iter().map(|x| x * x).sum::<f64>() / window.len() as f64).sqrt();
+        let (lo, hi) = window
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        rows.push(
+            Row::with_error(
+                CASE,
+                &quantity,
+                0.0,
+                rms,
+                rms,
+                crate::ErrorKind::Relative,
+                0.05,
+            )
+            .note(format!(
+                "{} filtered samples, p_probe / p_closed - 1 from {:+.2} % to {:+.2} %",
+                window.len(),
+                lo * 100.0,
+                hi * 100.0
+            )),
+        );
+    }
+    rows
 }
 
 /// The 1D model of the shipped deck.
@@ -648,7 +734,6 @@ fn diagnostic_overrides() -> Vec<String> {
     set
 }
 
-#[cfg(test)]
 pub mod between_walls {
     /// Runs the skin between two walls at `dp` (m) to `end` (s) with the deck `overrides`;
     /// `darcy`: the paper's eq 3 in the skin (no viscous stress, the drag keeps mu). Returns
@@ -658,47 +743,59 @@ pub mod between_walls {
         end: f64,
         overrides: &[String],
         darcy: bool,
-    ) -> Vec<(f64, f64, f64)> {
-        let start = super::DECK.find("[[solid]]").unwrap();
-        let stop = super::DECK.find("[[inlet]]").unwrap();
+    ) -> Result<Vec<(f64, f64, f64)>, String> {
+        let (Some(start), Some(stop)) =
+            (super::DECK.find("[[solid]]"), super::DECK.find("[[inlet]]"))
+        else {
+            return Err("the shipped deck has no [[solid]] / [[inlet]] table to strip".into());
+        };
         let deck = format!("{}{}", &super::DECK[..start], &super::DECK[stop..])
             .replace("[0.05, 0.007], [0.0, 0.007]", "[0.05, 0.002], [0.0, 0.002]")
             .replace(
                 "gap = { solid = \"core\", face = \"ymin\", wall_point = [0.0, 0.0], wall_normal = [0.0, 1.0], porosity_law = { type = \"fibre_conservation\", fibre_volume_fraction = 0.5 }, permeability_law = { type = \"kozeny_carman\", constant = 5e-8 }, gate_medium = \"gap\" }",
                 "",
             );
-        assert!(
-            !deck.contains("[[solid]]")
-                && !deck.contains("gap = {")
-                && deck.contains("[0.05, 0.002], [0.0, 0.002]"),
-            "the between-walls deck no longer strips the core from the shipped deck"
-        );
+        if deck.contains("[[solid]]")
+            || deck.contains("gap = {")
+            || !deck.contains("[0.05, 0.002], [0.0, 0.002]")
+        {
+            return Err(
+                "the between-walls deck no longer strips the core from the shipped deck".into(),
+            );
+        }
         let mut set = vec![format!("solver.dp={dp}"), format!("case.end_time={end}")];
         set.extend(overrides.iter().cloned());
         if darcy {
             // the paper's eq 3: no viscous stress in the porous skin, the drag keeps mu
             set.push("fluid.momentum=\"darcy\"".into());
         }
-        let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &set).unwrap();
-        let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default()).unwrap()
+        let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &set)
+            .map_err(|e| e.to_string())?;
+        let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default())
+            .map_err(|e| e.to_string())?
         {
             case::Scene::Sph2(s) => s,
-            _ => panic!("expected a 2D SPH scene"),
+            _ => return Err("the between-walls deck did not build a 2D SPH scene".into()),
         };
         let h = scene.particles.smoothing_length[0];
         let (a, b) = super::probe_band(h, dp);
-        assert_eq!(
-            matches!(scene.config.viscosity, sph::Viscosity::Inviscid),
-            darcy,
-            "fluid.momentum = \"darcy\" drops the viscous stress (eq 3), \"brinkman\" keeps it"
-        );
-        let mut sim = sph::Simulation::new(scene.particles, scene.config).unwrap();
+        if matches!(scene.config.viscosity, sph::Viscosity::Inviscid) != darcy {
+            return Err(format!(
+                "fluid.momentum = {} did not {} the viscous stress",
+                if darcy { "\"darcy\"" } else { "\"brinkman\"" },
+                if darcy { "drop (eq 3)" } else { "keep (eq 2)" }
+            ));
+        }
+        let mut sim =
+            sph::Simulation::new(scene.particles, scene.config).map_err(|e| e.to_string())?;
         let (mu, q, k0, t0, phi0) = (0.1, 1e-3, 2.5e-8, 2e-3, 0.5);
         let (mut sum, mut span, mut start_t) = (0.0, 0.0, 0.0);
         let mut next = 4e-4;
         let (mut ts, mut ps) = (vec![], vec![]);
         while sim.time() < end {
-            let info = sim.step().unwrap();
+            let info = sim
+                .step()
+                .map_err(|e| format!("step at t = {} s: {e}", sim.time()))?;
             if let Some(v) = super::band_pressure(&sim.particles, a, b) {
                 sum += v * info.dt;
                 span += info.dt;
@@ -718,74 +815,32 @@ pub mod between_walls {
             case::sandwich_model::moving_mean(&t, k),
             case::sandwich_model::moving_mean(&p, k),
         );
-        tf.iter()
+        Ok(tf
+            .iter()
             .zip(&pf)
             .map(|(&t, &p)| {
                 let xf = q * t / (phi0 * t0);
                 (t, p, (mu * q * (xf - 0.5 * (a + b)) / (k0 * t0)).max(0.0))
             })
-            .collect()
+            .collect())
     }
 
-    /// Root-mean-square of `p / p_closed - 1` over the samples in `[from, to]` (s).
-    fn rms_error(series: &[(f64, f64, f64)], from: f64, to: f64) -> f64 {
-        let e: Vec<f64> = series
-            .iter()
-            .filter(|s| s.0 >= from && s.0 <= to)
-            .map(|s| s.1 / s.2 - 1.0)
-            .collect();
-        assert!(e.len() >= 10, "{} samples in the window", e.len());
-        (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
-    }
-
-    fn print(series: &[(f64, f64, f64)]) {
-        for s in series.iter().step_by(4) {
-            eprintln!("{:.5} {:.0} {:.0} {:+.4}", s.0, s.1, s.2, s.1 / s.2 - 1.0);
-        }
-    }
-
-    /// Regression (session 9): the skin between two Adami walls, which carry the preform up to
-    /// them, with the paper's eq 3 in the skin (the Darcy drag, no viscous stress) and
-    /// alpha = 0.02: the filtered probe pressure meets the rigid closed form, rms relative
-    /// error over t in [10, 22] ms (front 10-22 mm) within 5 % (session 9: 4.25 %, samples
-    /// +2.8 to +4.7 %; most of it is the lattice moment of eq 14, 2.7 %, see
-    /// `solver.pressure_gradient_correction`). With the deck's eq 2 (viscous stress) the same
-    /// skin reads +14 to +16 % (the ignored test below), with alpha = 0.1 (the deck) +13 %
-    /// (eq 3) and +25 % (eq 2): a tolerance that catches the +13 % of issue 6's report.
-    #[test]
-    fn the_darcy_skin_between_two_walls_meets_the_closed_form() {
-        assert_skin_between_walls_meets_the_closed_form(true);
-    }
-
-    /// The same skin with the deck's eq 2 (the viscous stress of mu in the porous skin, no-slip
-    /// Adami walls: a Brinkman layer of width ~ sqrt(K / phi) = 0.22 mm at each wall, which the
-    /// 1D Darcy model does not have), alpha = 0.02. Known failure, not loosened: +14 to +16 %
-    /// (session 9). Session 6 read +0.7 to +3.7 % only because the walls were then open space
-    /// to the porous map (the 4.2 transition band straddled them: a first row of lower drag
-    /// along each wall that hid the Brinkman excess); since the walls carry the preform
-    /// (83b7d0d) it shows.
+    /// The between-walls skin with the deck's eq 2 (the viscous stress of mu in the porous
+    /// skin, no-slip Adami walls: a Brinkman layer of width ~ sqrt(K / phi) = 0.22 mm at each
+    /// wall, which the 1D Darcy model does not have), alpha = 0.02, dp = 0.5 mm, the rows of
+    /// `sandwich/skin_between_walls` (eq 3, which passes: session 9 4.25 %). Known failure, not
+    /// loosened: +14 to +16 % (session 9). Session 6 read +0.7 to +3.7 % only because the walls
+    /// were then open space to the porous map (the 4.2 transition band straddled them: a first
+    /// row of lower drag along each wall that hid the Brinkman excess); since the walls carry
+    /// the preform (83b7d0d) it shows.
     #[test]
     #[ignore = "known failure: +14 to +16 % of the closed form (5 %): the viscous stress at no-slip walls (a Brinkman layer) in the porous skin"]
     fn the_viscous_skin_between_two_walls_meets_the_closed_form() {
-        assert_skin_between_walls_meets_the_closed_form(false);
-    }
-
-    /// The rigid skin between two walls at dp 0.5 mm, alpha 0.02, eq 3 (`darcy`) or eq 2:
-    /// rms relative error of the filtered probe against the closed form over [10, 22] ms < 5 %.
-    fn assert_skin_between_walls_meets_the_closed_form(darcy: bool) {
-        let s = probe_series(
-            5e-4,
-            0.024,
-            &["fluid.artificial_viscosity.alpha=0.02".into()],
-            darcy,
-        );
-        print(&s);
-        let e = rms_error(&s, 0.010, 0.022);
-        eprintln!("rms p / p_closed - 1 over [10, 22] ms: {e:.4}");
-        assert!(
-            e < 0.05,
-            "between-walls probe off the closed form by {e} (rms)"
-        );
+        let rows = super::skin_between_walls_rows(&[5e-4], false);
+        for r in &rows {
+            eprintln!("{} {:.4} {}", r.quantity, r.error, r.note);
+        }
+        assert!(rows.iter().all(|r| r.passed()));
     }
 }
 
@@ -812,7 +867,8 @@ mod diagnose_quick_row {
             0.03,
             &set,
             std::env::var("SANDWICH_DARCY").is_ok(),
-        );
+        )
+        .unwrap();
         for x in s.iter().step_by(4) {
             eprintln!("{:.5} {:.0} {:.0} {:.4}", x.0, x.1, x.2, x.1 / x.2 - 1.0);
         }

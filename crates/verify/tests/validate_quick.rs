@@ -124,6 +124,10 @@ quick_cases! {
     // fails (22.67 %; fill +8.78 %, slope -7.41 %): see the README section "Sandwich moulding
     // (paper 5.3)".
     sandwich_inlet_pressure => "sandwich/inlet_pressure",
+    // The sandwich skin between two rigid walls with the paper's eq 3 (rms within 5 % of the
+    // rigid closed form; session 9: 4.25 %, 17 CPU s). The deck's eq 2 reads +14 to +16 % (the
+    // ignored `between_walls::the_viscous_skin_between_two_walls_meets_the_closed_form`).
+    sandwich_skin_between_walls => "sandwich/skin_between_walls",
     permeability_cylinders_square => "permeability/cylinders_square",
     permeability_gebart_hexagonal => "permeability/gebart_hexagonal",
     permeability_steady_state => "permeability/steady_state",
