@@ -47,6 +47,68 @@ where
     }
 }
 
+/// Runs `f(lo, &mut a[lo..hi], &mut b[lo..hi], &mut states[c])` for the fixed chunks
+/// `lo = c * chunk`, `hi = min(lo + chunk, n)` of two per-particle outputs, each chunk with its
+/// own state (written by the chunk's task only, in index order): the same states and outputs
+/// under either policy and any thread count, as the chunk boundaries do not depend on them.
+pub(crate) fn fill2_chunks<T, U, S, F>(
+    exec: Execution,
+    a: &mut [T],
+    b: &mut [U],
+    chunk: usize,
+    states: &mut [S],
+    f: F,
+) where
+    T: Send,
+    U: Send,
+    S: Send,
+    F: Fn(usize, &mut [T], &mut [U], &mut S) + Sync + Send,
+{
+    assert_eq!(a.len(), b.len(), "two outputs per particle");
+    assert_eq!(states.len(), a.len().div_ceil(chunk), "one state per chunk");
+    match exec {
+        Execution::Sequential => {
+            for (c, ((x, y), st)) in a
+                .chunks_mut(chunk)
+                .zip(b.chunks_mut(chunk))
+                .zip(states.iter_mut())
+                .enumerate()
+            {
+                f(c * chunk, x, y, st);
+            }
+        }
+        Execution::Parallel => a
+            .par_chunks_mut(chunk)
+            .zip(b.par_chunks_mut(chunk))
+            .zip(states.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((x, y), st))| f(c * chunk, x, y, st)),
+    }
+}
+
+/// Runs `f(lo, &mut a[lo..hi], &states[c])` for the fixed chunks of [`fill2_chunks`], each
+/// chunk reading its own state.
+pub(crate) fn fill_chunks<T, S, F>(exec: Execution, a: &mut [T], chunk: usize, states: &[S], f: F)
+where
+    T: Send,
+    S: Sync,
+    F: Fn(usize, &mut [T], &S) + Sync + Send,
+{
+    assert_eq!(states.len(), a.len().div_ceil(chunk), "one state per chunk");
+    match exec {
+        Execution::Sequential => {
+            for (c, (x, st)) in a.chunks_mut(chunk).zip(states.iter()).enumerate() {
+                f(c * chunk, x, st);
+            }
+        }
+        Execution::Parallel => a
+            .par_chunks_mut(chunk)
+            .zip(states.par_iter())
+            .enumerate()
+            .for_each(|(c, (x, st))| f(c * chunk, x, st)),
+    }
+}
+
 /// Min over `0..n` of `f(i)` (>= nothing: returns `init` for n = 0).
 pub(crate) fn min_over<F>(exec: Execution, n: usize, init: f64, f: F) -> f64
 where

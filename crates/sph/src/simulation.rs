@@ -21,7 +21,9 @@
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
 use crate::config::{MirrorPlane, SphConfig, WallVelocity};
-use crate::exec::{fill2_max, fill_max, for_each_slab, min_over, SlabAccumulators};
+use crate::exec::{
+    fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
+};
 use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
@@ -216,16 +218,71 @@ struct Scratch<const D: usize> {
     /// The continuity pass does its own phase 1 (the A/B timing and the bitwise check of the
     /// tests; false in runs).
     unshared_phase1: bool,
+    /// The wall pass's compact lists and kernel weights, one stream per chunk of
+    /// [`WALL_CHUNK`] particles, read back by pass 7b of the same step ([`WallStream`]).
+    wall_lists: Vec<WallStream>,
+    /// Whether `wall_lists` holds the lists of this step's wall pass (set by the wall pass
+    /// when pass 7b will read them, cleared at every step's wall pass and by pass 7b).
+    wall_lists_valid: bool,
+    /// Pass 7b walks and tests its candidates itself (the A/B timing and the bitwise check of
+    /// the tests; false in runs).
+    unshared_wall_lists: bool,
+}
+
+/// Particles per chunk of the wall pass and of pass 7b (fixed chunk boundaries: one
+/// [`WallStream`] per chunk, written by the chunk's task in index order).
+const WALL_CHUNK: usize = 2048;
+
+/// Marker of a [`WallStream`]: the compact list was evaluated here (a flush of [`wall_sums`]:
+/// the next entry goes to lane 0).
+const WALL_SEGMENT: u32 = u32::MAX - 1;
+/// Marker of a [`WallStream`]: the end of one wall particle's entries.
+const WALL_END: u32 = u32::MAX;
+
+/// Phase 1 and the kernel weights of the wall pass ([`wall_sums`] on `r^n`), kept for the
+/// Shepard velocity of pass 7b on the same positions and grid: for every wall (or inflow)
+/// particle near the fluid, in index order, the sorted index and `W_wf` of every listed fluid
+/// partner in list order, a [`WALL_SEGMENT`] after every evaluated list and a [`WALL_END`]
+/// after the particle. Pass 7b ([`wall_sums_replay`]) adds `W_wf` and `u_f W_wf` to the same
+/// lanes in the same order: bitwise the sums of its own walk. 12 bytes per entry.
+#[derive(Debug, Clone, Default)]
+struct WallStream {
+    /// Sorted indices of the fluid partners (or a marker).
+    idx: Vec<u32>,
+    /// `W_wf` (m^-D) of each entry (0 for a marker).
+    w: Vec<f64>,
+}
+
+impl WallStream {
+    fn clear(&mut self) {
+        self.idx.clear();
+        self.w.clear();
+    }
+
+    #[inline(always)]
+    fn push(&mut self, i: u32, w: f64) {
+        self.idx.push(i);
+        self.w.push(w);
+    }
 }
 
 /// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
-/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`): for every
-/// clipped walk range of every particle, one `u16` per 16-candidate chunk with a bit per
-/// candidate inside the support, one stream per slab in the slab's index order. The
-/// continuity pass walks the same ranges and rebuilds each compact list from the bits (no
-/// separations, no support test), with the same entries and flush points, so its sums are
-/// bitwise those of its own phase 1. 2 bytes per 16 candidates of the half shell: ~44 bytes
-/// per fluid particle in the reference dam break.
+/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`), one stream
+/// of `u16` per slab in the slab's index order: for every particle, for every non-empty
+/// clipped walk range, a record (the chunk count, [`RANGE_SHIFTED`] when the walk flushed at
+/// a new periodic image shift since the previous record, then the 12 words of that shift's
+/// f64 bits; the range start as two words) and one mask per 16-candidate chunk with a bit per
+/// candidate inside the support; a 0 word ends the particle. The continuity pass reads the
+/// ranges back instead of walking (session 10) and rebuilds each compact list from the bits
+/// (no separations, no support test), with the same entries and flush points, so its sums
+/// are bitwise those of its own phase 1. ~44 bytes of masks and ~XX bytes of records per
+/// fluid particle in the reference dam break.
+/// Bit of a [`Phase1Masks`] range record: the walk moved to another image shift (12 words
+/// follow).
+const RANGE_SHIFTED: u16 = 1 << 15;
+/// Most chunks of one range record of [`Phase1Masks`] (longer ranges take several records).
+const RANGE_CHUNKS: usize = (RANGE_SHIFTED - 1) as usize;
+
 #[derive(Debug, Clone, Default)]
 struct Phase1Masks {
     /// One stream per slab of [`NeighbourGrid::fluid_slabs`].
@@ -752,60 +809,73 @@ impl<const D: usize> Simulation<D> {
                 p_rho2: &s.sorted_p_rho2,
                 c: &[],
             };
-            fill2_max(
+            // pass 7b reads this pass's lists and weights back (same positions and grid)
+            let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
+            let mut lists = std::mem::take(&mut s.wall_lists);
+            lists.resize_with(n_real.div_ceil(WALL_CHUNK), WallStream::default);
+            let wall = |w: usize, pw: &mut f64, uw: &mut SVector<f64, D>, st: &mut WallStream| {
+                if p.kind[w] == ParticleKind::Fluid {
+                    return;
+                }
+                let xw = p.position[w];
+                if !grid.near_fluid(&xw) {
+                    // no fluid in the support: what the empty sums below give
+                    *pw = eos.p0;
+                    *uw = p.velocity[w];
+                    return;
+                }
+                let hw = p.smoothing_length[w];
+                let rec = record.then_some(st);
+                let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
+                    wall_sums_dispatch::<D, K, true, true>(
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                    )
+                } else {
+                    wall_sums_dispatch::<D, K, true, false>(
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                    )
+                };
+                if sum_w > 0.0 {
+                    // an inflow particle moves resin through the preform of its exit: the
+                    // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
+                    let body = match (drag_mu, p.inverse_permeability_at(w)) {
+                        (Some(mu), Some(kinv)) if p.kind[w] == ParticleKind::Inflow => {
+                            gravity
+                                - crate::porous::drag_acceleration(
+                                    p.porosity[w],
+                                    kinv,
+                                    mu,
+                                    p.density[w] / p.porosity[w],
+                                    &p.velocity[w],
+                                )
+                        }
+                        _ => gravity,
+                    };
+                    *pw = (sum_p + body.dot(&sum_rr)) / sum_w;
+                    if clamp {
+                        *pw = pw.max(eos.p0);
+                    }
+                    *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
+                } else {
+                    *pw = eos.p0;
+                    *uw = p.velocity[w];
+                }
+            };
+            fill2_chunks(
                 exec,
                 &mut s.new_density[..n_real],
                 &mut s.new_velocity[..n_real],
-                0.0,
-                |w, pw, uw| {
-                    if p.kind[w] == ParticleKind::Fluid {
-                        return 0.0;
+                WALL_CHUNK,
+                &mut lists,
+                |lo, pws, uws, st| {
+                    st.clear();
+                    for (j, (pw, uw)) in pws.iter_mut().zip(uws.iter_mut()).enumerate() {
+                        wall(lo + j, pw, uw, st);
                     }
-                    let xw = p.position[w];
-                    if !grid.near_fluid(&xw) {
-                        // no fluid in the support: what the empty sums below give
-                        *pw = eos.p0;
-                        *uw = p.velocity[w];
-                        return 0.0;
-                    }
-                    let hw = p.smoothing_length[w];
-                    let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
-                        wall_sums_dispatch::<D, K, true, true>(
-                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                        )
-                    } else {
-                        wall_sums_dispatch::<D, K, true, false>(
-                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                        )
-                    };
-                    if sum_w > 0.0 {
-                        // an inflow particle moves resin through the preform of its exit: the
-                        // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
-                        let body = match (drag_mu, p.inverse_permeability_at(w)) {
-                            (Some(mu), Some(kinv)) if p.kind[w] == ParticleKind::Inflow => {
-                                gravity
-                                    - crate::porous::drag_acceleration(
-                                        p.porosity[w],
-                                        kinv,
-                                        mu,
-                                        p.density[w] / p.porosity[w],
-                                        &p.velocity[w],
-                                    )
-                            }
-                            _ => gravity,
-                        };
-                        *pw = (sum_p + body.dot(&sum_rr)) / sum_w;
-                        if clamp {
-                            *pw = pw.max(eos.p0);
-                        }
-                        *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
-                    } else {
-                        *pw = eos.p0;
-                        *uw = p.velocity[w];
-                    }
-                    0.0
                 },
             );
+            s.wall_lists = lists;
+            s.wall_lists_valid = record;
         }
         {
             let p = &mut self.particles;
@@ -1139,27 +1209,60 @@ impl<const D: usize> Simulation<D> {
                 c: &[],
             };
             let mirrored = self.config.continuity_wall_mirror;
-            fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
-                if p.kind[w] == ParticleKind::Fluid {
-                    return 0.0;
-                }
-                let xw = p.position[w];
-                if !mirrored || !grid.near_fluid(&xw) {
-                    // no fluid within the support: what the empty sums below give
-                    *out = p.velocity[w];
-                    return 0.0;
-                }
-                let hw = p.smoothing_length[w];
-                let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                    avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                );
-                *out = if sum_w > 0.0 {
-                    p.velocity[w] * 2.0 - sum_u / sum_w
-                } else {
-                    p.velocity[w]
+            // the wall pass's lists and weights of the same positions when it kept them
+            let replay = mirrored && s.wall_lists_valid;
+            let shepard =
+                |w: usize, out: &mut SVector<f64, D>, st: Option<(&WallStream, &mut usize)>| {
+                    if p.kind[w] == ParticleKind::Fluid {
+                        return;
+                    }
+                    let xw = p.position[w];
+                    if !mirrored || !grid.near_fluid(&xw) {
+                        // no fluid within the support: what the empty sums below give
+                        *out = p.velocity[w];
+                        return;
+                    }
+                    let (sum_w, sum_u) = match st {
+                        Some((st, cursor)) => wall_sums_replay::<D>(ctx.v, st, cursor),
+                        None => {
+                            let hw = p.smoothing_length[w];
+                            let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
+                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None,
+                            );
+                            (sum_w, sum_u)
+                        }
+                    };
+                    *out = if sum_w > 0.0 {
+                        p.velocity[w] * 2.0 - sum_u / sum_w
+                    } else {
+                        p.velocity[w]
+                    };
                 };
-                0.0
-            });
+            if replay {
+                fill_chunks(
+                    exec,
+                    &mut s.new_velocity[..n_real],
+                    WALL_CHUNK,
+                    &s.wall_lists,
+                    |lo, outs, st| {
+                        let mut cursor = 0;
+                        for (j, out) in outs.iter_mut().enumerate() {
+                            shepard(lo + j, out, Some((st, &mut cursor)));
+                        }
+                        assert_eq!(
+                            cursor,
+                            st.idx.len(),
+                            "the wall pass's lists of this chunk read to their end"
+                        );
+                    },
+                );
+            } else {
+                fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
+                    shepard(w, out, None);
+                    0.0
+                });
+            }
+            s.wall_lists_valid = false;
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let src = src as usize;
                 if p.kind[src] != ParticleKind::Fluid {
@@ -3821,6 +3924,8 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         xd[d] = a.x[d];
     }
     let mut cur = [0.0f64; 3];
+    // a flush at a new image shift since the last recorded range (see `Phase1Masks`)
+    let mut shifted = false;
     grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
         if *shift != cur {
             // SAFETY: the caller's contract.
@@ -3830,19 +3935,35 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 )
             };
             cur = *shift;
+            shifted = true;
             for d in 0..D {
                 xd[d] = a.x[d] - shift[d];
             }
         }
         // fluid partners after a (the half shell), every wall partner
-        let s = if group == 0 { s.max(ka + 1) } else { s };
-        if s < e {
+        let mut s = if group == 0 { s.max(ka + 1) } else { s };
+        while s < e {
+            // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
+            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+            let end = e.min(s + chunks * LANES);
+            masks.push(chunks as u16 | if shifted { RANGE_SHIFTED } else { 0 });
+            masks.push(s as u16);
+            masks.push((s >> 16) as u16);
+            if shifted {
+                for d in 0..3 {
+                    let b = cur[d].to_bits();
+                    for q in 0..4 {
+                        masks.push((b >> (16 * q)) as u16);
+                    }
+                }
+                shifted = false;
+            }
             compact_range_recorded::<D, SIMD>(
                 f,
                 &xd,
                 a.h,
                 s,
-                e,
+                end,
                 uniform_ih,
                 &mut list,
                 |l| {
@@ -3855,8 +3976,10 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 },
                 |m| masks.push(m),
             );
+            s = end;
         }
     });
+    masks.push(0);
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half::<D, K, SIMD>(
@@ -3902,38 +4025,72 @@ unsafe fn continuity_sum_half<
     for d in 0..D {
         xd[d] = a.x[d];
     }
-    let mut cur = [0.0f64; 3];
-    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
-        if *shift != cur {
-            // SAFETY: the caller's contract.
-            unsafe {
-                continuity_eval_half::<D, K, XSPH, SIMD>(
-                    f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
-                )
-            };
-            cur = *shift;
-            for d in 0..D {
-                xd[d] = a.x[d] - shift[d];
+    if REPLAY {
+        // the momentum pass's ranges and support masks (no walk, no separations)
+        loop {
+            let head = masks[*cursor];
+            if head == 0 {
+                *cursor += 1;
+                break;
             }
-        }
-        let s = if group == 0 { s.max(ka + 1) } else { s };
-        if s < e {
-            let flush = |l: &mut CompactList| {
+            let s = masks[*cursor + 1] as usize | (masks[*cursor + 2] as usize) << 16;
+            *cursor += 3;
+            if head & RANGE_SHIFTED != 0 {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    continuity_eval_half::<D, K, XSPH, SIMD>(
+                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                    )
+                };
+                for d in 0..3 {
+                    let mut b = 0u64;
+                    for q in 0..4 {
+                        b |= (masks[*cursor + 4 * d + q] as u64) << (16 * q);
+                    }
+                    if d < D {
+                        xd[d] = a.x[d] - f64::from_bits(b);
+                    }
+                }
+                *cursor += 12;
+            }
+            let chunks = (head & !RANGE_SHIFTED) as usize;
+            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
                         f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
                     )
                 }
-            };
-            if REPLAY {
-                // the momentum pass's support masks of this range (no separations)
-                replay_range::<SIMD>(masks, cursor, s, e, &mut list, flush);
-            } else {
-                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, flush);
-            }
+            });
         }
-    });
+    } else {
+        let mut cur = [0.0f64; 3];
+        grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
+            if *shift != cur {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    continuity_eval_half::<D, K, XSPH, SIMD>(
+                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                    )
+                };
+                cur = *shift;
+                for d in 0..D {
+                    xd[d] = a.x[d] - shift[d];
+                }
+            }
+            let s = if group == 0 { s.max(ka + 1) } else { s };
+            if s < e {
+                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                    // SAFETY: the caller's contract.
+                    unsafe {
+                        continuity_eval_half::<D, K, XSPH, SIMD>(
+                            f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
+                        )
+                    }
+                });
+            }
+        });
+    }
     // SAFETY: the caller's contract.
     unsafe {
         continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4251,14 +4408,21 @@ fn wall_eval<
     uniform_ih: f64,
     list: &mut CompactList,
     acc: &mut WallLanes,
+    record: Option<&mut WallStream>,
 ) {
+    if list.n == 0 {
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
         // SAFETY: SIMD_AVX2 only in the AVX2 instantiation (detected CPU); the list holds
         // sorted indices and the sorted arrays are padded beyond them.
-        unsafe { wall_eval_avx2::<D, K, WITH_P, WITH_U>(f, xd, kernel, uniform_ih, list, acc) };
+        unsafe {
+            wall_eval_avx2::<D, K, WITH_P, WITH_U>(f, xd, kernel, uniform_ih, list, acc, record)
+        };
         return;
     }
+    let mut record = record;
     let mut o = 0;
     while o < list.n {
         let m = (list.n - o).min(LANES);
@@ -4276,6 +4440,11 @@ fn wall_eval<
             let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
             let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
             w[j] = if inside { wk } else { 0.0 };
+        }
+        if let Some(r) = record.as_deref_mut() {
+            for j in 0..m {
+                r.push(idx[j], w[j]);
+            }
         }
         for j in 0..LANES {
             acc.w[j] += w[j];
@@ -4306,6 +4475,9 @@ fn wall_eval<
         o += LANES;
     }
     list.n = 0;
+    if let Some(r) = record {
+        r.push(WALL_SEGMENT, 0.0);
+    }
 }
 
 /// [`wall_eval`] in AVX2 (3D, uniform smoothing length), four lanes at a time over the quads
@@ -4325,6 +4497,7 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
     uniform_ih: f64,
     list: &mut CompactList,
     acc: &mut WallLanes,
+    mut record: Option<&mut WallStream>,
 ) {
     use std::arch::x86_64::*;
     let vih = _mm256_set1_pd(uniform_ih);
@@ -4371,6 +4544,13 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
                         .0;
                 }
                 let w = _mm256_and_pd(_mm256_loadu_pd(wk.as_ptr()), inside);
+                if let Some(r) = record.as_deref_mut() {
+                    let mut wl = [0.0f64; 4];
+                    _mm256_storeu_pd(wl.as_mut_ptr(), w);
+                    for j in 0..(m - q).min(4) {
+                        r.push(i[j] as u32, wl[j]);
+                    }
+                }
                 add_to(&mut acc.w, q, w);
                 if WITH_P {
                     let (ps, rhos) = (gather4(f.p_rho2, &i), gather4(f.rho, &i));
@@ -4391,6 +4571,9 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
         o += LANES;
     }
     list.n = 0;
+    if let Some(r) = record {
+        r.push(WALL_SEGMENT, 0.0);
+    }
 }
 
 /// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
@@ -4400,7 +4583,9 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
 /// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity). A two-phase walk
 /// as the pair sums: phase 1 ([`compact_range_from`], coincident particles kept) lists the
 /// fluid candidates inside the support, phase 2 ([`wall_eval`]) weights them [`LANES`] at a
-/// time, one accumulator per lane (every instruction set bitwise the same sums).
+/// time, one accumulator per lane (every instruction set bitwise the same sums). With
+/// `record` the entries and weights of every evaluated list go to the stream, then a
+/// [`WALL_END`] ([`WallStream`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn wall_sums<
@@ -4416,6 +4601,7 @@ fn wall_sums<
     hw: f64,
     kernel: K,
     uniform_ih: f64,
+    mut record: Option<&mut WallStream>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     let mut acc = WallLanes {
         w: [0.0; LANES],
@@ -4434,7 +4620,14 @@ fn wall_sums<
     grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
         if *shift != cur {
             wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
-                f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc,
+                f,
+                &xd,
+                hw,
+                kernel,
+                uniform_ih,
+                &mut list,
+                &mut acc,
+                record.as_deref_mut(),
             );
             cur = *shift;
             for d in 0..D {
@@ -4451,12 +4644,33 @@ fn wall_sums<
             floor,
             &mut list,
             |l| {
-                wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, l, &mut acc)
+                wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
+                    f,
+                    &xd,
+                    hw,
+                    kernel,
+                    uniform_ih,
+                    l,
+                    &mut acc,
+                    record.as_deref_mut(),
+                )
             },
             |_| {},
         );
     });
-    wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc);
+    wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
+        f,
+        &xd,
+        hw,
+        kernel,
+        uniform_ih,
+        &mut list,
+        &mut acc,
+        record.as_deref_mut(),
+    );
+    if let Some(r) = record {
+        r.push(WALL_END, 0.0);
+    }
     let mut rr = SVector::<f64, D>::zeros();
     let mut u = SVector::<f64, D>::zeros();
     for d in 0..D {
@@ -4468,6 +4682,7 @@ fn wall_sums<
 
 /// [`wall_sums`], compiled for AVX2 where the CPU has it.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
     avx2: bool,
     grid: &NeighbourGrid<D>,
@@ -4476,11 +4691,13 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     hw: f64,
     kernel: K,
     uniform_ih: f64,
+    record: Option<&mut WallStream>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn avx2_version<const D: usize, K: Kernel<D>, const P: bool, const U: bool>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
@@ -4488,17 +4705,61 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         hw: f64,
         kernel: K,
         uniform_ih: f64,
+        record: Option<&mut WallStream>,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
-            return avx2_version::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih);
+            return avx2_version::<D, K, WITH_P, WITH_U>(
+                grid, f, xw, hw, kernel, uniform_ih, record,
+            );
         }
     }
-    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih)
+    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih, record)
+}
+
+/// The Shepard sums of pass 7b (`sum W_wf`, m^-D, and `sum u_f W_wf`, m^(1-D)/s, `u` the
+/// grid-order velocities `v`) of the next wall particle of `stream` (from `*cursor`, advanced
+/// past its [`WALL_END`]): the weights and partners the wall pass listed on the same
+/// positions, added to the same lanes in the same order as [`wall_sums`] (an entry's lane is
+/// its place in its evaluated list modulo [`LANES`]; the empty lanes there add zeros), so
+/// bitwise its sums.
+#[inline]
+#[allow(clippy::needless_range_loop)]
+fn wall_sums_replay<const D: usize>(
+    v: &[Vec<f64>; 3],
+    stream: &WallStream,
+    cursor: &mut usize,
+) -> (f64, SVector<f64, D>) {
+    let mut aw = [0.0f64; LANES];
+    let mut au = [[0.0f64; LANES]; 3];
+    let (idx, ws) = (&stream.idx[*cursor..], &stream.w[*cursor..]);
+    let mut lane = 0;
+    let mut n = 0;
+    for (&i, &w) in idx.iter().zip(ws) {
+        n += 1;
+        if i >= WALL_SEGMENT {
+            if i == WALL_END {
+                break;
+            }
+            lane = 0;
+            continue;
+        }
+        aw[lane] += w;
+        for d in 0..D {
+            au[d][lane] += v[d][i as usize] * w;
+        }
+        lane = (lane + 1) % LANES;
+    }
+    *cursor += n;
+    let mut u = SVector::<f64, D>::zeros();
+    for d in 0..D {
+        u[d] = au[d].iter().sum();
+    }
+    (aw.iter().sum(), u)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
@@ -4711,34 +4972,46 @@ mod tests {
         assert_eq!(a.time(), b.time());
     }
 
-    /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
-    /// The continuity pass on the momentum pass's phase 1 (session 9) gives bitwise the
-    /// steps of its own phase 1: dam break with XSPH, sequential and parallel.
+    /// The continuity pass on the momentum pass's phase 1 (session 9) and pass 7b on the
+    /// wall pass's lists (session 10) give bitwise the steps of their own phase 1: dam break
+    /// with XSPH, sequential and parallel.
     #[test]
     fn shared_phase1_steps_are_bitwise_identical() {
         for exec in [
             crate::config::Execution::Sequential,
             crate::config::Execution::Parallel,
         ] {
-            let run = |unshared: bool| {
+            let run = |unshared: bool, unshared_walls: bool| {
                 let (p, mut c) = dam_break_3d(0.02);
                 c.execution = exec;
                 c.xsph_epsilon = 0.3;
+                assert!(c.continuity_wall_mirror);
                 let mut sim = Simulation::new(p, c).unwrap();
                 sim.scratch.unshared_phase1 = unshared;
+                sim.scratch.unshared_wall_lists = unshared_walls;
                 for _ in 0..4 {
                     sim.step().unwrap();
                 }
                 assert!(!sim.scratch.phase1.slabs.is_empty());
+                let entries: usize = sim.scratch.wall_lists.iter().map(|l| l.idx.len()).sum();
+                assert_eq!(
+                    entries > 1000,
+                    !unshared_walls,
+                    "{entries} wall list entries"
+                );
                 sim
             };
-            let (a, b) = (run(false), run(true));
-            assert_eq!(a.particles.position, b.particles.position, "{exec:?}");
-            assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
-            assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
-            assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+            let a = run(false, false);
+            for b in [run(true, false), run(false, true)] {
+                assert_eq!(a.particles.position, b.particles.position, "{exec:?}");
+                assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
+                assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
+                assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+            }
         }
     }
+
+    /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
 
     fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
         let s = &sim.scratch;
@@ -4960,7 +5233,9 @@ mod tests {
 
     /// The two-phase wall sums (Adami extrapolation of the wall pass, the Shepard velocity of
     /// pass 7b) agree with a plain per-pair sum to round-off on the dam break after 3 steps,
-    /// and the portable and AVX2 builds give bitwise the same sums.
+    /// the portable and AVX2 builds give bitwise the same sums and the same recorded lists,
+    /// and the Shepard sums replayed from the wall pass's record ([`wall_sums_replay`]) are
+    /// bitwise those of pass 7b's own walk.
     #[test]
     #[allow(clippy::needless_range_loop)] // per-sum index loops
     fn two_phase_wall_sums_match_the_per_pair_sums() {
@@ -4983,6 +5258,7 @@ mod tests {
         let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
         let (x, h) = (ctx.x, ctx.h);
         let (mut worst, mut largest, mut walls) = ([0.0f64; 4], [0.0f64; 4], 0);
+        let mut entries = 0usize;
         for k in g.wall_block_start()..g.sorted().len() {
             let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
             if !g.near_fluid(&xw) {
@@ -4990,13 +5266,53 @@ mod tests {
             }
             walls += 1;
             let got = wall_sums_dispatch::<3, _, true, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
             );
+            // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
+            let mut stream = WallStream::default();
+            let recorded = wall_sums_dispatch::<3, _, true, false>(
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                Some(&mut stream),
+            );
+            assert_eq!(
+                (recorded.0, recorded.1),
+                (got.0, got.1),
+                "at sorted index {k}"
+            );
+            assert_eq!(recorded.2, got.2, "at sorted index {k}");
+            let mut cursor = 0;
+            let replayed = wall_sums_replay::<3>(ctx.v, &stream, &mut cursor);
+            assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
+            let own = wall_sums_dispatch::<3, _, false, true>(
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+            );
+            assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
+            assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
+            entries += stream.idx.len();
             if have_avx2() {
                 let avx2 = wall_sums_dispatch::<3, _, true, true>(
-                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
+                let mut s2 = WallStream::default();
+                wall_sums_dispatch::<3, _, true, false>(
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    Some(&mut s2),
+                );
+                assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
+                assert_eq!(s2.w, stream.w, "AVX2 record at sorted index {k}");
             }
             // plain per-pair reference
             let (mut sw, mut sp, mut rr, mut su) = (0.0, 0.0, Vector3::zeros(), Vector3::zeros());
@@ -5028,6 +5344,8 @@ mod tests {
             }
         }
         assert!(walls > 100, "{walls} walls near the fluid");
+        println!("{entries} recorded entries (markers included) for {walls} walls");
+        assert!(entries > 10 * walls, "{entries} recorded entries");
         for i in 0..4 {
             let rel = worst[i] / largest[i].max(f64::MIN_POSITIVE);
             println!("wall sum {i}: largest difference {rel:.2e} relative ({walls} walls)");
