@@ -590,7 +590,9 @@ impl<const D: usize> NeighbourGrid<D> {
     /// periodic image offset of the range: the separation is `x - (x_b + shift)`.
     ///
     /// Cells whose box lies farther than `h + h_max` from `x` are skipped; the cells of a row
-    /// along axis 0 are one contiguous range (split at a periodic seam).
+    /// along axis 0 are one contiguous range (split at a periodic seam). The rows come in the
+    /// order of the cell numbering (along the axis of the smaller stride first), the fluid
+    /// range of a row before its wall range.
     #[inline(always)]
     pub fn for_each_range<F: FnMut(usize, usize, usize, &[f64; 3])>(
         &self,
@@ -665,6 +667,15 @@ impl<const D: usize> NeighbourGrid<D> {
         };
         let mut idx = [0usize; D];
         let mut shift = [0.0f64; 3];
+        // rows in cell-number order: the axis of the smaller stride steps fastest, so that
+        // consecutive ranges of a group lie close in the sorted order (short phase-1 records)
+        let mut order = [0usize; D];
+        for (k, o) in order.iter_mut().enumerate() {
+            *o = k;
+        }
+        if D == 3 && self.strides[2] < self.strides[1] {
+            order.swap(1, 2);
+        }
         loop {
             let mut base = 0;
             let mut d2 = 0.0;
@@ -714,17 +725,18 @@ impl<const D: usize> NeighbourGrid<D> {
                     }
                 }
             }
-            let mut k = 1;
+            let mut q = 1;
             loop {
-                if k >= D {
+                if q >= D {
                     return;
                 }
+                let k = order[q];
                 idx[k] += 1;
                 if idx[k] < counts[k] {
                     break;
                 }
                 idx[k] = 0;
-                k += 1;
+                q += 1;
             }
         }
     }

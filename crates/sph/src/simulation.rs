@@ -269,19 +269,33 @@ impl WallStream {
 /// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
 /// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`), one stream
 /// of `u16` per slab in the slab's index order: for every particle, for every non-empty
-/// clipped walk range, a record (the chunk count, [`RANGE_SHIFTED`] when the walk flushed at
-/// a new periodic image shift since the previous record, then the 12 words of that shift's
-/// f64 bits; the range start as two words) and one mask per 16-candidate chunk with a bit per
-/// candidate inside the support; a 0 word ends the particle. The continuity pass reads the
+/// clipped walk range, a record of its start, chunk count and image shift ([`RANGE_LONG`]:
+/// mostly one word) and one mask per 16-candidate chunk with a bit per candidate inside the
+/// support; [`RANGE_END`] ends the particle. The continuity pass reads the
 /// ranges back instead of walking (session 10) and rebuilds each compact list from the bits
 /// (no separations, no support test), with the same entries and flush points, so its sums
 /// are bitwise those of its own phase 1. ~44 bytes of masks and ~XX bytes of records per
 /// fluid particle in the reference dam break.
-/// Bit of a [`Phase1Masks`] range record: the walk moved to another image shift (12 words
-/// follow).
-const RANGE_SHIFTED: u16 = 1 << 15;
-/// Most chunks of one range record of [`Phase1Masks`] (longer ranges take several records).
-const RANGE_CHUNKS: usize = (RANGE_SHIFTED - 1) as usize;
+/// Range records of [`Phase1Masks`]. A short record is one word, `(chunks - 1) << 12 |
+/// group << 11 | (s - base)`, for a range of at most 8 chunks of 16 candidates (group 0
+/// fluid, 1 wall) starting less than 2048 candidates after `base`, the first candidate of the
+/// last chunk of the previous record of its group (`ka + 1` and the wall block's start before
+/// the first), with no image-shift flush since the previous record. Any other range takes a
+/// long record, `RANGE_LONG | shifted | group | near | chunks`, then with [`RANGE_NEAR`]
+/// (no shift flush, `s - base < 65536`) `s - base` as one word, otherwise the start as two
+/// words and after a shift flush ([`RANGE_SHIFTED`]) the shift's three f64 as 12 words.
+/// [`RANGE_END`] ends a particle.
+const RANGE_LONG: u16 = 1 << 15;
+/// See [`RANGE_LONG`].
+const RANGE_SHIFTED: u16 = 1 << 14;
+/// See [`RANGE_LONG`]: a long record of a wall range.
+const RANGE_WALL: u16 = 1 << 13;
+/// See [`RANGE_LONG`]: a long record of a start near `base` (never with [`RANGE_SHIFTED`]).
+const RANGE_NEAR: u16 = 1 << 12;
+/// Most chunks of one long record (longer ranges take several records).
+const RANGE_CHUNKS: usize = (RANGE_NEAR - 1) as usize;
+/// See [`RANGE_LONG`].
+const RANGE_END: u16 = u16::MAX;
 
 #[derive(Debug, Clone, Default)]
 struct Phase1Masks {
@@ -3926,6 +3940,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     let mut cur = [0.0f64; 3];
     // a flush at a new image shift since the last recorded range (see `Phase1Masks`)
     let mut shifted = false;
+    let mut base = [ka + 1, grid.wall_block_start()];
     grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
         if *shift != cur {
             // SAFETY: the caller's contract.
@@ -3946,18 +3961,32 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
             let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
             let end = e.min(s + chunks * LANES);
-            masks.push(chunks as u16 | if shifted { RANGE_SHIFTED } else { 0 });
-            masks.push(s as u16);
-            masks.push((s >> 16) as u16);
-            if shifted {
-                for d in 0..3 {
-                    let b = cur[d].to_bits();
-                    for q in 0..4 {
-                        masks.push((b >> (16 * q)) as u16);
-                    }
+            let b = base[group];
+            if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
+                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
+            } else {
+                let near = !shifted && s >= b && s - b < 1 << 16;
+                let flags = if shifted { RANGE_SHIFTED } else { 0 }
+                    | if group == 1 { RANGE_WALL } else { 0 }
+                    | if near { RANGE_NEAR } else { 0 };
+                masks.push(RANGE_LONG | flags | chunks as u16);
+                if near {
+                    masks.push((s - b) as u16);
+                } else {
+                    masks.push(s as u16);
+                    masks.push((s >> 16) as u16);
                 }
-                shifted = false;
+                if shifted {
+                    for d in 0..3 {
+                        let b = cur[d].to_bits();
+                        for q in 0..4 {
+                            masks.push((b >> (16 * q)) as u16);
+                        }
+                    }
+                    shifted = false;
+                }
             }
+            base[group] = s + (chunks - 1) * LANES;
             compact_range_recorded::<D, SIMD>(
                 f,
                 &xd,
@@ -3979,7 +4008,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             s = end;
         }
     });
-    masks.push(0);
+    masks.push(RANGE_END);
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half::<D, K, SIMD>(
@@ -4027,15 +4056,30 @@ unsafe fn continuity_sum_half<
     }
     if REPLAY {
         // the momentum pass's ranges and support masks (no walk, no separations)
+        let mut base = [ka + 1, grid.wall_block_start()];
         loop {
             let head = masks[*cursor];
-            if head == 0 {
-                *cursor += 1;
+            *cursor += 1;
+            if head == RANGE_END {
                 break;
             }
-            let s = masks[*cursor + 1] as usize | (masks[*cursor + 2] as usize) << 16;
-            *cursor += 3;
-            if head & RANGE_SHIFTED != 0 {
+            let (s, group, chunks) = if head & RANGE_LONG == 0 {
+                let group = (head >> 11) as usize & 1;
+                let s = base[group] + (head & 0x7ff) as usize;
+                (s, group, (head >> 12) as usize + 1)
+            } else if head & RANGE_NEAR != 0 {
+                let group = (head & RANGE_WALL != 0) as usize;
+                let s = base[group] + masks[*cursor] as usize;
+                *cursor += 1;
+                (s, group, (head & (RANGE_NEAR - 1)) as usize)
+            } else {
+                let group = (head & RANGE_WALL != 0) as usize;
+                let s = masks[*cursor] as usize | (masks[*cursor + 1] as usize) << 16;
+                *cursor += 2;
+                (s, group, (head & (RANGE_NEAR - 1)) as usize)
+            };
+            base[group] = s + (chunks - 1) * LANES;
+            if head & RANGE_LONG != 0 && head & RANGE_SHIFTED != 0 {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4053,7 +4097,6 @@ unsafe fn continuity_sum_half<
                 }
                 *cursor += 12;
             }
-            let chunks = (head & !RANGE_SHIFTED) as usize;
             replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
