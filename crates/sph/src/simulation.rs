@@ -167,6 +167,9 @@ struct Scratch<const D: usize> {
     /// XSPH move `eps xsph` (m/s) of every particle, ghosts included, read by the XSPH share
     /// of eq 23 ([`SphConfig::xsph_continuity`] only).
     xsph_move: Vec<SVector<f64, D>>,
+    /// The XSPH share of eq 23 (kg m^-3 s^-1) of every particle ([`SphConfig::xsph_continuity`]
+    /// only).
+    xsph_drho: Vec<f64>,
     /// Sound speed (m/s) of every particle (viscous runs only).
     sound_speed: Vec<f64>,
     /// `1 / rho^2` of every particle (after the wall pass; viscous runs only).
@@ -239,30 +242,27 @@ const WALL_SEGMENT: u32 = u32::MAX - 1;
 /// Marker of a [`WallStream`]: the end of one wall particle's entries.
 const WALL_END: u32 = u32::MAX;
 
-/// Phase 1 and the kernel weights of the wall pass ([`wall_sums`] on `r^n`), kept for the
-/// Shepard velocity of pass 7b on the same positions and grid: for every wall (or inflow)
-/// particle near the fluid, in index order, the sorted index and `W_wf` of every listed fluid
-/// partner in list order, a [`WALL_SEGMENT`] after every evaluated list and a [`WALL_END`]
-/// after the particle. Pass 7b ([`wall_sums_replay`]) adds `W_wf` and `u_f W_wf` to the same
-/// lanes in the same order: bitwise the sums of its own walk. 12 bytes per entry.
+/// Marker of a [`WallStream`]: the walk moved to another periodic image shift, whose three
+/// f64 follow as six words (low word first).
+const WALL_SHIFT: u32 = u32::MAX - 2;
+
+/// Phase 1 of the wall pass ([`wall_sums`] on `r^n`), kept for the Shepard velocity of pass
+/// 7b on the same positions and grid: for every wall (or inflow) particle near the fluid, in
+/// index order, the entries of every compact list the walk evaluated (sorted indices of the
+/// fluid partners) each followed by a [`WALL_SEGMENT`], a [`WALL_SHIFT`] where the walk moved
+/// to another image shift, and a [`WALL_END`] after the particle. Pass 7b
+/// ([`wall_sums_replay`]) rebuilds the same lists with the same flush points and evaluates
+/// them with the same phase 2 ([`wall_eval`]): bitwise the sums of its own walk, without the
+/// walk and the support test. 4 bytes per entry.
 #[derive(Debug, Clone, Default)]
 struct WallStream {
-    /// Sorted indices of the fluid partners (or a marker).
+    /// Sorted indices of the fluid partners, and the markers.
     idx: Vec<u32>,
-    /// `W_wf` (m^-D) of each entry (0 for a marker).
-    w: Vec<f64>,
 }
 
 impl WallStream {
     fn clear(&mut self) {
         self.idx.clear();
-        self.w.clear();
-    }
-
-    #[inline(always)]
-    fn push(&mut self, i: u32, w: f64) {
-        self.idx.push(i);
-        self.w.push(w);
     }
 }
 
@@ -1237,7 +1237,16 @@ impl<const D: usize> Simulation<D> {
                         return;
                     }
                     let (sum_w, sum_u) = match st {
-                        Some((st, cursor)) => wall_sums_replay::<D>(ctx.v, st, cursor),
+                        Some((st, cursor)) => wall_sums_replay::<D, K>(
+                            avx2,
+                            &ctx,
+                            &xw,
+                            p.smoothing_length[w],
+                            kernel,
+                            uniform_ih,
+                            &st.idx,
+                            cursor,
+                        ),
                         None => {
                             let hw = p.smoothing_length[w];
                             let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
@@ -1614,7 +1623,8 @@ impl<const D: usize> Simulation<D> {
     /// `u + eps xsph` the particles move with (eq 25-26) is the plain sum over `u` (the
     /// continuity pass) plus `eps sum_b m_b (xsph_a - xsph_b) . grad_a W_ab`, added here to
     /// `eta^(n+1)` of every fluid particle (walls and inflow particles make no XSPH move;
-    /// mirror ghosts the reflected move of their source), on the positions `r^n` of the pass.
+    /// mirror ghosts the reflected move of their source), on the positions `r^n` of the pass:
+    /// symmetric half-shell sums where the grid has slabs ([`Simulation::xsph_continuity_sums`]).
     fn xsph_continuity_pass<K: Kernel<D>>(
         &mut self,
         kernel: K,
@@ -1625,7 +1635,6 @@ impl<const D: usize> Simulation<D> {
         let exec = self.config.execution;
         let eps = self.config.xsph_epsilon;
         let p = &self.particles;
-        let grid = &self.grid;
         let s = &mut self.scratch;
         let n_total = p.len();
         let mut moves = std::mem::take(&mut s.xsph_move);
@@ -1643,31 +1652,109 @@ impl<const D: usize> Simulation<D> {
                 moves[n_real + g] = r * moves[src];
             }
         }
-        {
-            let moves = &moves;
-            fill_max(exec, &mut s.new_density[..n_real], 0.0, |a, rho| {
-                if p.kind[a] != ParticleKind::Fluid {
-                    return 0.0;
-                }
-                let xa = p.position[a];
-                let ha = p.smoothing_length[a];
-                let va = moves[a];
-                let mut sum = 0.0;
-                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
-                    let r_ab = grid.separation(&xa, &p.position[b]);
-                    let r2 = r_ab.norm_squared();
-                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
-                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
-                        return;
-                    }
-                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
-                    sum += p.mass[b] * f * (va - moves[b]).dot(&r_ab);
-                });
-                *rho += dt * sum;
-                0.0
-            });
-        }
         s.xsph_move = moves;
+        let mut sums = std::mem::take(&mut self.scratch.xsph_drho);
+        let symmetric = !self.scratch.gather_only;
+        self.xsph_continuity_sums(kernel, uniform_ih, symmetric, &mut sums);
+        let (kind, sums_ref) = (&self.particles.kind, &sums);
+        fill_max(
+            exec,
+            &mut self.scratch.new_density[..n_real],
+            0.0,
+            |a, rho| {
+                if kind[a] == ParticleKind::Fluid {
+                    *rho += dt * sums_ref[a];
+                }
+                0.0
+            },
+        );
+        self.scratch.xsph_drho = sums;
+    }
+
+    /// The sums `sum_b m_b (v_a - v_b) . grad_a W_ab` (kg m^-3 s^-1, eq 23's form) of the XSPH
+    /// moves `v = eps xsph` (`Scratch::xsph_move`, m/s) of every fluid particle into `out`
+    /// (particle order, ghosts included; other entries unspecified) on the grid's positions.
+    /// `symmetric`: each fluid pair once, through the symmetric continuity sums
+    /// ([`continuity_sums_symmetric`], its own phase 1, slab order; the grid-order masses
+    /// gathered by the continuity pass, the grid-order velocity buffer takes the moves), where
+    /// the grid has slabs; otherwise (and without slabs) the gather form over the full shell.
+    /// The two agree to round-off, not bitwise (another order of summation).
+    fn xsph_continuity_sums<K: Kernel<D>>(
+        &mut self,
+        kernel: K,
+        uniform_ih: f64,
+        symmetric: bool,
+        out: &mut Vec<f64>,
+    ) {
+        let exec = self.config.execution;
+        let p = &self.particles;
+        let grid = &self.grid;
+        let s = &mut self.scratch;
+        let n_total = p.len();
+        out.resize(n_total, 0.0);
+        let moves = &s.xsph_move;
+        if symmetric && grid.fluid_slabs(&mut s.slabs) {
+            for d in 0..D {
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| moves[i][d]);
+            }
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &s.sorted_mass,
+                rho: &s.sorted_density,
+                p_rho2: &[],
+                c: &[],
+            };
+            let sorted_x = ctx.x;
+            let particle = |k: usize| {
+                let a = grid.sorted()[k] as usize;
+                PairParticle {
+                    x: SVector::from_fn(|d, _| sorted_x[d][k]),
+                    u: moves[a],
+                    h: p.smoothing_length[a],
+                    m: p.mass[a],
+                    rho: p.density[a],
+                    p_rho2: 0.0,
+                    c: 0.0,
+                }
+            };
+            continuity_sums_symmetric::<D, K, false>(
+                exec,
+                Isa::detect(),
+                grid,
+                &ctx,
+                &s.slabs,
+                particle,
+                kernel,
+                uniform_ih,
+                out,
+                &mut [],
+                None,
+            );
+            return;
+        }
+        fill_max(exec, out, 0.0, |a, sum_out| {
+            if p.kind[a] != ParticleKind::Fluid {
+                return 0.0;
+            }
+            let xa = p.position[a];
+            let ha = p.smoothing_length[a];
+            let va = moves[a];
+            let mut sum = 0.0;
+            grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                let r_ab = grid.separation(&xa, &p.position[b]);
+                let r2 = r_ab.norm_squared();
+                let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
+                    return;
+                }
+                let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
+                sum += p.mass[b] * f * (va - moves[b]).dot(&r_ab);
+            });
+            *sum_out = sum;
+            0.0
+        });
     }
 
     /// Where the wall guard puts a fluid particle at `x` (m) back, and the unit normal into the
@@ -4456,16 +4543,17 @@ fn wall_eval<
     if list.n == 0 {
         return;
     }
+    if let Some(r) = record {
+        r.idx.extend_from_slice(&list.idx[..list.n]);
+        r.idx.push(WALL_SEGMENT);
+    }
     #[cfg(target_arch = "x86_64")]
     if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
         // SAFETY: SIMD_AVX2 only in the AVX2 instantiation (detected CPU); the list holds
         // sorted indices and the sorted arrays are padded beyond them.
-        unsafe {
-            wall_eval_avx2::<D, K, WITH_P, WITH_U>(f, xd, kernel, uniform_ih, list, acc, record)
-        };
+        unsafe { wall_eval_avx2::<D, K, WITH_P, WITH_U>(f, xd, kernel, uniform_ih, list, acc) };
         return;
     }
-    let mut record = record;
     let mut o = 0;
     while o < list.n {
         let m = (list.n - o).min(LANES);
@@ -4483,11 +4571,6 @@ fn wall_eval<
             let inside = r2[j] * ih[j] * ih[j] < SUPPORT2;
             let (wk, _) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
             w[j] = if inside { wk } else { 0.0 };
-        }
-        if let Some(r) = record.as_deref_mut() {
-            for j in 0..m {
-                r.push(idx[j], w[j]);
-            }
         }
         for j in 0..LANES {
             acc.w[j] += w[j];
@@ -4518,9 +4601,6 @@ fn wall_eval<
         o += LANES;
     }
     list.n = 0;
-    if let Some(r) = record {
-        r.push(WALL_SEGMENT, 0.0);
-    }
 }
 
 /// [`wall_eval`] in AVX2 (3D, uniform smoothing length), four lanes at a time over the quads
@@ -4540,7 +4620,6 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
     uniform_ih: f64,
     list: &mut CompactList,
     acc: &mut WallLanes,
-    mut record: Option<&mut WallStream>,
 ) {
     use std::arch::x86_64::*;
     let vih = _mm256_set1_pd(uniform_ih);
@@ -4587,13 +4666,6 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
                         .0;
                 }
                 let w = _mm256_and_pd(_mm256_loadu_pd(wk.as_ptr()), inside);
-                if let Some(r) = record.as_deref_mut() {
-                    let mut wl = [0.0f64; 4];
-                    _mm256_storeu_pd(wl.as_mut_ptr(), w);
-                    for j in 0..(m - q).min(4) {
-                        r.push(i[j] as u32, wl[j]);
-                    }
-                }
                 add_to(&mut acc.w, q, w);
                 if WITH_P {
                     let (ps, rhos) = (gather4(f.p_rho2, &i), gather4(f.rho, &i));
@@ -4614,9 +4686,6 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
         o += LANES;
     }
     list.n = 0;
-    if let Some(r) = record {
-        r.push(WALL_SEGMENT, 0.0);
-    }
 }
 
 /// Kernel-weighted sums over the fluid neighbours `f` of a wall (or inflow) particle at `xw`
@@ -4676,6 +4745,13 @@ fn wall_sums<
             for d in 0..D {
                 xd[d] = xw[d] - shift[d];
             }
+            if let Some(r) = record.as_deref_mut() {
+                r.idx.push(WALL_SHIFT);
+                for v in shift {
+                    let b = v.to_bits();
+                    r.idx.extend_from_slice(&[b as u32, (b >> 32) as u32]);
+                }
+            }
         }
         compact_range_from::<D, SIMD>(
             f,
@@ -4712,7 +4788,7 @@ fn wall_sums<
         record.as_deref_mut(),
     );
     if let Some(r) = record {
-        r.push(WALL_END, 0.0);
+        r.idx.push(WALL_END);
     }
     let mut rr = SVector::<f64, D>::zeros();
     let mut u = SVector::<f64, D>::zeros();
@@ -4765,44 +4841,100 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
 }
 
 /// The Shepard sums of pass 7b (`sum W_wf`, m^-D, and `sum u_f W_wf`, m^(1-D)/s, `u` the
-/// grid-order velocities `v`) of the next wall particle of `stream` (from `*cursor`, advanced
-/// past its [`WALL_END`]): the weights and partners the wall pass listed on the same
-/// positions, added to the same lanes in the same order as [`wall_sums`] (an entry's lane is
-/// its place in its evaluated list modulo [`LANES`]; the empty lanes there add zeros), so
-/// bitwise its sums.
-#[inline]
-#[allow(clippy::needless_range_loop)]
-fn wall_sums_replay<const D: usize>(
-    v: &[Vec<f64>; 3],
-    stream: &WallStream,
+/// grid-order velocities of `f`) of the wall particle at `xw` (m) with smoothing length `hw`
+/// (m), the next one of `stream` (from `*cursor`, advanced past its [`WALL_END`]): the compact
+/// lists of the wall pass's walk on the same positions rebuilt from the record and evaluated
+/// by the same phase 2 ([`wall_eval`]) with the same flush points and image shifts, so bitwise
+/// the sums of [`wall_sums`]; compiled for AVX2 where the CPU has it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn wall_sums_replay<const D: usize, K: Kernel<D>>(
+    avx2: bool,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+    stream: &[u32],
     cursor: &mut usize,
 ) -> (f64, SVector<f64, D>) {
-    let mut aw = [0.0f64; LANES];
-    let mut au = [[0.0f64; LANES]; 3];
-    let (idx, ws) = (&stream.idx[*cursor..], &stream.w[*cursor..]);
-    let mut lane = 0;
-    let mut n = 0;
-    for (&i, &w) in idx.iter().zip(ws) {
-        n += 1;
-        if i >= WALL_SEGMENT {
-            if i == WALL_END {
-                break;
-            }
-            lane = 0;
-            continue;
-        }
-        aw[lane] += w;
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
+    fn replay<const D: usize, K: Kernel<D>, const SIMD: u8>(
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+        stream: &[u32],
+        cursor: &mut usize,
+    ) -> (f64, SVector<f64, D>) {
+        let mut acc = WallLanes {
+            w: [0.0; LANES],
+            p: [0.0; LANES],
+            rr: [[0.0; LANES]; 3],
+            u: [[0.0; LANES]; 3],
+        };
+        let mut list = CompactList::new();
+        let mut xd = [0.0f64; 3];
         for d in 0..D {
-            au[d][lane] += v[d][i as usize] * w;
+            xd[d] = xw[d];
         }
-        lane = (lane + 1) % LANES;
+        let mut c = *cursor;
+        loop {
+            let i = stream[c];
+            c += 1;
+            match i {
+                WALL_END => break,
+                WALL_SEGMENT => wall_eval::<D, K, false, true, SIMD>(
+                    f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc, None,
+                ),
+                WALL_SHIFT => {
+                    for d in 0..3 {
+                        let b = stream[c + 2 * d] as u64 | (stream[c + 2 * d + 1] as u64) << 32;
+                        if d < D {
+                            xd[d] = xw[d] - f64::from_bits(b);
+                        }
+                    }
+                    c += 6;
+                }
+                _ => {
+                    list.idx[list.n] = i;
+                    list.n += 1;
+                }
+            }
+        }
+        *cursor = c;
+        let mut u = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            u[d] = acc.u[d].iter().sum();
+        }
+        (acc.w.iter().sum(), u)
     }
-    *cursor += n;
-    let mut u = SVector::<f64, D>::zeros();
-    for d in 0..D {
-        u[d] = au[d].iter().sum();
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn avx2_version<const D: usize, K: Kernel<D>>(
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+        stream: &[u32],
+        cursor: &mut usize,
+    ) -> (f64, SVector<f64, D>) {
+        replay::<D, K, SIMD_AVX2>(f, xw, hw, kernel, uniform_ih, stream, cursor)
     }
-    (aw.iter().sum(), u)
+    if avx2 {
+        // SAFETY: the caller checked that the CPU has AVX2.
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        unsafe {
+            return avx2_version::<D, K>(f, xw, hw, kernel, uniform_ih, stream, cursor);
+        }
+    }
+    replay::<D, K, SIMD_PORTABLE>(f, xw, hw, kernel, uniform_ih, stream, cursor)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
@@ -5050,6 +5182,72 @@ mod tests {
                 assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
                 assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
                 assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+            }
+        }
+    }
+
+    /// The XSPH share of eq 23 in symmetric form (each fluid pair once, session 10) agrees
+    /// with the gather form over the full shell to round-off (not bitwise: another order of
+    /// summation), sequential and parallel, uniform and per-particle h, on the dam break after
+    /// 3 steps of XSPH, the grid rebuilt on the current positions.
+    #[test]
+    fn symmetric_xsph_continuity_matches_the_gather_form() {
+        for exec in [
+            crate::config::Execution::Sequential,
+            crate::config::Execution::Parallel,
+        ] {
+            let (p, mut c) = dam_break_3d(0.04);
+            c.execution = exec;
+            c.xsph_epsilon = 0.3;
+            c.xsph_continuity = true;
+            let mut sim = Simulation::new(p, c).unwrap();
+            for _ in 0..3 {
+                sim.step().unwrap();
+            }
+            let support = SUPPORT_FACTOR * sim.max_smoothing_length();
+            let pr = &sim.particles;
+            sim.grid
+                .build_with(
+                    &pr.position,
+                    &pr.smoothing_length,
+                    &pr.kind,
+                    &GridLayout {
+                        support,
+                        cells_per_support: sim.config.cells_per_support,
+                        periodic: &sim.config.periodic,
+                        bounds: sim.config.domain.as_ref(),
+                    },
+                    exec,
+                )
+                .unwrap();
+            let (grid, s) = (&sim.grid, &mut sim.scratch);
+            Simulation::<3>::gather(exec, grid, &mut s.sorted_mass, |i| pr.mass[i]);
+            Simulation::<3>::gather(exec, grid, &mut s.sorted_density, |i| pr.density[i]);
+            let eps = sim.config.xsph_epsilon;
+            s.xsph_move = s.xsph.iter().map(|x| x * eps).collect();
+            for (i, k) in pr.kind.iter().enumerate() {
+                if *k != ParticleKind::Fluid {
+                    s.xsph_move[i] = Vector3::zeros();
+                }
+            }
+            for uniform_ih in [1.0 / (3f64.sqrt() * 0.04), 0.0] {
+                let (mut sym, mut gather) = (Vec::new(), Vec::new());
+                sim.xsph_continuity_sums(WendlandC2, uniform_ih, true, &mut sym);
+                sim.xsph_continuity_sums(WendlandC2, uniform_ih, false, &mut gather);
+                let (mut worst, mut largest, mut fluid) = (0.0f64, 0.0f64, 0);
+                for (i, k) in sim.particles.kind.iter().enumerate() {
+                    if *k == ParticleKind::Fluid {
+                        fluid += 1;
+                        worst = worst.max((sym[i] - gather[i]).abs());
+                        largest = largest.max(gather[i].abs());
+                    }
+                }
+                let rel = worst / largest;
+                println!(
+                    "{exec:?}, 1/h {uniform_ih:.1}: {fluid} fluid particles, largest XSPH share {largest:.3e} kg/m^3/s, difference {rel:.2e} relative"
+                );
+                assert!(largest > 1.0, "an XSPH share to compare: {largest:e}");
+                assert!(rel < 1e-13, "symmetric XSPH share differs by {rel:.2e}");
             }
         }
     }
@@ -5330,7 +5528,16 @@ mod tests {
             );
             assert_eq!(recorded.2, got.2, "at sorted index {k}");
             let mut cursor = 0;
-            let replayed = wall_sums_replay::<3>(ctx.v, &stream, &mut cursor);
+            let replayed = wall_sums_replay::<3, _>(
+                false,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                &stream.idx,
+                &mut cursor,
+            );
             assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
             let own = wall_sums_dispatch::<3, _, false, true>(
                 false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
@@ -5355,7 +5562,18 @@ mod tests {
                     Some(&mut s2),
                 );
                 assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
-                assert_eq!(s2.w, stream.w, "AVX2 record at sorted index {k}");
+                let mut cursor = 0;
+                let replayed_avx2 = wall_sums_replay::<3, _>(
+                    true,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    &stream.idx,
+                    &mut cursor,
+                );
+                assert_eq!(replayed_avx2, replayed, "AVX2 replay at sorted index {k}");
             }
             // plain per-pair reference
             let (mut sw, mut sp, mut rr, mut su) = (0.0, 0.0, Vector3::zeros(), Vector3::zeros());
