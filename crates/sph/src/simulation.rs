@@ -266,16 +266,6 @@ impl WallStream {
     }
 }
 
-/// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
-/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`), one stream
-/// of `u16` per slab in the slab's index order: for every particle, for every non-empty
-/// clipped walk range, a record of its start, chunk count and image shift ([`RANGE_LONG`]:
-/// mostly one word) and one mask per 16-candidate chunk with a bit per candidate inside the
-/// support; [`RANGE_END`] ends the particle. The continuity pass reads the
-/// ranges back instead of walking (session 10) and rebuilds each compact list from the bits
-/// (no separations, no support test), with the same entries and flush points, so its sums
-/// are bitwise those of its own phase 1. ~44 bytes of masks and ~XX bytes of records per
-/// fluid particle in the reference dam break.
 /// Range records of [`Phase1Masks`]. A short record is one word, `(chunks - 1) << 12 |
 /// group << 11 | (s - base)`, for a range of at most 8 chunks of 16 candidates (group 0
 /// fluid, 1 wall) starting less than 2048 candidates after `base`, the first candidate of the
@@ -297,6 +287,16 @@ const RANGE_CHUNKS: usize = (RANGE_NEAR - 1) as usize;
 /// See [`RANGE_LONG`].
 const RANGE_END: u16 = u16::MAX;
 
+/// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
+/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`), one stream
+/// of `u16` per slab in the slab's index order: for every particle, for every non-empty
+/// clipped walk range, a record of its start, chunk count and image shift ([`RANGE_LONG`]:
+/// mostly one word) and one mask per 16-candidate chunk with a bit per candidate inside the
+/// support; [`RANGE_END`] ends the particle. The continuity pass reads the
+/// ranges back instead of walking (session 10) and rebuilds each compact list from the bits
+/// (no separations, no support test), with the same entries and flush points, so its sums
+/// are bitwise those of its own phase 1. ~44 bytes of masks and ~34 bytes of records per
+/// fluid particle in the reference dam break.
 #[derive(Debug, Clone, Default)]
 struct Phase1Masks {
     /// One stream per slab of [`NeighbourGrid::fluid_slabs`].
@@ -304,7 +304,7 @@ struct Phase1Masks {
 }
 
 impl Phase1Masks {
-    /// Number of recorded masks (entries of every stream).
+    /// Number of recorded words, masks and range records (entries of every stream).
     #[cfg(test)]
     fn len(&self) -> usize {
         self.slabs.iter().map(Vec::len).sum()
@@ -5183,6 +5183,53 @@ mod tests {
                 assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
                 assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
             }
+        }
+    }
+
+    /// Pass 7b on the wall pass's lists, and the continuity pass on the momentum pass's
+    /// records, give bitwise the steps of their own walks where the walks cross periodic
+    /// images (the dam break made periodic along y, without its y walls; sequential).
+    #[test]
+    fn shared_wall_lists_with_periodic_images_are_bitwise_identical() {
+        let run = |unshared: bool, unshared_walls: bool| {
+            let (p0, mut c) = dam_break_3d(0.04);
+            let mut p = Particles::<3>::new();
+            for i in 0..p0.len() {
+                let x = p0.position[i];
+                if x[1] > 0.0 && x[1] < 0.67 {
+                    let (rho, m, h) = (p0.density[i], p0.mass[i], p0.smoothing_length[i]);
+                    p.push(p0.kind[i], x, p0.velocity[i], rho, m, h);
+                }
+            }
+            // 17 layers of 0.04 m
+            c.periodic[1] = Some((0.0, 0.68));
+            c.xsph_epsilon = 0.3;
+            let mut sim = Simulation::new(p, c).unwrap();
+            sim.scratch.unshared_phase1 = unshared;
+            sim.scratch.unshared_wall_lists = unshared_walls;
+            for _ in 0..4 {
+                sim.step().unwrap();
+            }
+            let shifts = sim
+                .scratch
+                .wall_lists
+                .iter()
+                .flat_map(|l| l.idx.iter())
+                .filter(|&&i| i == WALL_SHIFT)
+                .count();
+            assert_eq!(
+                shifts > 0,
+                !unshared_walls,
+                "{shifts} image shifts recorded"
+            );
+            sim
+        };
+        let a = run(false, false);
+        for b in [run(true, false), run(false, true)] {
+            assert_eq!(a.particles.position, b.particles.position);
+            assert_eq!(a.particles.velocity, b.particles.velocity);
+            assert_eq!(a.particles.density, b.particles.density);
+            assert_eq!(a.particles.pressure, b.particles.pressure);
         }
     }
 
