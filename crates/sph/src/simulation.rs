@@ -1679,6 +1679,7 @@ impl<const D: usize> Simulation<D> {
     /// gathered by the continuity pass, the grid-order velocity buffer takes the moves), where
     /// the grid has slabs; otherwise (and without slabs) the gather form over the full shell.
     /// The two agree to round-off, not bitwise (another order of summation).
+    #[allow(clippy::needless_range_loop)] // per-axis gathers
     fn xsph_continuity_sums<K: Kernel<D>>(
         &mut self,
         kernel: K,
@@ -5300,7 +5301,6 @@ mod tests {
     }
 
     /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
-
     fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
         let s = &sim.scratch;
         let x = sim.grid.sorted_positions();
