@@ -21,7 +21,9 @@
 //! `u^(1/2) = u^0 + (dt^(1/2) / 2) a^0` (i.e. `dt^(-1/2) = 0`).
 
 use crate::config::{MirrorPlane, SphConfig, WallVelocity};
-use crate::exec::{fill2_max, fill_max, for_each_slab, min_over, SlabAccumulators};
+use crate::exec::{
+    fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
+};
 use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
@@ -165,6 +167,9 @@ struct Scratch<const D: usize> {
     /// XSPH move `eps xsph` (m/s) of every particle, ghosts included, read by the XSPH share
     /// of eq 23 ([`SphConfig::xsph_continuity`] only).
     xsph_move: Vec<SVector<f64, D>>,
+    /// The XSPH share of eq 23 (kg m^-3 s^-1) of every particle ([`SphConfig::xsph_continuity`]
+    /// only).
+    xsph_drho: Vec<f64>,
     /// Sound speed (m/s) of every particle (viscous runs only).
     sound_speed: Vec<f64>,
     /// `1 / rho^2` of every particle (after the wall pass; viscous runs only).
@@ -216,16 +221,82 @@ struct Scratch<const D: usize> {
     /// The continuity pass does its own phase 1 (the A/B timing and the bitwise check of the
     /// tests; false in runs).
     unshared_phase1: bool,
+    /// The wall pass's compact lists and kernel weights, one stream per chunk of
+    /// [`WALL_CHUNK`] particles, read back by pass 7b of the same step ([`WallStream`]).
+    wall_lists: Vec<WallStream>,
+    /// Whether `wall_lists` holds the lists of this step's wall pass (set by the wall pass
+    /// when pass 7b will read them, cleared at every step's wall pass and by pass 7b).
+    wall_lists_valid: bool,
+    /// Pass 7b walks and tests its candidates itself (the A/B timing and the bitwise check of
+    /// the tests; false in runs).
+    unshared_wall_lists: bool,
 }
 
+/// Particles per chunk of the wall pass and of pass 7b (fixed chunk boundaries: one
+/// [`WallStream`] per chunk, written by the chunk's task in index order).
+const WALL_CHUNK: usize = 2048;
+
+/// Marker of a [`WallStream`]: the compact list was evaluated here (a flush of [`wall_sums`]:
+/// the next entry goes to lane 0).
+const WALL_SEGMENT: u32 = u32::MAX - 1;
+/// Marker of a [`WallStream`]: the end of one wall particle's entries.
+const WALL_END: u32 = u32::MAX;
+
+/// Marker of a [`WallStream`]: the walk moved to another periodic image shift, whose three
+/// f64 follow as six words (low word first).
+const WALL_SHIFT: u32 = u32::MAX - 2;
+
+/// Phase 1 of the wall pass ([`wall_sums`] on `r^n`), kept for the Shepard velocity of pass
+/// 7b on the same positions and grid: for every wall (or inflow) particle near the fluid, in
+/// index order, the entries of every compact list the walk evaluated (sorted indices of the
+/// fluid partners) each followed by a [`WALL_SEGMENT`], a [`WALL_SHIFT`] where the walk moved
+/// to another image shift, and a [`WALL_END`] after the particle. Pass 7b
+/// ([`wall_sums_replay`]) rebuilds the same lists with the same flush points and evaluates
+/// them with the same phase 2 ([`wall_eval`]): bitwise the sums of its own walk, without the
+/// walk and the support test. 4 bytes per entry.
+#[derive(Debug, Clone, Default)]
+struct WallStream {
+    /// Sorted indices of the fluid partners, and the markers.
+    idx: Vec<u32>,
+}
+
+impl WallStream {
+    fn clear(&mut self) {
+        self.idx.clear();
+    }
+}
+
+/// Range records of [`Phase1Masks`]. A short record is one word, `(chunks - 1) << 12 |
+/// group << 11 | (s - base)`, for a range of at most 8 chunks of 16 candidates (group 0
+/// fluid, 1 wall) starting less than 2048 candidates after `base`, the first candidate of the
+/// last chunk of the previous record of its group (`ka + 1` and the wall block's start before
+/// the first), with no image-shift flush since the previous record. Any other range takes a
+/// long record, `RANGE_LONG | shifted | group | near | chunks`, then with [`RANGE_NEAR`]
+/// (no shift flush, `s - base < 65536`) `s - base` as one word, otherwise the start as two
+/// words and after a shift flush ([`RANGE_SHIFTED`]) the shift's three f64 as 12 words.
+/// [`RANGE_END`] ends a particle.
+const RANGE_LONG: u16 = 1 << 15;
+/// See [`RANGE_LONG`].
+const RANGE_SHIFTED: u16 = 1 << 14;
+/// See [`RANGE_LONG`]: a long record of a wall range.
+const RANGE_WALL: u16 = 1 << 13;
+/// See [`RANGE_LONG`]: a long record of a start near `base` (never with [`RANGE_SHIFTED`]).
+const RANGE_NEAR: u16 = 1 << 12;
+/// Most chunks of one long record (longer ranges take several records).
+const RANGE_CHUNKS: usize = (RANGE_NEAR - 1) as usize;
+/// See [`RANGE_LONG`].
+const RANGE_END: u16 = u16::MAX;
+
 /// Phase 1 of the symmetric momentum pass, kept for the continuity pass of the same step
-/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`): for every
-/// clipped walk range of every particle, one `u16` per 16-candidate chunk with a bit per
-/// candidate inside the support, one stream per slab in the slab's index order. The
-/// continuity pass walks the same ranges and rebuilds each compact list from the bits (no
-/// separations, no support test), with the same entries and flush points, so its sums are
-/// bitwise those of its own phase 1. 2 bytes per 16 candidates of the half shell: ~44 bytes
-/// per fluid particle in the reference dam break.
+/// (eq 23 and eq 24 are summed over the same pairs on the same positions `r^n`), one stream
+/// of `u16` per slab in the slab's index order: for every particle, for every non-empty
+/// clipped walk range, a record of its start, chunk count and image shift ([`RANGE_LONG`]:
+/// mostly one word) and one mask per 16-candidate chunk with a bit per candidate inside the
+/// support; [`RANGE_END`] ends the particle. The continuity pass reads the
+/// ranges back instead of walking (session 10) and rebuilds each compact list from the bits
+/// (no separations, no support test), with the same entries and flush points, so its sums
+/// are bitwise those of its own phase 1. ~44 bytes of masks and ~34 bytes of records per
+/// fluid particle in the reference dam break.
 #[derive(Debug, Clone, Default)]
 struct Phase1Masks {
     /// One stream per slab of [`NeighbourGrid::fluid_slabs`].
@@ -233,7 +304,7 @@ struct Phase1Masks {
 }
 
 impl Phase1Masks {
-    /// Number of recorded masks (entries of every stream).
+    /// Number of recorded words, masks and range records (entries of every stream).
     #[cfg(test)]
     fn len(&self) -> usize {
         self.slabs.iter().map(Vec::len).sum()
@@ -752,60 +823,73 @@ impl<const D: usize> Simulation<D> {
                 p_rho2: &s.sorted_p_rho2,
                 c: &[],
             };
-            fill2_max(
+            // pass 7b reads this pass's lists and weights back (same positions and grid)
+            let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
+            let mut lists = std::mem::take(&mut s.wall_lists);
+            lists.resize_with(n_real.div_ceil(WALL_CHUNK), WallStream::default);
+            let wall = |w: usize, pw: &mut f64, uw: &mut SVector<f64, D>, st: &mut WallStream| {
+                if p.kind[w] == ParticleKind::Fluid {
+                    return;
+                }
+                let xw = p.position[w];
+                if !grid.near_fluid(&xw) {
+                    // no fluid in the support: what the empty sums below give
+                    *pw = eos.p0;
+                    *uw = p.velocity[w];
+                    return;
+                }
+                let hw = p.smoothing_length[w];
+                let rec = record.then_some(st);
+                let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
+                    wall_sums_dispatch::<D, K, true, true>(
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                    )
+                } else {
+                    wall_sums_dispatch::<D, K, true, false>(
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                    )
+                };
+                if sum_w > 0.0 {
+                    // an inflow particle moves resin through the preform of its exit: the
+                    // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
+                    let body = match (drag_mu, p.inverse_permeability_at(w)) {
+                        (Some(mu), Some(kinv)) if p.kind[w] == ParticleKind::Inflow => {
+                            gravity
+                                - crate::porous::drag_acceleration(
+                                    p.porosity[w],
+                                    kinv,
+                                    mu,
+                                    p.density[w] / p.porosity[w],
+                                    &p.velocity[w],
+                                )
+                        }
+                        _ => gravity,
+                    };
+                    *pw = (sum_p + body.dot(&sum_rr)) / sum_w;
+                    if clamp {
+                        *pw = pw.max(eos.p0);
+                    }
+                    *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
+                } else {
+                    *pw = eos.p0;
+                    *uw = p.velocity[w];
+                }
+            };
+            fill2_chunks(
                 exec,
                 &mut s.new_density[..n_real],
                 &mut s.new_velocity[..n_real],
-                0.0,
-                |w, pw, uw| {
-                    if p.kind[w] == ParticleKind::Fluid {
-                        return 0.0;
+                WALL_CHUNK,
+                &mut lists,
+                |lo, pws, uws, st| {
+                    st.clear();
+                    for (j, (pw, uw)) in pws.iter_mut().zip(uws.iter_mut()).enumerate() {
+                        wall(lo + j, pw, uw, st);
                     }
-                    let xw = p.position[w];
-                    if !grid.near_fluid(&xw) {
-                        // no fluid in the support: what the empty sums below give
-                        *pw = eos.p0;
-                        *uw = p.velocity[w];
-                        return 0.0;
-                    }
-                    let hw = p.smoothing_length[w];
-                    let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
-                        wall_sums_dispatch::<D, K, true, true>(
-                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                        )
-                    } else {
-                        wall_sums_dispatch::<D, K, true, false>(
-                            avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                        )
-                    };
-                    if sum_w > 0.0 {
-                        // an inflow particle moves resin through the preform of its exit: the
-                        // pressure behind the exit rises at the Darcy gradient (eq 14's drag)
-                        let body = match (drag_mu, p.inverse_permeability_at(w)) {
-                            (Some(mu), Some(kinv)) if p.kind[w] == ParticleKind::Inflow => {
-                                gravity
-                                    - crate::porous::drag_acceleration(
-                                        p.porosity[w],
-                                        kinv,
-                                        mu,
-                                        p.density[w] / p.porosity[w],
-                                        &p.velocity[w],
-                                    )
-                            }
-                            _ => gravity,
-                        };
-                        *pw = (sum_p + body.dot(&sum_rr)) / sum_w;
-                        if clamp {
-                            *pw = pw.max(eos.p0);
-                        }
-                        *uw = p.velocity[w] * 2.0 - sum_u / sum_w;
-                    } else {
-                        *pw = eos.p0;
-                        *uw = p.velocity[w];
-                    }
-                    0.0
                 },
             );
+            s.wall_lists = lists;
+            s.wall_lists_valid = record;
         }
         {
             let p = &mut self.particles;
@@ -1139,27 +1223,69 @@ impl<const D: usize> Simulation<D> {
                 c: &[],
             };
             let mirrored = self.config.continuity_wall_mirror;
-            fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
-                if p.kind[w] == ParticleKind::Fluid {
-                    return 0.0;
-                }
-                let xw = p.position[w];
-                if !mirrored || !grid.near_fluid(&xw) {
-                    // no fluid within the support: what the empty sums below give
-                    *out = p.velocity[w];
-                    return 0.0;
-                }
-                let hw = p.smoothing_length[w];
-                let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                    avx2, grid, &ctx, &xw, hw, kernel, uniform_ih,
-                );
-                *out = if sum_w > 0.0 {
-                    p.velocity[w] * 2.0 - sum_u / sum_w
-                } else {
-                    p.velocity[w]
+            // the wall pass's lists and weights of the same positions when it kept them
+            let replay = mirrored && s.wall_lists_valid;
+            let shepard =
+                |w: usize, out: &mut SVector<f64, D>, st: Option<(&WallStream, &mut usize)>| {
+                    if p.kind[w] == ParticleKind::Fluid {
+                        return;
+                    }
+                    let xw = p.position[w];
+                    if !mirrored || !grid.near_fluid(&xw) {
+                        // no fluid within the support: what the empty sums below give
+                        *out = p.velocity[w];
+                        return;
+                    }
+                    let (sum_w, sum_u) = match st {
+                        Some((st, cursor)) => wall_sums_replay::<D, K>(
+                            avx2,
+                            &ctx,
+                            &xw,
+                            p.smoothing_length[w],
+                            kernel,
+                            uniform_ih,
+                            &st.idx,
+                            cursor,
+                        ),
+                        None => {
+                            let hw = p.smoothing_length[w];
+                            let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
+                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None,
+                            );
+                            (sum_w, sum_u)
+                        }
+                    };
+                    *out = if sum_w > 0.0 {
+                        p.velocity[w] * 2.0 - sum_u / sum_w
+                    } else {
+                        p.velocity[w]
+                    };
                 };
-                0.0
-            });
+            if replay {
+                fill_chunks(
+                    exec,
+                    &mut s.new_velocity[..n_real],
+                    WALL_CHUNK,
+                    &s.wall_lists,
+                    |lo, outs, st| {
+                        let mut cursor = 0;
+                        for (j, out) in outs.iter_mut().enumerate() {
+                            shepard(lo + j, out, Some((st, &mut cursor)));
+                        }
+                        assert_eq!(
+                            cursor,
+                            st.idx.len(),
+                            "the wall pass's lists of this chunk read to their end"
+                        );
+                    },
+                );
+            } else {
+                fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
+                    shepard(w, out, None);
+                    0.0
+                });
+            }
+            s.wall_lists_valid = false;
             for (g, &(src, plane)) in s.ghost_source.iter().enumerate() {
                 let src = src as usize;
                 if p.kind[src] != ParticleKind::Fluid {
@@ -1497,7 +1623,8 @@ impl<const D: usize> Simulation<D> {
     /// `u + eps xsph` the particles move with (eq 25-26) is the plain sum over `u` (the
     /// continuity pass) plus `eps sum_b m_b (xsph_a - xsph_b) . grad_a W_ab`, added here to
     /// `eta^(n+1)` of every fluid particle (walls and inflow particles make no XSPH move;
-    /// mirror ghosts the reflected move of their source), on the positions `r^n` of the pass.
+    /// mirror ghosts the reflected move of their source), on the positions `r^n` of the pass:
+    /// symmetric half-shell sums where the grid has slabs ([`Simulation::xsph_continuity_sums`]).
     fn xsph_continuity_pass<K: Kernel<D>>(
         &mut self,
         kernel: K,
@@ -1508,7 +1635,6 @@ impl<const D: usize> Simulation<D> {
         let exec = self.config.execution;
         let eps = self.config.xsph_epsilon;
         let p = &self.particles;
-        let grid = &self.grid;
         let s = &mut self.scratch;
         let n_total = p.len();
         let mut moves = std::mem::take(&mut s.xsph_move);
@@ -1526,31 +1652,110 @@ impl<const D: usize> Simulation<D> {
                 moves[n_real + g] = r * moves[src];
             }
         }
-        {
-            let moves = &moves;
-            fill_max(exec, &mut s.new_density[..n_real], 0.0, |a, rho| {
-                if p.kind[a] != ParticleKind::Fluid {
-                    return 0.0;
-                }
-                let xa = p.position[a];
-                let ha = p.smoothing_length[a];
-                let va = moves[a];
-                let mut sum = 0.0;
-                grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
-                    let r_ab = grid.separation(&xa, &p.position[b]);
-                    let r2 = r_ab.norm_squared();
-                    let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
-                    if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
-                        return;
-                    }
-                    let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
-                    sum += p.mass[b] * f * (va - moves[b]).dot(&r_ab);
-                });
-                *rho += dt * sum;
-                0.0
-            });
-        }
         s.xsph_move = moves;
+        let mut sums = std::mem::take(&mut self.scratch.xsph_drho);
+        let symmetric = !self.scratch.gather_only;
+        self.xsph_continuity_sums(kernel, uniform_ih, symmetric, &mut sums);
+        let (kind, sums_ref) = (&self.particles.kind, &sums);
+        fill_max(
+            exec,
+            &mut self.scratch.new_density[..n_real],
+            0.0,
+            |a, rho| {
+                if kind[a] == ParticleKind::Fluid {
+                    *rho += dt * sums_ref[a];
+                }
+                0.0
+            },
+        );
+        self.scratch.xsph_drho = sums;
+    }
+
+    /// The sums `sum_b m_b (v_a - v_b) . grad_a W_ab` (kg m^-3 s^-1, eq 23's form) of the XSPH
+    /// moves `v = eps xsph` (`Scratch::xsph_move`, m/s) of every fluid particle into `out`
+    /// (particle order, ghosts included; other entries unspecified) on the grid's positions.
+    /// `symmetric`: each fluid pair once, through the symmetric continuity sums
+    /// ([`continuity_sums_symmetric`], its own phase 1, slab order; the grid-order masses
+    /// gathered by the continuity pass, the grid-order velocity buffer takes the moves), where
+    /// the grid has slabs; otherwise (and without slabs) the gather form over the full shell.
+    /// The two agree to round-off, not bitwise (another order of summation).
+    #[allow(clippy::needless_range_loop)] // per-axis gathers
+    fn xsph_continuity_sums<K: Kernel<D>>(
+        &mut self,
+        kernel: K,
+        uniform_ih: f64,
+        symmetric: bool,
+        out: &mut Vec<f64>,
+    ) {
+        let exec = self.config.execution;
+        let p = &self.particles;
+        let grid = &self.grid;
+        let s = &mut self.scratch;
+        let n_total = p.len();
+        out.resize(n_total, 0.0);
+        let moves = &s.xsph_move;
+        if symmetric && grid.fluid_slabs(&mut s.slabs) {
+            for d in 0..D {
+                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| moves[i][d]);
+            }
+            let ctx = PairArrays {
+                x: grid.sorted_positions(),
+                h: grid.sorted_smoothing_lengths(),
+                v: &s.sorted_velocity,
+                m: &s.sorted_mass,
+                rho: &s.sorted_density,
+                p_rho2: &[],
+                c: &[],
+            };
+            let sorted_x = ctx.x;
+            let particle = |k: usize| {
+                let a = grid.sorted()[k] as usize;
+                PairParticle {
+                    x: SVector::from_fn(|d, _| sorted_x[d][k]),
+                    u: moves[a],
+                    h: p.smoothing_length[a],
+                    m: p.mass[a],
+                    rho: p.density[a],
+                    p_rho2: 0.0,
+                    c: 0.0,
+                }
+            };
+            continuity_sums_symmetric::<D, K, false>(
+                exec,
+                Isa::detect(),
+                grid,
+                &ctx,
+                &s.slabs,
+                particle,
+                kernel,
+                uniform_ih,
+                out,
+                &mut [],
+                None,
+            );
+            return;
+        }
+        fill_max(exec, out, 0.0, |a, sum_out| {
+            if p.kind[a] != ParticleKind::Fluid {
+                return 0.0;
+            }
+            let xa = p.position[a];
+            let ha = p.smoothing_length[a];
+            let va = moves[a];
+            let mut sum = 0.0;
+            grid.for_each_neighbour(&xa, ha, Groups::All, |b| {
+                let r_ab = grid.separation(&xa, &p.position[b]);
+                let r2 = r_ab.norm_squared();
+                let (_, ih) = pair_h(ha, p.smoothing_length[b], uniform_ih);
+                if r2 * ih * ih >= SUPPORT2 || r2 == 0.0 {
+                    return;
+                }
+                let f = kernel.gradient_factor_inv(r2.sqrt(), ih);
+                sum += p.mass[b] * f * (va - moves[b]).dot(&r_ab);
+            });
+            *sum_out = sum;
+            0.0
+        });
     }
 
     /// Where the wall guard puts a fluid particle at `x` (m) back, and the unit normal into the
@@ -3821,6 +4026,9 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         xd[d] = a.x[d];
     }
     let mut cur = [0.0f64; 3];
+    // a flush at a new image shift since the last recorded range (see `Phase1Masks`)
+    let mut shifted = false;
+    let mut base = [ka + 1, grid.wall_block_start()];
     grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
         if *shift != cur {
             // SAFETY: the caller's contract.
@@ -3830,19 +4038,49 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 )
             };
             cur = *shift;
+            shifted = true;
             for d in 0..D {
                 xd[d] = a.x[d] - shift[d];
             }
         }
         // fluid partners after a (the half shell), every wall partner
-        let s = if group == 0 { s.max(ka + 1) } else { s };
-        if s < e {
+        let mut s = if group == 0 { s.max(ka + 1) } else { s };
+        while s < e {
+            // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
+            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+            let end = e.min(s + chunks * LANES);
+            let b = base[group];
+            if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
+                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
+            } else {
+                let near = !shifted && s >= b && s - b < 1 << 16;
+                let flags = if shifted { RANGE_SHIFTED } else { 0 }
+                    | if group == 1 { RANGE_WALL } else { 0 }
+                    | if near { RANGE_NEAR } else { 0 };
+                masks.push(RANGE_LONG | flags | chunks as u16);
+                if near {
+                    masks.push((s - b) as u16);
+                } else {
+                    masks.push(s as u16);
+                    masks.push((s >> 16) as u16);
+                }
+                if shifted {
+                    for d in 0..3 {
+                        let b = cur[d].to_bits();
+                        for q in 0..4 {
+                            masks.push((b >> (16 * q)) as u16);
+                        }
+                    }
+                    shifted = false;
+                }
+            }
+            base[group] = s + (chunks - 1) * LANES;
             compact_range_recorded::<D, SIMD>(
                 f,
                 &xd,
                 a.h,
                 s,
-                e,
+                end,
                 uniform_ih,
                 &mut list,
                 |l| {
@@ -3855,8 +4093,10 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 },
                 |m| masks.push(m),
             );
+            s = end;
         }
     });
+    masks.push(RANGE_END);
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half::<D, K, SIMD>(
@@ -3902,38 +4142,86 @@ unsafe fn continuity_sum_half<
     for d in 0..D {
         xd[d] = a.x[d];
     }
-    let mut cur = [0.0f64; 3];
-    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
-        if *shift != cur {
-            // SAFETY: the caller's contract.
-            unsafe {
-                continuity_eval_half::<D, K, XSPH, SIMD>(
-                    f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
-                )
-            };
-            cur = *shift;
-            for d in 0..D {
-                xd[d] = a.x[d] - shift[d];
+    if REPLAY {
+        // the momentum pass's ranges and support masks (no walk, no separations)
+        let mut base = [ka + 1, grid.wall_block_start()];
+        loop {
+            let head = masks[*cursor];
+            *cursor += 1;
+            if head == RANGE_END {
+                break;
             }
-        }
-        let s = if group == 0 { s.max(ka + 1) } else { s };
-        if s < e {
-            let flush = |l: &mut CompactList| {
+            let (s, group, chunks) = if head & RANGE_LONG == 0 {
+                let group = (head >> 11) as usize & 1;
+                let s = base[group] + (head & 0x7ff) as usize;
+                (s, group, (head >> 12) as usize + 1)
+            } else if head & RANGE_NEAR != 0 {
+                let group = (head & RANGE_WALL != 0) as usize;
+                let s = base[group] + masks[*cursor] as usize;
+                *cursor += 1;
+                (s, group, (head & (RANGE_NEAR - 1)) as usize)
+            } else {
+                let group = (head & RANGE_WALL != 0) as usize;
+                let s = masks[*cursor] as usize | (masks[*cursor + 1] as usize) << 16;
+                *cursor += 2;
+                (s, group, (head & (RANGE_NEAR - 1)) as usize)
+            };
+            base[group] = s + (chunks - 1) * LANES;
+            if head & RANGE_LONG != 0 && head & RANGE_SHIFTED != 0 {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    continuity_eval_half::<D, K, XSPH, SIMD>(
+                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                    )
+                };
+                for d in 0..3 {
+                    let mut b = 0u64;
+                    for q in 0..4 {
+                        b |= (masks[*cursor + 4 * d + q] as u64) << (16 * q);
+                    }
+                    if d < D {
+                        xd[d] = a.x[d] - f64::from_bits(b);
+                    }
+                }
+                *cursor += 12;
+            }
+            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, &mut list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
                         f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
                     )
                 }
-            };
-            if REPLAY {
-                // the momentum pass's support masks of this range (no separations)
-                replay_range::<SIMD>(masks, cursor, s, e, &mut list, flush);
-            } else {
-                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, flush);
-            }
+            });
         }
-    });
+    } else {
+        let mut cur = [0.0f64; 3];
+        grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
+            if *shift != cur {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    continuity_eval_half::<D, K, XSPH, SIMD>(
+                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                    )
+                };
+                cur = *shift;
+                for d in 0..D {
+                    xd[d] = a.x[d] - shift[d];
+                }
+            }
+            let s = if group == 0 { s.max(ka + 1) } else { s };
+            if s < e {
+                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                    // SAFETY: the caller's contract.
+                    unsafe {
+                        continuity_eval_half::<D, K, XSPH, SIMD>(
+                            f, a, &xd, kernel, uniform_ih, l, &mut drho, &mut xsph, out,
+                        )
+                    }
+                });
+            }
+        });
+    }
     // SAFETY: the caller's contract.
     unsafe {
         continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4251,7 +4539,15 @@ fn wall_eval<
     uniform_ih: f64,
     list: &mut CompactList,
     acc: &mut WallLanes,
+    record: Option<&mut WallStream>,
 ) {
+    if list.n == 0 {
+        return;
+    }
+    if let Some(r) = record {
+        r.idx.extend_from_slice(&list.idx[..list.n]);
+        r.idx.push(WALL_SEGMENT);
+    }
     #[cfg(target_arch = "x86_64")]
     if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
         // SAFETY: SIMD_AVX2 only in the AVX2 instantiation (detected CPU); the list holds
@@ -4400,7 +4696,9 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
 /// grid order (`p` pressure, `rho` density rho = eta / phi, `v` velocity). A two-phase walk
 /// as the pair sums: phase 1 ([`compact_range_from`], coincident particles kept) lists the
 /// fluid candidates inside the support, phase 2 ([`wall_eval`]) weights them [`LANES`] at a
-/// time, one accumulator per lane (every instruction set bitwise the same sums).
+/// time, one accumulator per lane (every instruction set bitwise the same sums). With
+/// `record` the entries and weights of every evaluated list go to the stream, then a
+/// [`WALL_END`] ([`WallStream`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn wall_sums<
@@ -4416,6 +4714,7 @@ fn wall_sums<
     hw: f64,
     kernel: K,
     uniform_ih: f64,
+    mut record: Option<&mut WallStream>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     let mut acc = WallLanes {
         w: [0.0; LANES],
@@ -4434,11 +4733,25 @@ fn wall_sums<
     grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
         if *shift != cur {
             wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
-                f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc,
+                f,
+                &xd,
+                hw,
+                kernel,
+                uniform_ih,
+                &mut list,
+                &mut acc,
+                record.as_deref_mut(),
             );
             cur = *shift;
             for d in 0..D {
                 xd[d] = xw[d] - shift[d];
+            }
+            if let Some(r) = record.as_deref_mut() {
+                r.idx.push(WALL_SHIFT);
+                for v in shift {
+                    let b = v.to_bits();
+                    r.idx.extend_from_slice(&[b as u32, (b >> 32) as u32]);
+                }
             }
         }
         compact_range_from::<D, SIMD>(
@@ -4451,12 +4764,33 @@ fn wall_sums<
             floor,
             &mut list,
             |l| {
-                wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, l, &mut acc)
+                wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
+                    f,
+                    &xd,
+                    hw,
+                    kernel,
+                    uniform_ih,
+                    l,
+                    &mut acc,
+                    record.as_deref_mut(),
+                )
             },
             |_| {},
         );
     });
-    wall_eval::<D, K, WITH_P, WITH_U, SIMD>(f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc);
+    wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
+        f,
+        &xd,
+        hw,
+        kernel,
+        uniform_ih,
+        &mut list,
+        &mut acc,
+        record.as_deref_mut(),
+    );
+    if let Some(r) = record {
+        r.idx.push(WALL_END);
+    }
     let mut rr = SVector::<f64, D>::zeros();
     let mut u = SVector::<f64, D>::zeros();
     for d in 0..D {
@@ -4468,6 +4802,7 @@ fn wall_sums<
 
 /// [`wall_sums`], compiled for AVX2 where the CPU has it.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WITH_U: bool>(
     avx2: bool,
     grid: &NeighbourGrid<D>,
@@ -4476,11 +4811,13 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     hw: f64,
     kernel: K,
     uniform_ih: f64,
+    record: Option<&mut WallStream>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn avx2_version<const D: usize, K: Kernel<D>, const P: bool, const U: bool>(
         grid: &NeighbourGrid<D>,
         f: &PairArrays<'_>,
@@ -4488,17 +4825,117 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         hw: f64,
         kernel: K,
         uniform_ih: f64,
+        record: Option<&mut WallStream>,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
-            return avx2_version::<D, K, WITH_P, WITH_U>(grid, f, xw, hw, kernel, uniform_ih);
+            return avx2_version::<D, K, WITH_P, WITH_U>(
+                grid, f, xw, hw, kernel, uniform_ih, record,
+            );
         }
     }
-    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih)
+    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih, record)
+}
+
+/// The Shepard sums of pass 7b (`sum W_wf`, m^-D, and `sum u_f W_wf`, m^(1-D)/s, `u` the
+/// grid-order velocities of `f`) of the wall particle at `xw` (m) with smoothing length `hw`
+/// (m), the next one of `stream` (from `*cursor`, advanced past its [`WALL_END`]): the compact
+/// lists of the wall pass's walk on the same positions rebuilt from the record and evaluated
+/// by the same phase 2 ([`wall_eval`]) with the same flush points and image shifts, so bitwise
+/// the sums of [`wall_sums`]; compiled for AVX2 where the CPU has it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn wall_sums_replay<const D: usize, K: Kernel<D>>(
+    avx2: bool,
+    f: &PairArrays<'_>,
+    xw: &SVector<f64, D>,
+    hw: f64,
+    kernel: K,
+    uniform_ih: f64,
+    stream: &[u32],
+    cursor: &mut usize,
+) -> (f64, SVector<f64, D>) {
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
+    fn replay<const D: usize, K: Kernel<D>, const SIMD: u8>(
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+        stream: &[u32],
+        cursor: &mut usize,
+    ) -> (f64, SVector<f64, D>) {
+        let mut acc = WallLanes {
+            w: [0.0; LANES],
+            p: [0.0; LANES],
+            rr: [[0.0; LANES]; 3],
+            u: [[0.0; LANES]; 3],
+        };
+        let mut list = CompactList::new();
+        let mut xd = [0.0f64; 3];
+        for d in 0..D {
+            xd[d] = xw[d];
+        }
+        let mut c = *cursor;
+        loop {
+            let i = stream[c];
+            c += 1;
+            match i {
+                WALL_END => break,
+                WALL_SEGMENT => wall_eval::<D, K, false, true, SIMD>(
+                    f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc, None,
+                ),
+                WALL_SHIFT => {
+                    for d in 0..3 {
+                        let b = stream[c + 2 * d] as u64 | (stream[c + 2 * d + 1] as u64) << 32;
+                        if d < D {
+                            xd[d] = xw[d] - f64::from_bits(b);
+                        }
+                    }
+                    c += 6;
+                }
+                _ => {
+                    list.idx[list.n] = i;
+                    list.n += 1;
+                }
+            }
+        }
+        *cursor = c;
+        let mut u = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            u[d] = acc.u[d].iter().sum();
+        }
+        (acc.w.iter().sum(), u)
+    }
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn avx2_version<const D: usize, K: Kernel<D>>(
+        f: &PairArrays<'_>,
+        xw: &SVector<f64, D>,
+        hw: f64,
+        kernel: K,
+        uniform_ih: f64,
+        stream: &[u32],
+        cursor: &mut usize,
+    ) -> (f64, SVector<f64, D>) {
+        replay::<D, K, SIMD_AVX2>(f, xw, hw, kernel, uniform_ih, stream, cursor)
+    }
+    if avx2 {
+        // SAFETY: the caller checked that the CPU has AVX2.
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        unsafe {
+            return avx2_version::<D, K>(f, xw, hw, kernel, uniform_ih, stream, cursor);
+        }
+    }
+    replay::<D, K, SIMD_PORTABLE>(f, xw, hw, kernel, uniform_ih, stream, cursor)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
@@ -4711,35 +5148,159 @@ mod tests {
         assert_eq!(a.time(), b.time());
     }
 
-    /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
-    /// The continuity pass on the momentum pass's phase 1 (session 9) gives bitwise the
-    /// steps of its own phase 1: dam break with XSPH, sequential and parallel.
+    /// The continuity pass on the momentum pass's phase 1 (session 9) and pass 7b on the
+    /// wall pass's lists (session 10) give bitwise the steps of their own phase 1: dam break
+    /// with XSPH, sequential and parallel.
     #[test]
     fn shared_phase1_steps_are_bitwise_identical() {
         for exec in [
             crate::config::Execution::Sequential,
             crate::config::Execution::Parallel,
         ] {
-            let run = |unshared: bool| {
+            let run = |unshared: bool, unshared_walls: bool| {
                 let (p, mut c) = dam_break_3d(0.02);
                 c.execution = exec;
                 c.xsph_epsilon = 0.3;
+                assert!(c.continuity_wall_mirror);
                 let mut sim = Simulation::new(p, c).unwrap();
                 sim.scratch.unshared_phase1 = unshared;
+                sim.scratch.unshared_wall_lists = unshared_walls;
                 for _ in 0..4 {
                     sim.step().unwrap();
                 }
                 assert!(!sim.scratch.phase1.slabs.is_empty());
+                let entries: usize = sim.scratch.wall_lists.iter().map(|l| l.idx.len()).sum();
+                assert_eq!(
+                    entries > 1000,
+                    !unshared_walls,
+                    "{entries} wall list entries"
+                );
                 sim
             };
-            let (a, b) = (run(false), run(true));
-            assert_eq!(a.particles.position, b.particles.position, "{exec:?}");
-            assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
-            assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
-            assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+            let a = run(false, false);
+            for b in [run(true, false), run(false, true)] {
+                assert_eq!(a.particles.position, b.particles.position, "{exec:?}");
+                assert_eq!(a.particles.velocity, b.particles.velocity, "{exec:?}");
+                assert_eq!(a.particles.density, b.particles.density, "{exec:?}");
+                assert_eq!(a.particles.pressure, b.particles.pressure, "{exec:?}");
+            }
         }
     }
 
+    /// Pass 7b on the wall pass's lists, and the continuity pass on the momentum pass's
+    /// records, give bitwise the steps of their own walks where the walks cross periodic
+    /// images (the dam break made periodic along y, without its y walls; sequential).
+    #[test]
+    fn shared_wall_lists_with_periodic_images_are_bitwise_identical() {
+        let run = |unshared: bool, unshared_walls: bool| {
+            let (p0, mut c) = dam_break_3d(0.04);
+            let mut p = Particles::<3>::new();
+            for i in 0..p0.len() {
+                let x = p0.position[i];
+                if x[1] > 0.0 && x[1] < 0.67 {
+                    let (rho, m, h) = (p0.density[i], p0.mass[i], p0.smoothing_length[i]);
+                    p.push(p0.kind[i], x, p0.velocity[i], rho, m, h);
+                }
+            }
+            // 17 layers of 0.04 m
+            c.periodic[1] = Some((0.0, 0.68));
+            c.xsph_epsilon = 0.3;
+            let mut sim = Simulation::new(p, c).unwrap();
+            sim.scratch.unshared_phase1 = unshared;
+            sim.scratch.unshared_wall_lists = unshared_walls;
+            for _ in 0..4 {
+                sim.step().unwrap();
+            }
+            let shifts = sim
+                .scratch
+                .wall_lists
+                .iter()
+                .flat_map(|l| l.idx.iter())
+                .filter(|&&i| i == WALL_SHIFT)
+                .count();
+            assert_eq!(
+                shifts > 0,
+                !unshared_walls,
+                "{shifts} image shifts recorded"
+            );
+            sim
+        };
+        let a = run(false, false);
+        for b in [run(true, false), run(false, true)] {
+            assert_eq!(a.particles.position, b.particles.position);
+            assert_eq!(a.particles.velocity, b.particles.velocity);
+            assert_eq!(a.particles.density, b.particles.density);
+            assert_eq!(a.particles.pressure, b.particles.pressure);
+        }
+    }
+
+    /// The XSPH share of eq 23 in symmetric form (each fluid pair once, session 10) agrees
+    /// with the gather form over the full shell to round-off (not bitwise: another order of
+    /// summation), sequential and parallel, uniform and per-particle h, on the dam break after
+    /// 3 steps of XSPH, the grid rebuilt on the current positions.
+    #[test]
+    fn symmetric_xsph_continuity_matches_the_gather_form() {
+        for exec in [
+            crate::config::Execution::Sequential,
+            crate::config::Execution::Parallel,
+        ] {
+            let (p, mut c) = dam_break_3d(0.04);
+            c.execution = exec;
+            c.xsph_epsilon = 0.3;
+            c.xsph_continuity = true;
+            let mut sim = Simulation::new(p, c).unwrap();
+            for _ in 0..3 {
+                sim.step().unwrap();
+            }
+            let support = SUPPORT_FACTOR * sim.max_smoothing_length();
+            let pr = &sim.particles;
+            sim.grid
+                .build_with(
+                    &pr.position,
+                    &pr.smoothing_length,
+                    &pr.kind,
+                    &GridLayout {
+                        support,
+                        cells_per_support: sim.config.cells_per_support,
+                        periodic: &sim.config.periodic,
+                        bounds: sim.config.domain.as_ref(),
+                    },
+                    exec,
+                )
+                .unwrap();
+            let (grid, s) = (&sim.grid, &mut sim.scratch);
+            Simulation::<3>::gather(exec, grid, &mut s.sorted_mass, |i| pr.mass[i]);
+            Simulation::<3>::gather(exec, grid, &mut s.sorted_density, |i| pr.density[i]);
+            let eps = sim.config.xsph_epsilon;
+            s.xsph_move = s.xsph.iter().map(|x| x * eps).collect();
+            for (i, k) in pr.kind.iter().enumerate() {
+                if *k != ParticleKind::Fluid {
+                    s.xsph_move[i] = Vector3::zeros();
+                }
+            }
+            for uniform_ih in [1.0 / (3f64.sqrt() * 0.04), 0.0] {
+                let (mut sym, mut gather) = (Vec::new(), Vec::new());
+                sim.xsph_continuity_sums(WendlandC2, uniform_ih, true, &mut sym);
+                sim.xsph_continuity_sums(WendlandC2, uniform_ih, false, &mut gather);
+                let (mut worst, mut largest, mut fluid) = (0.0f64, 0.0f64, 0);
+                for (i, k) in sim.particles.kind.iter().enumerate() {
+                    if *k == ParticleKind::Fluid {
+                        fluid += 1;
+                        worst = worst.max((sym[i] - gather[i]).abs());
+                        largest = largest.max(gather[i].abs());
+                    }
+                }
+                let rel = worst / largest;
+                println!(
+                    "{exec:?}, 1/h {uniform_ih:.1}: {fluid} fluid particles, largest XSPH share {largest:.3e} kg/m^3/s, difference {rel:.2e} relative"
+                );
+                assert!(largest > 1.0, "an XSPH share to compare: {largest:e}");
+                assert!(rel < 1e-13, "symmetric XSPH share differs by {rel:.2e}");
+            }
+        }
+    }
+
+    /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
     fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
         let s = &sim.scratch;
         let x = sim.grid.sorted_positions();
@@ -4960,7 +5521,9 @@ mod tests {
 
     /// The two-phase wall sums (Adami extrapolation of the wall pass, the Shepard velocity of
     /// pass 7b) agree with a plain per-pair sum to round-off on the dam break after 3 steps,
-    /// and the portable and AVX2 builds give bitwise the same sums.
+    /// the portable and AVX2 builds give bitwise the same sums and the same recorded lists,
+    /// and the Shepard sums replayed from the wall pass's record ([`wall_sums_replay`]) are
+    /// bitwise those of pass 7b's own walk.
     #[test]
     #[allow(clippy::needless_range_loop)] // per-sum index loops
     fn two_phase_wall_sums_match_the_per_pair_sums() {
@@ -4983,6 +5546,7 @@ mod tests {
         let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
         let (x, h) = (ctx.x, ctx.h);
         let (mut worst, mut largest, mut walls) = ([0.0f64; 4], [0.0f64; 4], 0);
+        let mut entries = 0usize;
         for k in g.wall_block_start()..g.sorted().len() {
             let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
             if !g.near_fluid(&xw) {
@@ -4990,13 +5554,73 @@ mod tests {
             }
             walls += 1;
             let got = wall_sums_dispatch::<3, _, true, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
             );
+            // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
+            let mut stream = WallStream::default();
+            let recorded = wall_sums_dispatch::<3, _, true, false>(
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                Some(&mut stream),
+            );
+            assert_eq!(
+                (recorded.0, recorded.1),
+                (got.0, got.1),
+                "at sorted index {k}"
+            );
+            assert_eq!(recorded.2, got.2, "at sorted index {k}");
+            let mut cursor = 0;
+            let replayed = wall_sums_replay::<3, _>(
+                false,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                &stream.idx,
+                &mut cursor,
+            );
+            assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
+            let own = wall_sums_dispatch::<3, _, false, true>(
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+            );
+            assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
+            assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
+            entries += stream.idx.len();
             if have_avx2() {
                 let avx2 = wall_sums_dispatch::<3, _, true, true>(
-                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih,
+                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
+                let mut s2 = WallStream::default();
+                wall_sums_dispatch::<3, _, true, false>(
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    Some(&mut s2),
+                );
+                assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
+                let mut cursor = 0;
+                let replayed_avx2 = wall_sums_replay::<3, _>(
+                    true,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    &stream.idx,
+                    &mut cursor,
+                );
+                assert_eq!(replayed_avx2, replayed, "AVX2 replay at sorted index {k}");
             }
             // plain per-pair reference
             let (mut sw, mut sp, mut rr, mut su) = (0.0, 0.0, Vector3::zeros(), Vector3::zeros());
@@ -5028,6 +5652,8 @@ mod tests {
             }
         }
         assert!(walls > 100, "{walls} walls near the fluid");
+        println!("{entries} recorded entries (markers included) for {walls} walls");
+        assert!(entries > 10 * walls, "{entries} recorded entries");
         for i in 0..4 {
             let rel = worst[i] / largest[i].max(f64::MIN_POSITIVE);
             println!("wall sum {i}: largest difference {rel:.2e} relative ({walls} walls)");
