@@ -40,6 +40,8 @@ pub struct BoundaryParticlesSpec {
     pub layers: usize,
     /// Spacing (the particle spacing), m.
     pub spacing: f64,
+    /// The mould wall particles beyond the faces' free ends (`boundary_particles.ends`).
+    pub ends: coupled::FaceEnds,
 }
 
 /// A unilateral rigid stop on some nodes: along `component`, displacements may only have the
@@ -340,6 +342,11 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
                 faces,
                 layers,
                 spacing: sph.dp,
+                ends: match b.ends {
+                    crate::solid::FaceEndsSection::Static => coupled::FaceEnds::Static,
+                    crate::solid::FaceEndsSection::Follow => coupled::FaceEnds::Follow,
+                    crate::solid::FaceEndsSection::Carry => coupled::FaceEnds::Carry,
+                },
             })
         }
     };
@@ -840,19 +847,26 @@ impl CoupledScene {
                         m.properties(x).porosity.clamp(f64::MIN_POSITIVE, 1.0)
                     })
                 };
-                Some(
-                    coupled::FaceParticles::seed(
-                        &b.faces,
-                        self.fem_model.mesh.nodes(),
-                        b.spacing,
-                        b.layers,
-                        self.sph.config.eos.rho0,
-                        h,
-                        porosity,
-                        &mut particles,
-                    )
-                    .map_err(|e| e.to_string())?,
+                let mut fp = coupled::FaceParticles::seed(
+                    &b.faces,
+                    self.fem_model.mesh.nodes(),
+                    b.spacing,
+                    b.layers,
+                    self.sph.config.eos.rho0,
+                    h,
+                    porosity,
+                    &mut particles,
                 )
+                .map_err(|e| e.to_string())?;
+                fp.adopt_end_walls(
+                    &particles,
+                    self.fem_model.mesh.nodes(),
+                    b.spacing,
+                    b.layers,
+                    2.0 * h,
+                    b.ends,
+                );
+                Some(fp)
             }
             None => None,
         };

@@ -144,6 +144,21 @@ pub struct BoundaryParticlesSection {
     pub face: String,
     /// Rows behind the face (default: those of the mould walls, max(3, ceil(2h / dp))).
     pub layers: Option<usize>,
+    /// The mould wall particles beyond the face's free ends (in the rows' continuation):
+    /// `static` (default), `follow` (they move with the face's end) or `carry` (they move with
+    /// it and pass the fluid's reaction on them to the end node).
+    #[serde(default)]
+    pub ends: FaceEndsSection,
+}
+
+/// `contact.boundary_particles.ends`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaceEndsSection {
+    #[default]
+    Static,
+    Follow,
+    Carry,
 }
 
 /// `contact.face_load`.

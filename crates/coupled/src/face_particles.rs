@@ -43,6 +43,31 @@ pub struct FaceSite {
     pub layer: usize,
     /// Sites on this face (the load of one site covers `L / sites_on_face` of it).
     pub sites_on_face: usize,
+    /// False for a mould wall particle beyond a face's end that only follows the face
+    /// ([`FaceEnds::Follow`]): it moves with the face and passes no load to it.
+    pub loaded: bool,
+}
+
+/// What the mould wall particles beyond a face's free end do ([`FaceParticles::adopt_end_walls`]):
+/// those in the continuation of the face's rows (depth behind the face within the rows, up to
+/// the rows' depth plus one kernel support past the end node).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FaceEnds {
+    /// They stay where the mould lattice put them (a lifting face leaves a step in the wall).
+    #[default]
+    Static,
+    /// They follow the face's end (the face line extended, the end node's velocity) and pass no
+    /// load to it.
+    Follow,
+    /// They follow the face's end and pass the fluid's reaction on them to the end node.
+    Carry,
+}
+
+/// Shape-function weights `(N_0, N_1)` of a site at `s` on its segment; a site beyond an end
+/// (`s` outside [0, 1], an adopted mould wall particle) hangs on the end node.
+fn weights(s: f64) -> (f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    (1.0 - s, s)
 }
 
 /// Boundary particles of a set of FE faces (see the module docs). Plain data: built once with
@@ -157,12 +182,90 @@ impl<const D: usize> FaceParticles<D> {
                         depth,
                         layer,
                         sites_on_face: n,
+                        loaded: true,
                     });
                 }
             }
         }
         out.index_ids();
         Ok(out)
+    }
+
+    /// Binds the mould wall particles beyond the free ends of the faces (a node on one face
+    /// only) to those ends, as `ends` says (see [`FaceEnds`]): the static `Wall` particles of
+    /// `particles` that are not face particles, whose depth behind the end segment (along its
+    /// inward normal, m) lies in (0, `layers` dp) and that lie beyond the end node by at most
+    /// `layers` dp + `support` (m, the kernel support) along the segment. They keep their depth
+    /// and their coordinate along the segment's line (`s` outside [0, 1]), so
+    /// [`FaceParticles::place`] moves them with the face line extended and the end node's
+    /// velocity. Returns how many were bound.
+    pub fn adopt_end_walls(
+        &mut self,
+        particles: &Particles<D>,
+        node_positions: &[SVector<f64, D>],
+        dp: f64,
+        layers: usize,
+        support: f64,
+        ends: FaceEnds,
+    ) -> usize {
+        if ends == FaceEnds::Static || self.faces.is_empty() {
+            return 0;
+        }
+        let mut count = std::collections::HashMap::<usize, usize>::new();
+        for f in &self.faces {
+            for &n in f {
+                *count.entry(n).or_default() += 1;
+            }
+        }
+        let depth_max = layers as f64 * dp;
+        let reach = depth_max + support;
+        let mut added = Vec::new();
+        let mut taken = std::collections::HashSet::new();
+        for (fi, &[n0, n1]) in self.faces.iter().enumerate() {
+            let (a, b) = (node_positions[n0], node_positions[n1]);
+            let len2 = (b - a).norm_squared();
+            let inward = -outward_normal(&a, &b);
+            let sites_on_face = self
+                .sites
+                .iter()
+                .find(|s| s.face == fi)
+                .map_or(1, |s| s.sites_on_face);
+            for (end, other) in [(n0, n1), (n1, n0)] {
+                if count[&end] != 1 {
+                    continue;
+                }
+                let e = node_positions[end];
+                let out = (e - node_positions[other]).normalize();
+                for i in 0..particles.len() {
+                    if particles.kind[i] != ParticleKind::Wall
+                        || self.site(particles, i).is_some()
+                        || taken.contains(&particles.id[i])
+                    {
+                        continue;
+                    }
+                    let r = particles.position[i] - e;
+                    let (along, depth) = (r.dot(&out), r.dot(&inward));
+                    if !(along > 0.0 && along <= reach && depth > 0.0 && depth < depth_max) {
+                        continue;
+                    }
+                    let s = (particles.position[i] - a).dot(&(b - a)) / len2;
+                    taken.insert(particles.id[i]);
+                    added.push(FaceSite {
+                        id: particles.id[i],
+                        face: fi,
+                        s,
+                        depth,
+                        layer: (depth / dp).floor() as usize,
+                        sites_on_face,
+                        loaded: ends == FaceEnds::Carry,
+                    });
+                }
+            }
+        }
+        let n = added.len();
+        self.sites.extend(added);
+        self.index_ids();
+        n
     }
 
     fn index_ids(&mut self) {
@@ -206,8 +309,9 @@ impl<const D: usize> FaceParticles<D> {
                 continue;
             };
             let [n0, n1] = self.faces[site.face];
-            out.push((n0, particles.mass[i] * (1.0 - site.s)));
-            out.push((n1, particles.mass[i] * site.s));
+            let (w0, w1) = weights(site.s);
+            out.push((n0, particles.mass[i] * w0));
+            out.push((n1, particles.mass[i] * w1));
         }
         out
     }
@@ -230,8 +334,8 @@ impl<const D: usize> FaceParticles<D> {
             let (a, b) = (node_positions[n0], node_positions[n1]);
             let normal = outward_normal(&a, &b);
             particles.position[i] = a + (b - a) * site.s - normal * site.depth;
-            particles.velocity[i] =
-                node_velocities[n0] * (1.0 - site.s) + node_velocities[n1] * site.s;
+            let (w0, w1) = weights(site.s);
+            particles.velocity[i] = node_velocities[n0] * w0 + node_velocities[n1] * w1;
             found += 1;
         }
         if found != self.sites.len() {
@@ -264,7 +368,7 @@ impl<const D: usize> FaceParticles<D> {
             let Some(site) = self.site(particles, i) else {
                 continue;
             };
-            if site.layer != 0 {
+            if site.layer != 0 || !site.loaded || !(0.0..=1.0).contains(&site.s) {
                 continue;
             }
             let [n0, n1] = self.faces[site.face];
@@ -351,6 +455,7 @@ impl<const D: usize> FaceParticles<D> {
         let walls: Vec<(usize, usize)> = (0..p.len())
             .filter_map(|i| {
                 self.site(p, i)
+                    .filter(|s| s.loaded)
                     .map(|_| (i, self.site_of_id[p.id[i] as usize]))
             })
             .collect();
@@ -424,8 +529,9 @@ impl<const D: usize> FaceParticles<D> {
                 }
             }
             let [n0, n1] = self.faces[site.face];
-            node_forces[n0] += f * (1.0 - site.s);
-            node_forces[n1] += f * site.s;
+            let (w0, w1) = weights(site.s);
+            node_forces[n0] += f * w0;
+            node_forces[n1] += f * w1;
             total += f;
         }
         total
@@ -474,6 +580,109 @@ mod tests {
             assert!((p.position[i][1] - y - 1e-5).abs() < 1e-15);
             assert!((p.velocity[i][1] - 1e-3).abs() < 1e-15);
         }
+    }
+
+    /// [`FaceEnds`]: the mould wall particles in the rows' continuation beyond a free end of
+    /// the face follow it (`follow`: no load) or follow it and load the end node (`carry`);
+    /// those deeper than the rows or beyond the reach (rows' depth + 2h) stay where they are.
+    #[test]
+    fn the_mould_wall_particles_beyond_a_free_end_follow_the_face_and_load_only_its_end_node() {
+        let mesh = block();
+        let faces = mesh.outer_faces_on_node_set("ymax").unwrap();
+        let x: Vec<Vector2<f64>> = mesh.nodes().to_vec();
+        let dp = 2.5e-4;
+        let h = 1.3 * dp;
+        let m = 1000.0 * dp * dp;
+        let end = (0..x.len())
+            .find(|&n| x[n][0].abs() < 1e-12 && (x[n][1] - 1e-3).abs() < 1e-12)
+            .unwrap();
+        let mut end_force = Vec::new();
+        for ends in [FaceEnds::Static, FaceEnds::Follow, FaceEnds::Carry] {
+            let mut p = Particles::<2>::new();
+            let mut fp =
+                FaceParticles::seed(&faces, &x, dp, 3, 1000.0, h, |_| 1.0, &mut p).unwrap();
+            // a mould wall beyond x = 0: 8 columns, 4 rows (depths 0.5 dp .. 3.5 dp)
+            let mut wall = Vec::new();
+            for c in 0..8 {
+                for l in 0..4 {
+                    let q = Vector2::new(-(c as f64 + 0.5) * dp, 1e-3 - (l as f64 + 0.5) * dp);
+                    wall.push((
+                        p.push(ParticleKind::Wall, q, Vector2::zeros(), 1000.0, m, h),
+                        c,
+                        l,
+                    ));
+                }
+            }
+            // a fluid particle above the end, at 10 kPa
+            let f = p.push(
+                ParticleKind::Fluid,
+                Vector2::new(-0.5 * dp, 1e-3 + 0.5 * dp),
+                Vector2::zeros(),
+                1000.0,
+                m,
+                h,
+            );
+            p.pressure[f] = 1e4;
+            let n = fp.adopt_end_walls(&p, &x, dp, 3, 2.0 * h, ends);
+            // columns along <= 5.6 dp (0..=5), rows with depth < 3 dp (0..=2)
+            let bound = |c: usize, l: usize| ends != FaceEnds::Static && c <= 5 && l <= 2;
+            assert_eq!(n, if ends == FaceEnds::Static { 0 } else { 18 }, "{ends:?}");
+            let mut moved = x.clone();
+            let mut v = vec![Vector2::zeros(); x.len()];
+            for &k in mesh.node_set("ymax").unwrap() {
+                moved[k][1] += 1e-5;
+                v[k][1] = 1e-3;
+            }
+            fp.place(&mut p, &moved, &v).unwrap();
+            for &(i, c, l) in &wall {
+                let (lift, speed) = if bound(c, l) {
+                    (1e-5, 1e-3)
+                } else {
+                    (0.0, 0.0)
+                };
+                let y0 = 1e-3 - (l as f64 + 0.5) * dp;
+                assert!(
+                    (p.position[i][1] - y0 - lift).abs() < 1e-15,
+                    "{ends:?} {c} {l}"
+                );
+                assert!((p.position[i][0] + (c as f64 + 0.5) * dp).abs() < 1e-15);
+                assert!((p.velocity[i][1] - speed).abs() < 1e-15);
+            }
+            // the adopted particles' mass hangs on the end node alone
+            let on_end: f64 = fp
+                .node_masses(&p)
+                .iter()
+                .filter(|(k, _)| *k == end)
+                .map(|(_, w)| w)
+                .sum();
+            let adopted = if ends == FaceEnds::Static {
+                0.0
+            } else {
+                18.0 * m
+            };
+            assert!(
+                (on_end - 6.0 * m - adopted).abs() < 1e-9 * m,
+                "{ends:?} {on_end}"
+            );
+            let mut forces = vec![Vector2::zeros(); x.len()];
+            let total =
+                fp.add_reaction_load(&p, KernelKind::WendlandC2, &[None, None], true, &mut forces);
+            let sum: Vector2<f64> = forces.iter().sum();
+            assert!((sum - total).norm() <= 1e-12 * total.norm());
+            end_force.push((forces, total));
+        }
+        // `static` and `follow` load the face alike; `carry` adds the adopted particles'
+        // reaction (the fluid pushes them into the solid, -y) to the end node only
+        let (st, fo, ca) = (&end_force[0], &end_force[1], &end_force[2]);
+        for k in 0..x.len() {
+            assert!((st.0[k] - fo.0[k]).norm() == 0.0);
+            if k != end {
+                assert!((ca.0[k] - fo.0[k]).norm() == 0.0, "node {k}");
+            }
+        }
+        let extra = ca.0[end] - fo.0[end];
+        assert!(extra[1] < 0.0, "{extra:?}");
+        assert!(((ca.1 - fo.1) - extra).norm() <= 1e-12 * extra.norm());
     }
 
     #[test]

@@ -88,7 +88,7 @@ pub mod restart;
 
 pub use driver::{CoupledSettings, CoupledSimulation, CoupledStepInfo, FaceLoad, SlaveParticles};
 pub use error::{CoupledError, Side};
-pub use face_particles::{FaceParticles, FaceSite};
+pub use face_particles::{FaceEnds, FaceParticles, FaceSite};
 pub use gap::{
     Anisotropy, GapBinding, GapLaw, GapPorousMedium, GapRegion, MouldWall, PermeabilityLaw,
     MIN_POROSITY,
