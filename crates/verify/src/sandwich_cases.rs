@@ -1800,11 +1800,14 @@ mod diagnose_face_load {
                 let f = kinv * p.velocity[a] * (p.mass[a] * phi * phi * mu / p.density[a]);
                 e[DRAG] -= f[1];
             }
-            if xa[1] < 2.0 * h_max {
+            // y-force on a of the boundary particles `set` (sorted by x, `set_x` their x):
+            // the pressure part of eq 14's pair force, -phi_a m_a m_w (pa + pw) grad_a W, in
+            // total and from the inflow particles alone
+            let pair_force_y = |set: &[usize], set_x: &[f64]| {
                 let pa = p.pressure[a] / (p.density[a] * p.density[a]);
-                let from = wx.partition_point(|&x| x < xa[0] - 2.0 * h_max);
-                let mut f = 0.0;
-                for &w in walls[from..].iter() {
+                let from = set_x.partition_point(|&x| x < xa[0] - 2.0 * h_max);
+                let (mut f, mut f_inflow) = (0.0, 0.0);
+                for &w in set[from..].iter() {
                     let r = xa - p.position[w];
                     if r[0] < -2.0 * h_max {
                         break;
@@ -1815,39 +1818,24 @@ mod diagnose_face_load {
                         continue;
                     }
                     let pw = p.pressure[w] / (p.density[w] * p.density[w]);
-                    // force on a: -phi_a m_a m_w (pa + pw) grad_a W
-                    f -= r[1]
+                    let fw = r[1]
                         * kernel_gradient(cfg.kernel, d, h)
                         * (phi * p.mass[a] * p.mass[w] * (pa + pw));
+                    f -= fw;
+                    if p.kind[w] == ParticleKind::Inflow {
+                        f_inflow -= fw;
+                    }
                 }
+                (f, f_inflow)
+            };
+            if xa[1] < 2.0 * h_max {
+                let (f, _) = pair_force_y(&walls, &wx);
                 e[WALL] += f;
                 e[WALL_PHI] += f / phi;
             }
             // the other boundary particles (inflow, the mould walls beside the gate and the
             // core, not the face particles): the same pair force
-            let from = ox.partition_point(|&x| x < xa[0] - 2.0 * h_max);
-            let mut f = 0.0;
-            let mut f_inflow = 0.0;
-            for &w in others[from..].iter() {
-                let r = xa - p.position[w];
-                if r[0] < -2.0 * h_max {
-                    break;
-                }
-                let d = r.norm();
-                let h = 0.5 * (p.smoothing_length[a] + p.smoothing_length[w]);
-                if d >= 2.0 * h || d == 0.0 {
-                    continue;
-                }
-                let pa = p.pressure[a] / (p.density[a] * p.density[a]);
-                let pw = p.pressure[w] / (p.density[w] * p.density[w]);
-                let fw = r[1]
-                    * kernel_gradient(cfg.kernel, d, h)
-                    * (phi * p.mass[a] * p.mass[w] * (pa + pw));
-                f -= fw;
-                if p.kind[w] == ParticleKind::Inflow {
-                    f_inflow -= fw;
-                }
-            }
+            let (f, f_inflow) = pair_force_y(&others, &ox);
             e[OTHER_PHI] += f / phi;
             e[INFLOW_PHI] += f_inflow / phi;
         }
