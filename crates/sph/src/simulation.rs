@@ -1707,19 +1707,7 @@ impl<const D: usize> Simulation<D> {
                 p_rho2: &[],
                 c: &[],
             };
-            let sorted_x = ctx.x;
-            let particle = |k: usize| {
-                let a = grid.sorted()[k] as usize;
-                PairParticle {
-                    x: SVector::from_fn(|d, _| sorted_x[d][k]),
-                    u: moves[a],
-                    h: p.smoothing_length[a],
-                    m: p.mass[a],
-                    rho: p.density[a],
-                    p_rho2: 0.0,
-                    c: 0.0,
-                }
-            };
+            let particle = |k: usize| continuity_particle(grid, p, moves, k);
             continuity_sums_symmetric::<D, K, false>(
                 exec,
                 Isa::detect(),
@@ -2357,19 +2345,7 @@ impl<const D: usize> Simulation<D> {
         if !continuity_correction && !s.gather_only && grid.fluid_slabs(&mut s.slabs) {
             // symmetric sums (see `momentum_pass_inviscid`), accumulated in the new-density
             // and XSPH buffers, then eq 23's update in place
-            let sorted_x = ctx.x;
-            let particle = |k: usize| {
-                let a = grid.sorted()[k] as usize;
-                PairParticle {
-                    x: SVector::from_fn(|d, _| sorted_x[d][k]),
-                    u: v[a],
-                    h: p.smoothing_length[a],
-                    m: p.mass[a],
-                    rho: p.density[a],
-                    p_rho2: 0.0,
-                    c: 0.0,
-                }
-            };
+            let particle = |k: usize| continuity_particle(grid, p, v, k);
             // the momentum pass's phase 1 (same positions, same slabs) when it was symmetric
             let masks = s.phase1_valid.then_some(&s.phase1);
             continuity_sums_symmetric::<D, K, XSPH>(
@@ -2504,6 +2480,28 @@ struct PairParticle<const D: usize> {
     rho: f64,
     p_rho2: f64,
     c: f64,
+}
+
+/// The particle at sorted index `k` for the continuity-form symmetric sums (eq 23, and the XSPH
+/// share of pass 8a): its sorted position, the velocity `u` (m/s, particle order) that the sum
+/// differences, and its h, mass and density.
+fn continuity_particle<const D: usize>(
+    grid: &NeighbourGrid<D>,
+    p: &Particles<D>,
+    u: &[SVector<f64, D>],
+    k: usize,
+) -> PairParticle<D> {
+    let a = grid.sorted()[k] as usize;
+    let sorted_x = grid.sorted_positions();
+    PairParticle {
+        x: SVector::from_fn(|d, _| sorted_x[d][k]),
+        u: u[a],
+        h: p.smoothing_length[a],
+        m: p.mass[a],
+        rho: p.density[a],
+        p_rho2: 0.0,
+        c: 0.0,
+    }
 }
 
 /// `LANES` zeros then `LANES` infinities: the slice `LANES - m..2 LANES - m` masks the lanes
