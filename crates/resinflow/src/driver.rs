@@ -204,14 +204,26 @@ pub(crate) fn fill_time_section(fill_times: &[f64]) -> (String, SectionData) {
     )
 }
 
-/// The fill times of a checkpoint when `fill_nodes` (the fill grid's node count of a filling
-/// run) is given.
+/// The fill tracker's values of a checkpoint ([`sph::FillTracker::checkpoint_values`]: the
+/// fill times and the evaluation schedule, or the fill times alone in files of earlier
+/// versions) when `fill_nodes` (the fill grid's node count of a filling run) is given.
 pub(crate) fn read_fill_times(
     c: &Checkpoint,
     fill_nodes: Option<usize>,
 ) -> anyhow::Result<Option<Vec<f64>>> {
     Ok(match fill_nodes {
-        Some(nodes) => Some(c.f64s_exact(DRIVER_FILL_TIME, nodes)?.to_vec()),
+        Some(nodes) => {
+            let v = c.f64s(DRIVER_FILL_TIME)?;
+            if v.len() != nodes && v.len() != nodes + 2 {
+                anyhow::bail!(
+                    "{}: checkpoint section `{DRIVER_FILL_TIME}` has {} values, expected {nodes} (the fill times of the deck's fill map) or {} (with the evaluation schedule)",
+                    c.path().display(),
+                    v.len(),
+                    nodes + 2
+                );
+            }
+            Some(v.to_vec())
+        }
         None => None,
     })
 }
@@ -276,7 +288,7 @@ pub(crate) fn restore_fill<const D: usize>(
 ) -> anyhow::Result<()> {
     if let (Some(f), Some(times)) = (filling, fill_times) {
         f.tracker
-            .restore_fill_times(&times)
+            .restore_checkpoint_values(&times)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     Ok(())

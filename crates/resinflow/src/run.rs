@@ -283,14 +283,14 @@ fn write_sph_checkpoint<const D: usize>(
     st: &DriverState,
     filling: &Option<Filling<D>>,
 ) -> anyhow::Result<()> {
-    let fill = filling.as_ref().map(|f| f.tracker.fill_times());
+    let fill = filling.as_ref().map(|f| f.tracker.checkpoint_values());
     crate::driver::write_checkpoint(
         dir,
         SPH_CHECKPOINT_KIND,
         deck,
         (sim.time(), sim.step_count()),
         sim.state().to_sections(),
-        st.sections(fill),
+        st.sections(fill.as_deref()),
     )
 }
 
@@ -495,10 +495,12 @@ fn run_sph<const D: usize>(
         if st.first_dt.is_nan() {
             st.first_dt = info.dt;
         }
-        if let Some(f) = &mut filling {
-            f.tracker.update(info.time, &sim.particles);
-        }
         let row_due = st.cadence.row_due(info.time);
+        if let Some(f) = &mut filling {
+            // evaluated once the fluid may have moved a tenth of a node spacing (`sph::fill`),
+            // whatever the output cadence, so that the fill times do not depend on it
+            f.tracker.update_when_moved(info.time, &sim.particles);
+        }
         if row_due {
             record(&mut history, &sim, &filling, info.dt, &mut rows)?;
             st.cadence.recorded(info.step, info.time, history_interval);
@@ -546,6 +548,9 @@ fn run_sph<const D: usize>(
         last_frame = st.cadence.frame;
     }
     if !interrupted {
+        if let Some(f) = &mut filling {
+            f.tracker.update(sim.time(), &sim.particles);
+        }
         // The end state (completed, or the last good state of a failed run) closes the series.
         if row_missing {
             record(&mut history, &sim, &filling, st.last_dt, &mut rows)?;
@@ -972,7 +977,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("`driver.fill_time` has 3 values, expected 4"),
+            e.contains("`driver.fill_time` has 3 values, expected 4 (the fill times of the deck's fill map) or 6 (with the evaluation schedule)"),
             "{e}"
         );
     }

@@ -171,14 +171,14 @@ fn write_coupled_checkpoint(
     mean: &PressureMean,
     filling: &Option<Filling<2>>,
 ) -> anyhow::Result<()> {
-    let fill = filling.as_ref().map(|f| f.tracker.fill_times());
+    let fill = filling.as_ref().map(|f| f.tracker.checkpoint_values());
     crate::driver::write_checkpoint(
         dir,
         COUPLED_CHECKPOINT_KIND,
         deck,
         (sim.time(), sim.step_count()),
         sim.state().to_sections(),
-        st.sections(mean, fill),
+        st.sections(mean, fill.as_deref()),
     )
 }
 

@@ -19,9 +19,16 @@
 //! wetting radius of earlier versions (a node within 0.75 dp of a particle), which left dry
 //! holes behind a disordered front and wetted ahead of the resin behind sparse particles.
 //!
-//! Each update evaluates `S` only at the cavity nodes still dry, gathering the fluid particles
-//! within `2 h_w` through a [`NeighbourGrid`] of the fluid (no particle-node pairs are
-//! searched); the first wetting time is kept (NaN: never wetted).
+//! Each evaluation computes `S` only at the cavity nodes still dry, gathering the fluid
+//! particles within `2 h_w` through a [`NeighbourGrid`] of the fluid (no particle-node pairs
+//! are searched); the first wetting time is kept (NaN: never wetted).
+//!
+//! [`FillTracker::update`] evaluates at every call. [`FillTracker::update_when_moved`] (what a
+//! run calls after every step) evaluates only once the fluid may have moved by
+//! [`EVALUATION_TRAVEL`] times the smaller of the node spacing and dp since the last
+//! evaluation (the largest fluid speed times the time elapsed, summed over the calls): a fill
+//! time is then late by at most the time the fastest particle takes to travel that far, a
+//! tenth of a node spacing for the front itself.
 
 use crate::grid::{GridLayout, Groups, NeighbourGrid};
 use crate::kernel::{Kernel, WendlandC2, SUPPORT_FACTOR};
@@ -34,6 +41,10 @@ pub const WETTING_SMOOTHING_FACTOR: f64 = 1.5;
 
 /// Saturation `S / A` at which a node counts as wet (the default of [`FillTracker::new`]).
 pub const WETTING_SATURATION: f64 = 0.5;
+
+/// Travel of the fastest fluid particle, in units of `min(node spacing, dp)`, after which
+/// [`FillTracker::update_when_moved`] evaluates the fill map again.
+pub const EVALUATION_TRAVEL: f64 = 0.1;
 
 /// A connected set of cavity nodes never wetted.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +82,14 @@ pub struct FillTracker<const D: usize> {
     /// Per node: the fraction `A` of its kernel support inside the cavity (0 outside it).
     cavity_fraction: Vec<f64>,
     pub(crate) fill_time: Vec<f64>,
+    /// The cavity nodes still dry, ascending (derived from `fill_time` and `mask`).
+    dry: Vec<usize>,
+    /// Number of cavity nodes.
+    cavity_nodes: usize,
+    /// Distance the fluid may have moved since the last evaluation (m), and the time of the
+    /// last call (s; NaN before the first).
+    pub(crate) travel: f64,
+    pub(crate) last_call: f64,
     scratch: Scratch<D>,
 }
 
@@ -126,7 +145,8 @@ impl<const D: usize> FillTracker<D> {
         }
         let smoothing_length = WETTING_SMOOTHING_FACTOR * particle_spacing;
         let cavity_fraction = cavity_fraction(&dims, spacing, &mask, smoothing_length);
-        Ok(Self {
+        let cavity_nodes = mask.iter().filter(|&&m| m).count();
+        let mut tracker = Self {
             origin,
             spacing,
             dims,
@@ -136,8 +156,21 @@ impl<const D: usize> FillTracker<D> {
             threshold: WETTING_SATURATION,
             cavity_fraction,
             fill_time: vec![f64::NAN; n],
+            dry: Vec::new(),
+            cavity_nodes,
+            travel: 0.0,
+            last_call: f64::NAN,
             scratch: Scratch::default(),
-        })
+        };
+        tracker.refresh_dry();
+        Ok(tracker)
+    }
+
+    /// Rebuilds the list of dry cavity nodes from the fill times.
+    pub(crate) fn refresh_dry(&mut self) {
+        self.dry.clear();
+        self.dry
+            .extend((0..self.mask.len()).filter(|&i| self.mask[i] && self.fill_time[i].is_nan()));
     }
 
     /// The same tracker wetting nodes at the saturation `threshold` (0 < threshold < 1)
@@ -193,13 +226,40 @@ impl<const D: usize> FillTracker<D> {
             .sum()
     }
 
+    /// [`FillTracker::update`] once the fluid may have moved by [`EVALUATION_TRAVEL`] times
+    /// `min(node spacing, dp)` since the last evaluation (the largest fluid speed of each call
+    /// times the time since the previous call, summed), and at the first call; returns whether
+    /// it evaluated. Call it after every step with the time after the step (s).
+    pub fn update_when_moved(&mut self, time: f64, particles: &Particles<D>) -> bool {
+        if self.dry.is_empty() {
+            self.last_call = time;
+            return false;
+        }
+        if self.last_call.is_nan() {
+            self.update(time, particles);
+            return true;
+        }
+        let max_speed = (0..particles.len())
+            .filter(|&b| particles.kind[b] == ParticleKind::Fluid)
+            .map(|b| particles.velocity[b].norm())
+            .fold(0.0f64, |a, u| if u.is_finite() { a.max(u) } else { a });
+        self.travel += max_speed * (time - self.last_call).max(0.0);
+        self.last_call = time;
+        let dp = self.smoothing_length / WETTING_SMOOTHING_FACTOR;
+        if self.travel >= EVALUATION_TRAVEL * self.spacing.min(dp) {
+            self.update(time, particles);
+            true
+        } else {
+            false
+        }
+    }
+
     /// Marks the dry cavity nodes whose saturation has reached the threshold wetted at `time`
     /// (s). Fluid particles with a non-finite position or volume are ignored.
     pub fn update(&mut self, time: f64, particles: &Particles<D>) {
-        let dry: Vec<usize> = (0..self.mask.len())
-            .filter(|&i| self.mask[i] && self.fill_time[i].is_nan())
-            .collect();
-        if dry.is_empty() {
+        self.travel = 0.0;
+        self.last_call = time;
+        if self.dry.is_empty() {
             return;
         }
         let h = self.smoothing_length;
@@ -246,11 +306,12 @@ impl<const D: usize> FillTracker<D> {
         }
         let ih = 1.0 / h;
         let support2 = support * support;
-        for i in dry {
+        let mut dry = std::mem::take(&mut self.dry);
+        dry.retain(|&i| {
             let x = self.node(i);
             let s = &self.scratch;
             if !s.grid.near_fluid(&x) {
-                continue;
+                return true;
             }
             let mut sat = 0.0;
             s.grid.for_each_neighbour(&x, h, Groups::Fluid, |b| {
@@ -261,8 +322,12 @@ impl<const D: usize> FillTracker<D> {
             });
             if sat >= self.threshold * self.cavity_fraction[i] {
                 self.fill_time[i] = time;
+                false
+            } else {
+                true
             }
-        }
+        });
+        self.dry = dry;
     }
 
     /// First wetting time of every node (s; NaN: never wetted or not in the cavity).
@@ -272,6 +337,9 @@ impl<const D: usize> FillTracker<D> {
 
     /// Time the last cavity node was wetted (s); NaN while a cavity node is dry.
     pub fn fill_time(&self) -> f64 {
+        if !self.dry.is_empty() {
+            return f64::NAN;
+        }
         let mut t: f64 = 0.0;
         for (i, &m) in self.mask.iter().enumerate() {
             if m {
@@ -304,11 +372,7 @@ impl<const D: usize> FillTracker<D> {
 
     /// Fraction of all cavity nodes that are wetted.
     pub fn total_filled_fraction(&self) -> f64 {
-        let all = self.mask.iter().filter(|&&m| m).count();
-        let wet = (0..self.mask.len())
-            .filter(|&i| self.mask[i] && !self.fill_time[i].is_nan())
-            .count();
-        wet as f64 / all.max(1) as f64
+        (self.cavity_nodes - self.dry.len()) as f64 / self.cavity_nodes.max(1) as f64
     }
 
     /// Connected components (face neighbours: 4 in 2D, 6 in 3D) of dry cavity nodes (the
@@ -685,5 +749,86 @@ mod tests {
         )
         .is_err());
         assert!(mk(false).with_threshold(1.0).is_err());
+    }
+
+    /// A block of resin moving at speed `u` along x into an empty channel: evaluated only once
+    /// the fluid may have travelled a tenth of the node spacing (`update_when_moved`), every
+    /// node gets a fill time no earlier than with an evaluation at every step, and later by at
+    /// most that travel over `u` plus one step; most steps skip the evaluation. The tracker's
+    /// checkpoint values restore the schedule, so that a restarted tracker evaluates at the
+    /// same steps and ends with bitwise the same fill times.
+    #[test]
+    fn scheduled_evaluation_lags_the_front_by_a_tenth_of_a_node_spacing_at_most() {
+        let (dp, u, dt) = (1e-3, 0.05, 1e-4);
+        let base = block(8, 6, dp, 1000.0, 0.1, |_, _| false);
+        let mut every = tracker([0.0, 0.0], [30.0 * dp, 6.0 * dp], dp, |_| true);
+        let mut scheduled = every.clone();
+        let mut restarted: Option<FillTracker<2>> = None;
+        let steps = 2000;
+        let mut evaluations = 0;
+        let mut p = base.clone();
+        for k in 1..=steps {
+            let t = k as f64 * dt;
+            for b in 0..p.len() {
+                p.position[b][0] = base.position[b][0] + u * t;
+                p.velocity[b] = Vector2::new(u, 0.0);
+            }
+            every.update(t, &p);
+            if scheduled.update_when_moved(t, &p) {
+                evaluations += 1;
+            }
+            if let Some(r) = &mut restarted {
+                r.update_when_moved(t, &p);
+            }
+            if k == steps / 3 {
+                // a restart from the checkpoint values of this step
+                let mut r = tracker([0.0, 0.0], [30.0 * dp, 6.0 * dp], dp, |_| true);
+                r.restore_checkpoint_values(&scheduled.checkpoint_values())
+                    .unwrap();
+                restarted = Some(r);
+            }
+        }
+        let bound = EVALUATION_TRAVEL * every.spacing.min(dp) / u + dt;
+        let (mut wet, mut worst) = (0, 0.0f64);
+        for (a, b) in every.fill_times().iter().zip(scheduled.fill_times()) {
+            assert_eq!(a.is_nan(), b.is_nan());
+            if a.is_nan() {
+                continue;
+            }
+            wet += 1;
+            assert!(b >= a, "scheduled {b} s before every-step {a} s");
+            worst = worst.max(b - a);
+        }
+        println!(
+            "scheduled fill map: {evaluations} evaluations in {steps} steps, {wet} wet nodes, largest delay {worst:.3e} s (bound {bound:.3e} s)"
+        );
+        assert!(wet > 1000, "{wet}");
+        assert!(worst <= bound * (1.0 + 1e-9), "{worst} > {bound}");
+        assert!(evaluations < steps / 4, "{evaluations}");
+        let r = restarted.unwrap();
+        assert!(r
+            .fill_times()
+            .iter()
+            .zip(scheduled.fill_times())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert_eq!(r.total_filled_fraction(), scheduled.total_filled_fraction());
+        // restart values: the fill times alone (earlier files) or with a sound schedule
+        let mut v = scheduled.checkpoint_values();
+        let n = v.len() - 2;
+        let mut fresh = tracker([0.0, 0.0], [30.0 * dp, 6.0 * dp], dp, |_| true);
+        fresh.restore_checkpoint_values(&v[..n]).unwrap();
+        assert!(fresh
+            .fill_times()
+            .iter()
+            .zip(scheduled.fill_times())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        v[n] = -1.0;
+        let e = fresh.restore_checkpoint_values(&v).unwrap_err().to_string();
+        assert!(e.contains("expected a finite travel >= 0 m"), "{e}");
+        let e = fresh
+            .restore_checkpoint_values(&v[..n + 1])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("2 schedule values"), "{e}");
     }
 }

@@ -377,6 +377,45 @@ impl<const D: usize> FillTracker<D> {
             }
         }
         self.fill_time.copy_from_slice(times);
+        self.refresh_dry();
+        Ok(())
+    }
+
+    /// What a restart file keeps of the tracker: the fill times (s per node, NaN: dry), then
+    /// the evaluation schedule of [`FillTracker::update_when_moved`] (the travel since the last
+    /// evaluation, m, and the time of the last call, s, NaN before the first), so that a
+    /// restarted run evaluates at the same steps as an uninterrupted one.
+    pub fn checkpoint_values(&self) -> Vec<f64> {
+        let mut v = self.fill_time.clone();
+        v.extend([self.travel, self.last_call]);
+        v
+    }
+
+    /// Puts back [`FillTracker::checkpoint_values`]; also takes the fill times alone (restart
+    /// files of earlier versions: the schedule then starts afresh, evaluating at the first
+    /// call). Fails on another length, a bad fill time or a bad schedule.
+    pub fn restore_checkpoint_values(&mut self, values: &[f64]) -> Result<(), SphError> {
+        let n = self.fill_time.len();
+        if values.len() == n {
+            self.travel = 0.0;
+            self.last_call = f64::NAN;
+            return self.restore_fill_times(values);
+        }
+        if values.len() != n + 2 {
+            return Err(SphError::InvalidConfig(format!(
+                "fill tracker of {n} nodes expects {n} fill times and 2 schedule values, the restart file gives {} values",
+                values.len()
+            )));
+        }
+        let (travel, last_call) = (values[n], values[n + 1]);
+        if !(travel.is_finite() && travel >= 0.0) || last_call.is_infinite() {
+            return Err(SphError::InvalidConfig(format!(
+                "fill tracker schedule is (travel {travel} m, last call {last_call} s), expected a finite travel >= 0 m and a finite (or NaN) time"
+            )));
+        }
+        self.restore_fill_times(&values[..n])?;
+        self.travel = travel;
+        self.last_call = last_call;
         Ok(())
     }
 }
