@@ -346,6 +346,7 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
                     crate::solid::FaceEndsSection::Static => coupled::FaceEnds::Static,
                     crate::solid::FaceEndsSection::Follow => coupled::FaceEnds::Follow,
                     crate::solid::FaceEndsSection::Carry => coupled::FaceEnds::Carry,
+                    crate::solid::FaceEndsSection::Gate => coupled::FaceEnds::Gate,
                 },
             })
         }
@@ -894,6 +895,14 @@ impl CoupledScene {
                 .map_err(|e| e.to_string())?;
         if let Some(fp) = face_particles {
             sim.set_face_particles(fp).map_err(|e| e.to_string())?;
+            if self
+                .boundary_particles
+                .as_ref()
+                .is_some_and(|b| b.ends == coupled::FaceEnds::Gate)
+                && sim.follow_gates() == 0
+            {
+                return Err("solid.contact.boundary_particles.ends = \"gate\": expected an [[inlet]] segment with an end at a free end of the face (within dp / 2), found none".into());
+            }
         }
         for g in &self.gaps {
             sim.add_gap_medium(g.binding())

@@ -145,8 +145,10 @@ pub struct BoundaryParticlesSection {
     /// Rows behind the face (default: those of the mould walls, max(3, ceil(2h / dp))).
     pub layers: Option<usize>,
     /// The mould wall particles beyond the face's free ends (in the rows' continuation):
-    /// `static` (default), `follow` (they move with the face's end) or `carry` (they move with
-    /// it and pass the fluid's reaction on them to the end node).
+    /// `static` (default), `follow` (they move with the face's end), `carry` (they move with
+    /// it and pass the fluid's reaction on them to the end node) or `gate` (as `follow`, and a
+    /// gate whose segment ends at the face's end follows it: the inflow box spans the opened
+    /// gap).
     #[serde(default)]
     pub ends: FaceEndsSection,
 }
@@ -159,6 +161,7 @@ pub enum FaceEndsSection {
     Static,
     Follow,
     Carry,
+    Gate,
 }
 
 /// `contact.face_load`.

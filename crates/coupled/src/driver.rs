@@ -167,6 +167,19 @@ pub struct CoupledSimulation<const D: usize> {
     face_particles: Option<FaceParticles<D>>,
     /// Work array: the fibre bed's share of the drag, (particle, force N).
     fibre_force: Vec<(usize, SVector<f64, D>)>,
+    /// Gate edges that follow a free end of the faces ([`CoupledSimulation::follow_gates`]).
+    gate_edges: Vec<GateEdge<D>>,
+}
+
+/// A gate (SPH inflow box) edge bound to a free end node of the FE faces: the exit spans from
+/// the fixed edge `anchor` along `tangent` (unit, towards the node) to the node's position
+/// projected on that line.
+#[derive(Debug, Clone, Copy)]
+struct GateEdge<const D: usize> {
+    inlet: usize,
+    node: usize,
+    anchor: SVector<f64, D>,
+    tangent: SVector<f64, D>,
 }
 
 impl<const D: usize> CoupledSimulation<D> {
@@ -213,6 +226,7 @@ impl<const D: usize> CoupledSimulation<D> {
             slave_load: Vec::new(),
             face_particles: None,
             fibre_force: Vec::new(),
+            gate_edges: Vec::new(),
         })
     }
 
@@ -255,6 +269,77 @@ impl<const D: usize> CoupledSimulation<D> {
         self.fem = FeSolver::new(self.fem_model.clone())?;
         self.face_particles = Some(face_particles);
         Ok(())
+    }
+
+    /// Binds every SPH gate (2D inflow box) with an edge at a free end node of the boundary
+    /// particles' faces (within half a particle spacing) to that node: from then on, every step
+    /// sets the gate's exit to span from its other edge to the node's position projected on the
+    /// gate's line, so that a face that lifts off the mould (the sandwich core at the gate) does
+    /// not leave a strip of the opened gap beside the exit that the inflow box does not feed.
+    /// The gate keeps `round(width / dp)` rows spread over its width and closes its layers to
+    /// match ([`sph::Inlet::layer_spacing`]): the resin enters at Q with the lattice volume of
+    /// its mass. Returns the number of gate edges bound (call after
+    /// [`CoupledSimulation::set_face_particles`]).
+    pub fn follow_gates(&mut self) -> usize {
+        self.gate_edges.clear();
+        let Some(fp) = &self.face_particles else {
+            return 0;
+        };
+        if D != 2 {
+            return 0;
+        }
+        let ends = fp.free_end_nodes();
+        let x = self.fem.positions();
+        for (j, inlet) in self.sph.config.inlets.iter().enumerate() {
+            let sph::InletGeometry::Gate {
+                exit_centre,
+                face_half_axes,
+                ..
+            } = &inlet.geometry
+            else {
+                continue;
+            };
+            let Some(a) = face_half_axes.first() else {
+                continue;
+            };
+            for sign in [1.0, -1.0] {
+                let edge = exit_centre + a * sign;
+                let anchor = exit_centre - a * sign;
+                if let Some(&node) = ends
+                    .iter()
+                    .find(|&&n| (x[n] - edge).norm() <= 0.5 * inlet.spacing)
+                {
+                    let tangent = (edge - anchor).normalize();
+                    self.gate_edges.push(GateEdge {
+                        inlet: j,
+                        node,
+                        anchor,
+                        tangent,
+                    });
+                    break;
+                }
+            }
+        }
+        self.place_gates();
+        self.gate_edges.len()
+    }
+
+    /// Sets the bound gates' exits from the FE node positions (see
+    /// [`CoupledSimulation::follow_gates`]).
+    fn place_gates(&mut self) {
+        let x = self.fem.positions();
+        for g in &self.gate_edges {
+            let edge = g.anchor + g.tangent * (x[g.node] - g.anchor).dot(&g.tangent);
+            if let sph::InletGeometry::Gate {
+                exit_centre,
+                face_half_axes,
+                ..
+            } = &mut self.sph.config.inlets[g.inlet].geometry
+            {
+                *exit_centre = (g.anchor + edge) * 0.5;
+                face_half_axes[0] = (edge - g.anchor) * 0.5;
+            }
+        }
     }
 
     /// The boundary particles carried by FE faces, if any.
@@ -451,6 +536,8 @@ impl<const D: usize> CoupledSimulation<D> {
             )
             .map_err(|e| self.unstable(Side::Contact, e.to_string()))?;
         }
+        // 0b. gates bound to a face's end span the gap as the face has opened it
+        self.place_gates();
         // 1. gap media from the FE positions at t^n, porous fields at the particles
         let t0 = Instant::now();
         match &self.gap {

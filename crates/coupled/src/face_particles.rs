@@ -61,6 +61,11 @@ pub enum FaceEnds {
     Follow,
     /// They follow the face's end and pass the fluid's reaction on them to the end node.
     Carry,
+    /// As `Follow`, and a gate (inflow box) with an edge at a free end of the faces follows
+    /// that end: its exit spans from its other edge to the end node's current position, so
+    /// that the resin enters across the whole opened gap
+    /// ([`crate::CoupledSimulation::follow_gates`]).
+    Gate,
 }
 
 /// Shape-function weights `(N_0, N_1)` of a site at `s` on its segment; a site beyond an end
@@ -266,6 +271,20 @@ impl<const D: usize> FaceParticles<D> {
         self.sites.extend(added);
         self.index_ids();
         n
+    }
+
+    /// The free end nodes of the faces (nodes on one face only), sorted.
+    pub fn free_end_nodes(&self) -> Vec<usize> {
+        let mut count = std::collections::BTreeMap::<usize, usize>::new();
+        for f in &self.faces {
+            for &n in f {
+                *count.entry(n).or_default() += 1;
+            }
+        }
+        count
+            .into_iter()
+            .filter_map(|(n, c)| (c == 1).then_some(n))
+            .collect()
     }
 
     fn index_ids(&mut self) {

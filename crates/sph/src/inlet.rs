@@ -145,8 +145,39 @@ impl<const D: usize> Inlet<D> {
     /// pressure the pressure gradient of eq 14 read about 6 % low and the zeroth-order term
     /// `2 p_a sum_b (m_b / eta_b) grad W_ab` another few percent, so the inlet pressure rose
     /// above Darcy's in proportion to the compression (README, "Paper case 5.1 with SPH").
+    ///
+    /// A gate whose face is not a whole number of spacings wide carries its `n = round(w /
+    /// spacing)` rows (per face axis) at `w / n` ([`Inlet::layer`]): the layers are then closer
+    /// (farther) by `spacing^(D-1) / prod(w / n)` ([`Inlet::row_area_ratio`]), so that the
+    /// lattice volume of a particle stays `spacing^D / compression` and the rate stays Q.
     pub fn layer_spacing(&self, compression: f64) -> f64 {
-        self.spacing / clamp_compression(compression)
+        self.spacing / clamp_compression(compression) / self.row_area_ratio()
+    }
+
+    /// Lattice area of a gate layer's particle over `spacing^(D-1)`: `prod(w / n) /
+    /// spacing^(D-1)`, `w` a face width (`2 |half-axis|`) and `n = max(1, round(w / spacing))`
+    /// its rows (1 for radial sources, and where it is within 1e-9 of 1, so that a gate of a
+    /// whole number of spacings keeps exactly the spacing). A face that follows a moving
+    /// boundary (the coupled driver's gate on a lifting core face) changes it.
+    pub fn row_area_ratio(&self) -> f64 {
+        match &self.geometry {
+            InletGeometry::Gate { face_half_axes, .. } => {
+                let r: f64 = face_half_axes
+                    .iter()
+                    .map(|a| {
+                        let w = 2.0 * a.norm();
+                        let n = (w / self.spacing).round().max(1.0);
+                        w / (n * self.spacing)
+                    })
+                    .product();
+                if (r - 1.0).abs() <= 1e-9 || !r.is_finite() || r <= 0.0 {
+                    1.0
+                } else {
+                    r
+                }
+            }
+            InletGeometry::Radial { .. } => 1.0,
+        }
     }
 
     /// A reference point at the exit (the exit centre, or a point on the radial circle).
@@ -435,5 +466,51 @@ mod tests {
         // out of range or not finite: clamped / ignored
         assert_eq!(g.layer_spacing(10.0), dp / COMPRESSION_RANGE.1);
         assert_eq!(g.compressed_speed(phi, f64::NAN), 0.1);
+    }
+
+    /// A gate 7.5 % wider than its whole rows (the sandwich gate of 4 spacings on a core face
+    /// lifted by 0.15 mm at dp = 0.5 mm) spreads its 4 rows over the width and closes its
+    /// layers by the same factor: each particle's lattice volume stays `dp^2 / compression`
+    /// and the mass rate `rho0 Q`. A whole-spacing gate keeps the spacing exactly.
+    #[test]
+    fn a_gate_wider_than_its_rows_closes_its_layers_and_keeps_the_rate() {
+        let (rho0, phi, dp, q) = (1000.0, 0.5, 5e-4, 1e-3);
+        let mut g = Inlet {
+            geometry: InletGeometry::Gate {
+                exit_centre: Vector2::new(0.0, 1.075e-3),
+                direction: Vector2::new(1.0, 0.0),
+                face_half_axes: vec![Vector2::new(0.0, 1.075e-3)],
+                depth: 1.5e-3,
+            },
+            rate: InflowRate::FlowRate(q),
+            open_time: 0.0,
+            close_time: f64::INFINITY,
+            spacing: dp,
+            smoothing_length: 1.3 * dp,
+        };
+        let rows = g.layer(-0.5 * dp, 0);
+        assert_eq!(rows.len(), 4);
+        let row = rows[1][1] - rows[0][1];
+        assert!((row - 2.15e-3 / 4.0).abs() < 1e-15, "row spacing {row}");
+        for c in [1.0, 1.003, 1.05] {
+            let s = g.layer_spacing(c);
+            // lattice volume of a particle = its m / eta
+            let volume = s * row;
+            assert!(
+                (volume / (dp * dp / c) - 1.0).abs() < 1e-12,
+                "volume at {c}"
+            );
+            // mass rate: rows x layers per second x mass
+            let rate = 4.0 * g.compressed_speed(phi, c) / s * rho0 * phi * dp * dp;
+            assert!(
+                (rate / (rho0 * q) - 1.0).abs() < 1e-12,
+                "mass rate at {c}: {rate}"
+            );
+        }
+        if let InletGeometry::Gate { face_half_axes, .. } = &mut g.geometry {
+            face_half_axes[0] = Vector2::new(0.0, 1e-3);
+        }
+        assert_eq!(g.row_area_ratio(), 1.0);
+        assert_eq!(g.layer_spacing(1.0), dp);
     }
 }
