@@ -347,6 +347,7 @@ pub fn build_coupled(d: &LoadedDeck, mut sph: SphScene<2>) -> Result<CoupledScen
                     crate::solid::FaceEndsSection::Follow => coupled::FaceEnds::Follow,
                     crate::solid::FaceEndsSection::Carry => coupled::FaceEnds::Carry,
                     crate::solid::FaceEndsSection::Gate => coupled::FaceEnds::Gate,
+                    crate::solid::FaceEndsSection::GateCarry => coupled::FaceEnds::GateCarry,
                 },
             })
         }
@@ -898,10 +899,10 @@ impl CoupledScene {
             if self
                 .boundary_particles
                 .as_ref()
-                .is_some_and(|b| b.ends == coupled::FaceEnds::Gate)
+                .is_some_and(|b| b.ends.moves_gate())
                 && sim.follow_gates() == 0
             {
-                return Err("solid.contact.boundary_particles.ends = \"gate\": expected an [[inlet]] segment with an end at a free end of the face (within dp / 2), found none".into());
+                return Err("solid.contact.boundary_particles.ends = \"gate\" / \"gate_carry\": expected an [[inlet]] segment with an end at a free end of the face (within dp / 2), found none".into());
             }
         }
         for g in &self.gaps {

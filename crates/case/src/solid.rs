@@ -148,7 +148,7 @@ pub struct BoundaryParticlesSection {
     /// `static` (default), `follow` (they move with the face's end), `carry` (they move with
     /// it and pass the fluid's reaction on them to the end node) or `gate` (as `follow`, and a
     /// gate whose segment ends at the face's end follows it: the inflow box spans the opened
-    /// gap).
+    /// gap) or `gate_carry` (as `gate`, and the end walls load the end node as `carry`).
     #[serde(default)]
     pub ends: FaceEndsSection,
 }
@@ -162,6 +162,7 @@ pub enum FaceEndsSection {
     Follow,
     Carry,
     Gate,
+    GateCarry,
 }
 
 /// `contact.face_load`.

@@ -66,6 +66,20 @@ pub enum FaceEnds {
     /// that the resin enters across the whole opened gap
     /// ([`crate::CoupledSimulation::follow_gates`]).
     Gate,
+    /// As `Gate`, and the fluid's reaction on the end walls loads the end node (as `Carry`).
+    GateCarry,
+}
+
+impl FaceEnds {
+    /// The end walls pass the fluid's reaction on them to the end node.
+    pub fn carries(self) -> bool {
+        matches!(self, FaceEnds::Carry | FaceEnds::GateCarry)
+    }
+
+    /// A gate at the face's end follows it.
+    pub fn moves_gate(self) -> bool {
+        matches!(self, FaceEnds::Gate | FaceEnds::GateCarry)
+    }
 }
 
 /// Shape-function weights `(N_0, N_1)` of a site at `s` on its segment; a site beyond an end
@@ -262,7 +276,7 @@ impl<const D: usize> FaceParticles<D> {
                         depth,
                         layer: (depth / dp).floor() as usize,
                         sites_on_face,
-                        loaded: ends == FaceEnds::Carry,
+                        loaded: ends.carries(),
                     });
                 }
             }
