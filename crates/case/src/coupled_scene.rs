@@ -972,6 +972,91 @@ mod tests {
         }
     }
 
+    /// `solid.contact.boundary_particles.ends = "gate"`: the gate segment [[0, 0], [0, 2 mm]]
+    /// ends at the core face's free end node (0, 2 mm); with the face lifted by 0.2 mm the
+    /// gate's exit spans [0, 2.2 mm] after one step, its 4 rows spread over it and its layers
+    /// close by 2 / 2.2 (lattice volume m / eta). A gate that does not reach the face's end is
+    /// an error that names the key.
+    #[test]
+    fn a_gate_at_the_face_end_follows_the_lifted_face() {
+        use fem::nalgebra::Vector2;
+        let text = include_str!("../../../cases/paper_5_3_sandwich.toml");
+        let build = |extra: &[&str]| {
+            let mut o = vec![
+                "solver.dp=5e-4".to_string(),
+                "solid.0.contact.boundary_particles={ face = \"ymin\", ends = \"gate\" }".into(),
+            ];
+            o.extend(extra.iter().map(|s| s.to_string()));
+            let d =
+                crate::parse(std::path::Path::new("paper_5_3_sandwich.toml"), text, &o).unwrap();
+            match crate::scene::build_with(&d, &crate::BuildOptions::default()).unwrap() {
+                crate::Scene::Coupled(s) => s,
+                _ => panic!("coupled scene"),
+            }
+        };
+        let mut s = build(&[]);
+        let face = s.fem_model.mesh.node_set("ymin").unwrap().to_vec();
+        let mut run = s.simulation().unwrap();
+        let gate = |run: &CoupledRun| match &run.sim.sph().config.inlets[0].geometry {
+            sph::InletGeometry::Gate {
+                exit_centre,
+                face_half_axes,
+                ..
+            } => (*exit_centre, face_half_axes[0]),
+            _ => panic!("gate"),
+        };
+        let (c, a) = gate(&run);
+        assert!((c - Vector2::new(0.0, 1e-3)).norm() < 1e-15 && (a.norm() - 1e-3).abs() < 1e-15);
+        assert_eq!(run.sim.sph().config.inlets[0].layer_spacing(1.0), 5e-4);
+        let n = run.sim.fem().positions().len();
+        let mut u = vec![Vector2::zeros(); n];
+        for &k in &face {
+            u[k][1] = 2e-4;
+        }
+        run.sim.fem_mut().set_displacements(&u).unwrap();
+        run.step().unwrap();
+        let (c, a) = gate(&run);
+        let (lo, hi) = (c - a, c + a);
+        assert!(lo.norm() < 1e-15, "fixed end {lo:?}");
+        assert!(
+            (hi - Vector2::new(0.0, 2.2e-3)).norm() < 1e-12,
+            "moving end {hi:?}"
+        );
+        let inlet = &run.sim.sph().config.inlets[0];
+        let rows = inlet.layer(-2.5e-4, 0);
+        assert_eq!(rows.len(), 4);
+        assert!(
+            (rows[0][1] - 2.75e-4).abs() < 1e-12,
+            "first row {:?}",
+            rows[0]
+        );
+        let spacing = inlet.layer_spacing(1.0);
+        assert!(
+            (spacing / (5e-4 * 2.0 / 2.2) - 1.0).abs() < 1e-9,
+            "{spacing}"
+        );
+        // a gate whose segment does not end at the face's end
+        let d = crate::parse(
+            std::path::Path::new("paper_5_3_sandwich.toml"),
+            text,
+            &[
+                "solver.dp=5e-4".to_string(),
+                "solid.0.contact.boundary_particles={ face = \"ymin\", ends = \"gate\" }".into(),
+                "inlet.0.segment=[[0.0, 0.0], [0.0, 0.001]]".into(),
+            ],
+        )
+        .unwrap();
+        let mut s = match crate::scene::build_with(&d, &crate::BuildOptions::default()).unwrap() {
+            crate::Scene::Coupled(s) => s,
+            _ => panic!("coupled scene"),
+        };
+        let e = s.simulation().err().expect("no gate at the face's end");
+        assert!(
+            e.contains("boundary_particles.ends") && e.contains("found none"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn the_sandwich_gate_carries_the_skin_without_bands() {
         let text = include_str!("../../../cases/paper_5_3_sandwich.toml");
