@@ -997,7 +997,7 @@ mod tests {
         let mut s = build(&[]);
         let face = s.fem_model.mesh.node_set("ymin").unwrap().to_vec();
         let mut run = s.simulation().unwrap();
-        let gate = |run: &CoupledRun| match &run.sim.sph().config.inlets[0].geometry {
+        let gate = |run: &super::CoupledRun| match &run.sim.sph().config.inlets[0].geometry {
             sph::InletGeometry::Gate {
                 exit_centre,
                 face_half_axes,

@@ -239,7 +239,7 @@ impl<const D: usize> Inlet<D> {
 
     /// Positions of one layer of inflow particles at signed exit distance `s` (m, < 0),
     /// `layer` the layer counter (alternate layers are staggered by half a spacing).
-    pub(crate) fn layer(&self, s: f64, layer: u64) -> Vec<SVector<f64, D>> {
+    pub fn layer(&self, s: f64, layer: u64) -> Vec<SVector<f64, D>> {
         let dp = self.spacing;
         let mut out = Vec::new();
         match &self.geometry {
