@@ -42,6 +42,30 @@ pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
         self.value_and_gradient_factor_inv(r, inv_h)
     }
 
+    /// [`Kernel::gradient_factor_inv_branchless`] on the four lanes of `r` (m) for one `inv_h`
+    /// (1/m), for the AVX2 pair loops: lane by lane bitwise the scalar form (the same
+    /// operations in the same order, no FMA). This default evaluates the lanes one by one; the
+    /// cubic spline and Wendland C2 (D = 2, 3) override it with vector code.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2. (No target feature of its own, so that `inline(always)`
+    /// puts it into the AVX2 pair loops: called elsewhere, the intrinsics are calls.)
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn gradient_factor_inv_avx2(
+        &self,
+        r: std::arch::x86_64::__m256d,
+        inv_h: f64,
+    ) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::*;
+        let mut rs = [0.0f64; 4];
+        // SAFETY: 4 f64 of stack; AVX2 is the contract.
+        unsafe { _mm256_storeu_pd(rs.as_mut_ptr(), r) };
+        let fw = rs.map(|r| self.gradient_factor_inv_branchless(r, inv_h));
+        // SAFETY: as above.
+        unsafe { _mm256_loadu_pd(fw.as_ptr()) }
+    }
+
     /// [`Kernel::gradient_factor_inv_branchless`] in single precision (m^-(D+2)), for the
     /// measurement of f32 pair arithmetic (see `Simulation`'s precision benchmark).
     #[inline(always)]
@@ -186,6 +210,54 @@ impl<const D: usize> Kernel<D> for CubicSpline {
         };
         (s * w, s * ih * ih * f)
     }
+
+    /// Eq 11's `(1/r) dW/dr` on four lanes: both pieces evaluated, the inner one selected for
+    /// `q < 1`, as [`Kernel::gradient_factor_inv_branchless`] (`t = max(2 - q, 0)` makes the
+    /// outer piece zero beyond the support).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn gradient_factor_inv_avx2(
+        &self,
+        r: std::arch::x86_64::__m256d,
+        ih: f64,
+    ) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::*;
+        if D == 1 {
+            // SAFETY: the contract.
+            return unsafe { default_gradient_factor_inv_avx2::<D, Self>(self, r, ih) };
+        }
+        // SAFETY: AVX2 is the contract.
+        unsafe {
+            let q = _mm256_mul_pd(r, _mm256_set1_pd(ih));
+            let s = _mm256_set1_pd(Self::sigma::<D>(ih) * ih * ih);
+            let t = _mm256_max_pd(_mm256_sub_pd(_mm256_set1_pd(2.0), q), _mm256_setzero_pd());
+            let inner = _mm256_add_pd(_mm256_set1_pd(-3.0), _mm256_mul_pd(_mm256_set1_pd(2.25), q));
+            let outer = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(-0.75), t), t), q);
+            let near = _mm256_cmp_pd::<_CMP_LT_OQ>(q, _mm256_set1_pd(1.0));
+            _mm256_mul_pd(s, _mm256_blendv_pd(outer, inner, near))
+        }
+    }
+}
+
+/// The lane-by-lane default of [`Kernel::gradient_factor_inv_avx2`], for the overrides'
+/// cases without vector code.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn default_gradient_factor_inv_avx2<const D: usize, K: Kernel<D>>(
+    k: &K,
+    r: std::arch::x86_64::__m256d,
+    ih: f64,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let mut rs = [0.0f64; 4];
+    // SAFETY: 4 f64 of stack; AVX2 is the contract.
+    unsafe { _mm256_storeu_pd(rs.as_mut_ptr(), r) };
+    let fw = rs.map(|r| k.gradient_factor_inv_branchless(r, ih));
+    // SAFETY: as above.
+    unsafe { _mm256_loadu_pd(fw.as_ptr()) }
 }
 
 /// Wendland C2 kernel (Wendland 1995) with support 2h, for D = 2 and 3:
@@ -293,6 +365,35 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
             21.0 / (16.0 * PI) * ih * ih * ih
         };
         (a * t3 * t * (2.0 * q + 1.0), -5.0 * a * t3 * ih * ih)
+    }
+
+    /// `-5 alpha_D / h^(D+2) (1 - q/2)^3` on four lanes, zero beyond the support through
+    /// `t = max(1 - q/2, 0)`, as [`Kernel::gradient_factor_inv_branchless`].
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn gradient_factor_inv_avx2(
+        &self,
+        r: std::arch::x86_64::__m256d,
+        ih: f64,
+    ) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::*;
+        if D == 1 {
+            // SAFETY: the contract.
+            return unsafe { default_gradient_factor_inv_avx2::<D, Self>(self, r, ih) };
+        }
+        // SAFETY: AVX2 is the contract.
+        unsafe {
+            // (0.5 r) ih as the scalar `0.5 * r * ih`
+            let x = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(0.5), r), _mm256_set1_pd(ih));
+            let t = _mm256_max_pd(_mm256_sub_pd(_mm256_set1_pd(1.0), x), _mm256_setzero_pd());
+            let ih2 = ih * ih;
+            let a = _mm256_set1_pd(if D == 2 {
+                -5.0 * 7.0 / (4.0 * PI) * ih2 * ih2
+            } else {
+                -5.0 * 21.0 / (16.0 * PI) * ih2 * ih2 * ih
+            });
+            _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(a, t), t), t)
+        }
     }
 }
 
@@ -427,5 +528,49 @@ mod tests {
             assert!((w - Kernel::<3>::value(&CubicSpline, r, h)).abs() < 1e-12);
             assert!((f - Kernel::<3>::gradient_factor(&CubicSpline, r, h)).abs() < 1e-9);
         }
+    }
+    /// The AVX2 gradient factor of the vectorised pair loops is lane by lane bitwise the scalar
+    /// branchless form, inside the support, at its edge, at r = 0 and beyond it (infinity: the
+    /// masked tail lanes of the pair loops).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_gradient_factor_is_bitwise_the_scalar_form() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        fn check<const D: usize, K: Kernel<D>>(k: K) {
+            use std::arch::x86_64::*;
+            let h = 0.01 * 3f64.sqrt();
+            let ih = 1.0 / h;
+            let mut rs: Vec<f64> = (0..4001).map(|i| i as f64 * 2.2 * h / 4000.0).collect();
+            rs.extend([2.0 * h, h, f64::INFINITY, 1e-300, 5e-3]);
+            while rs.len() % 4 != 0 {
+                rs.push(0.0);
+            }
+            for r in rs.chunks(4) {
+                let mut out = [0.0f64; 4];
+                // SAFETY: AVX2 detected above; 4 f64 each.
+                unsafe {
+                    let v = k.gradient_factor_inv_avx2(_mm256_loadu_pd(r.as_ptr()), ih);
+                    _mm256_storeu_pd(out.as_mut_ptr(), v);
+                }
+                for j in 0..4 {
+                    let f = k.gradient_factor_inv_branchless(r[j], ih);
+                    assert_eq!(
+                        out[j].to_bits(),
+                        f.to_bits(),
+                        "D={D} r={}: {} vs {f}",
+                        r[j],
+                        out[j]
+                    );
+                }
+            }
+        }
+        check::<2, _>(CubicSpline);
+        check::<3, _>(CubicSpline);
+        check::<1, _>(CubicSpline);
+        check::<2, _>(WendlandC2);
+        check::<3, _>(WendlandC2);
+        check::<1, _>(WendlandC2);
     }
 }

@@ -2680,10 +2680,12 @@ impl CompactList {
             self.n += bits.count_ones() as usize;
             return;
         }
+        let mut n = self.n;
         for (j, &x) in inside.iter().enumerate() {
-            self.idx[self.n] = (k + j) as u32;
-            self.n += x as usize;
+            self.idx[n] = (k + j) as u32;
+            n += x as usize;
         }
+        self.n = n;
     }
 
     /// Appends `k + j` for the set bits `j` of `mask` (a 16-chunk's support mask), in order:
@@ -2706,6 +2708,9 @@ impl CompactList {
             use std::arch::x86_64::*;
             let mut m = mask as usize;
             let mut o = k;
+            // the length in a register (see `compact_chunk_avx2`)
+            let mut n = self.n;
+            let out = self.idx.as_mut_ptr();
             while m != 0 {
                 let bits = m & 15;
                 // SAFETY: PACK4 rows are 4 u32; the list is not full: n + 16 <= COMPACT +
@@ -2713,12 +2718,13 @@ impl CompactList {
                 unsafe {
                     let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
                     let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
-                    _mm_storeu_si128(self.idx.as_mut_ptr().add(self.n) as *mut __m128i, idx);
+                    _mm_storeu_si128(out.add(n) as *mut __m128i, idx);
                 }
-                self.n += PACK4_COUNT[bits] as usize;
+                n += PACK4_COUNT[bits] as usize;
                 m >>= 4;
                 o += 4;
             }
+            self.n = n;
             return;
         }
         let mut m = mask;
@@ -2946,6 +2952,11 @@ unsafe fn compact_chunk_avx2(
     let end = e.min(k + 16);
     let mut o = k;
     let mut mask = 0u32;
+    // the list length in a register across the quads: `list.n` written back once (through
+    // memory, each quad's store into `list.idx` chained its length through a store and a
+    // reload: the stores may alias `list.n` as far as the compiler knows)
+    let mut n = list.n;
+    let out = list.idx.as_mut_ptr();
     while o < end {
         // SAFETY: o + 4 <= k + 16 <= x[d].len() (see the contract).
         let (x0, x1, x2) = unsafe {
@@ -2975,12 +2986,13 @@ unsafe fn compact_chunk_avx2(
         unsafe {
             let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
             let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
-            _mm_storeu_si128(list.idx.as_mut_ptr().add(list.n) as *mut __m128i, idx);
+            _mm_storeu_si128(out.add(n) as *mut __m128i, idx);
         }
-        list.n += PACK4_COUNT[bits] as usize;
+        n += PACK4_COUNT[bits] as usize;
         mask |= (bits as u32) << (o - k);
         o += 4;
     }
+    list.n = n;
     mask
 }
 
@@ -3714,13 +3726,8 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
                         _mm256_and_pd(pi, _mm256_cmp_pd::<_CMP_LT_OQ>(vr, zero)),
                     );
                 }
-                let mut rs = [0.0f64; 4];
-                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
-                let mut fw = [0.0f64; 4];
-                for j in 0..4 {
-                    fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
-                }
-                let t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), coef), inside);
+                let fw = kernel.gradient_factor_inv_avx2(_mm256_sqrt_pd(r2), uniform_ih);
+                let t = _mm256_and_pd(_mm256_mul_pd(fw, coef), inside);
                 let tm = _mm256_mul_pd(t, gather4(f.m, &i));
                 for d in 0..3 {
                     let p = acc[d].as_mut_ptr().add(q);
@@ -3921,11 +3928,11 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
                     du[d] = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
                     dot = _mm256_add_pd(dot, _mm256_mul_pd(du[d], r[d]));
                 }
-                let mut rs = [0.0f64; 4];
-                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
                 let t;
                 let mut xw = zero;
                 if XSPH {
+                    let mut rs = [0.0f64; 4];
+                    _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
                     let mut wk = [0.0f64; 4];
                     let mut fw = [0.0f64; 4];
                     for j in 0..4 {
@@ -3954,11 +3961,8 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
                         );
                     }
                 } else {
-                    let mut fw = [0.0f64; 4];
-                    for j in 0..4 {
-                        fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
-                    }
-                    t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), dot), inside);
+                    let fw = kernel.gradient_factor_inv_avx2(_mm256_sqrt_pd(r2), uniform_ih);
+                    t = _mm256_and_pd(_mm256_mul_pd(fw, dot), inside);
                 }
                 let p = drho.as_mut_ptr().add(q);
                 _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), _mm256_mul_pd(t, ms)));
