@@ -4020,9 +4020,10 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     uniform_ih: f64,
     out: &HalfTargets<'_, D>,
     masks: &mut Vec<u16>,
+    list: &mut CompactList,
 ) -> SVector<f64, D> {
+    debug_assert_eq!(list.n, 0);
     let mut acc = [[0.0f64; LANES]; 3];
-    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -4036,7 +4037,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             // SAFETY: the caller's contract.
             unsafe {
                 pressure_eval_half::<D, K, SIMD>(
-                    f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
+                    f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
                 )
             };
             cur = *shift;
@@ -4084,7 +4085,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 s,
                 end,
                 uniform_ih,
-                &mut list,
+                list,
                 |l| {
                     // SAFETY: the caller's contract.
                     unsafe {
@@ -4102,7 +4103,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half::<D, K, SIMD>(
-            f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
+            f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
         )
     };
     let mut sum = SVector::<f64, D>::zeros();
@@ -4136,10 +4137,11 @@ unsafe fn continuity_sum_half<
     out: &HalfTargets<'_, D>,
     masks: &[u16],
     cursor: &mut usize,
+    list: &mut CompactList,
 ) -> (f64, SVector<f64, D>) {
+    debug_assert_eq!(list.n, 0);
     let mut drho = [0.0f64; LANES];
     let mut xsph = [[0.0f64; LANES]; 3];
-    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -4173,7 +4175,7 @@ unsafe fn continuity_sum_half<
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
-                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                        f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
                     )
                 };
                 for d in 0..3 {
@@ -4187,7 +4189,7 @@ unsafe fn continuity_sum_half<
                 }
                 *cursor += 12;
             }
-            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, &mut list, |l| {
+            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4203,7 +4205,7 @@ unsafe fn continuity_sum_half<
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
-                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                        f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
                     )
                 };
                 cur = *shift;
@@ -4213,7 +4215,7 @@ unsafe fn continuity_sum_half<
             }
             let s = if group == 0 { s.max(ka + 1) } else { s };
             if s < e {
-                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, list, |l| {
                     // SAFETY: the caller's contract.
                     unsafe {
                         continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4227,7 +4229,7 @@ unsafe fn continuity_sum_half<
     // SAFETY: the caller's contract.
     unsafe {
         continuity_eval_half::<D, K, XSPH, SIMD>(
-            f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+            f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
         )
     };
     let mut x = SVector::<f64, D>::zeros();
@@ -4289,11 +4291,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
+        list: &mut CompactList,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX512>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
             )
         }
     }
@@ -4313,11 +4316,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
+        list: &mut CompactList,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX2>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
             )
         }
     }
@@ -4327,6 +4331,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
         m.clear();
+        // one compact list per slab (each walk leaves it empty): no 2 KB of zeros per walk
+        let mut list = CompactList::new();
+        let l = &mut list;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
@@ -4335,11 +4342,11 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             unsafe {
                 let own = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
                     _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m,
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l,
                     ),
                 };
                 *t.vector.get(sorted[k] as usize) += own;
@@ -4445,11 +4452,12 @@ fn continuity_sums_symmetric_with<
         out: &HalfTargets<'_, D>,
         masks: &[u16],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
             continuity_sum_half::<D, K, XSPH, SIMD_AVX512, REPLAY>(
-                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor, list,
             )
         }
     }
@@ -4468,11 +4476,12 @@ fn continuity_sums_symmetric_with<
         out: &HalfTargets<'_, D>,
         masks: &[u16],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
             continuity_sum_half::<D, K, XSPH, SIMD_AVX2, REPLAY>(
-                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor, list,
             )
         }
     }
@@ -4481,6 +4490,9 @@ fn continuity_sums_symmetric_with<
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
         let c = &mut cur;
+        // one compact list per slab (see `pressure_sums_symmetric`)
+        let mut list = CompactList::new();
+        let l = &mut list;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: as in `pressure_sums_symmetric`.
@@ -4488,14 +4500,14 @@ fn continuity_sums_symmetric_with<
                 let (own, own_x) = match isa {
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx512 => {
-                        v512::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                        v512::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c, l)
                     }
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => {
-                        v256::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                        v256::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c, l)
                     }
                     _ => continuity_sum_half::<D, K, XSPH, SIMD_PORTABLE, REPLAY>(
-                        grid, f, &a, k, kernel, uniform_ih, t, m, c,
+                        grid, f, &a, k, kernel, uniform_ih, t, m, c, l,
                     ),
                 };
                 let i = sorted[k] as usize;
