@@ -4003,7 +4003,8 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
 /// The symmetric momentum walk of the fluid particle `a` at sorted index `ka`: the fluid
 /// partners after `a` in the grid order (the half shell, both shares) and every wall and
 /// inflow partner (`a`'s share only: walls take no momentum) in one compact list through
-/// [`pressure_eval_half`]. Returns `a`'s own lane sums, summed (m/s^2).
+/// [`pressure_eval_half`]. Returns `a`'s own lane sums, summed (m/s^2). `list` is the caller's
+/// (one per slab), empty, and left empty.
 ///
 /// # Safety
 /// As [`pressure_eval_half`].
@@ -4115,7 +4116,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
 
 /// The symmetric continuity walk of the fluid particle `a` at sorted index `ka` (see
 /// [`pressure_sum_half`]): returns `a`'s own continuity sum (kg m^-3 s^-1) and, with `XSPH`,
-/// its own XSPH sum (m/s, fluid partners only).
+/// its own XSPH sum (m/s, fluid partners only). `list` as in [`pressure_sum_half`].
 ///
 /// # Safety
 /// As [`pressure_eval_half`].
