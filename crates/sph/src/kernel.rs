@@ -544,7 +544,7 @@ mod tests {
             let ih = 1.0 / h;
             let mut rs: Vec<f64> = (0..4001).map(|i| i as f64 * 2.2 * h / 4000.0).collect();
             rs.extend([2.0 * h, h, f64::INFINITY, 1e-300, 5e-3]);
-            while rs.len() % 4 != 0 {
+            while !rs.len().is_multiple_of(4) {
                 rs.push(0.0);
             }
             for r in rs.chunks(4) {
