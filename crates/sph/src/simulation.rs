@@ -2680,10 +2680,12 @@ impl CompactList {
             self.n += bits.count_ones() as usize;
             return;
         }
+        let mut n = self.n;
         for (j, &x) in inside.iter().enumerate() {
-            self.idx[self.n] = (k + j) as u32;
-            self.n += x as usize;
+            self.idx[n] = (k + j) as u32;
+            n += x as usize;
         }
+        self.n = n;
     }
 
     /// Appends `k + j` for the set bits `j` of `mask` (a 16-chunk's support mask), in order:
@@ -2706,6 +2708,9 @@ impl CompactList {
             use std::arch::x86_64::*;
             let mut m = mask as usize;
             let mut o = k;
+            // the length in a register (see `compact_chunk_avx2`)
+            let mut n = self.n;
+            let out = self.idx.as_mut_ptr();
             while m != 0 {
                 let bits = m & 15;
                 // SAFETY: PACK4 rows are 4 u32; the list is not full: n + 16 <= COMPACT +
@@ -2713,12 +2718,13 @@ impl CompactList {
                 unsafe {
                     let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
                     let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
-                    _mm_storeu_si128(self.idx.as_mut_ptr().add(self.n) as *mut __m128i, idx);
+                    _mm_storeu_si128(out.add(n) as *mut __m128i, idx);
                 }
-                self.n += PACK4_COUNT[bits] as usize;
+                n += PACK4_COUNT[bits] as usize;
                 m >>= 4;
                 o += 4;
             }
+            self.n = n;
             return;
         }
         let mut m = mask;
@@ -2946,6 +2952,11 @@ unsafe fn compact_chunk_avx2(
     let end = e.min(k + 16);
     let mut o = k;
     let mut mask = 0u32;
+    // the list length in a register across the quads: `list.n` written back once (through
+    // memory, each quad's store into `list.idx` chained its length through a store and a
+    // reload: the stores may alias `list.n` as far as the compiler knows)
+    let mut n = list.n;
+    let out = list.idx.as_mut_ptr();
     while o < end {
         // SAFETY: o + 4 <= k + 16 <= x[d].len() (see the contract).
         let (x0, x1, x2) = unsafe {
@@ -2975,12 +2986,13 @@ unsafe fn compact_chunk_avx2(
         unsafe {
             let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
             let idx = _mm_add_epi32(pos, _mm_set1_epi32(o as i32));
-            _mm_storeu_si128(list.idx.as_mut_ptr().add(list.n) as *mut __m128i, idx);
+            _mm_storeu_si128(out.add(n) as *mut __m128i, idx);
         }
-        list.n += PACK4_COUNT[bits] as usize;
+        n += PACK4_COUNT[bits] as usize;
         mask |= (bits as u32) << (o - k);
         o += 4;
     }
+    list.n = n;
     mask
 }
 
@@ -3714,13 +3726,8 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
                         _mm256_and_pd(pi, _mm256_cmp_pd::<_CMP_LT_OQ>(vr, zero)),
                     );
                 }
-                let mut rs = [0.0f64; 4];
-                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
-                let mut fw = [0.0f64; 4];
-                for j in 0..4 {
-                    fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
-                }
-                let t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), coef), inside);
+                let fw = kernel.gradient_factor_inv_avx2(_mm256_sqrt_pd(r2), uniform_ih);
+                let t = _mm256_and_pd(_mm256_mul_pd(fw, coef), inside);
                 let tm = _mm256_mul_pd(t, gather4(f.m, &i));
                 for d in 0..3 {
                     let p = acc[d].as_mut_ptr().add(q);
@@ -3921,11 +3928,11 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
                     du[d] = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
                     dot = _mm256_add_pd(dot, _mm256_mul_pd(du[d], r[d]));
                 }
-                let mut rs = [0.0f64; 4];
-                _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
                 let t;
                 let mut xw = zero;
                 if XSPH {
+                    let mut rs = [0.0f64; 4];
+                    _mm256_storeu_pd(rs.as_mut_ptr(), _mm256_sqrt_pd(r2));
                     let mut wk = [0.0f64; 4];
                     let mut fw = [0.0f64; 4];
                     for j in 0..4 {
@@ -3954,11 +3961,8 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
                         );
                     }
                 } else {
-                    let mut fw = [0.0f64; 4];
-                    for j in 0..4 {
-                        fw[j] = kernel.gradient_factor_inv_branchless(rs[j], uniform_ih);
-                    }
-                    t = _mm256_and_pd(_mm256_mul_pd(_mm256_loadu_pd(fw.as_ptr()), dot), inside);
+                    let fw = kernel.gradient_factor_inv_avx2(_mm256_sqrt_pd(r2), uniform_ih);
+                    t = _mm256_and_pd(_mm256_mul_pd(fw, dot), inside);
                 }
                 let p = drho.as_mut_ptr().add(q);
                 _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), _mm256_mul_pd(t, ms)));
@@ -3999,7 +4003,8 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
 /// The symmetric momentum walk of the fluid particle `a` at sorted index `ka`: the fluid
 /// partners after `a` in the grid order (the half shell, both shares) and every wall and
 /// inflow partner (`a`'s share only: walls take no momentum) in one compact list through
-/// [`pressure_eval_half`]. Returns `a`'s own lane sums, summed (m/s^2).
+/// [`pressure_eval_half`]. Returns `a`'s own lane sums, summed (m/s^2). `list` is the caller's
+/// (one per slab), empty, and left empty.
 ///
 /// # Safety
 /// As [`pressure_eval_half`].
@@ -4016,9 +4021,10 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     uniform_ih: f64,
     out: &HalfTargets<'_, D>,
     masks: &mut Vec<u16>,
+    list: &mut CompactList,
 ) -> SVector<f64, D> {
+    debug_assert_eq!(list.n, 0);
     let mut acc = [[0.0f64; LANES]; 3];
-    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -4032,7 +4038,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             // SAFETY: the caller's contract.
             unsafe {
                 pressure_eval_half::<D, K, SIMD>(
-                    f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
+                    f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
                 )
             };
             cur = *shift;
@@ -4080,7 +4086,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
                 s,
                 end,
                 uniform_ih,
-                &mut list,
+                list,
                 |l| {
                     // SAFETY: the caller's contract.
                     unsafe {
@@ -4098,7 +4104,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     // SAFETY: the caller's contract.
     unsafe {
         pressure_eval_half::<D, K, SIMD>(
-            f, a, &xd, kernel, av, use_av, uniform_ih, &mut list, &mut acc, out,
+            f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
         )
     };
     let mut sum = SVector::<f64, D>::zeros();
@@ -4110,7 +4116,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
 
 /// The symmetric continuity walk of the fluid particle `a` at sorted index `ka` (see
 /// [`pressure_sum_half`]): returns `a`'s own continuity sum (kg m^-3 s^-1) and, with `XSPH`,
-/// its own XSPH sum (m/s, fluid partners only).
+/// its own XSPH sum (m/s, fluid partners only). `list` as in [`pressure_sum_half`].
 ///
 /// # Safety
 /// As [`pressure_eval_half`].
@@ -4132,10 +4138,11 @@ unsafe fn continuity_sum_half<
     out: &HalfTargets<'_, D>,
     masks: &[u16],
     cursor: &mut usize,
+    list: &mut CompactList,
 ) -> (f64, SVector<f64, D>) {
+    debug_assert_eq!(list.n, 0);
     let mut drho = [0.0f64; LANES];
     let mut xsph = [[0.0f64; LANES]; 3];
-    let mut list = CompactList::new();
     let mut xd = [0.0f64; 3];
     for d in 0..D {
         xd[d] = a.x[d];
@@ -4169,7 +4176,7 @@ unsafe fn continuity_sum_half<
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
-                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                        f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
                     )
                 };
                 for d in 0..3 {
@@ -4183,7 +4190,7 @@ unsafe fn continuity_sum_half<
                 }
                 *cursor += 12;
             }
-            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, &mut list, |l| {
+            replay_range::<SIMD>(masks, cursor, s, s + chunks * LANES, list, |l| {
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4199,7 +4206,7 @@ unsafe fn continuity_sum_half<
                 // SAFETY: the caller's contract.
                 unsafe {
                     continuity_eval_half::<D, K, XSPH, SIMD>(
-                        f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+                        f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
                     )
                 };
                 cur = *shift;
@@ -4209,7 +4216,7 @@ unsafe fn continuity_sum_half<
             }
             let s = if group == 0 { s.max(ka + 1) } else { s };
             if s < e {
-                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, &mut list, |l| {
+                compact_range::<D, SIMD>(f, &xd, a.h, s, e, uniform_ih, list, |l| {
                     // SAFETY: the caller's contract.
                     unsafe {
                         continuity_eval_half::<D, K, XSPH, SIMD>(
@@ -4223,7 +4230,7 @@ unsafe fn continuity_sum_half<
     // SAFETY: the caller's contract.
     unsafe {
         continuity_eval_half::<D, K, XSPH, SIMD>(
-            f, a, &xd, kernel, uniform_ih, &mut list, &mut drho, &mut xsph, out,
+            f, a, &xd, kernel, uniform_ih, list, &mut drho, &mut xsph, out,
         )
     };
     let mut x = SVector::<f64, D>::zeros();
@@ -4285,11 +4292,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
+        list: &mut CompactList,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX512>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
             )
         }
     }
@@ -4309,11 +4317,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
+        list: &mut CompactList,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX2>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
             )
         }
     }
@@ -4323,6 +4332,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
         m.clear();
+        // one compact list per slab (each walk leaves it empty): no 2 KB of zeros per walk
+        let mut list = CompactList::new();
+        let l = &mut list;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
@@ -4331,11 +4343,11 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             unsafe {
                 let own = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m),
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
                     _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m,
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l,
                     ),
                 };
                 *t.vector.get(sorted[k] as usize) += own;
@@ -4441,11 +4453,12 @@ fn continuity_sums_symmetric_with<
         out: &HalfTargets<'_, D>,
         masks: &[u16],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
             continuity_sum_half::<D, K, XSPH, SIMD_AVX512, REPLAY>(
-                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor, list,
             )
         }
     }
@@ -4464,11 +4477,12 @@ fn continuity_sums_symmetric_with<
         out: &HalfTargets<'_, D>,
         masks: &[u16],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
         // SAFETY: the contract.
         unsafe {
             continuity_sum_half::<D, K, XSPH, SIMD_AVX2, REPLAY>(
-                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor,
+                grid, f, a, ka, kernel, uniform_ih, out, masks, cursor, list,
             )
         }
     }
@@ -4477,6 +4491,9 @@ fn continuity_sums_symmetric_with<
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
         let c = &mut cur;
+        // one compact list per slab (see `pressure_sums_symmetric`)
+        let mut list = CompactList::new();
+        let l = &mut list;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: as in `pressure_sums_symmetric`.
@@ -4484,14 +4501,14 @@ fn continuity_sums_symmetric_with<
                 let (own, own_x) = match isa {
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx512 => {
-                        v512::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                        v512::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c, l)
                     }
                     #[cfg(target_arch = "x86_64")]
                     Isa::Avx2 => {
-                        v256::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c)
+                        v256::<D, K, XSPH, REPLAY>(grid, f, &a, k, kernel, uniform_ih, t, m, c, l)
                     }
                     _ => continuity_sum_half::<D, K, XSPH, SIMD_PORTABLE, REPLAY>(
-                        grid, f, &a, k, kernel, uniform_ih, t, m, c,
+                        grid, f, &a, k, kernel, uniform_ih, t, m, c, l,
                     ),
                 };
                 let i = sorted[k] as usize;
