@@ -12,7 +12,7 @@
 //!   the time at which `p_in(t)` changes slope (continuous two-segment least-squares fit of both
 //!   curves on the same samples) within 10 %. The quick version ([`short_skin`]) runs the
 //!   deck's problem at half its length scale (25 mm skin, halved initial stress and core
-//!   modulus) at twice the deck's particle spacing (dp = 0.5 mm).
+//!   modulus) at the deck's particle spacing (dp = 0.25 mm).
 
 use crate::{Case, Row};
 use case::sandwich_model::SandwichModel;
@@ -483,14 +483,14 @@ fn inlet_pressure(quick: bool) -> Vec<Row> {
 }
 
 /// The quick version of the case: the deck's problem at half its length scale along the skin,
-/// at dp = 0.5 mm (4 particles across the 2 mm skin). The skin and the core are 25 mm long, the
+/// at the deck's dp = 0.25 mm (8 particles across the 2 mm skin; at dp = 0.5 mm the probe row
+/// reads 11.27 %, README sandwich session 11). The skin and the core are 25 mm long, the
 /// initial stress (20 kPa) and the core's modulus (0.5 MPa) are halved with the pressures
 /// (`p ~ mu Q L / (K t0)`), so that the core starts to deform at the same fraction of the fill
 /// (0.38) and opens the gap by the same amount; times are halved. A quarter of the cost of the
 /// full-length skin at the same dp.
 pub fn short_skin() -> Vec<String> {
     [
-        "solver.dp=5e-4",
         "case.end_time=0.04",
         "mould.outline=[[0.0, 0.0], [0.025, 0.0], [0.025, 0.007], [0.0, 0.007]]",
         "preform.0.shape={ type = \"box\", min = [0.0, 0.0], max = [0.025, 0.002] }",
@@ -720,7 +720,9 @@ mod rigid_phase {
 /// gate, probe and filter, in the rigid phase where the 1D model is the closed form
 /// `p = mu Q (x_f - x) / (K0 t0)`, `x_f = Q t / (phi0 t0)` (tests and diagnostics).
 /// The deck overrides of the ignored sandwich diagnostics: `SANDWICH_SHORT=1` the quick short
-/// skin (else the deck at dp = 0.5 mm), plus `SANDWICH_SET` (comma-separated `key=value`).
+/// skin (at the deck's dp = 0.25 mm since session 11; `SANDWICH_SET=solver.dp=5e-4` for the
+/// coarse one), else the deck at dp = 0.5 mm, plus `SANDWICH_SET` (comma-separated
+/// `key=value`, applied last).
 #[cfg(test)]
 fn diagnostic_overrides() -> Vec<String> {
     let mut set: Vec<String> = if std::env::var("SANDWICH_SHORT").is_ok() {
@@ -765,10 +767,13 @@ pub mod between_walls {
         }
         let mut set = vec![format!("solver.dp={dp}"), format!("case.end_time={end}")];
         set.extend(overrides.iter().cloned());
-        if darcy {
-            // the paper's eq 3: no viscous stress in the porous skin, the drag keeps mu
-            set.push("fluid.momentum=\"darcy\"".into());
-        }
+        // the paper's eq 3 (no viscous stress in the porous skin, the drag keeps mu) or eq 2,
+        // whatever the shipped deck sets
+        set.push(if darcy {
+            "fluid.momentum=\"darcy\"".into()
+        } else {
+            "fluid.momentum=\"brinkman\"".into()
+        });
         let loaded = case::parse(std::path::Path::new("skin.toml"), &deck, &set)
             .map_err(|e| e.to_string())?;
         let scene = match case::scene::build_with(&loaded, &case::BuildOptions::default())

@@ -106,26 +106,19 @@ quick_cases! {
     sandwich_model => "sandwich/model",
     // Paper 5.3 sandwich, coupled FE-SPH vs the transient 1D model (10 % tolerance), quick
     // version (`sandwich_cases::short_skin`: the deck's problem at half its length scale, 25 mm
-    // skin, dp = 0.5 mm; 66 CPU s). Passes since the gate's inflow box carries the skin's gap
-    // medium (`preform.gap.gate_medium = "gap"`, session 8): penalty face (the deck) probe
-    // 9.10 % (max) / 6.20 % (rms), fill +7.36 %, slope change -3.06 % (one or two threads,
-    // 2026-12-24); before (static gate medium) 23.84 % / 7.52 %, +8.19 %, -3.90 %. The margin
-    // of the probe row is small and the row is sensitive to small changes of the run (face
-    // particles with alpha 0.02 read 11.5-22.0 % across four gate / transition variants), and
-    // the full 50 mm skin at dp = 0.5 mm fails its slope-change row (-24.0 %; probe 8.65 %,
-    // fill +8.48 %; session 9: the run's p(t) kinks at the onset where the model bends
-    // gradually, the core opening early and then 15-25 % more than the model; session 10: the
-    // face gets the column's y-momentum flux, the mould wall's load within 1-3 %, 6-14 % above
-    // the rows' mean EOS pressure because the row at the penalty face reads 30-60 % of the
-    // mean; eq 3 + alpha 0.02 + face particles pass the full skin's three rows, 7.58 % /
-    // +2.84 % / -4.69 %, but fail this quick case, 15.93 % / -1.86 % / -11.40 %; session 10
-    // reran this case with the deck: 9.19 % / +7.24 % / -2.17 %, as session 9), and with the
-    // SPH flip `continuity_wall_mirror = false`, `xsph_continuity = true` the quick probe row
-    // fails (22.67 %; fill +8.78 %, slope -7.41 %): see the README section "Sandwich moulding
-    // (paper 5.3)".
+    // skin, at the deck's dp = 0.25 mm; ~104 CPU s). Since session 11 the deck is the paper's
+    // eq 3 in the skin, alpha 0.02, boundary particles on the core face and the gate following
+    // the face's end (`solid.contact.boundary_particles = { face = "ymin", ends = "gate" }`):
+    // this quick case 6.56 % / +0.55 % / -2.13 % (probe max / fill / slope change), the full
+    // deck (dp = 0.25 mm, 50 mm skin) 3.61 % / +2.31 % / +9.26 %. The slope-change row moves by
+    // 10-25 points between spacings (full skin -15.62 % at dp = 0.35 mm, short skin probe
+    // 11.27 % at dp = 0.5 mm): see the README section "Sandwich moulding (paper 5.3)",
+    // sessions 9-11. Until session 10 the deck (eq 2, alpha 0.1, penalty face) passed this case
+    // at dp = 0.5 mm (9.19 % / +7.24 % / -2.17 %) but failed the full skin's slope change.
     sandwich_inlet_pressure => "sandwich/inlet_pressure",
     // The sandwich skin between two rigid walls with the paper's eq 3 (rms within 5 % of the
-    // rigid closed form; session 9: 4.25 %, 17 CPU s). The deck's eq 2 reads +14 to +16 % (the
+    // rigid closed form; session 9: 4.25 %, 17 CPU s). Eq 2 (the deck's until session 10)
+    // reads +14 to +16 % (the
     // ignored `between_walls::the_viscous_skin_between_two_walls_meets_the_closed_form`).
     sandwich_skin_between_walls => "sandwich/skin_between_walls",
     permeability_cylinders_square => "permeability/cylinders_square",
