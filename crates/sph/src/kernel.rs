@@ -57,13 +57,8 @@ pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
         r: std::arch::x86_64::__m256d,
         inv_h: f64,
     ) -> std::arch::x86_64::__m256d {
-        use std::arch::x86_64::*;
-        let mut rs = [0.0f64; 4];
-        // SAFETY: 4 f64 of stack; AVX2 is the contract.
-        unsafe { _mm256_storeu_pd(rs.as_mut_ptr(), r) };
-        let fw = rs.map(|r| self.gradient_factor_inv_branchless(r, inv_h));
-        // SAFETY: as above.
-        unsafe { _mm256_loadu_pd(fw.as_ptr()) }
+        // SAFETY: AVX2 is the contract.
+        unsafe { default_gradient_factor_inv_avx2::<D, Self>(self, r, inv_h) }
     }
 
     /// [`Kernel::gradient_factor_inv_branchless`] in single precision (m^-(D+2)), for the
@@ -239,8 +234,8 @@ impl<const D: usize> Kernel<D> for CubicSpline {
     }
 }
 
-/// The lane-by-lane default of [`Kernel::gradient_factor_inv_avx2`], for the overrides'
-/// cases without vector code.
+/// The lane-by-lane default of [`Kernel::gradient_factor_inv_avx2`] (its trait default, and
+/// the overrides' cases without vector code).
 ///
 /// # Safety
 /// The CPU must support AVX2.

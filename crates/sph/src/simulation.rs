@@ -4535,6 +4535,37 @@ struct WallLanes {
     u: [[f64; LANES]; 3],
 }
 
+impl WallLanes {
+    fn new() -> Self {
+        Self {
+            w: [0.0; LANES],
+            p: [0.0; LANES],
+            rr: [[0.0; LANES]; 3],
+            u: [[0.0; LANES]; 3],
+        }
+    }
+
+    /// The lanes added up, in lane order: `(sum W, sum p W, sum r rho W, sum u W)`.
+    fn totals<const D: usize>(&self) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+        let mut rr = SVector::<f64, D>::zeros();
+        let mut u = SVector::<f64, D>::zeros();
+        for d in 0..D {
+            rr[d] = self.rr[d].iter().sum();
+            u[d] = self.u[d].iter().sum();
+        }
+        (self.w.iter().sum(), self.p.iter().sum(), rr, u)
+    }
+}
+
+/// A wall particle's position in the 3-lane layout of the pair loops (zero beyond D).
+fn lane_position<const D: usize>(x: &SVector<f64, D>) -> [f64; 3] {
+    let mut xd = [0.0f64; 3];
+    for d in 0..D {
+        xd[d] = x[d];
+    }
+    xd
+}
+
 /// Phase 2 of [`wall_sums`]: the kernel-weighted terms of the list entries (separations from
 /// `xd = x_w - shift`) added to the lane sums; empties the list. The AVX2 form
 /// ([`wall_eval_avx2`]) gives bitwise the same lane sums.
@@ -4731,17 +4762,9 @@ fn wall_sums<
     uniform_ih: f64,
     mut record: Option<&mut WallStream>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-    let mut acc = WallLanes {
-        w: [0.0; LANES],
-        p: [0.0; LANES],
-        rr: [[0.0; LANES]; 3],
-        u: [[0.0; LANES]; 3],
-    };
+    let mut acc = WallLanes::new();
     let mut list = CompactList::new();
-    let mut xd = [0.0f64; 3];
-    for d in 0..D {
-        xd[d] = xw[d];
-    }
+    let mut xd = lane_position(xw);
     let mut cur = [0.0f64; 3];
     // r2 > -1 m^2: every candidate inside the support, a coincident one included
     let floor = -1.0;
@@ -4806,13 +4829,7 @@ fn wall_sums<
     if let Some(r) = record {
         r.idx.push(WALL_END);
     }
-    let mut rr = SVector::<f64, D>::zeros();
-    let mut u = SVector::<f64, D>::zeros();
-    for d in 0..D {
-        rr[d] = acc.rr[d].iter().sum();
-        u[d] = acc.u[d].iter().sum();
-    }
-    (acc.w.iter().sum(), acc.p.iter().sum(), rr, u)
+    acc.totals()
 }
 
 /// [`wall_sums`], compiled for AVX2 where the CPU has it.
@@ -4885,17 +4902,9 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
         stream: &[u32],
         cursor: &mut usize,
     ) -> (f64, SVector<f64, D>) {
-        let mut acc = WallLanes {
-            w: [0.0; LANES],
-            p: [0.0; LANES],
-            rr: [[0.0; LANES]; 3],
-            u: [[0.0; LANES]; 3],
-        };
+        let mut acc = WallLanes::new();
         let mut list = CompactList::new();
-        let mut xd = [0.0f64; 3];
-        for d in 0..D {
-            xd[d] = xw[d];
-        }
+        let mut xd = lane_position(xw);
         let mut c = *cursor;
         loop {
             let i = stream[c];
@@ -4921,11 +4930,8 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
             }
         }
         *cursor = c;
-        let mut u = SVector::<f64, D>::zeros();
-        for d in 0..D {
-            u[d] = acc.u[d].iter().sum();
-        }
-        (acc.w.iter().sum(), u)
+        let (w, _, _, u) = acc.totals::<D>();
+        (w, u)
     }
     /// # Safety
     /// The CPU must support AVX2.
