@@ -517,6 +517,27 @@ impl SandwichModel {
         self.state_at_pressure(self.core_initial_stress, panels)
     }
 
+    /// Lift of the core face (m) under the local pressure `p` (Pa): `gap(p) - t0`.
+    pub fn lift(&self, p: f64) -> f64 {
+        self.gap(p) - self.skin_thickness
+    }
+
+    /// The face lift (m) that marks the start of the core's deformation in a comparison with
+    /// an elastic (FE) core: the lift at the inlet once the zone where the pressure exceeds
+    /// sigma0 is one core thickness wide at the rigid skin's pressure gradient
+    /// `mu Q / (K0 t0)`, i.e. `mu Q tc^2 / (K0 t0 E_oed)`. A narrower loaded zone is held
+    /// down by the core's shear, which the Winkler model (no shear) does not have, so the two
+    /// lift at first at different rates whatever the pressures; from this lift on they can
+    /// agree. Infinite for a rigid core.
+    pub fn onset_lift(&self) -> f64 {
+        if !self.core_oedometric_modulus.is_finite() {
+            return f64::INFINITY;
+        }
+        let (_, k0) = self.skin_properties(0.0);
+        let gradient = self.viscosity * self.flow_rate / (k0 * self.skin_thickness);
+        gradient * self.core_thickness / self.foundation_stiffness()
+    }
+
     /// `n + 1` states from the start to the front at `front_end` (m), evenly spaced in time.
     pub fn history(&self, front_end: f64, n: usize, panels: usize) -> Vec<ModelState> {
         let end = self.state_at_front(front_end, panels);
@@ -733,6 +754,27 @@ pub fn filter_half_width(interval: f64) -> usize {
         return 0;
     }
     ((FILTER_WINDOW / interval - 1.0) / 2.0).ceil().max(0.0) as usize
+}
+
+/// The first time (s) at which the series `(t, y)` reaches `level`, linear between the two
+/// samples around the crossing (`t[0]` if the first sample is already at or above it; NaN
+/// samples skipped); `None` if it never does.
+pub fn first_crossing(t: &[f64], y: &[f64], level: f64) -> Option<f64> {
+    let mut before: Option<(f64, f64)> = None;
+    for (&ti, &yi) in t.iter().zip(y) {
+        if !yi.is_finite() {
+            continue;
+        }
+        if yi >= level {
+            return Some(match before {
+                Some((ta, ya)) if yi > ya => ta + (ti - ta) * (level - ya) / (yi - ya),
+                Some(_) => ti,
+                None => ti,
+            });
+        }
+        before = Some((ti, yi));
+    }
+    None
 }
 
 /// Centred moving mean of `2 k + 1` samples: entry `i` of the result is the mean of
@@ -1269,6 +1311,33 @@ mod tests {
             },
             permeability_law: PermeabilityLaw::KozenyCarman { constant: 2e-8 },
         }
+    }
+
+    #[test]
+    fn first_crossing_interpolates_between_the_samples_around_it() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let y = [0.0, f64::NAN, 1.0, 3.0];
+        // NaN skipped: between (0, 0) and (2, 1), then between (2, 1) and (3, 3)
+        assert_eq!(first_crossing(&t, &y, 0.5), Some(1.0));
+        assert_eq!(first_crossing(&t, &y, 2.0), Some(2.5));
+        assert_eq!(first_crossing(&t, &y, -1.0), Some(0.0));
+        assert_eq!(first_crossing(&t, &y, 3.5), None);
+    }
+
+    #[test]
+    fn onset_lift_is_the_lift_of_a_loaded_zone_one_core_thickness_wide() {
+        let m = model();
+        let (_, k0) = m.skin_properties(0.0);
+        let gradient = m.viscosity * m.flow_rate / (k0 * m.skin_thickness);
+        // the lift under sigma0 + gradient tc: the loaded zone's width at the rigid gradient
+        let p = m.core_initial_stress + gradient * m.core_thickness;
+        assert!((m.onset_lift() - m.lift(p)).abs() <= 1e-15 * m.lift(p));
+        assert_eq!(m.lift(0.5 * m.core_initial_stress), 0.0);
+        let rigid = SandwichModel {
+            core_oedometric_modulus: f64::INFINITY,
+            ..model()
+        };
+        assert_eq!(rigid.onset_lift(), f64::INFINITY);
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! constraints of the FE step. Writes one PVD series with two parts per frame (part 0:
 //! particles, part 1: the FE mesh with its displacement and stress), `history.csv`,
 //! `inlet_pressure.png` with the 1D model of the case overlaid, `core_displacement.png`,
-//! `gap_profile.png`, the fill-time map and `summary.json` with the comparison numbers.
+//! `core_lift.png` (the core face's lift over the pressure probe, run and model, with the onset
+//! lift), `gap_profile.png`, the fill-time map and `summary.json` with the comparison numbers.
 //!
 //! Restart files (`checkpoint.bin`, kind `coupled`) are written at the SPH runs' cadences
 //! (`output.checkpoint_interval` in simulated time, `output.checkpoint_wall_interval` in wall
@@ -21,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Columns of a coupled run's `history.csv`.
-pub const COUPLED_HISTORY_COLUMNS: [&str; 13] = [
+pub const COUPLED_HISTORY_COLUMNS: [&str; 14] = [
     "time_s",
     "step",
     "dt_s",
@@ -35,6 +36,7 @@ pub const COUPLED_HISTORY_COLUMNS: [&str; 13] = [
     "max_penetration_m",
     "fluid_particles",
     "kinetic_energy_J",
+    "probe_face_lift_m",
 ];
 
 /// Solver kind recorded in coupled restart files.
@@ -336,6 +338,9 @@ pub fn run_coupled(
         .unwrap_or(dp);
     let (x_lo, x_hi) = verify::sandwich_cases::probe_band(h, dp);
     let probe = 0.5 * (x_lo + x_hi);
+    // the core face's lift over the probe (history column, core_lift.png)
+    let face_probe =
+        verify::sandwich_cases::FaceProbe::new(&scene, scene.fem_model.mesh.nodes(), probe);
     let mut filling = match scene.sph.filling.clone() {
         Some(info) => Some(Filling::<2>::new(info, dp)?),
         None => None,
@@ -410,6 +415,9 @@ pub fn run_coupled(
             i.max_penetration,
             d.fluid_particles as f64,
             d.kinetic_energy,
+            face_probe
+                .as_ref()
+                .map_or(f64::NAN, |f| f.lift(sim.fem().displacements())),
         ];
         history.append(&row)?;
         rows.push(row);
@@ -437,7 +445,10 @@ pub fn run_coupled(
         st.seconds[3] += info.seconds_gap;
         st.last_info = Some(LastStep::of(&info));
         if let Some(f) = &mut filling {
-            f.tracker.update(info.time, &run.sim.sph().particles);
+            // evaluated once the fluid may have moved a tenth of a node spacing (`sph::fill`),
+            // as in `resinflow run` of SPH decks
+            f.tracker
+                .update_when_moved(info.time, &run.sim.sph().particles);
         }
         if let Some(p) = verify::sandwich_cases::band_pressure(&run.sim.sph().particles, x_lo, x_hi)
         {
@@ -536,6 +547,7 @@ pub fn run_coupled(
         })
         .collect();
     let p_run: Vec<f64> = rows.iter().map(|r| r[6]).collect();
+    let mut lift_series: Vec<output::plot::Series> = Vec::new();
     let fill_time = filled_99.or(filled_at).unwrap_or(run.sim.time());
     let mut series = vec![output::plot::Series::line(
         "FE-SPH (probe near the inlet, interval mean)",
@@ -618,7 +630,45 @@ pub fn run_coupled(
                         ct.samples,
                         tr.fill_time
                     );
+                    // The onset of the core's deformation: the face over the probe lifted by
+                    // the model's onset lift (both series through the same filter).
+                    let delta = model.onset_lift();
+                    let end = fill_time.min(tr.fill_time);
+                    let (mut lt, mut lr, mut lm) = (Vec::new(), Vec::new(), Vec::new());
+                    for r in rows.iter().filter(|r| r[0] <= end && r[13].is_finite()) {
+                        lt.push(r[0]);
+                        lr.push(r[13]);
+                        lm.push(model.lift(tr.pressure_at(probe, r[0])));
+                    }
+                    lift_series.push(output::plot::Series::line(
+                        "FE-SPH (face over the probe)",
+                        lt.iter().zip(&lr).map(|(&t, &l)| (t, l * 1e6)).collect(),
+                    ));
+                    lift_series.push(output::plot::Series::line(
+                        "1D model, transient (Winkler core)",
+                        lt.iter().zip(&lm).map(|(&t, &l)| (t, l * 1e6)).collect(),
+                    ));
+                    if let (Some(&a), Some(&b)) = (lt.first(), lt.last()) {
+                        lift_series.push(output::plot::Series::line(
+                            "onset lift",
+                            vec![(a, delta * 1e6), (b, delta * 1e6)],
+                        ));
+                    }
+                    let mm = |v: &[f64]| case::sandwich_model::moving_mean(v, filter);
+                    let (ltf, lrf, lmf) = (mm(&lt), mm(&lr), mm(&lm));
+                    let onset_run = case::sandwich_model::first_crossing(&ltf, &lrf, delta);
+                    let onset_model = case::sandwich_model::first_crossing(&ltf, &lmf, delta);
+                    eprintln!(
+                        "{name}: onset of the core's deformation (face over the probe lifted by {:.1} um): {:.4e} s (transient model {:.4e} s, {:+.2} %)",
+                        delta * 1e6,
+                        onset_run.unwrap_or(f64::NAN),
+                        onset_model.unwrap_or(f64::NAN),
+                        100.0 * (onset_run.unwrap_or(f64::NAN) / onset_model.unwrap_or(f64::NAN) - 1.0)
+                    );
                     transient_comparison = serde_json::json!({
+                        "onset_lift_m": delta,
+                        "onset_lift_crossing_run_s": onset_run,
+                        "onset_lift_crossing_model_s": onset_model,
                         "fill_time_model_s": tr.fill_time,
                         "pressure_error_max": ct.pressure_error_max,
                         "pressure_error_rms": ct.pressure_error_rms,
@@ -701,6 +751,18 @@ pub fn run_coupled(
             ..Default::default()
         },
     )?;
+    if !lift_series.is_empty() {
+        output::plot::line_plot(
+            dir.join("core_lift.png"),
+            &output::plot::LinePlot {
+                title: format!("Core face lift {:.1} mm from the inlet", probe * 1e3),
+                x_label: "time (s)".into(),
+                y_label: "lift (um)".into(),
+                series: lift_series,
+                ..Default::default()
+            },
+        )?;
+    }
     output::plot::line_plot(
         dir.join("gap_profile.png"),
         &output::plot::LinePlot {

@@ -53,6 +53,7 @@ fn sandwich_deck_runs_coupled_and_writes_outputs() {
         "inlet_pressure.png",
         "gap_profile.png",
         "core_displacement.png",
+        "core_lift.png",
         "final_pressure.png",
         "fill_time.png",
     ] {
@@ -62,6 +63,14 @@ fn sandwich_deck_runs_coupled_and_writes_outputs() {
     assert_eq!(cols[0], "time_s");
     assert!(cols.iter().any(|c| c == "dt_contact_s"));
     assert!(rows.len() > 5);
+    // The core face over the probe stays on its support before the model's onset (t < 0.02 s):
+    // the resin pressure is below the core's initial stress.
+    let lift = cols.iter().position(|c| c == "probe_face_lift_m").unwrap();
+    let largest = rows.iter().map(|r| r[lift]).fold(0.0f64, f64::max);
+    assert!(
+        rows.iter().all(|r| r[lift].is_finite()) && largest < 1e-6,
+        "face lift before the onset: largest {largest} m"
+    );
     // Resin came in and the fill advances.
     let filled = rows.last().unwrap()[8];
     assert!(filled > 0.05 && filled < 1.0, "filled fraction {filled}");
@@ -83,6 +92,16 @@ fn sandwich_deck_runs_coupled_and_writes_outputs() {
     assert!(
         ((transient_fill - quasi_steady_fill) / quasi_steady_fill).abs() < 0.05,
         "transient {transient_fill} s vs quasi-steady {quasi_steady_fill} s"
+    );
+    // the onset lift of the deck, mu Q tc^2 / (K0 t0 E_oed): mu 0.1 Pa s, Q 1e-3 m^2/s, tc 5 mm,
+    // K0 = 5e-8 phi^3 / (1 - phi)^2 at phi 0.5, t0 2 mm, E_oed of E = 1 MPa, nu = 0.05
+    let e_oed = 1e6 * 0.95 / (1.05 * 0.9);
+    let k0 = 5e-8 * 0.125 / 0.25;
+    let expected = 0.1 * 1e-3 * 5e-3 * 5e-3 / (k0 * 2e-3 * e_oed);
+    let delta = c["transient_model"]["onset_lift_m"].as_f64().unwrap();
+    assert!(
+        (delta / expected - 1.0).abs() < 1e-12,
+        "onset lift {delta} m, expected {expected} m"
     );
     assert!(c["transient_model"]["pressure_error_max"]
         .as_f64()

@@ -6,11 +6,14 @@
 //!   form `p_in = mu Q x_f / (K0 t0)`, `x_f = Q t / (phi0 t0)` to round-off; with the deforming
 //!   core the Simpson quadrature of the quasi-steady model converges at fourth order, the
 //!   transient model at second order (printed), conserves the resin volume, and meets the
-//!   quasi-steady fill time for a stiff core.
+//!   quasi-steady fill time for a stiff core; the onset estimator below moves by about the
+//!   pressure error under smooth pressure errors (the hinge fit by several times it).
 //! * `sandwich/inlet_pressure`: the deck run by the coupled driver: the inlet pressure over the
 //!   second half of the fill vs the transient model within 10 %, the fill time within 10 %, and
-//!   the time at which `p_in(t)` changes slope (continuous two-segment least-squares fit of both
-//!   curves on the same samples) within 10 %. The quick version ([`short_skin`]) runs the
+//!   the onset of the core's deformation, the time at which the core face over the probe has
+//!   lifted by [`SandwichModel::onset_lift`], within 10 % (until session 11: the breakpoint of
+//!   a two-segment fit of `p_in(t)`, still printed; ill-conditioned, README sandwich session
+//!   12). The quick version ([`short_skin`]) runs the
 //!   deck's problem at half its length scale (25 mm skin, halved initial stress and core
 //!   modulus) at the deck's particle spacing (dp = 0.25 mm).
 
@@ -173,14 +176,29 @@ fn rigid_cores(model: &SandwichModel) -> [(&'static str, SandwichModel); 2] {
 
 fn model_checks(_quick: bool) -> Vec<Row> {
     const CASE: &str = "sandwich/model";
-    let (model, length): (SandwichModel, f64) = match deck_model(&[]).and_then(|s| {
-        let length = skin_length(&s);
-        s.model.map(|m| (m, length))
-    }) {
+    let (model, length, probe, interval): (SandwichModel, f64, f64, f64) = match deck_model(&[])
+        .and_then(|s| {
+            let length = skin_length(&s);
+            let dp = s.sph.dp;
+            let h = s
+                .sph
+                .particles
+                .smoothing_length
+                .first()
+                .copied()
+                .unwrap_or(dp);
+            let (x_lo, x_hi) = probe_band(h, dp);
+            let interval = s.sph.output.history_interval;
+            s.model.map(|m| (m, length, 0.5 * (x_lo + x_hi), interval))
+        }) {
         Ok(m) => m,
         Err(e) => return failed(CASE, "model of the deck", &e),
     };
     let mut rows = Vec::new();
+    match onset_conditioning(&model, length, probe, interval) {
+        Ok(r) => rows.push(r),
+        Err(e) => rows.extend(failed(CASE, "onset estimators' conditioning", &e)),
+    }
     // Rigid core two ways: infinite modulus, and an initial stress above every pressure.
     for (label, m) in rigid_cores(&model) {
         let (phi0, k0) = m.skin_properties(0.0);
@@ -252,6 +270,86 @@ fn model_checks(_quick: bool) -> Vec<Row> {
         )),
     );
     rows
+}
+
+/// How much the two onset estimators of `sandwich/inlet_pressure` move when the probe
+/// pressure is wrong by a smooth relative error of 2 % rms: the deck's transient model sampled
+/// as a run is (interval means at `interval` s, the same filter), multiplied by `1 + A sin(2 pi
+/// m t / t_fill + phase)` for m = 1..4 and four phases (A = 2 sqrt 2 %). The onset-lift
+/// crossing moves by about the pressure error (`dt / t = dp / p` on a nearly proportional
+/// p(t)); the hinge fit's breakpoint of a gently bending curve moves by several times it
+/// (printed, not asserted). Asserted: the crossing's rms shift per unit rms error <= 1.5.
+fn onset_conditioning(
+    model: &SandwichModel,
+    length: f64,
+    probe: f64,
+    interval: f64,
+) -> Result<Row, String> {
+    const CASE: &str = "sandwich/model";
+    use case::sandwich_model::{first_crossing, hinge_fit, moving_mean};
+    let tr = model
+        .transient(length, 160, 800)
+        .map_err(|e| e.to_string())?;
+    let fill = tr.fill_time;
+    let k = case::sandwich_model::filter_half_width(interval);
+    let t: Vec<f64> = (0..)
+        .map(|i| (i as f64 + 0.5) * interval)
+        .take_while(|&ti| ti <= fill)
+        .collect();
+    let p: Vec<f64> = t.iter().map(|&ti| tr.pressure_at(probe, ti)).collect();
+    let delta = model.onset_lift();
+    let tf = moving_mean(&t, k);
+    let estimators = |p: &[f64]| -> Result<(f64, f64), String> {
+        let hinge = hinge_fit(&tf, &moving_mean(p, k))
+            .ok_or("no hinge fit")?
+            .breakpoint;
+        let lift: Vec<f64> = p.iter().map(|&x| model.lift(x)).collect();
+        let crossing = first_crossing(&tf, &moving_mean(&lift, k), delta)
+            .ok_or("the model's lift never reaches the onset lift")?;
+        Ok((hinge, crossing))
+    };
+    let (hinge0, crossing0) = estimators(&p)?;
+    let amplitude = 0.02 * std::f64::consts::SQRT_2;
+    let (mut sh, mut sc, mut eps2, mut n) = (Vec::new(), Vec::new(), 0.0, 0usize);
+    for m in 1..=4 {
+        for j in 0..4 {
+            let phase = 0.5 * std::f64::consts::PI * j as f64;
+            let e: Vec<f64> = t
+                .iter()
+                .map(|&ti| {
+                    amplitude * (2.0 * std::f64::consts::PI * m as f64 * ti / fill + phase).sin()
+                })
+                .collect();
+            eps2 += e.iter().map(|x| x * x).sum::<f64>();
+            n += e.len();
+            let pp: Vec<f64> = p.iter().zip(&e).map(|(&x, &ei)| x * (1.0 + ei)).collect();
+            let (h, c) = estimators(&pp)?;
+            sh.push(h / hinge0 - 1.0);
+            sc.push(c / crossing0 - 1.0);
+        }
+    }
+    let rms_error = (eps2 / n as f64).sqrt();
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let largest = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    Ok(Row::absolute(
+        CASE,
+        "onset estimators' conditioning: rms shift of the onset-lift crossing time per unit rms relative pressure error (16 smooth errors of 2 % rms over the fill), <= 1.5",
+        0.0,
+        rms(&sc) / rms_error,
+        1.5,
+    )
+    .note(format!(
+        "model onset-lift crossing {crossing0:.4e} s (lift {:.1} um), shifts rms {:.2} %, largest {:.2} %; hinge breakpoint {hinge0:.4e} s, shifts rms {:.2} % (x {:.2} the error), largest {:.2} %; rms error {:.2} %, {} samples, filter {} samples",
+        delta * 1e6,
+        100.0 * rms(&sc),
+        100.0 * largest(&sc),
+        100.0 * rms(&sh),
+        rms(&sh) / rms_error,
+        100.0 * largest(&sh),
+        100.0 * rms_error,
+        t.len(),
+        2 * k + 1,
+    )))
 }
 
 /// The transient model of the deck: volume balance, observed order (rms of the inlet pressure
@@ -375,6 +473,52 @@ pub struct SceneRun {
     /// one half ([`sph::FillTracker`]); with the earlier 0.75 dp wetting radius this time
     /// measured the last dry holes of a disordered arrangement rather than the front.
     pub map_filled: Option<f64>,
+    /// Interval means of the core face's lift over the probe (the displacement of the bound
+    /// face along the mould wall's normal, linear between the two face nodes around the
+    /// probe's mid-point), m, at `times`; NaN without a gap-bound face.
+    pub lifts: Vec<f64>,
+}
+
+/// The core face's lift over a point: the two face nodes around it and their weights.
+pub struct FaceProbe {
+    nodes: [usize; 2],
+    weights: [f64; 2],
+    /// Unit normal of the mould wall, into the cavity: the lift direction.
+    normal: nalgebra::Vector2<f64>,
+}
+
+impl FaceProbe {
+    /// The probe of the lift of `scene`'s first gap-bound face at lateral position `x` (m)
+    /// along the wall, from the face nodes' initial positions `positions`; `None` without a
+    /// gap-bound face or if `x` lies beyond its nodes.
+    pub fn new(
+        scene: &case::coupled_scene::CoupledScene,
+        positions: &[nalgebra::Vector2<f64>],
+        x: f64,
+    ) -> Option<Self> {
+        let g = scene.gaps.first()?;
+        let normal = nalgebra::Vector2::new(g.wall_normal[0], g.wall_normal[1]);
+        let lateral = if normal[1] != 0.0 { 0 } else { 1 };
+        let mut nodes: Vec<usize> = g.faces.iter().flat_map(|f| f.nodes().to_vec()).collect();
+        nodes.sort_by(|&a, &b| positions[a][lateral].total_cmp(&positions[b][lateral]));
+        nodes.dedup();
+        let w = nodes
+            .windows(2)
+            .find(|w| (positions[w[0]][lateral]..=positions[w[1]][lateral]).contains(&x))?;
+        let (a, b) = (positions[w[0]][lateral], positions[w[1]][lateral]);
+        let f = if b > a { (x - a) / (b - a) } else { 0.0 };
+        Some(Self {
+            nodes: [w[0], w[1]],
+            weights: [1.0 - f, f],
+            normal,
+        })
+    }
+
+    /// Lift (m) of the face over the probe for the nodal displacements `u`.
+    pub fn lift(&self, u: &[nalgebra::Vector2<f64>]) -> f64 {
+        self.weights[0] * u[self.nodes[0]].dot(&self.normal)
+            + self.weights[1] * u[self.nodes[1]].dot(&self.normal)
+    }
 }
 
 /// Runs a coupled scene until one filter window ([`case::sandwich_model::FILTER_WINDOW`])
@@ -423,11 +567,13 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
         .collect();
     let end = scene.sph.end_time;
     let every = scene.sph.output.history_interval;
+    let face_probe = FaceProbe::new(&scene, scene.fem_model.mesh.nodes(), 0.5 * (x_lo + x_hi));
     let mut run = scene.simulation()?;
     // Time-weighted means of the inlet probe over each history interval, at the interval's
     // mid-time (the probe carries acoustic and particle-entry noise).
-    let (mut t, mut p) = (Vec::new(), Vec::new());
+    let (mut t, mut p, mut lifts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut sum, mut span, mut start) = (0.0, 0.0, 0.0);
+    let mut lift_sum = 0.0;
     let mut next = every;
     let mut fill_time = None;
     let mut front_arrival = None;
@@ -438,10 +584,20 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
             sum += v * info.dt;
             span += info.dt;
         }
+        if let Some(f) = &face_probe {
+            lift_sum += f.lift(run.sim.fem().displacements()) * info.dt;
+        }
         if info.time >= next {
-            t.push(0.5 * (start + info.time));
+            let mid = 0.5 * (start + info.time);
+            let interval = info.time - start;
+            t.push(mid);
             p.push(if span > 0.0 { sum / span } else { f64::NAN });
-            (sum, span, start) = (0.0, 0.0, info.time);
+            lifts.push(if face_probe.is_some() && interval > 0.0 {
+                lift_sum / interval
+            } else {
+                f64::NAN
+            });
+            (sum, span, start, lift_sum) = (0.0, 0.0, info.time, 0.0);
             next += every;
         }
         if front_arrival.is_none() {
@@ -474,6 +630,7 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
         pressures: p,
         front_arrival,
         map_filled: fill_time,
+        lifts,
     })
 }
 
@@ -554,6 +711,44 @@ fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
     let k = case::sandwich_model::filter_half_width(interval);
     let c = transient.compare_filtered(t, p, probe, fill.min(model_fill), onset, k);
     let raw = transient.compare(t, p, probe, fill.min(model_fill), onset);
+    // The onset of the core's deformation: the face over the probe lifted by the model's
+    // onset lift, run and model series through the same filter.
+    let delta = model.onset_lift();
+    let t_end = fill.min(model_fill);
+    let (mut lt, mut lr, mut lm) = (Vec::new(), Vec::new(), Vec::new());
+    for (&ti, &li) in t.iter().zip(&r.lifts) {
+        if li.is_finite() && ti <= t_end * (1.0 + 1e-9) {
+            lt.push(ti);
+            lr.push(li);
+            lm.push(model.lift(transient.pressure_at(probe, ti)));
+        }
+    }
+    let (lt, lr, lm) = (
+        case::sandwich_model::moving_mean(&lt, k),
+        case::sandwich_model::moving_mean(&lr, k),
+        case::sandwich_model::moving_mean(&lm, k),
+    );
+    let crossing = |y: &[f64], level: f64| {
+        case::sandwich_model::first_crossing(&lt, y, level).unwrap_or(f64::NAN)
+    };
+    let lift_note = format!(
+        "onset lift {:.1} um (mu Q tc^2 / (K0 t0 E_oed)); crossings of 0.5x / 2x it: run {:.4e} / {:.4e} s, model {:.4e} / {:.4e} s; lift over the probe at the window's end {:.1} um (model {:.1} um); largest lift before the model's onset (p_in = sigma0 at {onset:.4e} s) {:.2} um; hinge fits of p_in(t) (ill-conditioned, not asserted: README sandwich session 12): run {:.4e} s, model {:.4e} s ({:+.2} %)",
+        delta * 1e6,
+        crossing(&lr, 0.5 * delta),
+        crossing(&lr, 2.0 * delta),
+        crossing(&lm, 0.5 * delta),
+        crossing(&lm, 2.0 * delta),
+        lr.last().copied().unwrap_or(f64::NAN) * 1e6,
+        lm.last().copied().unwrap_or(f64::NAN) * 1e6,
+        lt.iter()
+            .zip(&lr)
+            .filter(|(&ti, _)| ti < onset)
+            .fold(0.0f64, |a, (_, &l)| a.max(l))
+            * 1e6,
+        c.onset_run.unwrap_or(f64::NAN),
+        c.onset_model_fit.unwrap_or(f64::NAN),
+        100.0 * (c.onset_run.unwrap_or(f64::NAN) / c.onset_model_fit.unwrap_or(f64::NAN) - 1.0),
+    );
     let qs_fill = model.state_at_front(length, 64).time;
     let qs = model.compare_filtered(t, p, probe, fill.min(qs_fill), 64, k);
     let note = format!(
@@ -600,11 +795,12 @@ fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
         ),
         Row::relative(
             CASE,
-            "time of the slope change of p_in(t) (two-segment fit), s",
-            c.onset_model_fit.unwrap_or(f64::NAN),
-            c.onset_run.unwrap_or(f64::NAN),
+            "onset of the core's deformation: time at which the core face over the probe has lifted by the onset lift (filtered run vs filtered transient model), s",
+            crossing(&lm, delta),
+            crossing(&lr, delta),
             0.10,
-        ),
+        )
+        .note(lift_note),
     ]
 }
 

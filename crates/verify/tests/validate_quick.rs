@@ -109,12 +109,15 @@ quick_cases! {
     // skin, at the deck's dp = 0.25 mm; ~104 CPU s). Since session 11 the deck is the paper's
     // eq 3 in the skin, alpha 0.02, boundary particles on the core face and the gate following
     // the face's end (`solid.contact.boundary_particles = { face = "ymin", ends = "gate" }`):
-    // this quick case 6.56 % / +0.55 % / -2.13 % (probe max / fill / slope change), the full
-    // deck (dp = 0.25 mm, 50 mm skin) 3.61 % / +2.31 % / +9.26 %. The slope-change row moves by
-    // 10-25 points between spacings (full skin -15.62 % at dp = 0.35 mm, short skin probe
-    // 11.27 % at dp = 0.5 mm): see the README section "Sandwich moulding (paper 5.3)",
-    // sessions 9-11. Until session 10 the deck (eq 2, alpha 0.1, penalty face) passed this case
-    // at dp = 0.5 mm (9.19 % / +7.24 % / -2.17 %) but failed the full skin's slope change.
+    // this quick case 6.56 % / +0.55 % / +4.42 % (probe max / fill / onset of the core's
+    // deformation: the core face over the probe lifted by the onset lift), the full deck
+    // (dp = 0.25 mm, 50 mm skin) 3.61 % / +2.31 % / +3.41 %. Until session 11 the third row
+    // was the breakpoint of a two-segment fit of p_in(t) (short skin -2.13 %, full deck
+    // +9.26 %, -15.62 % at dp = 0.35 mm): it moves by 6.8 times a smooth pressure error, the
+    // onset-lift crossing by 1.3 times (`sandwich/model`), see the README section "Sandwich
+    // moulding (paper 5.3)", sessions 9-12. Until session 10 the deck (eq 2, alpha 0.1,
+    // penalty face) passed this case at dp = 0.5 mm (9.19 % / +7.24 % / -2.17 %) but failed
+    // the full skin's slope change.
     sandwich_inlet_pressure => "sandwich/inlet_pressure",
     // The sandwich skin between two rigid walls with the paper's eq 3 (rms within 5 % of the
     // rigid closed form; session 9: 4.25 %, 17 CPU s). Eq 2 (the deck's until session 10)
