@@ -329,14 +329,7 @@ pub fn run_coupled(
     let frame_interval = scene.sph.output.frame_interval;
     let history_interval = scene.sph.output.history_interval;
     let dp = scene.sph.dp;
-    let h = scene
-        .sph
-        .particles
-        .smoothing_length
-        .first()
-        .copied()
-        .unwrap_or(dp);
-    let (x_lo, x_hi) = verify::sandwich_cases::probe_band(h, dp);
+    let (x_lo, x_hi) = verify::sandwich_cases::scene_probe_band(&scene);
     let probe = 0.5 * (x_lo + x_hi);
     // the core face's lift over the probe (history column, core_lift.png)
     let face_probe =

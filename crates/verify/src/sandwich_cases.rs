@@ -179,15 +179,7 @@ fn model_checks(_quick: bool) -> Vec<Row> {
     let (model, length, probe, interval): (SandwichModel, f64, f64, f64) = match deck_model(&[])
         .and_then(|s| {
             let length = skin_length(&s);
-            let dp = s.sph.dp;
-            let h = s
-                .sph
-                .particles
-                .smoothing_length
-                .first()
-                .copied()
-                .unwrap_or(dp);
-            let (x_lo, x_hi) = probe_band(h, dp);
+            let (x_lo, x_hi) = scene_probe_band(&s);
             let interval = s.sph.output.history_interval;
             s.model.map(|m| (m, length, 0.5 * (x_lo + x_hi), interval))
         }) {
@@ -445,6 +437,20 @@ pub fn probe_band(h: f64, dp: f64) -> (f64, f64) {
     (2.0 * h, 2.0 * h + 4.0 * dp)
 }
 
+/// The probe band ([`probe_band`]) of a coupled scene, from its first particle's smoothing
+/// length (its spacing without particles) and its spacing: (band start, band end), m.
+pub fn scene_probe_band(scene: &case::coupled_scene::CoupledScene) -> (f64, f64) {
+    let dp = scene.sph.dp;
+    let h = scene
+        .sph
+        .particles
+        .smoothing_length
+        .first()
+        .copied()
+        .unwrap_or(dp);
+    probe_band(h, dp)
+}
+
 /// Mean pressure (Pa) of the fluid particles whose x lies in `[x_lo, x_hi]` (m); `None` when the
 /// band holds none.
 pub fn band_pressure(p: &sph::Particles<2>, x_lo: f64, x_hi: f64) -> Option<f64> {
@@ -547,14 +553,7 @@ pub fn run_scene(mut scene: case::coupled_scene::CoupledScene) -> Result<SceneRu
         dp,
     )
     .map_err(|e| e.to_string())?;
-    let h = scene
-        .sph
-        .particles
-        .smoothing_length
-        .first()
-        .copied()
-        .unwrap_or(dp);
-    let (x_lo, x_hi) = probe_band(h, dp);
+    let (x_lo, x_hi) = scene_probe_band(&scene);
     // fill-map nodes of the preforms in the last half spacing before the vent
     let x_end = (0..info.preform_of_node.len())
         .filter(|&k| info.preform_of_node[k].is_some())
@@ -675,13 +674,7 @@ fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
         Ok(m) => m.clone(),
         Err(e) => return failed(CASE, "model of the deck", e),
     };
-    let h = scene
-        .sph
-        .particles
-        .smoothing_length
-        .first()
-        .copied()
-        .unwrap_or(scene.sph.dp);
+    let (x_lo, x_hi) = scene_probe_band(&scene);
     let dp = scene.sph.dp;
     let length = skin_length(&scene);
     let interval = scene.sph.output.history_interval;
@@ -698,7 +691,6 @@ fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
             format!("{v:.4e} s")
         });
     let wall = started.elapsed().as_secs_f64();
-    let (x_lo, x_hi) = probe_band(h, dp);
     // The reference is the transient model; the window ends when the run or the model has
     // filled the skin.
     let transient = match model.transient(length, 160, 800) {
