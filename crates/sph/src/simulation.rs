@@ -6026,6 +6026,110 @@ mod tests {
         }
     }
 
+    /// On-CPU time of one thread (best of 7) of the symmetric momentum pass (walk, phase 1,
+    /// records, phase 2) and of the continuity pass replaying its records, on the reference 3D
+    /// dam break after 5 steps (detected instruction set, sequential), and a fingerprint of
+    /// the bits of both passes' sums and of the records (equal fingerprints: bitwise the same
+    /// sums and streams): `cargo test -p sph --release --lib symmetric_pass_speed -- --ignored
+    /// --nocapture`.
+    #[test]
+    #[ignore]
+    fn symmetric_pass_speed() {
+        let dp = 0.01;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let s = &sim.scratch;
+        let n = sim.grid.sorted().len();
+        let c: Vec<f64> = vec![34.31; n + LANES];
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &c,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let uniform_ih = 1.0 / (3f64.sqrt() * dp);
+        let cpu = || {
+            std::fs::read_to_string("/proc/thread-self/schedstat")
+                .ok()
+                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
+        };
+        let g = &sim.grid;
+        let isa = Isa::detect();
+        let mut slabs = Vec::new();
+        assert!(g.fluid_slabs(&mut slabs));
+        let particle = |k: usize| sorted_particle(&sim, &c, k);
+        let mut acc = vec![Vector3::zeros(); n];
+        let (mut drho, mut none) = (vec![0.0; n], Vec::new());
+        let mut masks = Phase1Masks::default();
+        let (mut t_p, mut t_c) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..7 {
+            let t0 = cpu();
+            pressure_sums_symmetric(
+                crate::config::Execution::Sequential,
+                isa,
+                g,
+                &ctx,
+                &slabs,
+                particle,
+                WendlandC2,
+                &av,
+                true,
+                uniform_ih,
+                &mut acc,
+                &mut masks,
+            );
+            let t1 = cpu();
+            continuity_sums_symmetric::<3, _, false>(
+                crate::config::Execution::Sequential,
+                isa,
+                g,
+                &ctx,
+                &slabs,
+                particle,
+                WendlandC2,
+                uniform_ih,
+                &mut drho,
+                &mut none,
+                Some(&masks),
+            );
+            let t2 = cpu();
+            t_p = t_p.min(t1 - t0);
+            t_c = t_c.min(t2 - t1);
+        }
+        // FNV-1a over the bits
+        let mix = |hash: u64, x: u64| {
+            x.to_le_bytes()
+                .iter()
+                .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x100000001b3))
+        };
+        let mut hash = 0xcbf29ce484222325u64;
+        for v in &acc {
+            for d in 0..3 {
+                hash = mix(hash, v[d].to_bits());
+            }
+        }
+        for r in &drho {
+            hash = mix(hash, r.to_bits());
+        }
+        let sums = hash;
+        for m in masks.slabs.iter().flatten() {
+            hash = mix(hash, *m as u64);
+        }
+        println!(
+            "{isa:?}, {} fluid: symmetric momentum {t_p:.4} s, continuity (replay) {t_c:.4} s; fingerprint sums {sums:016x}, with records {hash:016x} ({} words)",
+            g.wall_block_start(),
+            masks.len()
+        );
+    }
+
     /// CPU seconds per 20 steps of the reference 3D dam break (dp = 0.01 m, 2 threads), the
     /// symmetric pair sums against the gather form, alternately in one process (best of 3
     /// each), and the step's results of the two forms after 20 steps:
