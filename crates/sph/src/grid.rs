@@ -601,31 +601,9 @@ impl<const D: usize> NeighbourGrid<D> {
         groups: Groups,
         mut f: F,
     ) {
-        let reach = (h + self.h_max) * (1.0 + 1e-4);
-        let reach2 = reach * reach;
+        let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
         let r = self.reach_cells as isize;
-        // axis 0 has SUB0 times finer cells
         let reach_of = |k: usize| if k == 0 { r * SUB0 as isize } else { r };
-        let mut coords = [0isize; D];
-        // Lower bounds of the squared distance from x to the cell at offset o, o = -r..=r.
-        let mut offset_d2 = [[0.0f64; MAX_OFF]; D];
-        for k in 0..D {
-            let r = reach_of(k);
-            let c = self.coord(x[k], k);
-            coords[k] = c as isize;
-            let cs = 1.0 / self.inv_cell[k];
-            let xr = x[k] - self.origin[k];
-            let gl = (xr - c as f64 * cs).max(0.0);
-            let gh = ((c + 1) as f64 * cs - xr).max(0.0);
-            for o in -r..=r {
-                let d = match o.cmp(&0) {
-                    std::cmp::Ordering::Less => gl + (-o - 1) as f64 * cs,
-                    std::cmp::Ordering::Equal => 0.0,
-                    std::cmp::Ordering::Greater => gh + (o - 1) as f64 * cs,
-                };
-                offset_d2[k][(o + r) as usize] = d * d;
-            }
-        }
         // Cells along axes 1.. with their distance bounds and periodic image shifts.
         let mut lists = [[0usize; MAX_OFF]; D];
         let mut dist2 = [[0.0f64; MAX_OFF]; D];
@@ -685,16 +663,7 @@ impl<const D: usize> NeighbourGrid<D> {
                 shift[k] = shifts[k][idx[k]];
             }
             // The contiguous cell range of this row along axis 0.
-            let rest = reach2 - d2;
-            let r = reach_of(0);
-            let mut lo = 0;
-            while lo > -r && offset_d2[0][(lo - 1 + r) as usize] < rest {
-                lo -= 1;
-            }
-            let mut hi = 0;
-            while hi < r && offset_d2[0][(hi + 1 + r) as usize] < rest {
-                hi += 1;
-            }
+            let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, reach_of(0));
             // Segments (first cell, last cell, image index) of the row, split at seams.
             let mut segs = [(0usize, 0usize, 0isize); MAX_OFF];
             let mut ns = 0;
@@ -739,6 +708,241 @@ impl<const D: usize> NeighbourGrid<D> {
                 q += 1;
             }
         }
+    }
+
+    /// The squared reach `((h + h_max) (1 + 1e-4))^2` of a walk from `x` (m^2), the cell
+    /// coordinates of `x` and, per axis, lower bounds of the squared distance from `x` to the
+    /// cells at offsets `o = -r..=r` (index `o + r`; `r` the walk reach in cells, `SUB0`
+    /// times more along axis 0), as [`NeighbourGrid::for_each_range`] prunes with them.
+    #[inline(always)]
+    fn offset_bounds(&self, x: &SVector<f64, D>, h: f64) -> (f64, [isize; D], [[f64; MAX_OFF]; D]) {
+        let reach = (h + self.h_max) * (1.0 + 1e-4);
+        let reach2 = reach * reach;
+        let r = self.reach_cells as isize;
+        // axis 0 has SUB0 times finer cells
+        let reach_of = |k: usize| if k == 0 { r * SUB0 as isize } else { r };
+        let mut coords = [0isize; D];
+        // Lower bounds of the squared distance from x to the cell at offset o, o = -r..=r.
+        let mut offset_d2 = [[0.0f64; MAX_OFF]; D];
+        for k in 0..D {
+            let r = reach_of(k);
+            let c = self.coord(x[k], k);
+            coords[k] = c as isize;
+            let cs = 1.0 / self.inv_cell[k];
+            let xr = x[k] - self.origin[k];
+            let gl = (xr - c as f64 * cs).max(0.0);
+            let gh = ((c + 1) as f64 * cs - xr).max(0.0);
+            for o in -r..=r {
+                let d = match o.cmp(&0) {
+                    std::cmp::Ordering::Less => gl + (-o - 1) as f64 * cs,
+                    std::cmp::Ordering::Equal => 0.0,
+                    std::cmp::Ordering::Greater => gh + (o - 1) as f64 * cs,
+                };
+                offset_d2[k][(o + r) as usize] = d * d;
+            }
+        }
+        (reach2, coords, offset_d2)
+    }
+
+    /// [`NeighbourGrid::for_each_range`] through the rows of `walk`, the cell of `x` prepared
+    /// once for the particles of that cell (rebuilt here when `x` lies in another cell): the
+    /// same ranges in the same order, except that, on a grid without periodic axes, fluid
+    /// ranges that end at or before `clip` (the caller's lower bound for fluid partners, e.g.
+    /// `a + 1` for a half shell) may be left out, and rows empty for the whole cell are never
+    /// visited. With a periodic axis it is [`NeighbourGrid::for_each_range`].
+    #[inline(always)]
+    pub fn for_each_range_cached<F: FnMut(usize, usize, usize, &[f64; 3])>(
+        &self,
+        walk: &mut CellWalk,
+        x: &SVector<f64, D>,
+        h: f64,
+        groups: Groups,
+        clip: usize,
+        mut f: F,
+    ) {
+        if self.any_periodic || D < 2 {
+            self.for_each_range(x, h, groups, f);
+            return;
+        }
+        let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
+        let mut cell = 0;
+        for k in 0..D {
+            cell += coords[k] as usize * self.strides[k];
+        }
+        // fluid rows ending at or before the cell's first fluid particle are skipped when the
+        // caller clips there or later
+        let first = self.cell_start[cell] as usize;
+        let floor = if clip >= first { first } else { 0 };
+        let key = (cell, floor, groups);
+        if walk.key != Some(key) {
+            self.build_cell_walk(walk, &coords, floor, groups);
+            walk.key = Some(key);
+        }
+        let r = self.reach_cells as usize;
+        let r0 = self.reach_cells as isize * SUB0 as isize;
+        let shift = [0.0f64; 3];
+        for row in &walk.rows[..walk.n] {
+            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0
+            let mut d2 = 0.0;
+            let mut out = false;
+            for k in 1..D {
+                let o = offset_d2[k][row.offsets[k - 1] as usize];
+                out |= o >= reach2;
+                d2 += o;
+            }
+            if out {
+                continue;
+            }
+            let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
+            let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
+            debug_assert!(j <= 2 * r * SUB0 + 1);
+            for g in 0..2 {
+                if row.groups & (1 << g) != 0 {
+                    let (s, e) = (row.starts[g][i] as usize, row.starts[g][j] as usize);
+                    if s < e {
+                        f(s, e, g, &shift);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The rows of the walks from the cell at `coords` into `walk` (see
+    /// [`NeighbourGrid::for_each_range_cached`]; no periodic axis): every row of offsets
+    /// `-r..=r` along axes 1.. inside the grid, in the order of `for_each_range`, with the
+    /// cell starts of the cells `c_0 - r ..= c_0 + r + 1` of each group (clamped to the row),
+    /// less the groups whose whole row is empty or, for the fluid, ends at or before `floor`.
+    fn build_cell_walk(
+        &self,
+        walk: &mut CellWalk,
+        coords: &[isize; D],
+        floor: usize,
+        groups: Groups,
+    ) {
+        let r = self.reach_cells as isize;
+        let r0 = r * SUB0 as isize;
+        let n0 = self.dims[0] as isize;
+        let c0 = coords[0];
+        let (g0, g1) = match groups {
+            Groups::Fluid => (0, 1),
+            Groups::Wall => (1, 2),
+            Groups::All => (0, 2),
+        };
+        // the axis of the smaller stride steps fastest (as in `for_each_range`)
+        let (fast, slow) = if D == 3 && self.strides[2] < self.strides[1] {
+            (2, 1)
+        } else {
+            (1, 2)
+        };
+        let span = |k: usize| if k < D { r } else { 0 };
+        let inside =
+            |k: usize, o: isize| k >= D || (0..self.dims[k] as isize).contains(&(coords[k] + o));
+        walk.n = 0;
+        for os in -span(slow)..=span(slow) {
+            if !inside(slow, os) {
+                continue;
+            }
+            for of in -span(fast)..=span(fast) {
+                if !inside(fast, of) {
+                    continue;
+                }
+                let mut off = [0isize; 3];
+                off[fast] = of;
+                if slow < D {
+                    off[slow] = os;
+                }
+                let mut base = 0;
+                let mut offsets = [0u8; 2];
+                for k in 1..D {
+                    base += (coords[k] + off[k]) as usize * self.strides[k];
+                    offsets[k - 1] = (off[k] + r) as u8;
+                }
+                let row = &mut walk.rows[walk.n];
+                row.offsets = offsets;
+                row.groups = 0;
+                for g in g0..g1 {
+                    let o = g * self.ncells + base;
+                    for (j, t) in row.starts[g][..(2 * r0 + 2) as usize]
+                        .iter_mut()
+                        .enumerate()
+                    {
+                        let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
+                        *t = self.cell_start[o + c];
+                    }
+                    let (s, e) = (row.starts[g][0], row.starts[g][(2 * r0 + 1) as usize]);
+                    let end = if g == 0 {
+                        floor.max(s as usize)
+                    } else {
+                        s as usize
+                    };
+                    if end < e as usize {
+                        row.groups |= 1 << g;
+                    }
+                }
+                if row.groups != 0 {
+                    walk.n += 1;
+                }
+            }
+        }
+    }
+}
+
+/// The extent `lo..=hi` (cell offsets along axis 0, `-r <= lo <= 0 <= hi <= r`) of a walk's
+/// row with `rest` (m^2) of the squared reach left after the offsets along the other axes:
+/// the cells whose lower distance bound `offset_d2[o + r]` is below it, outwards from the
+/// centre.
+#[inline(always)]
+fn row_extent(offset_d2: &[f64; MAX_OFF], rest: f64, r: isize) -> (isize, isize) {
+    let mut lo = 0;
+    while lo > -r && offset_d2[(lo - 1 + r) as usize] < rest {
+        lo -= 1;
+    }
+    let mut hi = 0;
+    while hi < r && offset_d2[(hi + 1 + r) as usize] < rest {
+        hi += 1;
+    }
+    (lo, hi)
+}
+
+/// Most rows of a walk along the axes other than 0 (3D, [`MAX_REACH`] cells per support).
+const MAX_ROWS: usize = (2 * MAX_REACH + 1) * (2 * MAX_REACH + 1);
+
+/// One row of a [`CellWalk`].
+#[derive(Debug, Clone, Copy, Default)]
+struct CellRow {
+    /// Offsets along axes 1 and 2, plus the reach (indices of the offset distance tables).
+    offsets: [u8; 2],
+    /// Bit g: group g (0 fluid, 1 wall) of the row may hold a range.
+    groups: u8,
+    /// Per group, the starts of the cells `c_0 - r ..= c_0 + r + 1` in the sorted order.
+    starts: [[u32; MAX_OFF + 1]; 2],
+}
+
+/// The rows of the neighbour walks from one cell, shared by the particles of that cell
+/// ([`NeighbourGrid::for_each_range_cached`]): the cell starts of the rows are read once per
+/// cell, and the rows that are empty for the whole cell are not visited.
+#[derive(Debug, Clone)]
+pub struct CellWalk {
+    /// The cell, fluid floor and groups it holds the rows of (`None`: none yet).
+    key: Option<(usize, usize, Groups)>,
+    n: usize,
+    rows: [CellRow; MAX_ROWS],
+}
+
+impl Default for CellWalk {
+    fn default() -> Self {
+        Self {
+            key: None,
+            n: 0,
+            rows: [CellRow::default(); MAX_ROWS],
+        }
+    }
+}
+
+impl CellWalk {
+    /// Forgets the cell (call when the grid was rebuilt).
+    pub fn reset(&mut self) {
+        self.key = None;
     }
 }
 
@@ -872,6 +1076,102 @@ mod tests {
             [Some((0.0, 1.0)), None, Some((0.0, 0.8))],
         );
         check::<3>(&pos, &kinds, 0.12, [None, None, None]);
+    }
+
+    /// The ranges of `for_each_range_cached` against those of `for_each_range`, for every
+    /// particle in the sorted order (one cell walk reused along it) and in a scrambled order
+    /// (rebuilt at every cell change): identical without a clip; with the half-shell clip
+    /// `k + 1` of the sorted fluid particle `k`, identical once clipped (empty ranges dropped).
+    fn check_cached<const D: usize>(
+        pos: &[SVector<f64, D>],
+        kinds: &[ParticleKind],
+        h: &[f64],
+        support: f64,
+        periodic: [Option<(f64, f64)>; D],
+    ) {
+        let mut grid = NeighbourGrid::<D>::new();
+        for cps in [1, 2] {
+            let layout = GridLayout {
+                support,
+                cells_per_support: cps,
+                periodic: &periodic,
+                bounds: None,
+            };
+            grid.build(pos, h, kinds, &layout).unwrap();
+            let n = pos.len();
+            let fluid = grid.wall_block_start();
+            let mut order: Vec<usize> = (0..n).collect();
+            let mut seed = 17;
+            let scrambled: Vec<usize> = {
+                let mut o = order.clone();
+                for i in (1..n).rev() {
+                    o.swap(i, (lcg(&mut seed) * (i + 1) as f64) as usize % (i + 1));
+                }
+                o
+            };
+            for pass in 0..2 {
+                if pass == 1 {
+                    order.clone_from(&scrambled);
+                }
+                let mut walk = CellWalk::default();
+                for &k in &order {
+                    let i = grid.sorted()[k] as usize;
+                    for groups in [Groups::All, Groups::Fluid, Groups::Wall] {
+                        for clip in [0, if k < fluid { k + 1 } else { 0 }] {
+                            let mut want = Vec::new();
+                            grid.for_each_range(&pos[i], h[i], groups, |s, e, g, sh| {
+                                let s = if g == 0 { s.max(clip) } else { s };
+                                if s < e {
+                                    want.push((s, e, g, *sh));
+                                }
+                            });
+                            let mut got = Vec::new();
+                            grid.for_each_range_cached(
+                                &mut walk,
+                                &pos[i],
+                                h[i],
+                                groups,
+                                clip,
+                                |s, e, g, sh| {
+                                    let s = if g == 0 { s.max(clip) } else { s };
+                                    if s < e {
+                                        got.push((s, e, g, *sh));
+                                    }
+                                },
+                            );
+                            assert_eq!(got, want, "sorted particle {k}, {cps} cells, clip {clip}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cell_walks_give_the_ranges_of_the_particle_walks() {
+        let (pos, kinds) = random_box_3d(13, 3000, 4);
+        let mut seed = 5;
+        let uniform = vec![0.05; pos.len()];
+        let variable: Vec<f64> = (0..pos.len())
+            .map(|_| 0.03 + 0.02 * lcg(&mut seed))
+            .collect();
+        for h in [&uniform, &variable] {
+            check_cached::<3>(&pos, &kinds, h, 0.1, [None, None, None]);
+            check_cached::<3>(&pos, &kinds, h, 0.1, [Some((0.0, 1.0)), None, None]);
+        }
+        let pos2: Vec<_> = (0..1500)
+            .map(|_| Vector2::new(lcg(&mut seed), 0.6 * lcg(&mut seed)))
+            .collect();
+        let kinds2: Vec<_> = (0..pos2.len())
+            .map(|i| {
+                if i % 5 == 0 {
+                    ParticleKind::Wall
+                } else {
+                    ParticleKind::Fluid
+                }
+            })
+            .collect();
+        check_cached::<2>(&pos2, &kinds2, &vec![0.04; pos2.len()], 0.08, [None, None]);
     }
 
     #[test]

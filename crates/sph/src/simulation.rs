@@ -24,7 +24,7 @@ use crate::config::{MirrorPlane, SphConfig, WallVelocity};
 use crate::exec::{
     fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
 };
-use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
+use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
@@ -4022,6 +4022,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     out: &HalfTargets<'_, D>,
     masks: &mut Vec<u16>,
     list: &mut CompactList,
+    walk: &mut CellWalk,
 ) -> SVector<f64, D> {
     debug_assert_eq!(list.n, 0);
     let mut acc = [[0.0f64; LANES]; 3];
@@ -4033,73 +4034,82 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     // a flush at a new image shift since the last recorded range (see `Phase1Masks`)
     let mut shifted = false;
     let mut base = [ka + 1, grid.wall_block_start()];
-    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
-        if *shift != cur {
-            // SAFETY: the caller's contract.
-            unsafe {
-                pressure_eval_half::<D, K, SIMD>(
-                    f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
-                )
-            };
-            cur = *shift;
-            shifted = true;
-            for d in 0..D {
-                xd[d] = a.x[d] - shift[d];
+    // the rows of a's cell, shared with the particles before it in the same cell; fluid
+    // ranges ending at or before a are left out (the half shell starts after a)
+    grid.for_each_range_cached(
+        walk,
+        &a.x,
+        a.h,
+        Groups::All,
+        ka + 1,
+        |s, e, group, shift| {
+            if *shift != cur {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    pressure_eval_half::<D, K, SIMD>(
+                        f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
+                    )
+                };
+                cur = *shift;
+                shifted = true;
+                for d in 0..D {
+                    xd[d] = a.x[d] - shift[d];
+                }
             }
-        }
-        // fluid partners after a (the half shell), every wall partner
-        let mut s = if group == 0 { s.max(ka + 1) } else { s };
-        while s < e {
-            // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
-            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
-            let end = e.min(s + chunks * LANES);
-            let b = base[group];
-            if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
-                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
-            } else {
-                let near = !shifted && s >= b && s - b < 1 << 16;
-                let flags = if shifted { RANGE_SHIFTED } else { 0 }
-                    | if group == 1 { RANGE_WALL } else { 0 }
-                    | if near { RANGE_NEAR } else { 0 };
-                masks.push(RANGE_LONG | flags | chunks as u16);
-                if near {
-                    masks.push((s - b) as u16);
+            // fluid partners after a (the half shell), every wall partner
+            let mut s = if group == 0 { s.max(ka + 1) } else { s };
+            while s < e {
+                // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
+                let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+                let end = e.min(s + chunks * LANES);
+                let b = base[group];
+                if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
+                    masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
                 } else {
-                    masks.push(s as u16);
-                    masks.push((s >> 16) as u16);
-                }
-                if shifted {
-                    for d in 0..3 {
-                        let b = cur[d].to_bits();
-                        for q in 0..4 {
-                            masks.push((b >> (16 * q)) as u16);
+                    let near = !shifted && s >= b && s - b < 1 << 16;
+                    let flags = if shifted { RANGE_SHIFTED } else { 0 }
+                        | if group == 1 { RANGE_WALL } else { 0 }
+                        | if near { RANGE_NEAR } else { 0 };
+                    masks.push(RANGE_LONG | flags | chunks as u16);
+                    if near {
+                        masks.push((s - b) as u16);
+                    } else {
+                        masks.push(s as u16);
+                        masks.push((s >> 16) as u16);
+                    }
+                    if shifted {
+                        for d in 0..3 {
+                            let b = cur[d].to_bits();
+                            for q in 0..4 {
+                                masks.push((b >> (16 * q)) as u16);
+                            }
                         }
+                        shifted = false;
                     }
-                    shifted = false;
                 }
+                base[group] = s + (chunks - 1) * LANES;
+                compact_range_recorded::<D, SIMD>(
+                    f,
+                    &xd,
+                    a.h,
+                    s,
+                    end,
+                    uniform_ih,
+                    list,
+                    |l| {
+                        // SAFETY: the caller's contract.
+                        unsafe {
+                            pressure_eval_half::<D, K, SIMD>(
+                                f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                            )
+                        }
+                    },
+                    |m| masks.push(m),
+                );
+                s = end;
             }
-            base[group] = s + (chunks - 1) * LANES;
-            compact_range_recorded::<D, SIMD>(
-                f,
-                &xd,
-                a.h,
-                s,
-                end,
-                uniform_ih,
-                list,
-                |l| {
-                    // SAFETY: the caller's contract.
-                    unsafe {
-                        pressure_eval_half::<D, K, SIMD>(
-                            f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
-                        )
-                    }
-                },
-                |m| masks.push(m),
-            );
-            s = end;
-        }
-    });
+        },
+    );
     masks.push(RANGE_END);
     // SAFETY: the caller's contract.
     unsafe {
@@ -4293,11 +4303,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
         list: &mut CompactList,
+        walk: &mut CellWalk,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX512>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list, walk,
             )
         }
     }
@@ -4318,11 +4329,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
         list: &mut CompactList,
+        walk: &mut CellWalk,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX2>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list, walk,
             )
         }
     }
@@ -4335,6 +4347,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // one compact list per slab (each walk leaves it empty): no 2 KB of zeros per walk
         let mut list = CompactList::new();
         let l = &mut list;
+        // the walk's rows, built once per cell for its particles (consecutive in the slab)
+        let mut walk = CellWalk::default();
+        let w = &mut walk;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
@@ -4343,11 +4358,11 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             unsafe {
                 let own = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w),
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w),
                     _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l,
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w,
                     ),
                 };
                 *t.vector.get(sorted[k] as usize) += own;
