@@ -827,7 +827,11 @@ impl<const D: usize> Simulation<D> {
             let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
             let mut lists = std::mem::take(&mut s.wall_lists);
             lists.resize_with(n_real.div_ceil(WALL_CHUNK), WallStream::default);
-            let wall = |w: usize, pw: &mut f64, uw: &mut SVector<f64, D>, st: &mut WallStream| {
+            let wall = |w: usize,
+                        pw: &mut f64,
+                        uw: &mut SVector<f64, D>,
+                        st: &mut WallStream,
+                        walk: &mut CellWalk| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return;
                 }
@@ -840,13 +844,14 @@ impl<const D: usize> Simulation<D> {
                 }
                 let hw = p.smoothing_length[w];
                 let rec = record.then_some(st);
+                let walk = Some(walk);
                 let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
                     wall_sums_dispatch::<D, K, true, true>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
                     )
                 } else {
                     wall_sums_dispatch::<D, K, true, false>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
                     )
                 };
                 if sum_w > 0.0 {
@@ -883,8 +888,10 @@ impl<const D: usize> Simulation<D> {
                 &mut lists,
                 |lo, pws, uws, st| {
                     st.clear();
+                    // the walk's rows, built once per cell for the chunk's particles there
+                    let mut walk = CellWalk::default();
                     for (j, (pw, uw)) in pws.iter_mut().zip(uws.iter_mut()).enumerate() {
-                        wall(lo + j, pw, uw, st);
+                        wall(lo + j, pw, uw, st, &mut walk);
                     }
                 },
             );
@@ -1250,7 +1257,7 @@ impl<const D: usize> Simulation<D> {
                         None => {
                             let hw = p.smoothing_length[w];
                             let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None,
+                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None, None,
                             );
                             (sum_w, sum_u)
                         }
@@ -4776,6 +4783,7 @@ fn wall_sums<
     kernel: K,
     uniform_ih: f64,
     mut record: Option<&mut WallStream>,
+    walk: Option<&mut CellWalk>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     let mut acc = WallLanes::new();
     let mut list = CompactList::new();
@@ -4783,7 +4791,7 @@ fn wall_sums<
     let mut cur = [0.0f64; 3];
     // r2 > -1 m^2: every candidate inside the support, a coincident one included
     let floor = -1.0;
-    grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
+    let mut visit = |s: usize, e: usize, _group: usize, shift: &[f64; 3]| {
         if *shift != cur {
             wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
                 f,
@@ -4830,7 +4838,12 @@ fn wall_sums<
             },
             |_| {},
         );
-    });
+    };
+    match walk {
+        // the rows of the wall particle's cell, shared with the particles before it there
+        Some(w) => grid.for_each_range_cached(w, xw, hw, Groups::Fluid, 0, &mut visit),
+        None => grid.for_each_range(xw, hw, Groups::Fluid, &mut visit),
+    }
     wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
         f,
         &xd,
@@ -4859,6 +4872,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     kernel: K,
     uniform_ih: f64,
     record: Option<&mut WallStream>,
+    walk: Option<&mut CellWalk>,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
@@ -4873,19 +4887,22 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         kernel: K,
         uniform_ih: f64,
         record: Option<&mut WallStream>,
+        walk: Option<&mut CellWalk>,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record, walk)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
             return avx2_version::<D, K, WITH_P, WITH_U>(
-                grid, f, xw, hw, kernel, uniform_ih, record,
+                grid, f, xw, hw, kernel, uniform_ih, record, walk,
             );
         }
     }
-    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih, record)
+    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(
+        grid, f, xw, hw, kernel, uniform_ih, record, walk,
+    )
 }
 
 /// The Shepard sums of pass 7b (`sum W_wf`, m^-D, and `sum u_f W_wf`, m^(1-D)/s, `u` the
@@ -5583,6 +5600,8 @@ mod tests {
         let (x, h) = (ctx.x, ctx.h);
         let (mut worst, mut largest, mut walls) = ([0.0f64; 4], [0.0f64; 4], 0);
         let mut entries = 0usize;
+        // one cell walk along the wall block (as the wall pass's chunks reuse theirs)
+        let (mut walk, mut walk_avx2) = (CellWalk::default(), CellWalk::default());
         for k in g.wall_block_start()..g.sorted().len() {
             let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
             if !g.near_fluid(&xw) {
@@ -5590,8 +5609,22 @@ mod tests {
             }
             walls += 1;
             let got = wall_sums_dispatch::<3, _, true, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
             );
+            // the cell walk's ranges: bitwise the same sums and record
+            let mut s1 = WallStream::default();
+            let cached = wall_sums_dispatch::<3, _, true, true>(
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                Some(&mut s1),
+                Some(&mut walk),
+            );
+            assert_eq!(cached, got, "cell walk at sorted index {k}");
             // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
             let mut stream = WallStream::default();
             let recorded = wall_sums_dispatch::<3, _, true, false>(
@@ -5603,6 +5636,7 @@ mod tests {
                 WendlandC2,
                 uniform_ih,
                 Some(&mut stream),
+                None,
             );
             assert_eq!(
                 (recorded.0, recorded.1),
@@ -5623,14 +5657,15 @@ mod tests {
             );
             assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
             let own = wall_sums_dispatch::<3, _, false, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
             );
             assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
             assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
+            assert_eq!(s1.idx, stream.idx, "cell-walk record at sorted index {k}");
             entries += stream.idx.len();
             if have_avx2() {
                 let avx2 = wall_sums_dispatch::<3, _, true, true>(
-                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
                 let mut s2 = WallStream::default();
@@ -5643,8 +5678,30 @@ mod tests {
                     WendlandC2,
                     uniform_ih,
                     Some(&mut s2),
+                    None,
                 );
                 assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
+                let mut s3 = WallStream::default();
+                let cached_avx2 = wall_sums_dispatch::<3, _, true, false>(
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    Some(&mut s3),
+                    Some(&mut walk_avx2),
+                );
+                assert_eq!(
+                    s3.idx, stream.idx,
+                    "AVX2 cell-walk record at sorted index {k}"
+                );
+                assert_eq!(
+                    (cached_avx2.0, cached_avx2.1, cached_avx2.2),
+                    (got.0, got.1, got.2),
+                    "AVX2 cell walk at sorted index {k}"
+                );
                 let mut cursor = 0;
                 let replayed_avx2 = wall_sums_replay::<3, _>(
                     true,
