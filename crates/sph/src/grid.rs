@@ -760,8 +760,34 @@ impl<const D: usize> NeighbourGrid<D> {
         clip: usize,
         mut f: F,
     ) {
+        self.cell_walk_ranges(walk, x, h, groups, clip);
+        // one call site, so that the caller's visitor is inlined here
+        for r in &walk.ranges {
+            f(r.start as usize, r.end as usize, r.group as usize, &r.shift);
+        }
+    }
+
+    /// The ranges of [`NeighbourGrid::for_each_range_cached`] into `walk.ranges`.
+    #[inline]
+    fn cell_walk_ranges(
+        &self,
+        walk: &mut CellWalk,
+        x: &SVector<f64, D>,
+        h: f64,
+        groups: Groups,
+        clip: usize,
+    ) {
+        walk.ranges.clear();
         if self.any_periodic || D < 2 {
-            self.for_each_range(x, h, groups, f);
+            let out = &mut walk.ranges;
+            self.for_each_range(x, h, groups, |s, e, g, shift| {
+                out.push(WalkRange {
+                    start: s as u32,
+                    end: e as u32,
+                    group: g as u32,
+                    shift: *shift,
+                })
+            });
             return;
         }
         let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
@@ -778,9 +804,7 @@ impl<const D: usize> NeighbourGrid<D> {
             self.build_cell_walk(walk, &coords, floor, groups);
             walk.key = Some(key);
         }
-        let r = self.reach_cells as usize;
         let r0 = self.reach_cells as isize * SUB0 as isize;
-        let shift = [0.0f64; 3];
         for row in &walk.rows[..walk.n] {
             // the per-axis pruning of `for_each_range`, then the row's extent along axis 0
             let mut d2 = 0.0;
@@ -795,14 +819,14 @@ impl<const D: usize> NeighbourGrid<D> {
             }
             let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
             let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
-            debug_assert!(j <= 2 * r * SUB0 + 1);
-            for g in 0..2 {
-                if row.groups & (1 << g) != 0 {
-                    let (s, e) = (row.starts[g][i] as usize, row.starts[g][j] as usize);
-                    if s < e {
-                        f(s, e, g, &shift);
-                    }
-                }
+            let (s, e) = (row.starts[i], row.starts[j]);
+            if s < e {
+                walk.ranges.push(WalkRange {
+                    start: s,
+                    end: e,
+                    group: row.group as u32,
+                    shift: [0.0; 3],
+                });
             }
         }
     }
@@ -857,30 +881,25 @@ impl<const D: usize> NeighbourGrid<D> {
                     base += (coords[k] + off[k]) as usize * self.strides[k];
                     offsets[k - 1] = (off[k] + r) as u8;
                 }
-                let row = &mut walk.rows[walk.n];
-                row.offsets = offsets;
-                row.groups = 0;
+                // the fluid range of the row before its wall range (as `for_each_range`)
                 for g in g0..g1 {
+                    let row = &mut walk.rows[walk.n];
+                    row.offsets = offsets;
+                    row.group = g as u8;
                     let o = g * self.ncells + base;
-                    for (j, t) in row.starts[g][..(2 * r0 + 2) as usize]
-                        .iter_mut()
-                        .enumerate()
-                    {
+                    for (j, t) in row.starts[..(2 * r0 + 2) as usize].iter_mut().enumerate() {
                         let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
                         *t = self.cell_start[o + c];
                     }
-                    let (s, e) = (row.starts[g][0], row.starts[g][(2 * r0 + 1) as usize]);
+                    let (s, e) = (row.starts[0], row.starts[(2 * r0 + 1) as usize]);
                     let end = if g == 0 {
                         floor.max(s as usize)
                     } else {
                         s as usize
                     };
                     if end < e as usize {
-                        row.groups |= 1 << g;
+                        walk.n += 1;
                     }
-                }
-                if row.groups != 0 {
-                    walk.n += 1;
                 }
             }
         }
@@ -907,15 +926,25 @@ fn row_extent(offset_d2: &[f64; MAX_OFF], rest: f64, r: isize) -> (isize, isize)
 /// Most rows of a walk along the axes other than 0 (3D, [`MAX_REACH`] cells per support).
 const MAX_ROWS: usize = (2 * MAX_REACH + 1) * (2 * MAX_REACH + 1);
 
-/// One row of a [`CellWalk`].
+/// One row of one group of a [`CellWalk`].
 #[derive(Debug, Clone, Copy, Default)]
 struct CellRow {
     /// Offsets along axes 1 and 2, plus the reach (indices of the offset distance tables).
     offsets: [u8; 2],
-    /// Bit g: group g (0 fluid, 1 wall) of the row may hold a range.
-    groups: u8,
-    /// Per group, the starts of the cells `c_0 - r ..= c_0 + r + 1` in the sorted order.
-    starts: [[u32; MAX_OFF + 1]; 2],
+    /// The group (0 fluid, 1 wall).
+    group: u8,
+    /// The starts of the cells `c_0 - r ..= c_0 + r + 1` of the row in the sorted order.
+    starts: [u32; MAX_OFF + 1],
+}
+
+/// One range of a walk: sorted indices `start..end` of `group` (0 fluid, 1 wall), image
+/// shift `shift` (m).
+#[derive(Debug, Clone, Copy)]
+struct WalkRange {
+    start: u32,
+    end: u32,
+    group: u32,
+    shift: [f64; 3],
 }
 
 /// The rows of the neighbour walks from one cell, shared by the particles of that cell
@@ -926,7 +955,9 @@ pub struct CellWalk {
     /// The cell, fluid floor and groups it holds the rows of (`None`: none yet).
     key: Option<(usize, usize, Groups)>,
     n: usize,
-    rows: [CellRow; MAX_ROWS],
+    rows: [CellRow; 2 * MAX_ROWS],
+    /// The ranges of the last walk.
+    ranges: Vec<WalkRange>,
 }
 
 impl Default for CellWalk {
@@ -934,7 +965,8 @@ impl Default for CellWalk {
         Self {
             key: None,
             n: 0,
-            rows: [CellRow::default(); MAX_ROWS],
+            rows: [CellRow::default(); 2 * MAX_ROWS],
+            ranges: Vec::with_capacity(4 * MAX_ROWS),
         }
     }
 }

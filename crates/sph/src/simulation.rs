@@ -844,7 +844,6 @@ impl<const D: usize> Simulation<D> {
                 }
                 let hw = p.smoothing_length[w];
                 let rec = record.then_some(st);
-                let walk = Some(walk);
                 let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
                     wall_sums_dispatch::<D, K, true, true>(
                         avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
@@ -1257,7 +1256,15 @@ impl<const D: usize> Simulation<D> {
                         None => {
                             let hw = p.smoothing_length[w];
                             let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None, None,
+                                avx2,
+                                grid,
+                                &ctx,
+                                &xw,
+                                hw,
+                                kernel,
+                                uniform_ih,
+                                None,
+                                &mut CellWalk::default(),
                             );
                             (sum_w, sum_u)
                         }
@@ -4783,7 +4790,7 @@ fn wall_sums<
     kernel: K,
     uniform_ih: f64,
     mut record: Option<&mut WallStream>,
-    walk: Option<&mut CellWalk>,
+    walk: &mut CellWalk,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     let mut acc = WallLanes::new();
     let mut list = CompactList::new();
@@ -4791,7 +4798,7 @@ fn wall_sums<
     let mut cur = [0.0f64; 3];
     // r2 > -1 m^2: every candidate inside the support, a coincident one included
     let floor = -1.0;
-    let mut visit = |s: usize, e: usize, _group: usize, shift: &[f64; 3]| {
+    let visit = |s: usize, e: usize, _group: usize, shift: &[f64; 3]| {
         if *shift != cur {
             wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
                 f,
@@ -4839,11 +4846,8 @@ fn wall_sums<
             |_| {},
         );
     };
-    match walk {
-        // the rows of the wall particle's cell, shared with the particles before it there
-        Some(w) => grid.for_each_range_cached(w, xw, hw, Groups::Fluid, 0, &mut visit),
-        None => grid.for_each_range(xw, hw, Groups::Fluid, &mut visit),
-    }
+    // the rows of the wall particle's cell, shared with the particles before it there
+    grid.for_each_range_cached(walk, xw, hw, Groups::Fluid, 0, visit);
     wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
         f,
         &xd,
@@ -4872,7 +4876,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     kernel: K,
     uniform_ih: f64,
     record: Option<&mut WallStream>,
-    walk: Option<&mut CellWalk>,
+    walk: &mut CellWalk,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
@@ -4887,7 +4891,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         kernel: K,
         uniform_ih: f64,
         record: Option<&mut WallStream>,
-        walk: Option<&mut CellWalk>,
+        walk: &mut CellWalk,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
         wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record, walk)
     }
@@ -5609,7 +5613,15 @@ mod tests {
             }
             walls += 1;
             let got = wall_sums_dispatch::<3, _, true, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                None,
+                &mut CellWalk::default(),
             );
             // the cell walk's ranges: bitwise the same sums and record
             let mut s1 = WallStream::default();
@@ -5622,7 +5634,7 @@ mod tests {
                 WendlandC2,
                 uniform_ih,
                 Some(&mut s1),
-                Some(&mut walk),
+                &mut walk,
             );
             assert_eq!(cached, got, "cell walk at sorted index {k}");
             // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
@@ -5636,7 +5648,7 @@ mod tests {
                 WendlandC2,
                 uniform_ih,
                 Some(&mut stream),
-                None,
+                &mut CellWalk::default(),
             );
             assert_eq!(
                 (recorded.0, recorded.1),
@@ -5657,7 +5669,15 @@ mod tests {
             );
             assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
             let own = wall_sums_dispatch::<3, _, false, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                None,
+                &mut CellWalk::default(),
             );
             assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
             assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
@@ -5665,7 +5685,15 @@ mod tests {
             entries += stream.idx.len();
             if have_avx2() {
                 let avx2 = wall_sums_dispatch::<3, _, true, true>(
-                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None, None,
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    None,
+                    &mut CellWalk::default(),
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
                 let mut s2 = WallStream::default();
@@ -5678,7 +5706,7 @@ mod tests {
                     WendlandC2,
                     uniform_ih,
                     Some(&mut s2),
-                    None,
+                    &mut CellWalk::default(),
                 );
                 assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
                 let mut s3 = WallStream::default();
@@ -5691,7 +5719,7 @@ mod tests {
                     WendlandC2,
                     uniform_ih,
                     Some(&mut s3),
-                    Some(&mut walk_avx2),
+                    &mut walk_avx2,
                 );
                 assert_eq!(
                     s3.idx, stream.idx,
