@@ -792,8 +792,8 @@ impl<const D: usize> NeighbourGrid<D> {
         }
         let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
         let mut cell = 0;
-        for k in 0..D {
-            cell += coords[k] as usize * self.strides[k];
+        for (&c, &stride) in coords.iter().zip(&self.strides) {
+            cell += c as usize * stride;
         }
         // fluid rows ending at or before the cell's first fluid particle are skipped when the
         // caller clips there or later
