@@ -910,15 +910,16 @@ impl<const D: usize> NeighbourGrid<D> {
 /// row with `rest` (m^2) of the squared reach left after the offsets along the other axes:
 /// the cells whose lower distance bound `offset_d2[o + r]` is below it, outwards from the
 /// centre.
+///
+/// The bounds grow with `|o|` (`g + (|o| - 1) cs`, squared, rounding is monotone), so the
+/// cells below `rest` are those counted outwards until the first one that is not: counted
+/// without branches.
 #[inline(always)]
 fn row_extent(offset_d2: &[f64; MAX_OFF], rest: f64, r: isize) -> (isize, isize) {
-    let mut lo = 0;
-    while lo > -r && offset_d2[(lo - 1 + r) as usize] < rest {
-        lo -= 1;
-    }
-    let mut hi = 0;
-    while hi < r && offset_d2[(hi + 1 + r) as usize] < rest {
-        hi += 1;
+    let (mut lo, mut hi) = (0, 0);
+    for o in 1..=r {
+        lo -= (offset_d2[(r - o) as usize] < rest) as isize;
+        hi += (offset_d2[(r + o) as usize] < rest) as isize;
     }
     (lo, hi)
 }
