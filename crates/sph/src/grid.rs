@@ -749,7 +749,8 @@ impl<const D: usize> NeighbourGrid<D> {
     /// same ranges in the same order, except that, on a grid without periodic axes, fluid
     /// ranges that end at or before `clip` (the caller's lower bound for fluid partners, e.g.
     /// `a + 1` for a half shell) may be left out, and rows empty for the whole cell are never
-    /// visited. With a periodic axis it is [`NeighbourGrid::for_each_range`].
+    /// visited. With a periodic axis it is [`NeighbourGrid::for_each_range`]. `walk` holds
+    /// cell starts of this grid: a new one (or [`CellWalk::reset`]) after every build.
     #[inline(always)]
     pub fn for_each_range_cached<F: FnMut(usize, usize, usize, &[f64; 3])>(
         &self,
