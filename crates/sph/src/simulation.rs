@@ -24,7 +24,7 @@ use crate::config::{MirrorPlane, SphConfig, WallVelocity};
 use crate::exec::{
     fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
 };
-use crate::grid::{GridLayout, Groups, NeighbourGrid, LANES};
+use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
@@ -827,7 +827,11 @@ impl<const D: usize> Simulation<D> {
             let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
             let mut lists = std::mem::take(&mut s.wall_lists);
             lists.resize_with(n_real.div_ceil(WALL_CHUNK), WallStream::default);
-            let wall = |w: usize, pw: &mut f64, uw: &mut SVector<f64, D>, st: &mut WallStream| {
+            let wall = |w: usize,
+                        pw: &mut f64,
+                        uw: &mut SVector<f64, D>,
+                        st: &mut WallStream,
+                        walk: &mut CellWalk| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return;
                 }
@@ -842,11 +846,11 @@ impl<const D: usize> Simulation<D> {
                 let rec = record.then_some(st);
                 let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
                     wall_sums_dispatch::<D, K, true, true>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
                     )
                 } else {
                     wall_sums_dispatch::<D, K, true, false>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
                     )
                 };
                 if sum_w > 0.0 {
@@ -883,8 +887,10 @@ impl<const D: usize> Simulation<D> {
                 &mut lists,
                 |lo, pws, uws, st| {
                     st.clear();
+                    // the walk's rows, built once per cell for the chunk's particles there
+                    let mut walk = CellWalk::default();
                     for (j, (pw, uw)) in pws.iter_mut().zip(uws.iter_mut()).enumerate() {
-                        wall(lo + j, pw, uw, st);
+                        wall(lo + j, pw, uw, st, &mut walk);
                     }
                 },
             );
@@ -1250,7 +1256,15 @@ impl<const D: usize> Simulation<D> {
                         None => {
                             let hw = p.smoothing_length[w];
                             let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                                avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, None,
+                                avx2,
+                                grid,
+                                &ctx,
+                                &xw,
+                                hw,
+                                kernel,
+                                uniform_ih,
+                                None,
+                                &mut CellWalk::default(),
                             );
                             (sum_w, sum_u)
                         }
@@ -4022,6 +4036,7 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     out: &HalfTargets<'_, D>,
     masks: &mut Vec<u16>,
     list: &mut CompactList,
+    walk: &mut CellWalk,
 ) -> SVector<f64, D> {
     debug_assert_eq!(list.n, 0);
     let mut acc = [[0.0f64; LANES]; 3];
@@ -4033,73 +4048,82 @@ unsafe fn pressure_sum_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     // a flush at a new image shift since the last recorded range (see `Phase1Masks`)
     let mut shifted = false;
     let mut base = [ka + 1, grid.wall_block_start()];
-    grid.for_each_range(&a.x, a.h, Groups::All, |s, e, group, shift| {
-        if *shift != cur {
-            // SAFETY: the caller's contract.
-            unsafe {
-                pressure_eval_half::<D, K, SIMD>(
-                    f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
-                )
-            };
-            cur = *shift;
-            shifted = true;
-            for d in 0..D {
-                xd[d] = a.x[d] - shift[d];
+    // the rows of a's cell, shared with the particles before it in the same cell; fluid
+    // ranges ending at or before a are left out (the half shell starts after a)
+    grid.for_each_range_cached(
+        walk,
+        &a.x,
+        a.h,
+        Groups::All,
+        ka + 1,
+        |s, e, group, shift| {
+            if *shift != cur {
+                // SAFETY: the caller's contract.
+                unsafe {
+                    pressure_eval_half::<D, K, SIMD>(
+                        f, a, &xd, kernel, av, use_av, uniform_ih, list, &mut acc, out,
+                    )
+                };
+                cur = *shift;
+                shifted = true;
+                for d in 0..D {
+                    xd[d] = a.x[d] - shift[d];
+                }
             }
-        }
-        // fluid partners after a (the half shell), every wall partner
-        let mut s = if group == 0 { s.max(ka + 1) } else { s };
-        while s < e {
-            // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
-            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
-            let end = e.min(s + chunks * LANES);
-            let b = base[group];
-            if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
-                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
-            } else {
-                let near = !shifted && s >= b && s - b < 1 << 16;
-                let flags = if shifted { RANGE_SHIFTED } else { 0 }
-                    | if group == 1 { RANGE_WALL } else { 0 }
-                    | if near { RANGE_NEAR } else { 0 };
-                masks.push(RANGE_LONG | flags | chunks as u16);
-                if near {
-                    masks.push((s - b) as u16);
+            // fluid partners after a (the half shell), every wall partner
+            let mut s = if group == 0 { s.max(ka + 1) } else { s };
+            while s < e {
+                // one record per at most RANGE_CHUNKS chunks (the same chunks and flush points)
+                let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+                let end = e.min(s + chunks * LANES);
+                let b = base[group];
+                if !shifted && chunks <= 8 && s >= b && s - b < 2048 {
+                    masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
                 } else {
-                    masks.push(s as u16);
-                    masks.push((s >> 16) as u16);
-                }
-                if shifted {
-                    for d in 0..3 {
-                        let b = cur[d].to_bits();
-                        for q in 0..4 {
-                            masks.push((b >> (16 * q)) as u16);
+                    let near = !shifted && s >= b && s - b < 1 << 16;
+                    let flags = if shifted { RANGE_SHIFTED } else { 0 }
+                        | if group == 1 { RANGE_WALL } else { 0 }
+                        | if near { RANGE_NEAR } else { 0 };
+                    masks.push(RANGE_LONG | flags | chunks as u16);
+                    if near {
+                        masks.push((s - b) as u16);
+                    } else {
+                        masks.push(s as u16);
+                        masks.push((s >> 16) as u16);
+                    }
+                    if shifted {
+                        for d in 0..3 {
+                            let b = cur[d].to_bits();
+                            for q in 0..4 {
+                                masks.push((b >> (16 * q)) as u16);
+                            }
                         }
+                        shifted = false;
                     }
-                    shifted = false;
                 }
+                base[group] = s + (chunks - 1) * LANES;
+                compact_range_recorded::<D, SIMD>(
+                    f,
+                    &xd,
+                    a.h,
+                    s,
+                    end,
+                    uniform_ih,
+                    list,
+                    |l| {
+                        // SAFETY: the caller's contract.
+                        unsafe {
+                            pressure_eval_half::<D, K, SIMD>(
+                                f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
+                            )
+                        }
+                    },
+                    |m| masks.push(m),
+                );
+                s = end;
             }
-            base[group] = s + (chunks - 1) * LANES;
-            compact_range_recorded::<D, SIMD>(
-                f,
-                &xd,
-                a.h,
-                s,
-                end,
-                uniform_ih,
-                list,
-                |l| {
-                    // SAFETY: the caller's contract.
-                    unsafe {
-                        pressure_eval_half::<D, K, SIMD>(
-                            f, a, &xd, kernel, av, use_av, uniform_ih, l, &mut acc, out,
-                        )
-                    }
-                },
-                |m| masks.push(m),
-            );
-            s = end;
-        }
-    });
+        },
+    );
     masks.push(RANGE_END);
     // SAFETY: the caller's contract.
     unsafe {
@@ -4293,11 +4317,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
         list: &mut CompactList,
+        walk: &mut CellWalk,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX512>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list, walk,
             )
         }
     }
@@ -4318,11 +4343,12 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         out: &HalfTargets<'_, D>,
         masks: &mut Vec<u16>,
         list: &mut CompactList,
+        walk: &mut CellWalk,
     ) -> SVector<f64, D> {
         // SAFETY: the contract.
         unsafe {
             pressure_sum_half::<D, K, SIMD_AVX2>(
-                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list,
+                grid, f, a, ka, kernel, av, use_av, uniform_ih, out, masks, list, walk,
             )
         }
     }
@@ -4335,6 +4361,9 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // one compact list per slab (each walk leaves it empty): no 2 KB of zeros per walk
         let mut list = CompactList::new();
         let l = &mut list;
+        // the walk's rows, built once per cell for its particles (consecutive in the slab)
+        let mut walk = CellWalk::default();
+        let w = &mut walk;
         for k in lo..hi {
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
@@ -4343,11 +4372,11 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             unsafe {
                 let own = match isa {
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
+                    Isa::Avx512 => v512(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w),
                     #[cfg(target_arch = "x86_64")]
-                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l),
+                    Isa::Avx2 => v256(grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w),
                     _ => pressure_sum_half::<D, K, SIMD_PORTABLE>(
-                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l,
+                        grid, f, &a, k, kernel, av, use_av, uniform_ih, t, m, l, w,
                     ),
                 };
                 *t.vector.get(sorted[k] as usize) += own;
@@ -4761,6 +4790,7 @@ fn wall_sums<
     kernel: K,
     uniform_ih: f64,
     mut record: Option<&mut WallStream>,
+    walk: &mut CellWalk,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     let mut acc = WallLanes::new();
     let mut list = CompactList::new();
@@ -4768,7 +4798,7 @@ fn wall_sums<
     let mut cur = [0.0f64; 3];
     // r2 > -1 m^2: every candidate inside the support, a coincident one included
     let floor = -1.0;
-    grid.for_each_range(xw, hw, Groups::Fluid, |s, e, _group, shift| {
+    let visit = |s: usize, e: usize, _group: usize, shift: &[f64; 3]| {
         if *shift != cur {
             wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
                 f,
@@ -4815,7 +4845,9 @@ fn wall_sums<
             },
             |_| {},
         );
-    });
+    };
+    // the rows of the wall particle's cell, shared with the particles before it there
+    grid.for_each_range_cached(walk, xw, hw, Groups::Fluid, 0, visit);
     wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
         f,
         &xd,
@@ -4844,6 +4876,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     kernel: K,
     uniform_ih: f64,
     record: Option<&mut WallStream>,
+    walk: &mut CellWalk,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
@@ -4858,19 +4891,22 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         kernel: K,
         uniform_ih: f64,
         record: Option<&mut WallStream>,
+        walk: &mut CellWalk,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record, walk)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
             return avx2_version::<D, K, WITH_P, WITH_U>(
-                grid, f, xw, hw, kernel, uniform_ih, record,
+                grid, f, xw, hw, kernel, uniform_ih, record, walk,
             );
         }
     }
-    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(grid, f, xw, hw, kernel, uniform_ih, record)
+    wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(
+        grid, f, xw, hw, kernel, uniform_ih, record, walk,
+    )
 }
 
 /// The Shepard sums of pass 7b (`sum W_wf`, m^-D, and `sum u_f W_wf`, m^(1-D)/s, `u` the
@@ -5568,6 +5604,8 @@ mod tests {
         let (x, h) = (ctx.x, ctx.h);
         let (mut worst, mut largest, mut walls) = ([0.0f64; 4], [0.0f64; 4], 0);
         let mut entries = 0usize;
+        // one cell walk along the wall block (as the wall pass's chunks reuse theirs)
+        let (mut walk, mut walk_avx2) = (CellWalk::default(), CellWalk::default());
         for k in g.wall_block_start()..g.sorted().len() {
             let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
             if !g.near_fluid(&xw) {
@@ -5575,8 +5613,30 @@ mod tests {
             }
             walls += 1;
             let got = wall_sums_dispatch::<3, _, true, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                None,
+                &mut CellWalk::default(),
             );
+            // the cell walk's ranges: bitwise the same sums and record
+            let mut s1 = WallStream::default();
+            let cached = wall_sums_dispatch::<3, _, true, true>(
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                Some(&mut s1),
+                &mut walk,
+            );
+            assert_eq!(cached, got, "cell walk at sorted index {k}");
             // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
             let mut stream = WallStream::default();
             let recorded = wall_sums_dispatch::<3, _, true, false>(
@@ -5588,6 +5648,7 @@ mod tests {
                 WendlandC2,
                 uniform_ih,
                 Some(&mut stream),
+                &mut CellWalk::default(),
             );
             assert_eq!(
                 (recorded.0, recorded.1),
@@ -5608,14 +5669,31 @@ mod tests {
             );
             assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
             let own = wall_sums_dispatch::<3, _, false, true>(
-                false, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                false,
+                g,
+                &ctx,
+                &xw,
+                h[k],
+                WendlandC2,
+                uniform_ih,
+                None,
+                &mut CellWalk::default(),
             );
             assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
             assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
+            assert_eq!(s1.idx, stream.idx, "cell-walk record at sorted index {k}");
             entries += stream.idx.len();
             if have_avx2() {
                 let avx2 = wall_sums_dispatch::<3, _, true, true>(
-                    true, g, &ctx, &xw, h[k], WendlandC2, uniform_ih, None,
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    None,
+                    &mut CellWalk::default(),
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
                 let mut s2 = WallStream::default();
@@ -5628,8 +5706,30 @@ mod tests {
                     WendlandC2,
                     uniform_ih,
                     Some(&mut s2),
+                    &mut CellWalk::default(),
                 );
                 assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
+                let mut s3 = WallStream::default();
+                let cached_avx2 = wall_sums_dispatch::<3, _, true, false>(
+                    true,
+                    g,
+                    &ctx,
+                    &xw,
+                    h[k],
+                    WendlandC2,
+                    uniform_ih,
+                    Some(&mut s3),
+                    &mut walk_avx2,
+                );
+                assert_eq!(
+                    s3.idx, stream.idx,
+                    "AVX2 cell-walk record at sorted index {k}"
+                );
+                assert_eq!(
+                    (cached_avx2.0, cached_avx2.1, cached_avx2.2),
+                    (got.0, got.1, got.2),
+                    "AVX2 cell walk at sorted index {k}"
+                );
                 let mut cursor = 0;
                 let replayed_avx2 = wall_sums_replay::<3, _>(
                     true,
@@ -6024,6 +6124,110 @@ mod tests {
             };
             println!("two phase {isa:?}: momentum {t_p:.4} s, continuity {t_c:.4} s; symmetric: momentum {t_sp:.4} s, continuity {t_sc:.4} s");
         }
+    }
+
+    /// On-CPU time of one thread (best of 7) of the symmetric momentum pass (walk, phase 1,
+    /// records, phase 2) and of the continuity pass replaying its records, on the reference 3D
+    /// dam break after 5 steps (detected instruction set, sequential), and a fingerprint of
+    /// the bits of both passes' sums and of the records (equal fingerprints: bitwise the same
+    /// sums and streams): `cargo test -p sph --release --lib symmetric_pass_speed -- --ignored
+    /// --nocapture`.
+    #[test]
+    #[ignore]
+    fn symmetric_pass_speed() {
+        let dp = 0.01;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let s = &sim.scratch;
+        let n = sim.grid.sorted().len();
+        let c: Vec<f64> = vec![34.31; n + LANES];
+        let ctx = PairArrays {
+            x: sim.grid.sorted_positions(),
+            h: sim.grid.sorted_smoothing_lengths(),
+            v: &s.sorted_velocity,
+            m: &s.sorted_mass,
+            rho: &s.sorted_density,
+            p_rho2: &s.sorted_p_rho2,
+            c: &c,
+        };
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let uniform_ih = 1.0 / (3f64.sqrt() * dp);
+        let cpu = || {
+            std::fs::read_to_string("/proc/thread-self/schedstat")
+                .ok()
+                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
+        };
+        let g = &sim.grid;
+        let isa = Isa::detect();
+        let mut slabs = Vec::new();
+        assert!(g.fluid_slabs(&mut slabs));
+        let particle = |k: usize| sorted_particle(&sim, &c, k);
+        let mut acc = vec![Vector3::zeros(); n];
+        let (mut drho, mut none) = (vec![0.0; n], Vec::new());
+        let mut masks = Phase1Masks::default();
+        let (mut t_p, mut t_c) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..7 {
+            let t0 = cpu();
+            pressure_sums_symmetric(
+                crate::config::Execution::Sequential,
+                isa,
+                g,
+                &ctx,
+                &slabs,
+                particle,
+                WendlandC2,
+                &av,
+                true,
+                uniform_ih,
+                &mut acc,
+                &mut masks,
+            );
+            let t1 = cpu();
+            continuity_sums_symmetric::<3, _, false>(
+                crate::config::Execution::Sequential,
+                isa,
+                g,
+                &ctx,
+                &slabs,
+                particle,
+                WendlandC2,
+                uniform_ih,
+                &mut drho,
+                &mut none,
+                Some(&masks),
+            );
+            let t2 = cpu();
+            t_p = t_p.min(t1 - t0);
+            t_c = t_c.min(t2 - t1);
+        }
+        // FNV-1a over the bits
+        let mix = |hash: u64, x: u64| {
+            x.to_le_bytes()
+                .iter()
+                .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x100000001b3))
+        };
+        let mut hash = 0xcbf29ce484222325u64;
+        for v in &acc {
+            for d in 0..3 {
+                hash = mix(hash, v[d].to_bits());
+            }
+        }
+        for r in &drho {
+            hash = mix(hash, r.to_bits());
+        }
+        let sums = hash;
+        for m in masks.slabs.iter().flatten() {
+            hash = mix(hash, *m as u64);
+        }
+        println!(
+            "{isa:?}, {} fluid: symmetric momentum {t_p:.4} s, continuity (replay) {t_c:.4} s; fingerprint sums {sums:016x}, with records {hash:016x} ({} words)",
+            g.wall_block_start(),
+            masks.len()
+        );
     }
 
     /// CPU seconds per 20 steps of the reference 3D dam break (dp = 0.01 m, 2 threads), the
