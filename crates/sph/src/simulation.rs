@@ -5424,25 +5424,39 @@ mod tests {
         (acc, drho, xsph)
     }
 
-    /// Largest differences of the two-phase pair sums from the per-pair reference
-    /// ([`reference_sums`]) over the fluid of `sim` (after a step), relative to the largest
-    /// reference value: (momentum, continuity, XSPH). Asserts that every instruction set gives
-    /// bitwise the same two-phase sums.
-    #[allow(clippy::needless_range_loop)]
-    fn compare_pair_sums(sim: &Simulation<3>, uniform_ih: f64) -> (f64, f64, f64) {
+    /// The pair sums' inputs of `sim` (the grid-order copies of its last step) with the sound
+    /// speeds `c`.
+    fn sorted_pair_arrays<'a>(sim: &'a Simulation<3>, c: &'a [f64]) -> PairArrays<'a> {
         let s = &sim.scratch;
-        let n = sim.grid.sorted().len();
-        // sound speeds varying per particle
-        let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
-        let ctx = PairArrays {
+        PairArrays {
             x: sim.grid.sorted_positions(),
             h: sim.grid.sorted_smoothing_lengths(),
             v: &s.sorted_velocity,
             m: &s.sorted_mass,
             rho: &s.sorted_density,
             p_rho2: &s.sorted_p_rho2,
-            c: &c,
-        };
+            c,
+        }
+    }
+
+    /// On-CPU time of this thread (s), robust to the time slicing of a loaded machine.
+    fn thread_cpu_seconds() -> f64 {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+            .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
+    }
+
+    /// Largest differences of the two-phase pair sums from the per-pair reference
+    /// ([`reference_sums`]) over the fluid of `sim` (after a step), relative to the largest
+    /// reference value: (momentum, continuity, XSPH). Asserts that every instruction set gives
+    /// bitwise the same two-phase sums.
+    #[allow(clippy::needless_range_loop)]
+    fn compare_pair_sums(sim: &Simulation<3>, uniform_ih: f64) -> (f64, f64, f64) {
+        let n = sim.grid.sorted().len();
+        // sound speeds varying per particle
+        let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
+        let ctx = sorted_pair_arrays(sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let isas = [Isa::Portable, Isa::Avx2, Isa::Avx512]
             .into_iter()
@@ -5931,28 +5945,14 @@ mod tests {
         for _ in 0..5 {
             sim.step().unwrap();
         }
-        let s = &sim.scratch;
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let ctx = PairArrays {
-            x: sim.grid.sorted_positions(),
-            h: sim.grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &c,
-        };
+        let ctx = sorted_pair_arrays(&sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let fluid = sim.grid.wall_block_start();
         // on-CPU time of this thread (s), robust to the time slicing of a loaded machine
-        let cpu = || {
-            std::fs::read_to_string("/proc/thread-self/schedstat")
-                .ok()
-                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-                .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
-        };
+        let cpu = thread_cpu_seconds;
         let time = |f: &dyn Fn(usize) -> f64| {
             let mut best = f64::INFINITY;
             let mut sum = 0.0;
@@ -6141,26 +6141,12 @@ mod tests {
         for _ in 0..5 {
             sim.step().unwrap();
         }
-        let s = &sim.scratch;
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let ctx = PairArrays {
-            x: sim.grid.sorted_positions(),
-            h: sim.grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &c,
-        };
+        let ctx = sorted_pair_arrays(&sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
-        let cpu = || {
-            std::fs::read_to_string("/proc/thread-self/schedstat")
-                .ok()
-                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-                .map_or_else(|| Instant::now().elapsed().as_secs_f64(), |ns| ns * 1e-9)
-        };
+        let cpu = thread_cpu_seconds;
         let g = &sim.grid;
         let isa = Isa::detect();
         let mut slabs = Vec::new();
@@ -6371,15 +6357,7 @@ mod tests {
         let uniform_ih = 1.0 / h;
         let s = &sim.scratch;
         let sound: Vec<f64> = vec![34.31; s.sorted_mass.len()];
-        let ctx = PairArrays {
-            x: sim.grid.sorted_positions(),
-            h: sim.grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &sound,
-        };
+        let ctx = sorted_pair_arrays(&sim, &sound);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let pp = &sim.particles;
         let fluid: Vec<usize> = (0..pp.len())
