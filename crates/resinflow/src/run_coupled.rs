@@ -39,6 +39,9 @@ pub const COUPLED_HISTORY_COLUMNS: [&str; 14] = [
     "probe_face_lift_m",
 ];
 
+/// Index of `probe_face_lift_m` in [`COUPLED_HISTORY_COLUMNS`].
+const LIFT_COLUMN: usize = 13;
+
 /// Solver kind recorded in coupled restart files.
 const COUPLED_CHECKPOINT_KIND: &str = "coupled";
 
@@ -628,9 +631,12 @@ pub fn run_coupled(
                     let delta = model.onset_lift();
                     let end = fill_time.min(tr.fill_time);
                     let (mut lt, mut lr, mut lm) = (Vec::new(), Vec::new(), Vec::new());
-                    for r in rows.iter().filter(|r| r[0] <= end && r[13].is_finite()) {
+                    for r in rows
+                        .iter()
+                        .filter(|r| r[0] <= end && r[LIFT_COLUMN].is_finite())
+                    {
                         lt.push(r[0]);
-                        lr.push(r[13]);
+                        lr.push(r[LIFT_COLUMN]);
                         lm.push(model.lift(tr.pressure_at(probe, r[0])));
                     }
                     lift_series.push(output::plot::Series::line(
@@ -853,5 +859,16 @@ pub fn run_coupled(
             dir.display()
         )),
         None => Ok(dir),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_lift_column_index_names_the_lift() {
+        assert_eq!(
+            super::COUPLED_HISTORY_COLUMNS[super::LIFT_COLUMN],
+            "probe_face_lift_m"
+        );
     }
 }

@@ -506,8 +506,10 @@ impl FaceProbe {
         let normal = nalgebra::Vector2::new(g.wall_normal[0], g.wall_normal[1]);
         let lateral = if normal[1] != 0.0 { 0 } else { 1 };
         let mut nodes: Vec<usize> = g.faces.iter().flat_map(|f| f.nodes().to_vec()).collect();
-        nodes.sort_by(|&a, &b| positions[a][lateral].total_cmp(&positions[b][lateral]));
+        // each node once (faces share their end nodes), then along the wall
+        nodes.sort_unstable();
         nodes.dedup();
+        nodes.sort_by(|&a, &b| positions[a][lateral].total_cmp(&positions[b][lateral]));
         let w = nodes
             .windows(2)
             .find(|w| (positions[w[0]][lateral]..=positions[w[1]][lateral]).contains(&x))?;
@@ -705,6 +707,16 @@ fn inlet_pressure_with(overrides: &[String]) -> Vec<Row> {
     let raw = transient.compare(t, p, probe, fill.min(model_fill), onset);
     // The onset of the core's deformation: the face over the probe lifted by the model's
     // onset lift, run and model series through the same filter.
+    if !r.lifts.iter().any(|l| l.is_finite()) {
+        return failed(
+            CASE,
+            "onset of the core's deformation",
+            &format!(
+                "no lift recorded: the scene has no gap-bound core face over the probe at x = {} m",
+                0.5 * (x_lo + x_hi)
+            ),
+        );
+    }
     let delta = model.onset_lift();
     let t_end = fill.min(model_fill);
     let (mut lt, mut lr, mut lm) = (Vec::new(), Vec::new(), Vec::new());
@@ -821,6 +833,31 @@ fn fluid_contact(
 
 #[cfg(test)]
 mod tests {
+    /// The face probe of the deck interpolates the face nodes' displacement along the mould
+    /// wall's normal linearly between the two nodes around the probe: exact for a field linear
+    /// in x, blind to the displacement along the wall.
+    #[test]
+    fn the_face_probe_reads_the_lift_between_the_face_nodes() {
+        let scene = super::deck_model(&[]).unwrap();
+        let nodes = scene.fem_model.mesh.nodes();
+        let (x_lo, x_hi) = super::scene_probe_band(&scene);
+        let x = 0.5 * (x_lo + x_hi);
+        let probe = super::FaceProbe::new(&scene, nodes, x).unwrap();
+        // u_y = 1e-5 + 2e-3 x, u_x arbitrary: the lift over x is 1e-5 + 2e-3 x
+        let u: Vec<nalgebra::Vector2<f64>> = nodes
+            .iter()
+            .map(|p| nalgebra::Vector2::new(7e-4 * p[1], 1e-5 + 2e-3 * p[0]))
+            .collect();
+        let expected = 1e-5 + 2e-3 * x;
+        assert!(
+            (probe.lift(&u) - expected).abs() <= 1e-15,
+            "lift {} m, expected {expected} m",
+            probe.lift(&u)
+        );
+        // beyond the face: no probe
+        assert!(super::FaceProbe::new(&scene, nodes, 1.0).is_none());
+    }
+
     /// Regression: the sandwich deck at dp = 0.5 mm must not throw particles. With tension
     /// allowed in the EOS (no `min_pressure`) the first resin rows entering the empty skin
     /// clumped (tensile instability) and moved at 5-12 m/s within 2 ms, against the 1 m/s pore
