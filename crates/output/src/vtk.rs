@@ -753,5 +753,8 @@ fn parse_pvd(path: &Path, text: &str) -> Result<Vec<PvdEntry>, OutputError> {
     Ok(entries)
 }
 
+mod read;
+pub use read::{entry_path, read_pvd, read_vtu, VtuArray, VtuFrame};
+
 #[cfg(test)]
 mod tests;
