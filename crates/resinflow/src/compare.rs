@@ -150,7 +150,14 @@ pub fn compare(
         max_abs_difference: c.max_abs_difference,
         disagreeing_area_fraction: c.disagreeing_area_fraction,
         inlet_pressure_ratios: ratios,
-        port_band: port_band_comparison(a_dir, b_dir)?.unwrap_or_default(),
+        // the fill-time comparison stands without it (e.g. runs without a deck echo)
+        port_band: match port_band_comparison(a_dir, b_dir) {
+            Ok(samples) => samples.unwrap_or_default(),
+            Err(e) => {
+                eprintln!("note: no port-band pressure comparison: {e}");
+                Vec::new()
+            }
+        },
     };
     output::summary::write_summary(b_dir.join("compare.json"), &result)?;
     Ok(result)
