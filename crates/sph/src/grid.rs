@@ -716,9 +716,21 @@ impl<const D: usize> NeighbourGrid<D> {
     /// times more along axis 0), as [`NeighbourGrid::for_each_range`] prunes with them.
     #[inline(always)]
     fn offset_bounds(&self, x: &SVector<f64, D>, h: f64) -> (f64, [isize; D], [[f64; MAX_OFF]; D]) {
+        self.offset_bounds_r(x, h, self.reach_cells as isize)
+    }
+
+    /// [`NeighbourGrid::offset_bounds`] for the walk reach `r` (cells; `self.reach_cells`,
+    /// passed as a constant by the callers specialised on it, so that the loops unroll).
+    #[inline(always)]
+    fn offset_bounds_r(
+        &self,
+        x: &SVector<f64, D>,
+        h: f64,
+        r: isize,
+    ) -> (f64, [isize; D], [[f64; MAX_OFF]; D]) {
+        debug_assert_eq!(r, self.reach_cells as isize);
         let reach = (h + self.h_max) * (1.0 + 1e-4);
         let reach2 = reach * reach;
-        let r = self.reach_cells as isize;
         // axis 0 has SUB0 times finer cells
         let reach_of = |k: usize| if k == 0 { r * SUB0 as isize } else { r };
         let mut coords = [0isize; D];
@@ -763,12 +775,12 @@ impl<const D: usize> NeighbourGrid<D> {
     ) {
         self.cell_walk_ranges(walk, x, h, groups, clip);
         // one call site, so that the caller's visitor is inlined here
-        for r in &walk.ranges {
+        for r in &walk.ranges[..walk.nr] {
             f(r.start as usize, r.end as usize, r.group as usize, &r.shift);
         }
     }
 
-    /// The ranges of [`NeighbourGrid::for_each_range_cached`] into `walk.ranges`.
+    /// The ranges of [`NeighbourGrid::for_each_range_cached`] into `walk.ranges[..walk.nr]`.
     #[inline]
     fn cell_walk_ranges(
         &self,
@@ -778,20 +790,44 @@ impl<const D: usize> NeighbourGrid<D> {
         groups: Groups,
         clip: usize,
     ) {
-        walk.ranges.clear();
         if self.any_periodic || D < 2 {
-            let out = &mut walk.ranges;
+            walk.nr = 0;
+            let (out, nr) = (&mut walk.ranges, &mut walk.nr);
             self.for_each_range(x, h, groups, |s, e, g, shift| {
-                out.push(WalkRange {
+                let r = WalkRange {
                     start: s as u32,
                     end: e as u32,
                     group: g as u32,
                     shift: *shift,
-                })
+                };
+                if *nr < out.len() {
+                    out[*nr] = r;
+                } else {
+                    out.push(r);
+                }
+                *nr += 1;
             });
             return;
         }
-        let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
+        // specialised on the reach (1 or 2 cells), so that the offset loops unroll
+        if self.reach_cells == 2 {
+            self.cell_walk_ranges_r::<2>(walk, x, h, groups, clip);
+        } else {
+            self.cell_walk_ranges_r::<1>(walk, x, h, groups, clip);
+        }
+    }
+
+    /// [`NeighbourGrid::cell_walk_ranges`] without periodic axes, for the reach `R` (cells).
+    #[inline(always)]
+    fn cell_walk_ranges_r<const R: usize>(
+        &self,
+        walk: &mut CellWalk,
+        x: &SVector<f64, D>,
+        h: f64,
+        groups: Groups,
+        clip: usize,
+    ) {
+        let (reach2, coords, offset_d2) = self.offset_bounds_r(x, h, R as isize);
         let mut cell = 0;
         for (&c, &stride) in coords.iter().zip(&self.strides) {
             cell += c as usize * stride;
@@ -802,12 +838,18 @@ impl<const D: usize> NeighbourGrid<D> {
         let floor = if clip >= first { first } else { 0 };
         let key = (cell, floor, groups);
         if walk.key != Some(key) {
-            self.build_cell_walk(walk, &coords, floor, groups);
+            self.build_cell_walk::<R>(walk, &coords, floor, groups);
             walk.key = Some(key);
         }
-        let r0 = self.reach_cells as isize * SUB0 as isize;
-        for row in &walk.rows[..walk.n] {
-            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0
+        let r0 = R as isize * SUB0 as isize;
+        let CellWalk {
+            rows, n, ranges, ..
+        } = walk;
+        debug_assert!(ranges.len() >= *n);
+        let mut nr = 0;
+        for row in &rows[..*n] {
+            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0;
+            // the range is written either way and kept (counted) without a branch
             let mut d2 = 0.0;
             let mut out = false;
             for k in 1..D {
@@ -815,21 +857,18 @@ impl<const D: usize> NeighbourGrid<D> {
                 out |= o >= reach2;
                 d2 += o;
             }
-            if out {
-                continue;
-            }
             let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
             let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
             let (s, e) = (row.starts[i], row.starts[j]);
-            if s < e {
-                walk.ranges.push(WalkRange {
-                    start: s,
-                    end: e,
-                    group: row.group as u32,
-                    shift: [0.0; 3],
-                });
-            }
+            ranges[nr] = WalkRange {
+                start: s,
+                end: e,
+                group: row.group as u32,
+                shift: [0.0; 3],
+            };
+            nr += (!out & (s < e)) as usize;
         }
+        walk.nr = nr;
     }
 
     /// The rows of the walks from the cell at `coords` into `walk` (see
@@ -837,15 +876,19 @@ impl<const D: usize> NeighbourGrid<D> {
     /// `-r..=r` along axes 1.. inside the grid, in the order of `for_each_range`, with the
     /// cell starts of the cells `c_0 - r ..= c_0 + r + 1` of each group (clamped to the row),
     /// less the groups whose whole row is empty or, for the fluid, ends at or before `floor`.
-    fn build_cell_walk(
+    #[inline(never)]
+    fn build_cell_walk<const R: usize>(
         &self,
         walk: &mut CellWalk,
         coords: &[isize; D],
         floor: usize,
         groups: Groups,
     ) {
-        let r = self.reach_cells as isize;
+        debug_assert_eq!(R, self.reach_cells);
+        let r = R as isize;
         let r0 = r * SUB0 as isize;
+        // the cells c_0 - r ..= c_0 + r + 1 of a row lie inside it (no clamping): one copy
+        let whole = c0_whole(coords[0], r0, self.dims[0] as isize);
         let n0 = self.dims[0] as isize;
         let c0 = coords[0];
         let (g0, g1) = match groups {
@@ -888,9 +931,15 @@ impl<const D: usize> NeighbourGrid<D> {
                     row.offsets = offsets;
                     row.group = g as u8;
                     let o = g * self.ncells + base;
-                    for (j, t) in row.starts[..(2 * r0 + 2) as usize].iter_mut().enumerate() {
-                        let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
-                        *t = self.cell_start[o + c];
+                    let w = (2 * r0 + 2) as usize;
+                    if whole {
+                        let a = o + (c0 - r0) as usize;
+                        row.starts[..w].copy_from_slice(&self.cell_start[a..a + w]);
+                    } else {
+                        for (j, t) in row.starts[..w].iter_mut().enumerate() {
+                            let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
+                            *t = self.cell_start[o + c];
+                        }
                     }
                     let (s, e) = (row.starts[0], row.starts[(2 * r0 + 1) as usize]);
                     let end = if g == 0 {
@@ -905,6 +954,13 @@ impl<const D: usize> NeighbourGrid<D> {
             }
         }
     }
+}
+
+/// Whether the cells `c0 - r0 ..= c0 + r0 + 1` along axis 0 (the cell-start entries of a
+/// [`CellWalk`] row) all lie in `0..=n0` (no clamping to the row's ends).
+#[inline(always)]
+fn c0_whole(c0: isize, r0: isize, n0: isize) -> bool {
+    c0 >= r0 && c0 + r0 < n0
 }
 
 /// The extent `lo..=hi` (cell offsets along axis 0, `-r <= lo <= 0 <= hi <= r`) of a walk's
@@ -941,7 +997,7 @@ struct CellRow {
 
 /// One range of a walk: sorted indices `start..end` of `group` (0 fluid, 1 wall), image
 /// shift `shift` (m).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct WalkRange {
     start: u32,
     end: u32,
@@ -958,8 +1014,10 @@ pub struct CellWalk {
     key: Option<(usize, usize, Groups)>,
     n: usize,
     rows: [CellRow; 2 * MAX_ROWS],
-    /// The ranges of the last walk.
+    /// The ranges of the last walk: `ranges[..nr]` (at least `2 MAX_ROWS` entries, written
+    /// in place; a walk with periodic images, up to 2 per row and group, may append).
     ranges: Vec<WalkRange>,
+    nr: usize,
 }
 
 impl Default for CellWalk {
@@ -968,7 +1026,8 @@ impl Default for CellWalk {
             key: None,
             n: 0,
             rows: [CellRow::default(); 2 * MAX_ROWS],
-            ranges: Vec::with_capacity(4 * MAX_ROWS),
+            ranges: vec![WalkRange::default(); 4 * MAX_ROWS],
+            nr: 0,
         }
     }
 }
