@@ -831,7 +831,8 @@ impl<const D: usize> Simulation<D> {
                         pw: &mut f64,
                         uw: &mut SVector<f64, D>,
                         st: &mut WallStream,
-                        walk: &mut CellWalk| {
+                        walk: &mut CellWalk,
+                        list: &mut CompactList| {
                 if p.kind[w] == ParticleKind::Fluid {
                     return;
                 }
@@ -846,11 +847,11 @@ impl<const D: usize> Simulation<D> {
                 let rec = record.then_some(st);
                 let (sum_w, sum_p, sum_rr, sum_u) = if viscous {
                     wall_sums_dispatch::<D, K, true, true>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk, list,
                     )
                 } else {
                     wall_sums_dispatch::<D, K, true, false>(
-                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk,
+                        avx2, grid, &ctx, &xw, hw, kernel, uniform_ih, rec, walk, list,
                     )
                 };
                 if sum_w > 0.0 {
@@ -889,8 +890,11 @@ impl<const D: usize> Simulation<D> {
                     st.clear();
                     // the walk's rows, built once per cell for the chunk's particles there
                     let mut walk = CellWalk::default();
+                    // one compact list per chunk (each wall sum leaves it empty): no 2 KB of
+                    // zeros per wall particle
+                    let mut list = CompactList::new();
                     for (j, (pw, uw)) in pws.iter_mut().zip(uws.iter_mut()).enumerate() {
-                        wall(lo + j, pw, uw, st, &mut walk);
+                        wall(lo + j, pw, uw, st, &mut walk, &mut list);
                     }
                 },
             );
@@ -1231,50 +1235,54 @@ impl<const D: usize> Simulation<D> {
             let mirrored = self.config.continuity_wall_mirror;
             // the wall pass's lists and weights of the same positions when it kept them
             let replay = mirrored && s.wall_lists_valid;
-            let shepard =
-                |w: usize, out: &mut SVector<f64, D>, st: Option<(&WallStream, &mut usize)>| {
-                    if p.kind[w] == ParticleKind::Fluid {
-                        return;
-                    }
-                    let xw = p.position[w];
-                    if !mirrored || !grid.near_fluid(&xw) {
-                        // no fluid within the support: what the empty sums below give
-                        *out = p.velocity[w];
-                        return;
-                    }
-                    let (sum_w, sum_u) = match st {
-                        Some((st, cursor)) => wall_sums_replay::<D, K>(
+            let shepard = |w: usize,
+                           out: &mut SVector<f64, D>,
+                           st: Option<(&WallStream, &mut usize)>,
+                           list: &mut CompactList| {
+                if p.kind[w] == ParticleKind::Fluid {
+                    return;
+                }
+                let xw = p.position[w];
+                if !mirrored || !grid.near_fluid(&xw) {
+                    // no fluid within the support: what the empty sums below give
+                    *out = p.velocity[w];
+                    return;
+                }
+                let (sum_w, sum_u) = match st {
+                    Some((st, cursor)) => wall_sums_replay::<D, K>(
+                        avx2,
+                        &ctx,
+                        &xw,
+                        p.smoothing_length[w],
+                        kernel,
+                        uniform_ih,
+                        &st.idx,
+                        cursor,
+                        list,
+                    ),
+                    None => {
+                        let hw = p.smoothing_length[w];
+                        let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
                             avx2,
+                            grid,
                             &ctx,
                             &xw,
-                            p.smoothing_length[w],
+                            hw,
                             kernel,
                             uniform_ih,
-                            &st.idx,
-                            cursor,
-                        ),
-                        None => {
-                            let hw = p.smoothing_length[w];
-                            let (sum_w, _, _, sum_u) = wall_sums_dispatch::<D, K, false, true>(
-                                avx2,
-                                grid,
-                                &ctx,
-                                &xw,
-                                hw,
-                                kernel,
-                                uniform_ih,
-                                None,
-                                &mut CellWalk::default(),
-                            );
-                            (sum_w, sum_u)
-                        }
-                    };
-                    *out = if sum_w > 0.0 {
-                        p.velocity[w] * 2.0 - sum_u / sum_w
-                    } else {
-                        p.velocity[w]
-                    };
+                            None,
+                            &mut CellWalk::default(),
+                            list,
+                        );
+                        (sum_w, sum_u)
+                    }
                 };
+                *out = if sum_w > 0.0 {
+                    p.velocity[w] * 2.0 - sum_u / sum_w
+                } else {
+                    p.velocity[w]
+                };
+            };
             if replay {
                 fill_chunks(
                     exec,
@@ -1283,8 +1291,10 @@ impl<const D: usize> Simulation<D> {
                     &s.wall_lists,
                     |lo, outs, st| {
                         let mut cursor = 0;
+                        // one compact list per chunk (see the wall pass)
+                        let mut list = CompactList::new();
                         for (j, out) in outs.iter_mut().enumerate() {
-                            shepard(lo + j, out, Some((st, &mut cursor)));
+                            shepard(lo + j, out, Some((st, &mut cursor)), &mut list);
                         }
                         assert_eq!(
                             cursor,
@@ -1295,7 +1305,7 @@ impl<const D: usize> Simulation<D> {
                 );
             } else {
                 fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |w, out| {
-                    shepard(w, out, None);
+                    shepard(w, out, None, &mut CompactList::new());
                     0.0
                 });
             }
@@ -4791,9 +4801,10 @@ fn wall_sums<
     uniform_ih: f64,
     mut record: Option<&mut WallStream>,
     walk: &mut CellWalk,
+    list: &mut CompactList,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
+    debug_assert_eq!(list.n, 0);
     let mut acc = WallLanes::new();
-    let mut list = CompactList::new();
     let mut xd = lane_position(xw);
     let mut cur = [0.0f64; 3];
     // r2 > -1 m^2: every candidate inside the support, a coincident one included
@@ -4806,7 +4817,7 @@ fn wall_sums<
                 hw,
                 kernel,
                 uniform_ih,
-                &mut list,
+                list,
                 &mut acc,
                 record.as_deref_mut(),
             );
@@ -4830,7 +4841,7 @@ fn wall_sums<
             e,
             uniform_ih,
             floor,
-            &mut list,
+            list,
             |l| {
                 wall_eval::<D, K, WITH_P, WITH_U, SIMD>(
                     f,
@@ -4854,7 +4865,7 @@ fn wall_sums<
         hw,
         kernel,
         uniform_ih,
-        &mut list,
+        list,
         &mut acc,
         record.as_deref_mut(),
     );
@@ -4877,6 +4888,7 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
     uniform_ih: f64,
     record: Option<&mut WallStream>,
     walk: &mut CellWalk,
+    list: &mut CompactList,
 ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
     /// # Safety
     /// The CPU must support AVX2.
@@ -4892,20 +4904,21 @@ fn wall_sums_dispatch<const D: usize, K: Kernel<D>, const WITH_P: bool, const WI
         uniform_ih: f64,
         record: Option<&mut WallStream>,
         walk: &mut CellWalk,
+        list: &mut CompactList,
     ) -> (f64, f64, SVector<f64, D>, SVector<f64, D>) {
-        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record, walk)
+        wall_sums::<D, K, P, U, SIMD_AVX2>(grid, f, xw, hw, kernel, uniform_ih, record, walk, list)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
             return avx2_version::<D, K, WITH_P, WITH_U>(
-                grid, f, xw, hw, kernel, uniform_ih, record, walk,
+                grid, f, xw, hw, kernel, uniform_ih, record, walk, list,
             );
         }
     }
     wall_sums::<D, K, WITH_P, WITH_U, SIMD_PORTABLE>(
-        grid, f, xw, hw, kernel, uniform_ih, record, walk,
+        grid, f, xw, hw, kernel, uniform_ih, record, walk, list,
     )
 }
 
@@ -4926,6 +4939,7 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
     uniform_ih: f64,
     stream: &[u32],
     cursor: &mut usize,
+    list: &mut CompactList,
 ) -> (f64, SVector<f64, D>) {
     #[inline(always)]
     #[allow(clippy::needless_range_loop)]
@@ -4937,9 +4951,10 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         stream: &[u32],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
+        debug_assert_eq!(list.n, 0);
         let mut acc = WallLanes::new();
-        let mut list = CompactList::new();
         let mut xd = lane_position(xw);
         let mut c = *cursor;
         loop {
@@ -4948,7 +4963,7 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
             match i {
                 WALL_END => break,
                 WALL_SEGMENT => wall_eval::<D, K, false, true, SIMD>(
-                    f, &xd, hw, kernel, uniform_ih, &mut list, &mut acc, None,
+                    f, &xd, hw, kernel, uniform_ih, list, &mut acc, None,
                 ),
                 WALL_SHIFT => {
                     for d in 0..3 {
@@ -4966,6 +4981,8 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
             }
         }
         *cursor = c;
+        // the record ends every list with a segment: the list is empty again
+        debug_assert_eq!(list.n, 0);
         let (w, _, _, u) = acc.totals::<D>();
         (w, u)
     }
@@ -4982,17 +4999,18 @@ fn wall_sums_replay<const D: usize, K: Kernel<D>>(
         uniform_ih: f64,
         stream: &[u32],
         cursor: &mut usize,
+        list: &mut CompactList,
     ) -> (f64, SVector<f64, D>) {
-        replay::<D, K, SIMD_AVX2>(f, xw, hw, kernel, uniform_ih, stream, cursor)
+        replay::<D, K, SIMD_AVX2>(f, xw, hw, kernel, uniform_ih, stream, cursor, list)
     }
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2.
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         unsafe {
-            return avx2_version::<D, K>(f, xw, hw, kernel, uniform_ih, stream, cursor);
+            return avx2_version::<D, K>(f, xw, hw, kernel, uniform_ih, stream, cursor, list);
         }
     }
-    replay::<D, K, SIMD_PORTABLE>(f, xw, hw, kernel, uniform_ih, stream, cursor)
+    replay::<D, K, SIMD_PORTABLE>(f, xw, hw, kernel, uniform_ih, stream, cursor, list)
 }
 
 /// The velocity update of eq 21: the SPH sum already scaled by phi_a plus gravity (`accel`,
@@ -5620,6 +5638,9 @@ mod tests {
         let mut entries = 0usize;
         // one cell walk along the wall block (as the wall pass's chunks reuse theirs)
         let (mut walk, mut walk_avx2) = (CellWalk::default(), CellWalk::default());
+        // one compact list for the cached, recorded and replayed sums (as the passes keep one
+        // per chunk): entries past its length are earlier particles' indices
+        let mut list = CompactList::new();
         for k in g.wall_block_start()..g.sorted().len() {
             let xw = Vector3::new(x[0][k], x[1][k], x[2][k]);
             if !g.near_fluid(&xw) {
@@ -5636,6 +5657,7 @@ mod tests {
                 uniform_ih,
                 None,
                 &mut CellWalk::default(),
+                &mut CompactList::new(),
             );
             // the cell walk's ranges: bitwise the same sums and record
             let mut s1 = WallStream::default();
@@ -5649,6 +5671,7 @@ mod tests {
                 uniform_ih,
                 Some(&mut s1),
                 &mut walk,
+                &mut list,
             );
             assert_eq!(cached, got, "cell walk at sorted index {k}");
             // recorded as the wall pass does: the same sums, and the replay gives pass 7b's
@@ -5663,6 +5686,7 @@ mod tests {
                 uniform_ih,
                 Some(&mut stream),
                 &mut CellWalk::default(),
+                &mut CompactList::new(),
             );
             assert_eq!(
                 (recorded.0, recorded.1),
@@ -5680,6 +5704,7 @@ mod tests {
                 uniform_ih,
                 &stream.idx,
                 &mut cursor,
+                &mut list,
             );
             assert_eq!(cursor, stream.idx.len(), "one wall particle's record");
             let own = wall_sums_dispatch::<3, _, false, true>(
@@ -5692,6 +5717,7 @@ mod tests {
                 uniform_ih,
                 None,
                 &mut CellWalk::default(),
+                &mut CompactList::new(),
             );
             assert_eq!(replayed, (own.0, own.3), "replay at sorted index {k}");
             assert_eq!(replayed, (got.0, got.3), "replay at sorted index {k}");
@@ -5708,6 +5734,7 @@ mod tests {
                     uniform_ih,
                     None,
                     &mut CellWalk::default(),
+                    &mut CompactList::new(),
                 );
                 assert_eq!(got, avx2, "AVX2 differs at sorted index {k}");
                 let mut s2 = WallStream::default();
@@ -5721,6 +5748,7 @@ mod tests {
                     uniform_ih,
                     Some(&mut s2),
                     &mut CellWalk::default(),
+                    &mut CompactList::new(),
                 );
                 assert_eq!(s2.idx, stream.idx, "AVX2 record at sorted index {k}");
                 let mut s3 = WallStream::default();
@@ -5734,6 +5762,7 @@ mod tests {
                     uniform_ih,
                     Some(&mut s3),
                     &mut walk_avx2,
+                    &mut list,
                 );
                 assert_eq!(
                     s3.idx, stream.idx,
@@ -5754,6 +5783,7 @@ mod tests {
                     uniform_ih,
                     &stream.idx,
                     &mut cursor,
+                    &mut list,
                 );
                 assert_eq!(replayed_avx2, replayed, "AVX2 replay at sorted index {k}");
             }
