@@ -398,28 +398,42 @@ impl<const D: usize> NeighbourGrid<D> {
             let reach = if k == 0 { r * SUB0 as isize } else { r };
             let (n, stride, periodic) =
                 (self.dims[k] as isize, self.strides[k], self.period[k] > 0.0);
+            // the cells are blocks of `n` rows of `stride` cells along axis k (c = b n stride
+            // + j stride + i): a row of the output is the OR of the rows j - reach ..= j +
+            // reach of its block, without a division per cell. A task takes one row, or a
+            // whole block along the axis of stride 1.
+            let nu = n as usize;
+            let rows = if stride == 1 { nu } else { 1 };
             let src = &cur;
-            let dilate = |c: usize, out: &mut bool| {
-                let j0 = ((c / stride) % n as usize) as isize;
-                let base = c - j0 as usize * stride;
-                *out = (-reach..=reach).any(|o| {
-                    let mut j = j0 + o;
-                    if periodic {
-                        j = j.rem_euclid(n);
-                    } else if j < 0 || j >= n {
-                        return false;
+            let dilate = |q: usize, out: &mut [bool]| {
+                let first = q * rows;
+                let (b, j0) = (first / nu, first % nu);
+                let block = &src[b * nu * stride..(b + 1) * nu * stride];
+                for (jr, o) in out.chunks_mut(stride).enumerate() {
+                    let j = (j0 + jr) as isize;
+                    o.fill(false);
+                    for d in -reach..=reach {
+                        let mut jj = j + d;
+                        if periodic {
+                            jj = jj.rem_euclid(n);
+                        } else if jj < 0 || jj >= n {
+                            continue;
+                        }
+                        let row = &block[jj as usize * stride..(jj as usize + 1) * stride];
+                        for (x, &y) in o.iter_mut().zip(row) {
+                            *x |= y;
+                        }
                     }
-                    src[base + j as usize * stride]
-                });
+                }
             };
             if parallel {
-                next.par_iter_mut()
+                next.par_chunks_mut(rows * stride)
                     .enumerate()
-                    .for_each(|(c, out)| dilate(c, out));
+                    .for_each(|(q, out)| dilate(q, out));
             } else {
-                next.iter_mut()
+                next.chunks_mut(rows * stride)
                     .enumerate()
-                    .for_each(|(c, out)| dilate(c, out));
+                    .for_each(|(q, out)| dilate(q, out));
             }
             std::mem::swap(&mut cur, &mut next);
         }
@@ -1297,6 +1311,35 @@ mod tests {
                 assert_eq!(seq.sorted, par.sorted);
                 assert_eq!(seq.cell_start, par.cell_start);
                 assert_eq!(seq.fluid_near, par.fluid_near);
+                // the neighbourhood directly: a fluid cell in the box of +-cps cells
+                let r = cps as isize;
+                for c in 0..par.ncells {
+                    let mut x = [0isize; 3];
+                    for k in 0..3 {
+                        x[k] = ((c / par.strides[k]) % par.dims[k]) as isize;
+                    }
+                    let mut near = false;
+                    for o in 0..(2 * r + 1).pow(3) {
+                        let off = [
+                            o % (2 * r + 1) - r,
+                            (o / (2 * r + 1)) % (2 * r + 1) - r,
+                            o / (2 * r + 1).pow(2) - r,
+                        ];
+                        let mut cell = 0;
+                        let mut inside = true;
+                        for k in 0..3 {
+                            let n = par.dims[k] as isize;
+                            let mut j = x[k] + off[k];
+                            if par.period[k] > 0.0 {
+                                j = j.rem_euclid(n);
+                            }
+                            inside &= (0..n).contains(&j);
+                            cell += j.clamp(0, n - 1) as usize * par.strides[k];
+                        }
+                        near |= inside && par.cell_start[cell + 1] > par.cell_start[cell];
+                    }
+                    assert_eq!(par.fluid_near[c], near, "cell {c}, {cps} cells per support");
+                }
                 assert_eq!(seq.pos, par.pos);
                 assert_eq!(seq.h_sorted, par.h_sorted);
                 let near = par.fluid_near.iter().filter(|&&x| x).count();
