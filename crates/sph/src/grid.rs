@@ -1314,10 +1314,8 @@ mod tests {
                 // the neighbourhood directly: a fluid cell in the box of +-cps cells
                 let r = cps as isize;
                 for c in 0..par.ncells {
-                    let mut x = [0isize; 3];
-                    for k in 0..3 {
-                        x[k] = ((c / par.strides[k]) % par.dims[k]) as isize;
-                    }
+                    let x: [isize; 3] =
+                        std::array::from_fn(|k| ((c / par.strides[k]) % par.dims[k]) as isize);
                     let mut near = false;
                     for o in 0..(2 * r + 1).pow(3) {
                         let off = [
