@@ -463,6 +463,12 @@ impl<const D: usize> NeighbourGrid<D> {
         }
     }
 
+    /// The cell number of `x` (for the walk statistics of the tests).
+    #[cfg(test)]
+    pub(crate) fn cell_of(&self, x: &SVector<f64, D>) -> usize {
+        self.cell_index(x)
+    }
+
     #[inline(always)]
     fn cell_index(&self, x: &SVector<f64, D>) -> usize {
         let mut c = 0;

@@ -5962,6 +5962,72 @@ mod tests {
         );
     }
 
+    /// Candidates of a cluster-pair phase 1 on the reference 3D dam break (dp = 0.01 m) after
+    /// one step: the support tests of the symmetric momentum walk per particle (its half-shell
+    /// ranges, fluid clipped after it, and every wall range), in candidates and in AVX2 quads
+    /// (a range's 16-chunks tested by quads up to its end), against those of one walk per
+    /// cell testing every fluid particle of the cell against the union of their ranges
+    /// (clipped after the cell's first particle): `cargo test -p sph --release --lib
+    /// cluster_statistics -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn cluster_statistics() {
+        let dp = 0.01;
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        sim.step().unwrap();
+        let g = &sim.grid;
+        let x = g.sorted_positions();
+        let fluid = g.wall_block_start();
+        let pos = |k: usize| Vector3::new(x[0][k], x[1][k], x[2][k]);
+        let h = 3f64.sqrt() * dp;
+        let (mut own, mut own_quads, mut cluster, mut cells) = (0usize, 0usize, 0usize, 0usize);
+        let mut k = 0;
+        while k < fluid {
+            let cell = g.cell_of(&pos(k));
+            let mut end = k + 1;
+            while end < fluid && g.cell_of(&pos(end)) == cell {
+                end += 1;
+            }
+            let mut union: Vec<(usize, usize)> = Vec::new();
+            for a in k..end {
+                g.for_each_range(&pos(a), h, Groups::All, |s, e, group, _| {
+                    let s0 = if group == 0 { s.max(a + 1) } else { s };
+                    if s0 < e {
+                        own += e - s0;
+                        own_quads += (e - s0).div_ceil(LANES) * LANES / 4
+                            - (LANES * (e - s0).div_ceil(LANES) - (e - s0)) / 4;
+                    }
+                    let s1 = if group == 0 { s.max(k + 1) } else { s };
+                    if s1 < e {
+                        union.push((s1, e));
+                    }
+                });
+            }
+            union.sort_unstable();
+            let (mut covered, mut last) = (0usize, 0usize);
+            for (s, e) in union {
+                let s = s.max(last);
+                if s < e {
+                    covered += e - s;
+                    last = e;
+                }
+            }
+            cluster += (end - k) * covered;
+            cells += 1;
+            k = end;
+        }
+        let f = fluid as f64;
+        println!(
+            "{fluid} fluid particles in {cells} cells ({:.2} per cell): per-particle walks {:.1} candidates ({:.1} quads) per particle; cluster walks {:.1} target-candidate tests per particle ({:.2}x)",
+            f / cells as f64,
+            own as f64 / f,
+            own_quads as f64 / f,
+            cluster as f64 / f,
+            cluster as f64 / own as f64
+        );
+    }
+
     /// Time of the two-phase pair sums on the reference 3D dam break (dp = 0.01 m) after 5
     /// steps, sequential, same inputs, best of 5 for each instruction set, with the walk alone
     /// and the walk with phase 1 alone:
