@@ -398,28 +398,42 @@ impl<const D: usize> NeighbourGrid<D> {
             let reach = if k == 0 { r * SUB0 as isize } else { r };
             let (n, stride, periodic) =
                 (self.dims[k] as isize, self.strides[k], self.period[k] > 0.0);
+            // the cells are blocks of `n` rows of `stride` cells along axis k (c = b n stride
+            // + j stride + i): a row of the output is the OR of the rows j - reach ..= j +
+            // reach of its block, without a division per cell. A task takes one row, or a
+            // whole block along the axis of stride 1.
+            let nu = n as usize;
+            let rows = if stride == 1 { nu } else { 1 };
             let src = &cur;
-            let dilate = |c: usize, out: &mut bool| {
-                let j0 = ((c / stride) % n as usize) as isize;
-                let base = c - j0 as usize * stride;
-                *out = (-reach..=reach).any(|o| {
-                    let mut j = j0 + o;
-                    if periodic {
-                        j = j.rem_euclid(n);
-                    } else if j < 0 || j >= n {
-                        return false;
+            let dilate = |q: usize, out: &mut [bool]| {
+                let first = q * rows;
+                let (b, j0) = (first / nu, first % nu);
+                let block = &src[b * nu * stride..(b + 1) * nu * stride];
+                for (jr, o) in out.chunks_mut(stride).enumerate() {
+                    let j = (j0 + jr) as isize;
+                    o.fill(false);
+                    for d in -reach..=reach {
+                        let mut jj = j + d;
+                        if periodic {
+                            jj = jj.rem_euclid(n);
+                        } else if jj < 0 || jj >= n {
+                            continue;
+                        }
+                        let row = &block[jj as usize * stride..(jj as usize + 1) * stride];
+                        for (x, &y) in o.iter_mut().zip(row) {
+                            *x |= y;
+                        }
                     }
-                    src[base + j as usize * stride]
-                });
+                }
             };
             if parallel {
-                next.par_iter_mut()
+                next.par_chunks_mut(rows * stride)
                     .enumerate()
-                    .for_each(|(c, out)| dilate(c, out));
+                    .for_each(|(q, out)| dilate(q, out));
             } else {
-                next.iter_mut()
+                next.chunks_mut(rows * stride)
                     .enumerate()
-                    .for_each(|(c, out)| dilate(c, out));
+                    .for_each(|(q, out)| dilate(q, out));
             }
             std::mem::swap(&mut cur, &mut next);
         }
@@ -447,6 +461,12 @@ impl<const D: usize> NeighbourGrid<D> {
         } else {
             (c as usize).min(self.dims[k] - 1)
         }
+    }
+
+    /// The cell number of `x` (for the walk statistics of the tests).
+    #[cfg(test)]
+    pub(crate) fn cell_of(&self, x: &SVector<f64, D>) -> usize {
+        self.cell_index(x)
     }
 
     #[inline(always)]
@@ -716,9 +736,21 @@ impl<const D: usize> NeighbourGrid<D> {
     /// times more along axis 0), as [`NeighbourGrid::for_each_range`] prunes with them.
     #[inline(always)]
     fn offset_bounds(&self, x: &SVector<f64, D>, h: f64) -> (f64, [isize; D], [[f64; MAX_OFF]; D]) {
+        self.offset_bounds_r(x, h, self.reach_cells as isize)
+    }
+
+    /// [`NeighbourGrid::offset_bounds`] for the walk reach `r` (cells; `self.reach_cells`,
+    /// passed as a constant by the callers specialised on it, so that the loops unroll).
+    #[inline(always)]
+    fn offset_bounds_r(
+        &self,
+        x: &SVector<f64, D>,
+        h: f64,
+        r: isize,
+    ) -> (f64, [isize; D], [[f64; MAX_OFF]; D]) {
+        debug_assert_eq!(r, self.reach_cells as isize);
         let reach = (h + self.h_max) * (1.0 + 1e-4);
         let reach2 = reach * reach;
-        let r = self.reach_cells as isize;
         // axis 0 has SUB0 times finer cells
         let reach_of = |k: usize| if k == 0 { r * SUB0 as isize } else { r };
         let mut coords = [0isize; D];
@@ -763,12 +795,12 @@ impl<const D: usize> NeighbourGrid<D> {
     ) {
         self.cell_walk_ranges(walk, x, h, groups, clip);
         // one call site, so that the caller's visitor is inlined here
-        for r in &walk.ranges {
+        for r in &walk.ranges[..walk.nr] {
             f(r.start as usize, r.end as usize, r.group as usize, &r.shift);
         }
     }
 
-    /// The ranges of [`NeighbourGrid::for_each_range_cached`] into `walk.ranges`.
+    /// The ranges of [`NeighbourGrid::for_each_range_cached`] into `walk.ranges[..walk.nr]`.
     #[inline]
     fn cell_walk_ranges(
         &self,
@@ -778,20 +810,44 @@ impl<const D: usize> NeighbourGrid<D> {
         groups: Groups,
         clip: usize,
     ) {
-        walk.ranges.clear();
         if self.any_periodic || D < 2 {
-            let out = &mut walk.ranges;
+            walk.nr = 0;
+            let (out, nr) = (&mut walk.ranges, &mut walk.nr);
             self.for_each_range(x, h, groups, |s, e, g, shift| {
-                out.push(WalkRange {
+                let r = WalkRange {
                     start: s as u32,
                     end: e as u32,
                     group: g as u32,
                     shift: *shift,
-                })
+                };
+                if *nr < out.len() {
+                    out[*nr] = r;
+                } else {
+                    out.push(r);
+                }
+                *nr += 1;
             });
             return;
         }
-        let (reach2, coords, offset_d2) = self.offset_bounds(x, h);
+        // specialised on the reach (1 or 2 cells), so that the offset loops unroll
+        if self.reach_cells == 2 {
+            self.cell_walk_ranges_r::<2>(walk, x, h, groups, clip);
+        } else {
+            self.cell_walk_ranges_r::<1>(walk, x, h, groups, clip);
+        }
+    }
+
+    /// [`NeighbourGrid::cell_walk_ranges`] without periodic axes, for the reach `R` (cells).
+    #[inline(always)]
+    fn cell_walk_ranges_r<const R: usize>(
+        &self,
+        walk: &mut CellWalk,
+        x: &SVector<f64, D>,
+        h: f64,
+        groups: Groups,
+        clip: usize,
+    ) {
+        let (reach2, coords, offset_d2) = self.offset_bounds_r(x, h, R as isize);
         let mut cell = 0;
         for (&c, &stride) in coords.iter().zip(&self.strides) {
             cell += c as usize * stride;
@@ -802,12 +858,18 @@ impl<const D: usize> NeighbourGrid<D> {
         let floor = if clip >= first { first } else { 0 };
         let key = (cell, floor, groups);
         if walk.key != Some(key) {
-            self.build_cell_walk(walk, &coords, floor, groups);
+            self.build_cell_walk::<R>(walk, &coords, floor, groups);
             walk.key = Some(key);
         }
-        let r0 = self.reach_cells as isize * SUB0 as isize;
-        for row in &walk.rows[..walk.n] {
-            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0
+        let r0 = R as isize * SUB0 as isize;
+        let CellWalk {
+            rows, n, ranges, ..
+        } = walk;
+        debug_assert!(ranges.len() >= *n);
+        let mut nr = 0;
+        for row in &rows[..*n] {
+            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0;
+            // the range is written either way and kept (counted) without a branch
             let mut d2 = 0.0;
             let mut out = false;
             for k in 1..D {
@@ -815,21 +877,18 @@ impl<const D: usize> NeighbourGrid<D> {
                 out |= o >= reach2;
                 d2 += o;
             }
-            if out {
-                continue;
-            }
             let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
             let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
             let (s, e) = (row.starts[i], row.starts[j]);
-            if s < e {
-                walk.ranges.push(WalkRange {
-                    start: s,
-                    end: e,
-                    group: row.group as u32,
-                    shift: [0.0; 3],
-                });
-            }
+            ranges[nr] = WalkRange {
+                start: s,
+                end: e,
+                group: row.group as u32,
+                shift: [0.0; 3],
+            };
+            nr += (!out & (s < e)) as usize;
         }
+        walk.nr = nr;
     }
 
     /// The rows of the walks from the cell at `coords` into `walk` (see
@@ -837,15 +896,19 @@ impl<const D: usize> NeighbourGrid<D> {
     /// `-r..=r` along axes 1.. inside the grid, in the order of `for_each_range`, with the
     /// cell starts of the cells `c_0 - r ..= c_0 + r + 1` of each group (clamped to the row),
     /// less the groups whose whole row is empty or, for the fluid, ends at or before `floor`.
-    fn build_cell_walk(
+    #[inline(never)]
+    fn build_cell_walk<const R: usize>(
         &self,
         walk: &mut CellWalk,
         coords: &[isize; D],
         floor: usize,
         groups: Groups,
     ) {
-        let r = self.reach_cells as isize;
+        debug_assert_eq!(R, self.reach_cells);
+        let r = R as isize;
         let r0 = r * SUB0 as isize;
+        // the cells c_0 - r ..= c_0 + r + 1 of a row lie inside it (no clamping): one copy
+        let whole = c0_whole(coords[0], r0, self.dims[0] as isize);
         let n0 = self.dims[0] as isize;
         let c0 = coords[0];
         let (g0, g1) = match groups {
@@ -888,9 +951,15 @@ impl<const D: usize> NeighbourGrid<D> {
                     row.offsets = offsets;
                     row.group = g as u8;
                     let o = g * self.ncells + base;
-                    for (j, t) in row.starts[..(2 * r0 + 2) as usize].iter_mut().enumerate() {
-                        let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
-                        *t = self.cell_start[o + c];
+                    let w = (2 * r0 + 2) as usize;
+                    if whole {
+                        let a = o + (c0 - r0) as usize;
+                        row.starts[..w].copy_from_slice(&self.cell_start[a..a + w]);
+                    } else {
+                        for (j, t) in row.starts[..w].iter_mut().enumerate() {
+                            let c = (c0 - r0 + j as isize).clamp(0, n0) as usize;
+                            *t = self.cell_start[o + c];
+                        }
                     }
                     let (s, e) = (row.starts[0], row.starts[(2 * r0 + 1) as usize]);
                     let end = if g == 0 {
@@ -905,6 +974,13 @@ impl<const D: usize> NeighbourGrid<D> {
             }
         }
     }
+}
+
+/// Whether the cells `c0 - r0 ..= c0 + r0 + 1` along axis 0 (the cell-start entries of a
+/// [`CellWalk`] row) all lie in `0..=n0` (no clamping to the row's ends).
+#[inline(always)]
+fn c0_whole(c0: isize, r0: isize, n0: isize) -> bool {
+    c0 >= r0 && c0 + r0 < n0
 }
 
 /// The extent `lo..=hi` (cell offsets along axis 0, `-r <= lo <= 0 <= hi <= r`) of a walk's
@@ -941,7 +1017,7 @@ struct CellRow {
 
 /// One range of a walk: sorted indices `start..end` of `group` (0 fluid, 1 wall), image
 /// shift `shift` (m).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct WalkRange {
     start: u32,
     end: u32,
@@ -958,8 +1034,10 @@ pub struct CellWalk {
     key: Option<(usize, usize, Groups)>,
     n: usize,
     rows: [CellRow; 2 * MAX_ROWS],
-    /// The ranges of the last walk.
+    /// The ranges of the last walk: `ranges[..nr]` (at least `2 MAX_ROWS` entries, written
+    /// in place; a walk with periodic images, up to 2 per row and group, may append).
     ranges: Vec<WalkRange>,
+    nr: usize,
 }
 
 impl Default for CellWalk {
@@ -968,7 +1046,8 @@ impl Default for CellWalk {
             key: None,
             n: 0,
             rows: [CellRow::default(); 2 * MAX_ROWS],
-            ranges: Vec::with_capacity(4 * MAX_ROWS),
+            ranges: vec![WalkRange::default(); 4 * MAX_ROWS],
+            nr: 0,
         }
     }
 }
@@ -1238,6 +1317,33 @@ mod tests {
                 assert_eq!(seq.sorted, par.sorted);
                 assert_eq!(seq.cell_start, par.cell_start);
                 assert_eq!(seq.fluid_near, par.fluid_near);
+                // the neighbourhood directly: a fluid cell in the box of +-cps cells
+                let r = cps as isize;
+                for c in 0..par.ncells {
+                    let x: [isize; 3] =
+                        std::array::from_fn(|k| ((c / par.strides[k]) % par.dims[k]) as isize);
+                    let mut near = false;
+                    for o in 0..(2 * r + 1).pow(3) {
+                        let off = [
+                            o % (2 * r + 1) - r,
+                            (o / (2 * r + 1)) % (2 * r + 1) - r,
+                            o / (2 * r + 1).pow(2) - r,
+                        ];
+                        let mut cell = 0;
+                        let mut inside = true;
+                        for k in 0..3 {
+                            let n = par.dims[k] as isize;
+                            let mut j = x[k] + off[k];
+                            if par.period[k] > 0.0 {
+                                j = j.rem_euclid(n);
+                            }
+                            inside &= (0..n).contains(&j);
+                            cell += j.clamp(0, n - 1) as usize * par.strides[k];
+                        }
+                        near |= inside && par.cell_start[cell + 1] > par.cell_start[cell];
+                    }
+                    assert_eq!(par.fluid_near[c], near, "cell {c}, {cps} cells per support");
+                }
                 assert_eq!(seq.pos, par.pos);
                 assert_eq!(seq.h_sorted, par.h_sorted);
                 let near = par.fluid_near.iter().filter(|&&x| x).count();
