@@ -157,9 +157,8 @@ struct Scratch<const D: usize> {
     new_velocity: Vec<SVector<f64, D>>,
     /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
     /// swap; before it the buffer holds the wall pressures of the wall pass (Pa, particle
-    /// order) and then (inviscid runs) the sound speeds in grid order read by the vectorised
-    /// momentum pass (m/s), and the symmetric continuity sums (kg m^-3 s^-1) before eq 23's
-    /// update: one array for all four.
+    /// order) and the symmetric continuity sums (kg m^-3 s^-1) before eq 23's update: one
+    /// array for all three.
     new_density: Vec<f64>,
     /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
     /// the positions are updated in place after the stability check.
@@ -198,15 +197,11 @@ struct Scratch<const D: usize> {
     viscosity: Vec<f64>,
     /// For each ghost (index `n_real + g`): (source index, plane index).
     ghost_source: Vec<(u32, u32)>,
-    /// Fields in grid (sorted) order for the vectorised pair loops, padded by [`LANES`]:
-    /// velocity components (m/s; the momentum pass reads `u^(n-1/2)`, continuity `u^(n+1/2)`),
-    sorted_velocity: [Vec<f64>; 3],
-    /// mass (kg),
-    sorted_mass: Vec<f64>,
-    /// apparent density (kg/m^3; in the wall pass the density rho = eta / phi),
-    sorted_density: Vec<f64>,
-    /// `p / rho^2` (Pa m^6 kg^-2; in the wall pass the buffer holds the pressures, Pa),
-    sorted_p_rho2: Vec<f64>,
+    /// The fields of the vectorised pair loops in grid (sorted) order, one 64-byte
+    /// [`PairRecord`] per particle, padded by [`LANES`] zeroed records (session 13: replaces
+    /// the grid-order velocity, mass, density and `p/rho^2` arrays and the sound speeds of
+    /// the momentum pass).
+    sorted_record: Vec<PairRecord>,
     /// Sorted-index bounds of the fluid slabs of the symmetric pair sums
     /// ([`NeighbourGrid::fluid_slabs`]; empty: the gather form is used).
     slabs: Vec<usize>,
@@ -311,19 +306,21 @@ impl Phase1Masks {
     }
 }
 
-/// `out[k] = f(order[k])` for every k, padded with [`LANES`] zeros (each entry written once:
-/// the same result under either execution policy).
-fn gather_sorted(
+/// `f(order[k], &mut rec[k])` for every k: the slots of each grid-order record that `f` sets
+/// from the particle `order[k]` (the other slots keep their values), `rec` sized to
+/// `order.len()` records plus [`LANES`] zeroed padding records (each record written by one
+/// task: the same result under either execution policy).
+fn fill_records(
     exec: crate::config::Execution,
     order: &[u32],
-    out: &mut Vec<f64>,
-    f: impl Fn(usize) -> f64 + Sync + Send,
+    rec: &mut Vec<PairRecord>,
+    f: impl Fn(usize, &mut [f64; REC_SLOTS]) + Sync + Send,
 ) {
-    // every entry is written below: no clearing pass, only the padding zeroed
-    out.resize(order.len() + LANES, 0.0);
-    out[order.len()..].fill(0.0);
-    fill_max(exec, &mut out[..order.len()], 0.0, |k, o| {
-        *o = f(order[k] as usize);
+    // no clearing pass: only the padding zeroed
+    rec.resize(order.len() + LANES, PairRecord::default());
+    rec[order.len()..].fill(PairRecord::default());
+    fill_max(exec, &mut rec[..order.len()], 0.0, |k, r| {
+        f(order[k] as usize, &mut r.0);
         0.0
     });
 }
@@ -797,7 +794,7 @@ impl<const D: usize> Simulation<D> {
 
         // 4. wall pass (Adami et al. 2012, eq 27-28 there). The fluid fields are read in grid
         // order: velocity (also read by the momentum pass), pressure and rho = eta / phi (in
-        // the p/rho^2 and density buffers, regathered by the momentum pass); the wall
+        // the p/rho^2 and density slots of the records, reset by the momentum pass); the wall
         // pressures go to the new-density buffer (particle order) until copied.
         let gravity = self.config.gravity;
         let clamp = self.config.clamp_wall_pressure;
@@ -807,21 +804,19 @@ impl<const D: usize> Simulation<D> {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
-            for d in 0..D {
-                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| p.velocity[i][d]);
-            }
-            Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| p.pressure[i]);
-            Self::gather(exec, grid, &mut s.sorted_density, |i| {
-                p.density[i] / p.porosity[i]
+            // the records' velocity (u^(n-1/2), also read by the momentum pass), pressure and
+            // density rho = eta / phi (the last two reset by the momentum pass)
+            fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+                for d in 0..D {
+                    r[REC_U + d] = p.velocity[i][d];
+                }
+                r[REC_P_RHO2] = p.pressure[i];
+                r[REC_RHO] = p.density[i] / p.porosity[i];
             });
             let ctx = PairArrays {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
-                v: &s.sorted_velocity,
-                m: &[],
-                rho: &s.sorted_density,
-                p_rho2: &s.sorted_p_rho2,
-                c: &[],
+                rec: &s.sorted_record,
             };
             // pass 7b reads this pass's lists and weights back (same positions and grid)
             let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
@@ -1208,25 +1203,23 @@ impl<const D: usize> Simulation<D> {
 
         // 7b. wall velocity at n+1/2 for the continuity equation: 2 u_w - u~^(n+1/2), u~ the
         // Shepard average of the new fluid velocities (a fluid particle approaching a wall
-        // compresses as against its mirror image). The fluid velocities are read from their
-        // grid-order copy (also read by the continuity pass), so that the wall entries can be
-        // written in place.
+        // compresses as against its mirror image). The fluid velocities are read from the
+        // velocity slots of the grid-order records (also read by the continuity pass), so
+        // that the wall entries can be written in place.
         {
             let p = &self.particles;
             let grid = &self.grid;
             let s = &mut self.scratch;
-            for d in 0..D {
-                let v = &s.new_velocity;
-                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| v[i][d]);
-            }
+            let v = &s.new_velocity;
+            fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+                for d in 0..D {
+                    r[REC_U + d] = v[i][d];
+                }
+            });
             let ctx = PairArrays {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
-                v: &s.sorted_velocity,
-                m: &[],
-                rho: &[],
-                p_rho2: &[],
-                c: &[],
+                rec: &s.sorted_record,
             };
             let mirrored = self.config.continuity_wall_mirror;
             // the wall pass's lists and weights of the same positions when it kept them
@@ -1307,16 +1300,17 @@ impl<const D: usize> Simulation<D> {
                     s.new_velocity[n_real + g] = r * s.new_velocity[src];
                 }
             }
-            // the wall block of the grid-order copy gets the new wall velocities
+            // the wall block of the grid-order records gets the new wall velocities
             let (sorted, wb) = (grid.sorted(), grid.wall_block_start());
             let v = &s.new_velocity;
-            for (d, sv) in s.sorted_velocity.iter_mut().enumerate().take(D) {
-                let out = &mut sv[wb..sorted.len()];
-                fill_max(exec, out, 0.0, |k, o| {
-                    *o = v[sorted[wb + k] as usize][d];
-                    0.0
-                });
-            }
+            let out = &mut s.sorted_record[wb..sorted.len()];
+            fill_max(exec, out, 0.0, |k, o| {
+                let vw = &v[sorted[wb + k] as usize];
+                for d in 0..D {
+                    o.0[REC_U + d] = vw[d];
+                }
+                0.0
+            });
         }
 
         // 8. continuity (eq 23) and XSPH (eq 26); the positions (eq 25) follow the checks.
@@ -1689,8 +1683,8 @@ impl<const D: usize> Simulation<D> {
     /// moves `v = eps xsph` (`Scratch::xsph_move`, m/s) of every fluid particle into `out`
     /// (particle order, ghosts included; other entries unspecified) on the grid's positions.
     /// `symmetric`: each fluid pair once, through the symmetric continuity sums
-    /// ([`continuity_sums_symmetric`], its own phase 1, slab order; the grid-order masses
-    /// gathered by the continuity pass, the grid-order velocity buffer takes the moves), where
+    /// ([`continuity_sums_symmetric`], its own phase 1, slab order; the masses of the
+    /// grid-order records set by the continuity pass, their velocity slots take the moves), where
     /// the grid has slabs; otherwise (and without slabs) the gather form over the full shell.
     /// The two agree to round-off, not bitwise (another order of summation).
     #[allow(clippy::needless_range_loop)] // per-axis gathers
@@ -1709,17 +1703,16 @@ impl<const D: usize> Simulation<D> {
         out.resize(n_total, 0.0);
         let moves = &s.xsph_move;
         if symmetric && grid.fluid_slabs(&mut s.slabs) {
-            for d in 0..D {
-                Self::gather(exec, grid, &mut s.sorted_velocity[d], |i| moves[i][d]);
-            }
+            // the records' velocity slots take the moves (their masses: the continuity pass's)
+            fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+                for d in 0..D {
+                    r[REC_U + d] = moves[i][d];
+                }
+            });
             let ctx = PairArrays {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
-                v: &s.sorted_velocity,
-                m: &s.sorted_mass,
-                rho: &s.sorted_density,
-                p_rho2: &[],
-                c: &[],
+                rec: &s.sorted_record,
             };
             let particle = |k: usize| continuity_particle(grid, p, moves, k);
             continuity_sums_symmetric::<D, K, false>(
@@ -2176,16 +2169,6 @@ impl<const D: usize> Simulation<D> {
         )
     }
 
-    /// Gathers `f(i)` of every particle into the grid order (padded by [`LANES`]).
-    fn gather<F: Fn(usize) -> f64 + Sync + Send>(
-        exec: crate::config::Execution,
-        grid: &NeighbourGrid<D>,
-        out: &mut Vec<f64>,
-        f: F,
-    ) {
-        gather_sorted(exec, grid.sorted(), out, f);
-    }
-
     /// Momentum equation (eq 24 with eq 18) of an inviscid run, the vectorised form of
     /// [`Simulation::momentum_pass`] without the viscous stress: for each fluid particle
     /// `a_a = -sum_b m_b (p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab) grad_a W_ab + g`, the pairs
@@ -2203,26 +2186,22 @@ impl<const D: usize> Simulation<D> {
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
-        // (the velocities u^(n-1/2) were gathered by the wall pass)
-        Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
-        Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
-        Self::gather(exec, grid, &mut s.sorted_p_rho2, |i| {
-            p.pressure[i] * (1.0 / (p.density[i] * p.density[i]))
-        });
-        // sound speeds (eq 15's c(rho)) in grid order, in the new-density buffer (see
-        // `Scratch::new_density`), from rho = eta / phi: walls and inflow hold the density of
-        // their extrapolated pressure since the wall pass (no second inversion of eq 15)
+        // the records' mass, density, p/rho^2 and sound speed (eq 15's c(rho), from rho =
+        // eta / phi: walls and inflow hold the density of their extrapolated pressure since the
+        // wall pass, no second inversion of eq 15); the velocities u^(n-1/2) were set by the
+        // wall pass
         let eos = self.config.eos;
         let sound_speed = |i: usize| eos.sound_speed(p.density[i] / p.porosity[i]);
-        Self::gather(exec, grid, &mut s.new_density, sound_speed);
+        fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+            r[REC_M] = p.mass[i];
+            r[REC_RHO] = p.density[i];
+            r[REC_P_RHO2] = p.pressure[i] * (1.0 / (p.density[i] * p.density[i]));
+            r[REC_C] = sound_speed(i);
+        });
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &s.new_density,
+            rec: &s.sorted_record,
         };
         let av = self.config.artificial_viscosity_at(self.time);
         let use_av = !av.is_off();
@@ -2233,16 +2212,18 @@ impl<const D: usize> Simulation<D> {
         if !s.gather_only && grid.fluid_slabs(&mut s.slabs) {
             // symmetric sums: each fluid pair once, the sums of every particle (ghosts too)
             // accumulated in the new-velocity buffer, then the kick of eq 24 in place
-            let (x, h) = (ctx.x, ctx.h);
-            let (v, m, rho, pr, c) = (ctx.v, ctx.m, ctx.rho, ctx.p_rho2, ctx.c);
-            let particle = |k: usize| PairParticle {
-                x: SVector::from_fn(|d, _| x[d][k]),
-                u: SVector::from_fn(|d, _| v[d][k]),
-                h: h[k],
-                m: m[k],
-                rho: rho[k],
-                p_rho2: pr[k],
-                c: c[k],
+            let (x, h, rec) = (ctx.x, ctx.h, ctx.rec);
+            let particle = |k: usize| {
+                let r = &rec[k].0;
+                PairParticle {
+                    x: SVector::from_fn(|d, _| x[d][k]),
+                    u: SVector::from_fn(|d, _| r[REC_U + d]),
+                    h: h[k],
+                    m: r[REC_M],
+                    rho: r[REC_RHO],
+                    p_rho2: r[REC_P_RHO2],
+                    c: r[REC_C],
+                }
             };
             pressure_sums_symmetric(
                 exec,
@@ -2322,8 +2303,8 @@ impl<const D: usize> Simulation<D> {
     /// neighbours; stored for the position update, eq 25, after the checks); walls keep their
     /// density. The pairs are evaluated in chunks of [`LANES`] contiguous particles of the grid
     /// order (see [`Simulation::momentum_pass_inviscid`]). The grid-order velocities are those
-    /// gathered by the wall pass 7b; `gathered`: the momentum pass has gathered the masses and
-    /// densities (inviscid runs).
+    /// that pass 7b set in the records; `gathered`: the momentum pass has set the records'
+    /// masses and densities (inviscid runs).
     #[allow(clippy::needless_range_loop)] // per-axis / per-lane index loops
     fn continuity_pass_fast<K: Kernel<D>, const XSPH: bool>(
         &mut self,
@@ -2338,20 +2319,18 @@ impl<const D: usize> Simulation<D> {
         let grid = &self.grid;
         let s = &mut self.scratch;
         if !gathered {
-            Self::gather(exec, grid, &mut s.sorted_mass, |i| p.mass[i]);
-            if XSPH {
-                Self::gather(exec, grid, &mut s.sorted_density, |i| p.density[i]);
-            }
+            fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+                r[REC_M] = p.mass[i];
+                if XSPH {
+                    r[REC_RHO] = p.density[i];
+                }
+            });
         }
         let v = &s.new_velocity;
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &[],
-            c: &[],
+            rec: &s.sorted_record,
         };
         let isa = Isa::detect();
         let continuity_correction = self.config.continuity_correction;
@@ -2473,15 +2452,37 @@ impl<const D: usize> Simulation<D> {
     }
 }
 
-/// The sorted (grid-order) fields read by the vectorised pair loops.
+/// Slots of a [`PairRecord`].
+const REC_SLOTS: usize = 8;
+/// [`PairRecord`] slots `REC_U..REC_U + D`: velocity (m/s; the momentum pass and the wall
+/// pass read `u^(n-1/2)`, pass 7b and the continuity pass `u^(n+1/2)`, the XSPH share of eq
+/// 23 the XSPH moves).
+const REC_U: usize = 0;
+/// [`PairRecord`] slot: mass (kg).
+const REC_M: usize = 3;
+/// [`PairRecord`] slot: `p / rho^2` (Pa m^6 kg^-2); in the wall pass the pressure (Pa).
+const REC_P_RHO2: usize = 4;
+/// [`PairRecord`] slot: apparent density eta (kg/m^3); in the wall pass rho = eta / phi.
+const REC_RHO: usize = 5;
+/// [`PairRecord`] slot: sound speed c(rho) of eq 15 (m/s; momentum pass only).
+const REC_C: usize = 6;
+
+/// The fields of one particle that phase 2 of the pair loops reads, in grid (sorted) order:
+/// `[u_x u_y u_z m | p/rho^2 rho c -]` (see [`REC_U`] and the other slots; 2D leaves `u_z`,
+/// the last slot is unused), 64 bytes aligned to a cache line, so that the AVX2 phase 2
+/// loads a partner with two aligned 256-bit loads and transposes four partners in registers
+/// ([`record_quad`]) instead of assembling each field lane by lane. The positions stay in the
+/// grid's own arrays, which phase 1 reads contiguously.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(64))]
+struct PairRecord([f64; REC_SLOTS]);
+
+/// The sorted (grid-order) fields read by the vectorised pair loops: the grid's positions and
+/// smoothing lengths, and one [`PairRecord`] per particle.
 struct PairArrays<'a> {
     x: &'a [Vec<f64>; 3],
     h: &'a [f64],
-    v: &'a [Vec<f64>; 3],
-    m: &'a [f64],
-    rho: &'a [f64],
-    p_rho2: &'a [f64],
-    c: &'a [f64],
+    rec: &'a [PairRecord],
 }
 
 /// The particle `a` of a pair loop.
@@ -2805,6 +2806,25 @@ unsafe fn gather_lanes(src: &[f64], idx: &[u32]) -> [f64; LANES] {
     for j in 0..LANES {
         // SAFETY: the caller guarantees idx[j] < src.len().
         out[j] = unsafe { *src.get_unchecked(*idx.get_unchecked(j) as usize) };
+    }
+    out
+}
+
+/// Slot `slot` of the records `rec[idx[j]]` for the lanes of a chunk of the compact list.
+///
+/// # Safety
+/// Every `idx[j]` must be `< rec.len()`; `slot < REC_SLOTS`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // per-lane index loops
+unsafe fn gather_rec(rec: &[PairRecord], idx: &[u32], slot: usize) -> [f64; LANES] {
+    let mut out = [0.0f64; LANES];
+    for j in 0..LANES {
+        // SAFETY: the caller guarantees idx[j] < rec.len() and slot < REC_SLOTS.
+        out[j] = unsafe {
+            *rec.get_unchecked(*idx.get_unchecked(j) as usize)
+                .0
+                .get_unchecked(slot)
+        };
     }
     out
 }
@@ -3147,8 +3167,8 @@ fn pressure_eval<const D: usize, K: Kernel<D>>(
             (
                 compact_separation::<D>(f.x, xd, idx, m),
                 compact_h(a.h, f.h, idx, uniform_ih),
-                gather_lanes(f.m, idx),
-                gather_lanes(f.p_rho2, idx),
+                gather_rec(f.rec, idx, REC_M),
+                gather_rec(f.rec, idx, REC_P_RHO2),
             )
         };
         let inside = chunk_inside(&r2, &ih);
@@ -3158,11 +3178,16 @@ fn pressure_eval<const D: usize, K: Kernel<D>>(
         }
         if use_av {
             // SAFETY: as above.
-            let (rhos, cs) = unsafe { (gather_lanes(f.rho, idx), gather_lanes(f.c, idx)) };
+            let (rhos, cs) = unsafe {
+                (
+                    gather_rec(f.rec, idx, REC_RHO),
+                    gather_rec(f.rec, idx, REC_C),
+                )
+            };
             let mut vr = [0.0f64; LANES];
             for d in 0..D {
                 // SAFETY: as above.
-                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
                 for j in 0..LANES {
                     vr[j] += (a.u[d] - vs[j]) * r[d][j];
                 }
@@ -3262,7 +3287,7 @@ fn continuity_eval<const D: usize, K: Kernel<D>>(
             (
                 compact_separation::<D>(f.x, xd, idx, m),
                 compact_h(a.h, f.h, idx, uniform_ih),
-                gather_lanes(f.m, idx),
+                gather_rec(f.rec, idx, REC_M),
             )
         };
         let inside = chunk_inside(&r2, &ih);
@@ -3270,7 +3295,7 @@ fn continuity_eval<const D: usize, K: Kernel<D>>(
         let mut dot = [0.0f64; LANES];
         for d in 0..D {
             // SAFETY: as above.
-            let vs = unsafe { gather_lanes(&f.v[d], idx) };
+            let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
             for j in 0..LANES {
                 du[d][j] = a.u[d] - vs[j];
                 dot[j] += du[d][j] * r[d][j];
@@ -3278,7 +3303,7 @@ fn continuity_eval<const D: usize, K: Kernel<D>>(
         }
         if with_xsph {
             // SAFETY: as above.
-            let rhos = unsafe { gather_lanes(f.rho, idx) };
+            let rhos = unsafe { gather_rec(f.rec, idx, REC_RHO) };
             let mut xw = [0.0f64; LANES];
             for j in 0..LANES {
                 let (wk, fw) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
@@ -3516,8 +3541,8 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
             (
                 compact_separation::<D>(f.x, xd, idx, m),
                 compact_h(a.h, f.h, idx, uniform_ih),
-                gather_lanes(f.m, idx),
-                gather_lanes(f.p_rho2, idx),
+                gather_rec(f.rec, idx, REC_M),
+                gather_rec(f.rec, idx, REC_P_RHO2),
             )
         };
         let inside = chunk_inside(&r2, &ih);
@@ -3527,11 +3552,16 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         }
         if use_av {
             // SAFETY: as above.
-            let (rhos, cs) = unsafe { (gather_lanes(f.rho, idx), gather_lanes(f.c, idx)) };
+            let (rhos, cs) = unsafe {
+                (
+                    gather_rec(f.rec, idx, REC_RHO),
+                    gather_rec(f.rec, idx, REC_C),
+                )
+            };
             let mut vr = [0.0f64; LANES];
             for d in 0..D {
                 // SAFETY: as above.
-                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
                 for j in 0..LANES {
                     vr[j] += (a.u[d] - vs[j]) * r[d][j];
                 }
@@ -3649,6 +3679,89 @@ unsafe fn gather4(src: &[f64], i: &[usize; 4]) -> std::arch::x86_64::__m256d {
     }
 }
 
+/// Four slots `4 half..4 half + 4` of the four records `rec[i[0..4]]`, transposed: vector
+/// `s` holds slot `4 half + s` of the four records (lane j from `rec[i[j]]`). Four aligned
+/// 256-bit loads, four `unpacklo/hi_pd` and four `permute2f128_pd` (the lead's measurement:
+/// 2.25 ns per partner against 5.2 ns for the same fields assembled lane by lane).
+///
+/// # Safety
+/// The CPU must support AVX2; every `i[j] < rec.len()`; `half < 2`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn record_quad(
+    rec: &[PairRecord],
+    i: &[usize; 4],
+    half: usize,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY: the contract; records are 64-byte aligned, so each half is 32-byte aligned.
+    unsafe {
+        let p = rec.as_ptr() as *const f64;
+        let load = |j: usize| _mm256_load_pd(p.add(i[j] * REC_SLOTS + 4 * half));
+        let (a0, a1, a2, a3) = (load(0), load(1), load(2), load(3));
+        // t0 = [a0.0 a1.0 a0.2 a1.2], t1 = [a0.1 a1.1 a0.3 a1.3], t2, t3 likewise for a2, a3
+        let (t0, t1) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+        let (t2, t3) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+}
+
+/// The two adjacent slots `slot, slot + 1` (`slot` even) of the four records `rec[i[0..4]]`
+/// as two vectors (lane j from `rec[i[j]]`): four 128-bit loads, two inserts, two unpacks.
+///
+/// # Safety
+/// The CPU must support AVX2; every `i[j] < rec.len()`; `slot` even and `< REC_SLOTS - 1`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn record_pair(
+    rec: &[PairRecord],
+    i: &[usize; 4],
+    slot: usize,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    // SAFETY: the contract (16-byte aligned pairs).
+    unsafe {
+        let p = rec.as_ptr() as *const f64;
+        let load = |j: usize| _mm_load_pd(p.add(i[j] * REC_SLOTS + slot));
+        // [s0 t0 s2 t2] and [s1 t1 s3 t3]
+        let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(load(0)), load(2));
+        let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(load(1)), load(3));
+        (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b))
+    }
+}
+
+/// Slot `slot` of the four records `rec[i[0..4]]` as one vector (lane j from `rec[i[j]]`).
+///
+/// # Safety
+/// The CPU must support AVX2; every `i[j] < rec.len()`; `slot < REC_SLOTS`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn record_gather4(
+    rec: &[PairRecord],
+    i: &[usize; 4],
+    slot: usize,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    // SAFETY: the contract.
+    unsafe {
+        let p = (rec.as_ptr() as *const f64).add(slot);
+        _mm256_set_pd(
+            *p.add(i[3] * REC_SLOTS),
+            *p.add(i[2] * REC_SLOTS),
+            *p.add(i[1] * REC_SLOTS),
+            *p.add(i[0] * REC_SLOTS),
+        )
+    }
+}
+
 /// [`pressure_eval_half`] in AVX2 (3D, uniform smoothing length): the same per-lane
 /// arithmetic, in the same order and without FMA contraction (so bitwise the same lane sums
 /// and partner shares as the portable form), four lanes at a time in registers, only over the
@@ -3713,12 +3826,15 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
             // beyond them; TAIL_MASK has 2 LANES entries and LANES - m + q + 4 <= 2 LANES.
             unsafe {
                 let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
-                let mut coef = _mm256_add_pd(pa, gather4(f.p_rho2, &i));
+                // the partners' records: [u_x u_y u_z m] and [p/rho^2 rho c -]
+                let lo = record_quad(f.rec, &i, 0);
+                let hi = record_quad(f.rec, &i, 1);
+                let mut coef = _mm256_add_pd(pa, hi[0]);
                 if use_av {
-                    let (rhos, cs) = (gather4(f.rho, &i), gather4(f.c, &i));
+                    let (rhos, cs) = (hi[1], hi[2]);
                     let mut vr = zero;
                     for d in 0..3 {
-                        let du = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
+                        let du = _mm256_sub_pd(u[d], lo[d]);
                         vr = _mm256_add_pd(vr, _mm256_mul_pd(du, r[d]));
                     }
                     let q2 = _mm256_add_pd(r2, eps_hh);
@@ -3742,7 +3858,7 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
                 }
                 let fw = kernel.gradient_factor_inv_avx2(_mm256_sqrt_pd(r2), uniform_ih);
                 let t = _mm256_and_pd(_mm256_mul_pd(fw, coef), inside);
-                let tm = _mm256_mul_pd(t, gather4(f.m, &i));
+                let tm = _mm256_mul_pd(t, lo[3]);
                 for d in 0..3 {
                     let p = acc[d].as_mut_ptr().add(q);
                     _mm256_storeu_pd(
@@ -3818,7 +3934,7 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool, c
             (
                 compact_separation::<D>(f.x, xd, idx, m),
                 compact_h(a.h, f.h, idx, uniform_ih),
-                gather_lanes(f.m, idx),
+                gather_rec(f.rec, idx, REC_M),
             )
         };
         let inside = chunk_inside(&r2, &ih);
@@ -3826,7 +3942,7 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool, c
         let mut dot = [0.0f64; LANES];
         for d in 0..D {
             // SAFETY: as above.
-            let vs = unsafe { gather_lanes(&f.v[d], idx) };
+            let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
             for j in 0..LANES {
                 du[d][j] = a.u[d] - vs[j];
                 dot[j] += du[d][j] * r[d][j];
@@ -3836,7 +3952,7 @@ unsafe fn continuity_eval_half<const D: usize, K: Kernel<D>, const XSPH: bool, c
         let mut xw = [0.0f64; LANES];
         if XSPH {
             // SAFETY: as above.
-            let rhos = unsafe { gather_lanes(f.rho, idx) };
+            let rhos = unsafe { gather_rec(f.rec, idx, REC_RHO) };
             for j in 0..LANES {
                 let (wk, fw) = kernel.value_and_gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
                 // eq 26 over the fluid partners only
@@ -3935,11 +4051,13 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
             // SAFETY: as in `pressure_eval_half_avx2`.
             unsafe {
                 let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
-                let ms = gather4(f.m, &i);
+                // the partners' [u_x u_y u_z m]
+                let lo = record_quad(f.rec, &i, 0);
+                let ms = lo[3];
                 let mut du = [zero; 3];
                 let mut dot = zero;
                 for d in 0..3 {
-                    du[d] = _mm256_sub_pd(u[d], gather4(&f.v[d], &i));
+                    du[d] = _mm256_sub_pd(u[d], lo[d]);
                     dot = _mm256_add_pd(dot, _mm256_mul_pd(du[d], r[d]));
                 }
                 let t;
@@ -3957,7 +4075,7 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
                     let iv = _mm_loadu_si128(list.idx.as_ptr().add(l) as *const __m128i);
                     let fluid =
                         _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpgt_epi32(wall_start, iv)));
-                    let rhos = gather4(f.rho, &i);
+                    let rhos = record_gather4(f.rec, &i, REC_RHO);
                     xw = _mm256_and_pd(
                         _mm256_div_pd(
                             _mm256_mul_pd(two, _mm256_loadu_pd(wk.as_ptr())),
@@ -4653,7 +4771,12 @@ fn wall_eval<
         }
         if WITH_P {
             // SAFETY: as above.
-            let (ps, rhos) = unsafe { (gather_lanes(f.p_rho2, idx), gather_lanes(f.rho, idx)) };
+            let (ps, rhos) = unsafe {
+                (
+                    gather_rec(f.rec, idx, REC_P_RHO2),
+                    gather_rec(f.rec, idx, REC_RHO),
+                )
+            };
             let mut rw = [0.0f64; LANES];
             for j in 0..LANES {
                 acc.p[j] += ps[j] * w[j];
@@ -4668,7 +4791,7 @@ fn wall_eval<
         if WITH_U {
             for d in 0..D {
                 // SAFETY: as above.
-                let vs = unsafe { gather_lanes(&f.v[d], idx) };
+                let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
                 for j in 0..LANES {
                     acc.u[d][j] += vs[j] * w[j];
                 }
@@ -4744,7 +4867,8 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
                 let w = _mm256_and_pd(_mm256_loadu_pd(wk.as_ptr()), inside);
                 add_to(&mut acc.w, q, w);
                 if WITH_P {
-                    let (ps, rhos) = (gather4(f.p_rho2, &i), gather4(f.rho, &i));
+                    // the pressure and density slots, adjacent
+                    let (ps, rhos) = record_pair(f.rec, &i, REC_P_RHO2);
                     add_to(&mut acc.p, q, _mm256_mul_pd(ps, w));
                     let rw = _mm256_mul_pd(rhos, w);
                     for d in 0..3 {
@@ -4752,8 +4876,9 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
                     }
                 }
                 if WITH_U {
+                    let lo = record_quad(f.rec, &i, 0);
                     for d in 0..3 {
-                        add_to(&mut acc.u[d], q, _mm256_mul_pd(gather4(&f.v[d], &i), w));
+                        add_to(&mut acc.u[d], q, _mm256_mul_pd(lo[d], w));
                     }
                 }
             }
@@ -5104,18 +5229,19 @@ fn pressure_sum_f32<const D: usize, K: Kernel<D>>(
                 k += LANES;
                 continue;
             }
-            let ms = &f.m[k..k + LANES];
-            let ps = &f.p_rho2[k..k + LANES];
+            let slot = |sl: usize| -> [f64; LANES] { std::array::from_fn(|j| f.rec[k + j].0[sl]) };
+            let ms = slot(REC_M);
+            let ps = slot(REC_P_RHO2);
             let mut coef = [0.0f32; LANES];
             for j in 0..LANES {
                 coef[j] = pa + ps[j] as f32;
             }
             if use_av {
-                let rhos = &f.rho[k..k + LANES];
-                let cs = &f.c[k..k + LANES];
+                let rhos = slot(REC_RHO);
+                let cs = slot(REC_C);
                 let mut vr = [0.0f32; LANES];
                 for d in 0..D {
-                    let vs = &f.v[d][k..k + LANES];
+                    let vs = slot(REC_U + d);
                     for j in 0..LANES {
                         vr[j] += (ua[d] - vs[j] as f32) * r[d][j];
                     }
@@ -5326,8 +5452,10 @@ mod tests {
                 )
                 .unwrap();
             let (grid, s) = (&sim.grid, &mut sim.scratch);
-            Simulation::<3>::gather(exec, grid, &mut s.sorted_mass, |i| pr.mass[i]);
-            Simulation::<3>::gather(exec, grid, &mut s.sorted_density, |i| pr.density[i]);
+            fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
+                r[REC_M] = pr.mass[i];
+                r[REC_RHO] = pr.density[i];
+            });
             let eps = sim.config.xsph_epsilon;
             s.xsph_move = s.xsph.iter().map(|x| x * eps).collect();
             for (i, k) in pr.kind.iter().enumerate() {
@@ -5359,19 +5487,15 @@ mod tests {
 
     /// The inputs of the pair sums for the fluid particle at sorted index `k` after a step.
     fn sorted_particle(sim: &Simulation<3>, c: &[f64], k: usize) -> PairParticle<3> {
-        let s = &sim.scratch;
+        let r = &sim.scratch.sorted_record[k].0;
         let x = sim.grid.sorted_positions();
         PairParticle {
             x: Vector3::new(x[0][k], x[1][k], x[2][k]),
-            u: Vector3::new(
-                s.sorted_velocity[0][k],
-                s.sorted_velocity[1][k],
-                s.sorted_velocity[2][k],
-            ),
+            u: Vector3::new(r[REC_U], r[REC_U + 1], r[REC_U + 2]),
             h: sim.grid.sorted_smoothing_lengths()[k],
-            m: s.sorted_mass[k],
-            rho: s.sorted_density[k],
-            p_rho2: s.sorted_p_rho2[k],
+            m: r[REC_M],
+            rho: r[REC_RHO],
+            p_rho2: r[REC_P_RHO2],
             c: c[k],
         }
     }
@@ -5404,38 +5528,50 @@ mod tests {
                 }
                 let r = r2.sqrt();
                 let grad = r_ab * Kernel::<3>::gradient_factor_inv(&kernel, r, ih);
-                let ub = Vector3::new(f.v[0][b], f.v[1][b], f.v[2][b]);
+                let fb = &f.rec[b].0;
+                let ub = Vector3::new(fb[REC_U], fb[REC_U + 1], fb[REC_U + 2]);
                 let u_ab = a.u - ub;
+                let (mb, rhob) = (fb[REC_M], fb[REC_RHO]);
                 let pi = av.pi_ab(
                     u_ab.dot(&r_ab),
                     r2,
                     h,
-                    0.5 * (a.c + f.c[b]),
-                    0.5 * (a.rho + f.rho[b]),
+                    0.5 * (a.c + fb[REC_C]),
+                    0.5 * (a.rho + rhob),
                 );
-                acc -= grad * (f.m[b] * (a.p_rho2 + f.p_rho2[b] + pi));
-                drho += f.m[b] * u_ab.dot(&grad);
+                acc -= grad * (mb * (a.p_rho2 + fb[REC_P_RHO2] + pi));
+                drho += mb * u_ab.dot(&grad);
                 if group == 0 {
                     let w = Kernel::<3>::value_inv(&kernel, r, ih);
-                    xsph -= u_ab * (f.m[b] * w / (0.5 * (a.rho + f.rho[b])));
+                    xsph -= u_ab * (mb * w / (0.5 * (a.rho + rhob)));
                 }
             }
         });
         (acc, drho, xsph)
     }
 
-    /// The pair sums' inputs of `sim` (the grid-order copies of its last step) with the sound
-    /// speeds `c`.
-    fn sorted_pair_arrays<'a>(sim: &'a Simulation<3>, c: &'a [f64]) -> PairArrays<'a> {
-        let s = &sim.scratch;
+    /// The grid-order records of `sim`'s last step with the sound speeds `c` (one per record,
+    /// padding included).
+    fn sorted_records(sim: &Simulation<3>, c: &[f64]) -> Vec<PairRecord> {
+        let rec = &sim.scratch.sorted_record;
+        assert_eq!(rec.len(), c.len(), "one sound speed per record");
+        rec.iter()
+            .zip(c)
+            .map(|(r, &c)| {
+                let mut r = *r;
+                r.0[REC_C] = c;
+                r
+            })
+            .collect()
+    }
+
+    /// The pair sums' inputs of `sim` (its grid, and the records `rec` of
+    /// [`sorted_records`]).
+    fn sorted_pair_arrays<'a>(sim: &'a Simulation<3>, rec: &'a [PairRecord]) -> PairArrays<'a> {
         PairArrays {
             x: sim.grid.sorted_positions(),
             h: sim.grid.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &s.sorted_mass,
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c,
+            rec,
         }
     }
 
@@ -5456,7 +5592,8 @@ mod tests {
         let n = sim.grid.sorted().len();
         // sound speeds varying per particle
         let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
-        let ctx = sorted_pair_arrays(sim, &c);
+        let rec = sorted_records(sim, &c);
+        let ctx = sorted_pair_arrays(sim, &rec);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let isas = [Isa::Portable, Isa::Avx2, Isa::Avx512]
             .into_iter()
@@ -5608,11 +5745,7 @@ mod tests {
         let ctx = PairArrays {
             x: g.sorted_positions(),
             h: g.sorted_smoothing_lengths(),
-            v: &s.sorted_velocity,
-            m: &[],
-            rho: &s.sorted_density,
-            p_rho2: &s.sorted_p_rho2,
-            c: &[],
+            rec: &s.sorted_record,
         };
         let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
         let (x, h) = (ctx.x, ctx.h);
@@ -5768,10 +5901,11 @@ mod tests {
                         continue;
                     }
                     let w = Kernel::<3>::value_inv(&WendlandC2, r2.sqrt(), uniform_ih);
+                    let fb = &ctx.rec[b].0;
                     sw += w;
-                    sp += ctx.p_rho2[b] * w;
-                    rr += r * (ctx.rho[b] * w);
-                    su += Vector3::new(ctx.v[0][b], ctx.v[1][b], ctx.v[2][b]) * w;
+                    sp += fb[REC_P_RHO2] * w;
+                    rr += r * (fb[REC_RHO] * w);
+                    su += Vector3::new(fb[REC_U], fb[REC_U + 1], fb[REC_U + 2]) * w;
                 }
             });
             let d = [
@@ -5947,7 +6081,8 @@ mod tests {
         }
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let ctx = sorted_pair_arrays(&sim, &c);
+        let rec = sorted_records(&sim, &c);
+        let ctx = sorted_pair_arrays(&sim, &rec);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let fluid = sim.grid.wall_block_start();
@@ -6143,7 +6278,8 @@ mod tests {
         }
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let ctx = sorted_pair_arrays(&sim, &c);
+        let rec = sorted_records(&sim, &c);
+        let ctx = sorted_pair_arrays(&sim, &rec);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let cpu = thread_cpu_seconds;
@@ -6356,8 +6492,9 @@ mod tests {
         }
         let uniform_ih = 1.0 / h;
         let s = &sim.scratch;
-        let sound: Vec<f64> = vec![34.31; s.sorted_mass.len()];
-        let ctx = sorted_pair_arrays(&sim, &sound);
+        let sound: Vec<f64> = vec![34.31; s.sorted_record.len()];
+        let rec = sorted_records(&sim, &sound);
+        let ctx = sorted_pair_arrays(&sim, &rec);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let pp = &sim.particles;
         let fluid: Vec<usize> = (0..pp.len())
