@@ -313,17 +313,17 @@ impl<const D: usize> Particles<D> {
     /// Estimated memory per particle in bytes of an inviscid run without XSPH and without a
     /// porous medium (f64 storage): the stored fields (position, velocity, density, pressure,
     /// mass, smoothing length, kind, porosity, id; K^-1 is stored in porous scenes only, +D^2 x 8
-    /// bytes), the step's scratch (new velocity and density, and the 64-byte grid-order record
-    /// of the vectorised pair loops: velocity, mass, `p/rho^2`, density, sound speed, in 2D
-    /// and 3D alike) and the neighbour grid (sorted index, sorted position and h, about 8 bytes
-    /// of cell arrays). 3D: 233 bytes, 2D: 201.
+    /// bytes), the step's scratch (new velocity and density, and the 48-byte grid-order record
+    /// of the vectorised pair loops: velocity, mass, `p/rho^2`, density, in 2D and 3D alike)
+    /// and the neighbour grid (sorted index, sorted position and h, about 8 bytes of cell
+    /// arrays). 3D: 217 bytes, 2D: 185.
     /// Not counted: the phase-1 support masks shared by the two symmetric pair passes (2 bytes
     /// per 16 half-shell candidates, about 44 bytes per fluid particle in the 3D dam break, 25
     /// per particle at the 1.1e6-particle bench). See [`Particles::bytes_per_particle_viscous`].
     pub const fn bytes_per_particle() -> usize {
         let v = D * 8;
         let stored = 2 * v + 5 * 8 + 1 + 4;
-        let scratch = v + 8 + 64;
+        let scratch = v + 8 + 48;
         let grid = 4 + v + 8 + 8;
         stored + scratch + grid
     }
@@ -331,7 +331,7 @@ impl<const D: usize> Particles<D> {
     /// Upper estimate of the memory per particle (bytes) of a viscous run:
     /// [`Particles::bytes_per_particle`] plus the viscous scratch (sound speed, 1/rho^2,
     /// no-slip velocity, velocity gradient, viscosity), the Morris wall normal, distance and
-    /// curvature Laplacian, and the XSPH correction. 3D: 233 + 200 bytes.
+    /// curvature Laplacian, and the XSPH correction. 3D: 217 + 200 bytes.
     pub const fn bytes_per_particle_viscous() -> usize {
         let v = D * 8;
         let viscous = 8 + 8 + v + D * D * 8 + 8;
@@ -432,10 +432,10 @@ mod tests {
     fn memory_estimate_is_within_budget() {
         // the limit at 1e6 particles (inviscid 3D dam break), and the figures of the
         // doc comments
-        assert_eq!(Particles::<3>::bytes_per_particle(), 233);
+        assert_eq!(Particles::<3>::bytes_per_particle(), 217);
         assert!(Particles::<3>::bytes_per_particle() <= 300);
-        assert_eq!(Particles::<2>::bytes_per_particle(), 201);
-        assert_eq!(Particles::<3>::bytes_per_particle_viscous(), 233 + 200);
+        assert_eq!(Particles::<2>::bytes_per_particle(), 185);
+        assert_eq!(Particles::<3>::bytes_per_particle_viscous(), 217 + 200);
         assert!(Particles::<2>::bytes_per_particle() < Particles::<3>::bytes_per_particle());
     }
 }

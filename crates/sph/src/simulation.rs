@@ -157,8 +157,9 @@ struct Scratch<const D: usize> {
     new_velocity: Vec<SVector<f64, D>>,
     /// Apparent density `eta^(n+1)` (kg/m^3) written by the continuity pass, committed by a
     /// swap; before it the buffer holds the wall pressures of the wall pass (Pa, particle
-    /// order) and the symmetric continuity sums (kg m^-3 s^-1) before eq 23's update: one
-    /// array for all three.
+    /// order) and then (inviscid runs) the sound speeds in grid order read by the vectorised
+    /// momentum pass (m/s), and the symmetric continuity sums (kg m^-3 s^-1) before eq 23's
+    /// update: one array for all four.
     new_density: Vec<f64>,
     /// XSPH correction of eq 26 (m/s, before epsilon) of each fluid particle (XSPH runs only):
     /// the positions are updated in place after the stability check.
@@ -197,10 +198,9 @@ struct Scratch<const D: usize> {
     viscosity: Vec<f64>,
     /// For each ghost (index `n_real + g`): (source index, plane index).
     ghost_source: Vec<(u32, u32)>,
-    /// The fields of the vectorised pair loops in grid (sorted) order, one 64-byte
+    /// The fields of the vectorised pair loops in grid (sorted) order, one 48-byte
     /// [`PairRecord`] per particle, padded by [`LANES`] zeroed records (session 13: replaces
-    /// the grid-order velocity, mass, density and `p/rho^2` arrays and the sound speeds of
-    /// the momentum pass).
+    /// the grid-order velocity, mass, density and `p/rho^2` arrays).
     sorted_record: Vec<PairRecord>,
     /// Sorted-index bounds of the fluid slabs of the symmetric pair sums
     /// ([`NeighbourGrid::fluid_slabs`]; empty: the gather form is used).
@@ -817,6 +817,7 @@ impl<const D: usize> Simulation<D> {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
+                c: &[],
             };
             // pass 7b reads this pass's lists and weights back (same positions and grid)
             let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
@@ -1220,6 +1221,7 @@ impl<const D: usize> Simulation<D> {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
+                c: &[],
             };
             let mirrored = self.config.continuity_wall_mirror;
             // the wall pass's lists and weights of the same positions when it kept them
@@ -1713,6 +1715,7 @@ impl<const D: usize> Simulation<D> {
                 x: grid.sorted_positions(),
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
+                c: &[],
             };
             let particle = |k: usize| continuity_particle(grid, p, moves, k);
             continuity_sums_symmetric::<D, K, false>(
@@ -2186,22 +2189,28 @@ impl<const D: usize> Simulation<D> {
         let p = &self.particles;
         let grid = &self.grid;
         let s = &mut self.scratch;
-        // the records' mass, density, p/rho^2 and sound speed (eq 15's c(rho), from rho =
-        // eta / phi: walls and inflow hold the density of their extrapolated pressure since the
-        // wall pass, no second inversion of eq 15); the velocities u^(n-1/2) were set by the
-        // wall pass
+        // the records' mass, density and p/rho^2, and the sound speeds (eq 15's c(rho), from
+        // rho = eta / phi: walls and inflow hold the density of their extrapolated pressure
+        // since the wall pass, no second inversion of eq 15); the velocities u^(n-1/2) were set
+        // by the wall pass
         let eos = self.config.eos;
         let sound_speed = |i: usize| eos.sound_speed(p.density[i] / p.porosity[i]);
         fill_records(exec, grid.sorted(), &mut s.sorted_record, |i, r| {
             r[REC_M] = p.mass[i];
             r[REC_RHO] = p.density[i];
             r[REC_P_RHO2] = p.pressure[i] * (1.0 / (p.density[i] * p.density[i]));
-            r[REC_C] = sound_speed(i);
+        });
+        // the sound speeds in grid order in the new-density buffer (see `Scratch::new_density`)
+        let sorted = grid.sorted();
+        fill_max(exec, &mut s.new_density[..sorted.len()], 0.0, |k, c| {
+            *c = sound_speed(sorted[k] as usize);
+            0.0
         });
         let ctx = PairArrays {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
+            c: &s.new_density,
         };
         let av = self.config.artificial_viscosity_at(self.time);
         let use_av = !av.is_off();
@@ -2212,7 +2221,7 @@ impl<const D: usize> Simulation<D> {
         if !s.gather_only && grid.fluid_slabs(&mut s.slabs) {
             // symmetric sums: each fluid pair once, the sums of every particle (ghosts too)
             // accumulated in the new-velocity buffer, then the kick of eq 24 in place
-            let (x, h, rec) = (ctx.x, ctx.h, ctx.rec);
+            let (x, h, rec, c) = (ctx.x, ctx.h, ctx.rec, ctx.c);
             let particle = |k: usize| {
                 let r = &rec[k].0;
                 PairParticle {
@@ -2222,7 +2231,7 @@ impl<const D: usize> Simulation<D> {
                     m: r[REC_M],
                     rho: r[REC_RHO],
                     p_rho2: r[REC_P_RHO2],
-                    c: r[REC_C],
+                    c: c[k],
                 }
             };
             pressure_sums_symmetric(
@@ -2331,6 +2340,7 @@ impl<const D: usize> Simulation<D> {
             x: grid.sorted_positions(),
             h: grid.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
+            c: &[],
         };
         let isa = Isa::detect();
         let continuity_correction = self.config.continuity_correction;
@@ -2453,7 +2463,7 @@ impl<const D: usize> Simulation<D> {
 }
 
 /// Slots of a [`PairRecord`].
-const REC_SLOTS: usize = 8;
+const REC_SLOTS: usize = 6;
 /// [`PairRecord`] slots `REC_U..REC_U + D`: velocity (m/s; the momentum pass and the wall
 /// pass read `u^(n-1/2)`, pass 7b and the continuity pass `u^(n+1/2)`, the XSPH share of eq
 /// 23 the XSPH moves).
@@ -2464,25 +2474,25 @@ const REC_M: usize = 3;
 const REC_P_RHO2: usize = 4;
 /// [`PairRecord`] slot: apparent density eta (kg/m^3); in the wall pass rho = eta / phi.
 const REC_RHO: usize = 5;
-/// [`PairRecord`] slot: sound speed c(rho) of eq 15 (m/s; momentum pass only).
-const REC_C: usize = 6;
 
 /// The fields of one particle that phase 2 of the pair loops reads, in grid (sorted) order:
-/// `[u_x u_y u_z m | p/rho^2 rho c -]` (see [`REC_U`] and the other slots; 2D leaves `u_z`,
-/// the last slot is unused), 64 bytes aligned to a cache line, so that the AVX2 phase 2
-/// loads a partner with two aligned 256-bit loads and transposes four partners in registers
-/// ([`record_quad`]) instead of assembling each field lane by lane. The positions stay in the
+/// `[u_x u_y u_z m | p/rho^2 rho]` (see [`REC_U`] and the other slots; 2D leaves `u_z`), 48
+/// bytes aligned to 16, so that the AVX2 phase 2 loads a partner with one 256-bit and one
+/// 128-bit load and transposes four partners in registers ([`record_quad`],
+/// [`record_pair`]) instead of assembling each field lane by lane. The positions stay in the
 /// grid's own arrays, which phase 1 reads contiguously.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[repr(C, align(64))]
+#[repr(C, align(16))]
 struct PairRecord([f64; REC_SLOTS]);
 
 /// The sorted (grid-order) fields read by the vectorised pair loops: the grid's positions and
-/// smoothing lengths, and one [`PairRecord`] per particle.
+/// smoothing lengths, one [`PairRecord`] per particle, and the sound speeds (m/s; momentum
+/// pass only).
 struct PairArrays<'a> {
     x: &'a [Vec<f64>; 3],
     h: &'a [f64],
     rec: &'a [PairRecord],
+    c: &'a [f64],
 }
 
 /// The particle `a` of a pair loop.
@@ -3178,12 +3188,7 @@ fn pressure_eval<const D: usize, K: Kernel<D>>(
         }
         if use_av {
             // SAFETY: as above.
-            let (rhos, cs) = unsafe {
-                (
-                    gather_rec(f.rec, idx, REC_RHO),
-                    gather_rec(f.rec, idx, REC_C),
-                )
-            };
+            let (rhos, cs) = unsafe { (gather_rec(f.rec, idx, REC_RHO), gather_lanes(f.c, idx)) };
             let mut vr = [0.0f64; LANES];
             for d in 0..D {
                 // SAFETY: as above.
@@ -3552,12 +3557,7 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         }
         if use_av {
             // SAFETY: as above.
-            let (rhos, cs) = unsafe {
-                (
-                    gather_rec(f.rec, idx, REC_RHO),
-                    gather_rec(f.rec, idx, REC_C),
-                )
-            };
+            let (rhos, cs) = unsafe { (gather_rec(f.rec, idx, REC_RHO), gather_lanes(f.c, idx)) };
             let mut vr = [0.0f64; LANES];
             for d in 0..D {
                 // SAFETY: as above.
@@ -3679,26 +3679,22 @@ unsafe fn gather4(src: &[f64], i: &[usize; 4]) -> std::arch::x86_64::__m256d {
     }
 }
 
-/// Four slots `4 half..4 half + 4` of the four records `rec[i[0..4]]`, transposed: vector
-/// `s` holds slot `4 half + s` of the four records (lane j from `rec[i[j]]`). Four aligned
-/// 256-bit loads, four `unpacklo/hi_pd` and four `permute2f128_pd` (the lead's measurement:
-/// 2.25 ns per partner against 5.2 ns for the same fields assembled lane by lane).
+/// The first four slots `[u_x u_y u_z m]` of the four records `rec[i[0..4]]`, transposed:
+/// vector `s` holds slot `s` of the four records (lane j from `rec[i[j]]`). Four 256-bit
+/// loads, four `unpacklo/hi_pd` and four `permute2f128_pd` (the lead's measurement: 2.25 ns
+/// per partner for such records against 5.2 ns for the fields assembled lane by lane).
 ///
 /// # Safety
-/// The CPU must support AVX2; every `i[j] < rec.len()`; `half < 2`.
+/// The CPU must support AVX2; every `i[j] < rec.len()`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn record_quad(
-    rec: &[PairRecord],
-    i: &[usize; 4],
-    half: usize,
-) -> [std::arch::x86_64::__m256d; 4] {
+unsafe fn record_quad(rec: &[PairRecord], i: &[usize; 4]) -> [std::arch::x86_64::__m256d; 4] {
     use std::arch::x86_64::*;
-    // SAFETY: the contract; records are 64-byte aligned, so each half is 32-byte aligned.
+    // SAFETY: the contract (a quarter of the 48-byte records straddle a cache line).
     unsafe {
         let p = rec.as_ptr() as *const f64;
-        let load = |j: usize| _mm256_load_pd(p.add(i[j] * REC_SLOTS + 4 * half));
+        let load = |j: usize| _mm256_loadu_pd(p.add(i[j] * REC_SLOTS));
         let (a0, a1, a2, a3) = (load(0), load(1), load(2), load(3));
         // t0 = [a0.0 a1.0 a0.2 a1.2], t1 = [a0.1 a1.1 a0.3 a1.3], t2, t3 likewise for a2, a3
         let (t0, t1) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
@@ -3826,12 +3822,12 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
             // beyond them; TAIL_MASK has 2 LANES entries and LANES - m + q + 4 <= 2 LANES.
             unsafe {
                 let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
-                // the partners' records: [u_x u_y u_z m] and [p/rho^2 rho c -]
-                let lo = record_quad(f.rec, &i, 0);
-                let hi = record_quad(f.rec, &i, 1);
-                let mut coef = _mm256_add_pd(pa, hi[0]);
+                // the partners' records: [u_x u_y u_z m] and [p/rho^2 rho]
+                let lo = record_quad(f.rec, &i);
+                let (ps, rhos) = record_pair(f.rec, &i, REC_P_RHO2);
+                let mut coef = _mm256_add_pd(pa, ps);
                 if use_av {
-                    let (rhos, cs) = (hi[1], hi[2]);
+                    let cs = gather4(f.c, &i);
                     let mut vr = zero;
                     for d in 0..3 {
                         let du = _mm256_sub_pd(u[d], lo[d]);
@@ -4052,7 +4048,7 @@ unsafe fn continuity_eval_half_avx2<const D: usize, K: Kernel<D>, const XSPH: bo
             unsafe {
                 let (r, r2, inside) = quad_separation(&c, f.x, &i, LANES - m + q, vih, s2, zero);
                 // the partners' [u_x u_y u_z m]
-                let lo = record_quad(f.rec, &i, 0);
+                let lo = record_quad(f.rec, &i);
                 let ms = lo[3];
                 let mut du = [zero; 3];
                 let mut dot = zero;
@@ -4876,7 +4872,7 @@ unsafe fn wall_eval_avx2<const D: usize, K: Kernel<D>, const WITH_P: bool, const
                     }
                 }
                 if WITH_U {
-                    let lo = record_quad(f.rec, &i, 0);
+                    let lo = record_quad(f.rec, &i);
                     for d in 0..3 {
                         add_to(&mut acc.u[d], q, _mm256_mul_pd(lo[d], w));
                     }
@@ -5238,7 +5234,7 @@ fn pressure_sum_f32<const D: usize, K: Kernel<D>>(
             }
             if use_av {
                 let rhos = slot(REC_RHO);
-                let cs = slot(REC_C);
+                let cs = &f.c[k..k + LANES];
                 let mut vr = [0.0f32; LANES];
                 for d in 0..D {
                     let vs = slot(REC_U + d);
@@ -5536,7 +5532,7 @@ mod tests {
                     u_ab.dot(&r_ab),
                     r2,
                     h,
-                    0.5 * (a.c + fb[REC_C]),
+                    0.5 * (a.c + f.c[b]),
                     0.5 * (a.rho + rhob),
                 );
                 acc -= grad * (mb * (a.p_rho2 + fb[REC_P_RHO2] + pi));
@@ -5550,28 +5546,14 @@ mod tests {
         (acc, drho, xsph)
     }
 
-    /// The grid-order records of `sim`'s last step with the sound speeds `c` (one per record,
-    /// padding included).
-    fn sorted_records(sim: &Simulation<3>, c: &[f64]) -> Vec<PairRecord> {
-        let rec = &sim.scratch.sorted_record;
-        assert_eq!(rec.len(), c.len(), "one sound speed per record");
-        rec.iter()
-            .zip(c)
-            .map(|(r, &c)| {
-                let mut r = *r;
-                r.0[REC_C] = c;
-                r
-            })
-            .collect()
-    }
-
-    /// The pair sums' inputs of `sim` (its grid, and the records `rec` of
-    /// [`sorted_records`]).
-    fn sorted_pair_arrays<'a>(sim: &'a Simulation<3>, rec: &'a [PairRecord]) -> PairArrays<'a> {
+    /// The pair sums' inputs of `sim` (the grid-order records of its last step) with the
+    /// sound speeds `c`.
+    fn sorted_pair_arrays<'a>(sim: &'a Simulation<3>, c: &'a [f64]) -> PairArrays<'a> {
         PairArrays {
             x: sim.grid.sorted_positions(),
             h: sim.grid.sorted_smoothing_lengths(),
-            rec,
+            rec: &sim.scratch.sorted_record,
+            c,
         }
     }
 
@@ -5592,8 +5574,7 @@ mod tests {
         let n = sim.grid.sorted().len();
         // sound speeds varying per particle
         let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
-        let rec = sorted_records(sim, &c);
-        let ctx = sorted_pair_arrays(sim, &rec);
+        let ctx = sorted_pair_arrays(sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let isas = [Isa::Portable, Isa::Avx2, Isa::Avx512]
             .into_iter()
@@ -5746,6 +5727,7 @@ mod tests {
             x: g.sorted_positions(),
             h: g.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
+            c: &[],
         };
         let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
         let (x, h) = (ctx.x, ctx.h);
@@ -6081,8 +6063,7 @@ mod tests {
         }
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let rec = sorted_records(&sim, &c);
-        let ctx = sorted_pair_arrays(&sim, &rec);
+        let ctx = sorted_pair_arrays(&sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let fluid = sim.grid.wall_block_start();
@@ -6278,8 +6259,7 @@ mod tests {
         }
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
-        let rec = sorted_records(&sim, &c);
-        let ctx = sorted_pair_arrays(&sim, &rec);
+        let ctx = sorted_pair_arrays(&sim, &c);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let cpu = thread_cpu_seconds;
@@ -6493,8 +6473,7 @@ mod tests {
         let uniform_ih = 1.0 / h;
         let s = &sim.scratch;
         let sound: Vec<f64> = vec![34.31; s.sorted_record.len()];
-        let rec = sorted_records(&sim, &sound);
-        let ctx = sorted_pair_arrays(&sim, &rec);
+        let ctx = sorted_pair_arrays(&sim, &sound);
         let av = ArtificialViscosity::new(0.1, 0.0);
         let pp = &sim.particles;
         let fluid: Vec<usize> = (0..pp.len())
