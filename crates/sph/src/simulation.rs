@@ -3862,24 +3862,41 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
                         _mm256_sub_pd(_mm256_loadu_pd(p), _mm256_mul_pd(r[d], tm)),
                     );
                 }
-                // the partner's share, in lane order (as the portable form)
-                let mut rb = [[0.0f64; 4]; 3];
-                for d in 0..3 {
-                    _mm256_storeu_pd(rb[d].as_mut_ptr(), r[d]);
-                }
-                let mut w = [0.0f64; 4];
-                _mm256_storeu_pd(w.as_mut_ptr(), _mm256_mul_pd(t, ma));
-                for j in 0..(m - q).min(4) {
+                // the partner's share, in lane order (as the portable form): the products
+                // r_d (t m_a) of the four lanes as vectors, (x, y) added as one 128-bit pair
+                let w = _mm256_mul_pd(t, ma);
+                let (s0, s1) = (_mm256_mul_pd(r[0], w), _mm256_mul_pd(r[1], w));
+                let mut sz = [0.0f64; 4];
+                _mm256_storeu_pd(sz.as_mut_ptr(), _mm256_mul_pd(r[2], w));
+                // lanes 0, 2 and 1, 3 of (s0, s1)
+                let (even, odd) = (_mm256_unpacklo_pd(s0, s1), _mm256_unpackhi_pd(s0, s1));
+                let xy = [
+                    _mm256_castpd256_pd128(even),
+                    _mm256_castpd256_pd128(odd),
+                    _mm256_extractf128_pd::<1>(even),
+                    _mm256_extractf128_pd::<1>(odd),
+                ];
+                let share = |j: usize| {
                     let kb = i[j];
                     if kb >= out.wall_start {
-                        continue;
+                        return;
                     }
-                    // SAFETY: as in `pressure_eval_half`.
+                    // SAFETY: as in `pressure_eval_half`; D == 3: three contiguous f64.
                     let b = *out.sorted.get_unchecked(kb) as usize;
-                    let v = out.vector.get(b);
-                    for d in 0..3 {
-                        v[d] += rb[d][j] * w[j];
-                    }
+                    let v = out.vector.get(b).as_mut_slice().as_mut_ptr();
+                    _mm_storeu_pd(v, _mm_add_pd(_mm_loadu_pd(v), xy[j]));
+                    *v.add(2) += sz[j];
+                };
+                let lanes = (m - q).min(4);
+                share(0);
+                if lanes > 1 {
+                    share(1);
+                }
+                if lanes > 2 {
+                    share(2);
+                }
+                if lanes > 3 {
+                    share(3);
                 }
             }
             q += 4;
