@@ -6036,9 +6036,7 @@ mod tests {
     #[allow(clippy::needless_range_loop)]
     fn walk_statistics() {
         let dp = 0.01;
-        let (p, c) = dam_break_3d(dp);
-        let mut sim = Simulation::new(p, c).unwrap();
-        sim.step().unwrap();
+        let sim = dam_break_3d_after(dp, 1);
         let g = &sim.grid;
         let x = g.sorted_positions();
         let fluid = g.wall_block_start();
@@ -6106,9 +6104,7 @@ mod tests {
     #[ignore]
     fn cluster_statistics() {
         let dp = 0.01;
-        let (p, c) = dam_break_3d(dp);
-        let mut sim = Simulation::new(p, c).unwrap();
-        sim.step().unwrap();
+        let sim = dam_break_3d_after(dp, 1);
         let g = &sim.grid;
         let x = g.sorted_positions();
         let fluid = g.wall_block_start();
@@ -6169,11 +6165,7 @@ mod tests {
     #[ignore]
     fn pair_sum_speed() {
         let dp = 0.01;
-        let (p, c) = dam_break_3d(dp);
-        let mut sim = Simulation::new(p, c).unwrap();
-        for _ in 0..5 {
-            sim.step().unwrap();
-        }
+        let sim = dam_break_3d_after(dp, 5);
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
         let ctx = sorted_pair_arrays(&sim, &c);
@@ -6365,11 +6357,7 @@ mod tests {
     #[ignore]
     fn symmetric_pass_speed() {
         let dp = 0.01;
-        let (p, c) = dam_break_3d(dp);
-        let mut sim = Simulation::new(p, c).unwrap();
-        for _ in 0..5 {
-            sim.step().unwrap();
-        }
+        let sim = dam_break_3d_after(dp, 5);
         let n = sim.grid.sorted().len();
         let c: Vec<f64> = vec![34.31; n + LANES];
         let ctx = sorted_pair_arrays(&sim, &c);
@@ -6528,6 +6516,17 @@ mod tests {
         assert!(dx < 1e-9 && du < 1e-6, "{dx:.2e} m {du:.2e} m/s");
     }
 
+    /// [`dam_break_3d`] after `steps` steps (sorted, scratch allocated), for the statistics and
+    /// speed tests.
+    fn dam_break_3d_after(dp: f64, steps: usize) -> Simulation<3> {
+        let (p, c) = dam_break_3d(dp);
+        let mut sim = Simulation::new(p, c).unwrap();
+        for _ in 0..steps {
+            sim.step().unwrap();
+        }
+        sim
+    }
+
     /// The reference 3D dam break of the benchmarks at spacing `dp` (m), sequential.
     fn dam_break_3d(dp: f64) -> (Particles<3>, SphConfig<3>) {
         let h = 3f64.sqrt() * dp;
@@ -6578,11 +6577,7 @@ mod tests {
     fn f32_pair_arithmetic() {
         let dp = 0.01;
         let h = 3f64.sqrt() * dp;
-        let (p, c) = dam_break_3d(dp);
-        let mut sim = Simulation::new(p, c).unwrap();
-        for _ in 0..5 {
-            sim.step().unwrap();
-        }
+        let sim = dam_break_3d_after(dp, 5);
         let uniform_ih = 1.0 / h;
         let s = &sim.scratch;
         let sound: Vec<f64> = vec![34.31; s.sorted_record.len()];
