@@ -5592,6 +5592,56 @@ mod tests {
         }
     }
 
+    /// The symmetric passes of the speed tests on one scene (sequential, Wendland C2, inviscid
+    /// momentum with the artificial viscosity `av`, continuity without XSPH).
+    struct SymmetricPasses<'a, P> {
+        isa: Isa,
+        grid: &'a NeighbourGrid<3>,
+        ctx: &'a PairArrays<'a>,
+        slabs: &'a [usize],
+        particle: P,
+        av: ArtificialViscosity,
+        uniform_ih: f64,
+    }
+
+    impl<P: Fn(usize) -> PairParticle<3> + Sync + Send> SymmetricPasses<'_, P> {
+        /// The symmetric momentum pass into `acc`, recording its phase 1 into `masks`.
+        fn momentum(&self, acc: &mut [Vector3<f64>], masks: &mut Phase1Masks) {
+            pressure_sums_symmetric(
+                crate::config::Execution::Sequential,
+                self.isa,
+                self.grid,
+                self.ctx,
+                self.slabs,
+                &self.particle,
+                WendlandC2,
+                &self.av,
+                true,
+                self.uniform_ih,
+                acc,
+                masks,
+            );
+        }
+
+        /// The symmetric continuity pass into `drho`, with its own phase 1 (`None`) or
+        /// replaying the momentum pass's `masks`.
+        fn continuity(&self, drho: &mut [f64], masks: Option<&Phase1Masks>) {
+            continuity_sums_symmetric::<3, _, false>(
+                crate::config::Execution::Sequential,
+                self.isa,
+                self.grid,
+                self.ctx,
+                self.slabs,
+                &self.particle,
+                WendlandC2,
+                self.uniform_ih,
+                drho,
+                &mut [],
+                masks,
+            );
+        }
+    }
+
     /// On-CPU time of this thread (s), robust to the time slicing of a loaded machine.
     fn thread_cpu_seconds() -> f64 {
         std::fs::read_to_string("/proc/thread-self/schedstat")
@@ -6289,48 +6339,28 @@ mod tests {
             });
             let mut slabs = Vec::new();
             let mut acc = vec![Vector3::zeros(); n];
-            let (mut drho, mut none) = (vec![0.0; n], Vec::new());
+            let mut drho = vec![0.0; n];
             let (t_sp, t_sc) = if g.fluid_slabs(&mut slabs) {
-                let particle = |k: usize| sorted_particle(&sim, &c, k);
-                // the symmetric continuity pass, with its own phase 1 (None) or the masks
-                let mut continuity = |masks: Option<&Phase1Masks>| {
-                    continuity_sums_symmetric::<3, _, false>(
-                        crate::config::Execution::Sequential,
-                        isa,
-                        g,
-                        &ctx,
-                        &slabs,
-                        particle,
-                        WendlandC2,
-                        uniform_ih,
-                        &mut drho,
-                        &mut none,
-                        masks,
-                    )
+                let passes = SymmetricPasses {
+                    isa,
+                    grid: g,
+                    ctx: &ctx,
+                    slabs: &slabs,
+                    particle: |k: usize| sorted_particle(&sim, &c, k),
+                    av,
+                    uniform_ih,
                 };
                 let mut best = (f64::INFINITY, f64::INFINITY);
                 let mut masks = Phase1Masks::default();
                 let mut best_shared = f64::INFINITY;
                 for _ in 0..5 {
                     let t = cpu();
-                    pressure_sums_symmetric(
-                        crate::config::Execution::Sequential,
-                        isa,
-                        g,
-                        &ctx,
-                        &slabs,
-                        particle,
-                        WendlandC2,
-                        &av,
-                        true,
-                        uniform_ih,
-                        &mut acc,
-                        &mut masks,
-                    );
+                    passes.momentum(&mut acc, &mut masks);
                     let t1 = cpu();
-                    continuity(None);
+                    // the continuity pass with its own phase 1, then replaying the masks
+                    passes.continuity(&mut drho, None);
                     let t2 = cpu();
-                    continuity(Some(&masks));
+                    passes.continuity(&mut drho, Some(&masks));
                     best = (best.0.min(t1 - t), best.1.min(t2 - t1));
                     best_shared = best_shared.min(cpu() - t2);
                 }
@@ -6368,41 +6398,24 @@ mod tests {
         let isa = Isa::detect();
         let mut slabs = Vec::new();
         assert!(g.fluid_slabs(&mut slabs));
-        let particle = |k: usize| sorted_particle(&sim, &c, k);
+        let passes = SymmetricPasses {
+            isa,
+            grid: g,
+            ctx: &ctx,
+            slabs: &slabs,
+            particle: |k: usize| sorted_particle(&sim, &c, k),
+            av,
+            uniform_ih,
+        };
         let mut acc = vec![Vector3::zeros(); n];
-        let (mut drho, mut none) = (vec![0.0; n], Vec::new());
+        let mut drho = vec![0.0; n];
         let mut masks = Phase1Masks::default();
         let (mut t_p, mut t_c) = (f64::INFINITY, f64::INFINITY);
         for _ in 0..7 {
             let t0 = cpu();
-            pressure_sums_symmetric(
-                crate::config::Execution::Sequential,
-                isa,
-                g,
-                &ctx,
-                &slabs,
-                particle,
-                WendlandC2,
-                &av,
-                true,
-                uniform_ih,
-                &mut acc,
-                &mut masks,
-            );
+            passes.momentum(&mut acc, &mut masks);
             let t1 = cpu();
-            continuity_sums_symmetric::<3, _, false>(
-                crate::config::Execution::Sequential,
-                isa,
-                g,
-                &ctx,
-                &slabs,
-                particle,
-                WendlandC2,
-                uniform_ih,
-                &mut drho,
-                &mut none,
-                Some(&masks),
-            );
+            passes.continuity(&mut drho, Some(&masks));
             let t2 = cpu();
             t_p = t_p.min(t1 - t0);
             t_c = t_c.min(t2 - t1);
