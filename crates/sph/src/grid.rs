@@ -1065,6 +1065,19 @@ mod tests {
     use nalgebra::{Vector2, Vector3};
 
     /// Deterministic pseudo-random numbers in [0, 1).
+    /// `n` particle kinds, every `k`-th a wall and the rest fluid.
+    fn every_kth_a_wall(n: usize, k: usize) -> Vec<ParticleKind> {
+        (0..n)
+            .map(|i| {
+                if i % k == 0 {
+                    ParticleKind::Wall
+                } else {
+                    ParticleKind::Fluid
+                }
+            })
+            .collect()
+    }
+
     fn lcg(seed: &mut u64) -> f64 {
         *seed = seed
             .wrapping_mul(6364136223846793005)
@@ -1138,15 +1151,7 @@ mod tests {
         let pos: Vec<_> = (0..n)
             .map(|_| Vector2::new(lcg(&mut seed) * 1.0, lcg(&mut seed) * 0.6 - 0.1))
             .collect();
-        let kinds: Vec<_> = (0..n)
-            .map(|i| {
-                if i % 3 == 0 {
-                    ParticleKind::Wall
-                } else {
-                    ParticleKind::Fluid
-                }
-            })
-            .collect();
+        let kinds = every_kth_a_wall(n, 3);
         check::<2>(&pos, &kinds, 0.09, [Some((0.0, 1.0)), None]);
         check::<2>(&pos, &kinds, 0.09, [None, None]);
         // Short periodic axis (fewer than 3 cells): no double visits.
@@ -1275,15 +1280,7 @@ mod tests {
         let pos2: Vec<_> = (0..1500)
             .map(|_| Vector2::new(lcg(&mut seed), 0.6 * lcg(&mut seed)))
             .collect();
-        let kinds2: Vec<_> = (0..pos2.len())
-            .map(|i| {
-                if i % 5 == 0 {
-                    ParticleKind::Wall
-                } else {
-                    ParticleKind::Fluid
-                }
-            })
-            .collect();
+        let kinds2 = every_kth_a_wall(pos2.len(), 5);
         check_cached::<2>(&pos2, &kinds2, &vec![0.04; pos2.len()], 0.08, [None, None]);
     }
 
