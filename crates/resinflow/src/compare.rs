@@ -312,33 +312,54 @@ fn sample_cells(
 /// The Darcy run's pressure at the points `xs`, at time `t` (s): linear in time between its
 /// frames around `t` (`None` outside their times, or where a point is outside the cells near
 /// the port of centre `c` and outer radius `reach`, m).
+/// The Darcy run's frames, each read from disk once while consecutive SPH frames fall between
+/// the same two (the most recent few are kept).
+struct DarcyFrames<'a> {
+    pvd: &'a Path,
+    entries: Vec<output::vtk::PvdEntry>,
+    read: Vec<(usize, output::vtk::VtuFrame)>,
+}
+
+impl DarcyFrames<'_> {
+    fn frame(&mut self, k: usize) -> anyhow::Result<&output::vtk::VtuFrame> {
+        if let Some(i) = self.read.iter().position(|(j, _)| *j == k) {
+            return Ok(&self.read[i].1);
+        }
+        let path = output::vtk::entry_path(self.pvd, &self.entries[k]);
+        let frame = output::vtk::read_vtu(&path)?;
+        if frame.point_array("pressure").is_none() {
+            anyhow::bail!("`{}` has no point array `pressure`", path.display());
+        }
+        if self.read.len() >= 3 {
+            self.read.remove(0);
+        }
+        self.read.push((k, frame));
+        Ok(&self.read.last().expect("just pushed").1)
+    }
+}
+
 fn darcy_at(
-    darcy_pvd: &Path,
-    frames: &[output::vtk::PvdEntry],
+    darcy: &mut DarcyFrames<'_>,
     t: f64,
     c: [f64; 2],
     reach: f64,
     xs: &[[f64; 2]],
 ) -> anyhow::Result<Option<Vec<Option<f64>>>> {
+    let frames = &darcy.entries;
     let Some(k) = frames
         .windows(2)
         .position(|w| w[0].time <= t && t <= w[1].time)
     else {
         return Ok(None);
     };
-    let (f0, f1) = (&frames[k], &frames[k + 1]);
-    let w = if f1.time > f0.time {
-        (t - f0.time) / (f1.time - f0.time)
-    } else {
-        0.0
-    };
+    let (t0, t1) = (frames[k].time, frames[k + 1].time);
+    let w = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
     let mut out = vec![Some(0.0); xs.len()];
-    for (entry, weight) in [(f0, 1.0 - w), (f1, w)] {
-        let path = output::vtk::entry_path(darcy_pvd, entry);
-        let frame = output::vtk::read_vtu(&path)?;
+    for (index, weight) in [(k, 1.0 - w), (k + 1, w)] {
+        let frame = darcy.frame(index)?;
         let p = &frame
             .point_array("pressure")
-            .ok_or_else(|| anyhow::anyhow!("`{}` has no point array `pressure`", path.display()))?
+            .expect("checked on reading")
             .values;
         let near = |k: usize| {
             let q = frame.points[k];
@@ -352,7 +373,7 @@ fn darcy_at(
             .map(|n| n.to_vec())
             .collect();
         for (o, x) in out.iter_mut().zip(xs) {
-            *o = match (*o, sample_cells(&frame, &cells, p, *x)) {
+            *o = match (*o, sample_cells(frame, &cells, p, *x)) {
                 (Some(acc), Some(v)) => Some(acc + weight * v),
                 _ => None,
             };
@@ -387,10 +408,14 @@ pub fn port_band_comparison(
         .into_iter()
         .filter(|e| e.part == 0 && e.time > 0.0)
         .collect();
-    let darcy_frames: Vec<_> = output::vtk::read_pvd(&darcy_pvd)?
-        .into_iter()
-        .filter(|e| e.part == 0)
-        .collect();
+    let mut darcy = DarcyFrames {
+        pvd: &darcy_pvd,
+        entries: output::vtk::read_pvd(&darcy_pvd)?
+            .into_iter()
+            .filter(|e| e.part == 0)
+            .collect(),
+        read: Vec::new(),
+    };
     let fluid = sph::ParticleKind::Fluid as i32 as f64;
     let reach = sph::kernel::SUPPORT_FACTOR * sph.h;
     let mut samples = Vec::new();
@@ -419,14 +444,7 @@ pub fn port_band_comparison(
                 .iter()
                 .map(|&i| [frame.points[i][0], frame.points[i][1]])
                 .collect();
-            let Some(at) = darcy_at(
-                &darcy_pvd,
-                &darcy_frames,
-                entry.time,
-                *c,
-                r0 + reach + 2.0 * sph.h,
-                &xs,
-            )?
+            let Some(at) = darcy_at(&mut darcy, entry.time, *c, r0 + reach + 2.0 * sph.h, &xs)?
             else {
                 continue;
             };
