@@ -107,7 +107,18 @@ impl Murnaghan {
     /// inverse) is clamped to a density of `1e-3 rho0`.
     #[inline]
     pub fn density(&self, p: f64) -> f64 {
-        let base = ((p - self.p0) / self.b + 1.0).max(1e-3f64.powf(self.gamma));
+        let raw = (p - self.p0) / self.b + 1.0;
+        // the floor 1e-3^gamma (< 1) only matters below 1: no `powf` for it at p >= p0
+        let base = if raw >= 1.0 {
+            raw
+        } else {
+            raw.max(1e-3f64.powf(self.gamma))
+        };
+        if base == 1.0 {
+            // the reference pressure (every wall particle away from the fluid): 1^(1/gamma)
+            // is exactly 1, without the cost of `powf`
+            return self.rho0;
+        }
         self.rho0 * base.powf(1.0 / self.gamma)
     }
 
@@ -167,6 +178,22 @@ mod tests {
         assert!(Murnaghan::new(-1.0, 0.0, 1.0, 7.0).is_err());
         assert!(Murnaghan::new(1.0, f64::NAN, 1.0, 7.0).is_err());
         assert!(Murnaghan::with_sound_speed(1.0, 0.0, 0.0, 7.0).is_err());
+    }
+
+    #[test]
+    fn density_shortcuts_give_the_formula() {
+        for gamma in [0.5, 1.0, 7.0, 2.5] {
+            let eos = Murnaghan::new(1000.0, 1.0e3, 2.0e5, gamma).unwrap();
+            let formula = |p: f64| {
+                let base = ((p - eos.p0) / eos.b + 1.0).max(1e-3f64.powf(gamma));
+                eos.rho0 * base.powf(1.0 / gamma)
+            };
+            // at p0 (no powf), above it (no floor), below it, and beyond the tension limit
+            for p in [1.0e3, 1.0e3 + 1e-9, 5.0e4, 1.0e3 - 1.0, -1.0e5, -1.0e6] {
+                assert_eq!(eos.density(p).to_bits(), formula(p).to_bits(), "p = {p}");
+            }
+            assert_eq!(eos.density(eos.p0), eos.rho0);
+        }
     }
 
     #[test]

@@ -900,36 +900,37 @@ impl<const D: usize> Simulation<D> {
         {
             let p = &mut self.particles;
             let s = &mut self.scratch;
-            if self.config.wall_lattice_volume {
-                // wall particles keep their lattice volume V_w = m_w / eta_w: m_w = eta_w V_w
-                // with the new eta_w = phi rho(p_w) (before the densities are overwritten)
-                let (mass, density, kind, phi) = (&mut p.mass, &p.density, &p.kind, &p.porosity);
-                let wall_p = &s.new_density;
-                fill_max(exec, &mut mass[..n_real], 0.0, |w, m| {
-                    if kind[w] == ParticleKind::Wall {
-                        *m *= eos.density(wall_p[w]) * phi[w] / density[w];
-                    }
-                    0.0
-                });
-            }
             {
-                let (pressure, density, kind, phi) =
-                    (&mut p.pressure, &mut p.density, &p.kind, &p.porosity);
+                // one EOS inversion per wall particle for its density and (with the lattice
+                // volume) its mass: wall particles keep their lattice volume V_w = m_w / eta_w,
+                // m_w = eta_w V_w with the new eta_w = phi rho(p_w) (from the old density)
+                let lattice = self.config.wall_lattice_volume;
+                let (mass, density, kind, phi) =
+                    (&mut p.mass, &mut p.density, &p.kind, &p.porosity);
                 let wall_p = &s.new_density;
                 fill2_max(
                     exec,
-                    &mut pressure[..n_real],
+                    &mut mass[..n_real],
                     &mut density[..n_real],
                     0.0,
-                    |w, pr, rho_out| {
+                    |w, m, rho_out| {
                         if kind[w] != ParticleKind::Fluid {
-                            let pw = wall_p[w];
-                            *pr = pw;
-                            *rho_out = eos.density(pw) * phi[w];
+                            let rho = eos.density(wall_p[w]);
+                            if lattice && kind[w] == ParticleKind::Wall {
+                                *m *= rho * phi[w] / *rho_out;
+                            }
+                            *rho_out = rho * phi[w];
                         }
                         0.0
                     },
                 );
+                let pressure = &mut p.pressure;
+                fill_max(exec, &mut pressure[..n_real], 0.0, |w, pr| {
+                    if kind[w] != ParticleKind::Fluid {
+                        *pr = wall_p[w];
+                    }
+                    0.0
+                });
             }
             if viscous {
                 let (kind, wall_p) = (&p.kind, &s.new_density);
