@@ -68,6 +68,29 @@ pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
         self.gradient_factor_inv_branchless(r as f64, inv_h as f64) as f32
     }
 
+    /// [`Kernel::gradient_factor_inv_branchless_f32`] on the eight f32 lanes of `r` (m) for one
+    /// `inv_h` (1/m), for the mixed-precision AVX2 pair loops (`solver.precision = "mixed"`).
+    /// This default evaluates the lanes one by one; Wendland C2 (D = 2, 3) overrides it with
+    /// vector code.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 (see [`Kernel::gradient_factor_inv_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn gradient_factor_inv_avx2_f32(
+        &self,
+        r: std::arch::x86_64::__m256,
+        inv_h: f64,
+    ) -> std::arch::x86_64::__m256 {
+        use std::arch::x86_64::*;
+        let mut rs = [0.0f32; 8];
+        // SAFETY: AVX2 is the contract; 8 lanes into 8 floats.
+        unsafe { _mm256_storeu_ps(rs.as_mut_ptr(), r) };
+        let fw = rs.map(|r| self.gradient_factor_inv_branchless_f32(r, inv_h as f32));
+        // SAFETY: as above.
+        unsafe { _mm256_loadu_ps(fw.as_ptr()) }
+    }
+
     /// Kernel value W(r, h) in m^-D.
     #[inline(always)]
     fn value(&self, r: f64, h: f64) -> f64 {
@@ -388,6 +411,39 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
                 -5.0 * 21.0 / (16.0 * PI) * ih2 * ih2 * ih
             });
             _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(a, t), t), t)
+        }
+    }
+
+    /// `-5 alpha_D / h^(D+2) (1 - q/2)^3` (eq 9's Wendland C2 gradient factor) on eight f32
+    /// lanes, `t = max(1 - q/2, 0)`: zero beyond the support; the constant rounded once from
+    /// f64.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn gradient_factor_inv_avx2_f32(
+        &self,
+        r: std::arch::x86_64::__m256,
+        ih: f64,
+    ) -> std::arch::x86_64::__m256 {
+        use std::arch::x86_64::*;
+        if D == 1 {
+            let mut rs = [0.0f32; 8];
+            // SAFETY: AVX2 is the contract.
+            unsafe { _mm256_storeu_ps(rs.as_mut_ptr(), r) };
+            let fw = rs.map(|r| <Self as Kernel<D>>::gradient_factor_inv(self, r as f64, ih) as f32);
+            // SAFETY: as above.
+            return unsafe { _mm256_loadu_ps(fw.as_ptr()) };
+        }
+        // SAFETY: AVX2 is the contract.
+        unsafe {
+            let x = _mm256_mul_ps(r, _mm256_set1_ps((0.5 * ih) as f32));
+            let t = _mm256_max_ps(_mm256_sub_ps(_mm256_set1_ps(1.0), x), _mm256_setzero_ps());
+            let ih2 = ih * ih;
+            let a = _mm256_set1_ps(if D == 2 {
+                (-5.0 * 7.0 / (4.0 * PI) * ih2 * ih2) as f32
+            } else {
+                (-5.0 * 21.0 / (16.0 * PI) * ih2 * ih2 * ih) as f32
+            });
+            _mm256_mul_ps(_mm256_mul_ps(_mm256_mul_ps(a, t), t), t)
         }
     }
 }

@@ -818,6 +818,7 @@ impl<const D: usize> Simulation<D> {
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
                 c: &[],
+                record32: None,
             };
             // pass 7b reads this pass's lists and weights back (same positions and grid)
             let record = self.config.continuity_wall_mirror && !s.unshared_wall_lists;
@@ -1226,6 +1227,7 @@ impl<const D: usize> Simulation<D> {
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
                 c: &[],
+                record32: None,
             };
             let mirrored = self.config.continuity_wall_mirror;
             // the wall pass's lists and weights of the same positions when it kept them
@@ -1726,6 +1728,7 @@ impl<const D: usize> Simulation<D> {
                 h: grid.sorted_smoothing_lengths(),
                 rec: &s.sorted_record,
                 c: &[],
+                record32: None,
             };
             let particle = |k: usize| continuity_particle(grid, p, moves, k);
             continuity_sums_symmetric::<D, K, false>(
@@ -2221,6 +2224,7 @@ impl<const D: usize> Simulation<D> {
             h: grid.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
             c: &s.new_density,
+            record32: None,
         };
         let av = self.config.artificial_viscosity_at(self.time);
         let use_av = !av.is_off();
@@ -2351,6 +2355,7 @@ impl<const D: usize> Simulation<D> {
             h: grid.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
             c: &[],
+            record32: None,
         };
         let isa = Isa::detect();
         let continuity_correction = self.config.continuity_correction;
@@ -2503,6 +2508,9 @@ struct PairArrays<'a> {
     h: &'a [f64],
     rec: &'a [PairRecord],
     c: &'a [f64],
+    /// `Some(origin)`: `rec` holds the mixed-precision layout [`PairRecord32`] (the momentum
+    /// pass of `solver.precision = "mixed"`), its positions relative to `origin` (m).
+    record32: Option<[f64; 3]>,
 }
 
 /// The particle `a` of a pair loop.
@@ -3539,12 +3547,17 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
     #[cfg(target_arch = "x86_64")]
     if SIMD == SIMD_AVX2 && D == 3 && LANES == 16 && uniform_ih > 0.0 {
         // SAFETY: SIMD_AVX2 only in the AVX2 instantiations (detected CPU); the caller's
-        // contract for the rest.
+        // contract for the rest (`record32`: the records are `PairRecord32`s).
         unsafe {
-            pressure_eval_half_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
+            if f.record32.is_some() {
+                pressure_eval_half_mixed_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
+            } else {
+                pressure_eval_half_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
+            }
         };
         return;
     }
+    debug_assert!(f.record32.is_none(), "mixed records only on the AVX2 3D uniform-h path");
     let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
     let mut o = 0;
     while o < list.n {
@@ -3914,6 +3927,300 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
         o += LANES;
     }
     list.n = 0;
+}
+
+/// f32 slots of a [`PairRecord32`]: position relative to the record's origin (m, 3 slots).
+const R32_X: usize = 0;
+/// [`PairRecord32`] slots `R32_U..R32_U + 3`: velocity (m/s; as [`REC_U`]).
+const R32_U: usize = 3;
+/// [`PairRecord32`] slot: mass (kg).
+const R32_M: usize = 6;
+/// [`PairRecord32`] slot: `p / rho^2` (Pa m^6 kg^-2).
+const R32_P_RHO2: usize = 7;
+/// [`PairRecord32`] slot: apparent density eta (kg/m^3).
+const R32_RHO: usize = 8;
+/// [`PairRecord32`] slot: sound speed (m/s, eq 15).
+const R32_C: usize = 9;
+
+/// The mixed-precision grid-order record of the momentum pass (`solver.precision =
+/// "mixed"`): 12 f32 `[x y z u_x u_y u_z m p/rho^2 | rho c - -]` (positions relative to an
+/// origin near the centre of the particles, so that the rounding is at most ~6e-8 m for a
+/// domain under 1 m from it), in the same 48-byte, 16-aligned slot as the [`PairRecord`] it
+/// overwrites (the same allocation, no memory added): one 256-bit load per partner and an 8x8
+/// transpose give the first eight fields, so the positions need no lane-by-lane gathers.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(16))]
+struct PairRecord32([f32; 2 * REC_SLOTS]);
+
+const _: () = assert!(
+    std::mem::size_of::<PairRecord32>() == std::mem::size_of::<PairRecord>()
+        && std::mem::align_of::<PairRecord32>() == std::mem::align_of::<PairRecord>()
+);
+
+/// The records of `rec` read as [`PairRecord32`]s (the same bytes).
+fn records32(rec: &[PairRecord]) -> &[PairRecord32] {
+    // SAFETY: both are plain `repr(C)` arrays of floats of the same size and alignment
+    // (asserted above); every bit pattern is a valid f32.
+    unsafe { std::slice::from_raw_parts(rec.as_ptr() as *const PairRecord32, rec.len()) }
+}
+
+/// The centre of the bounding box of the grid-order positions `x` (m; zero if empty): the
+/// origin of the [`PairRecord32`] positions.
+fn record32_origin(x: &[Vec<f64>; 3], n: usize) -> [f64; 3] {
+    std::array::from_fn(|d| {
+        let (lo, hi) = x[d][..n]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        if lo <= hi {
+            0.5 * (lo + hi)
+        } else {
+            0.0
+        }
+    })
+}
+
+/// Overwrites every f64 [`PairRecord`] of `rec` (its velocity, mass, `p/rho^2` and density
+/// slots, the momentum pass's) in place with the [`PairRecord32`] of the same particle: the
+/// grid-order position `x` relative to `origin` and the sound speed `c(k)` of grid index `k`
+/// added, every field rounded to f32. The padding records stay zero.
+fn convert_records32(
+    exec: crate::config::Execution,
+    x: &[Vec<f64>; 3],
+    origin: [f64; 3],
+    c: impl Fn(usize) -> f64 + Sync + Send,
+    n: usize,
+    rec: &mut [PairRecord],
+) {
+    fill_max(exec, &mut rec[..n], 0.0, |k, r| {
+        let f = r.0;
+        let mut o = [0.0f32; 2 * REC_SLOTS];
+        for d in 0..3 {
+            o[R32_X + d] = (x[d][k] - origin[d]) as f32;
+            o[R32_U + d] = f[REC_U + d] as f32;
+        }
+        o[R32_M] = f[REC_M] as f32;
+        o[R32_P_RHO2] = f[REC_P_RHO2] as f32;
+        o[R32_RHO] = f[REC_RHO] as f32;
+        o[R32_C] = c(k) as f32;
+        // SAFETY: the same size and alignment (asserted with `PairRecord32`).
+        *r = unsafe { std::mem::transmute::<PairRecord32, PairRecord>(PairRecord32(o)) };
+        0.0
+    });
+}
+
+/// The particle `a` at grid index `k` of the mixed-precision momentum pass: its f64 grid
+/// position (phase 1 and the walk) and the other fields from its [`PairRecord32`] (so that
+/// `a`'s share of each pair uses the same rounded mass as its partners' do).
+fn particle32<const D: usize>(x: &[Vec<f64>; 3], h: &[f64], r: &PairRecord32, k: usize) -> PairParticle<D> {
+    let r = &r.0;
+    PairParticle {
+        x: SVector::from_fn(|d, _| x[d][k]),
+        u: SVector::from_fn(|d, _| r[R32_U + d] as f64),
+        h: h[k],
+        m: r[R32_M] as f64,
+        rho: r[R32_RHO] as f64,
+        p_rho2: r[R32_P_RHO2] as f64,
+        c: r[R32_C] as f64,
+    }
+}
+
+/// All ones in the first 8 lanes, then 8 zeros: the slice `8 - v..16 - v` keeps the first `v`
+/// lanes of an octet.
+const OCTET_VALID: [i32; 16] = [-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0];
+
+/// [`pressure_eval_half_avx2`] in mixed precision (`solver.precision = "mixed"`; 3D,
+/// uniform smoothing length): the pair arithmetic of eq 24's pressure term and of `Pi_ab` in
+/// eight f32 lanes (`vsqrtps`, `vdivps`, the f32 Wendland gradient factor) on the partners'
+/// [`PairRecord32`]s, eight list entries at a time (one 256-bit load per partner and an 8x8
+/// transpose); each pair's `g = (r_a - r_b) t` (f32) is widened to f64 and multiplied by
+/// `m_b` into `a`'s lane sums and by `m_a` into `b`'s share, both accumulated in f64. The
+/// pairs are those of the f64 phase 1 (the list); lanes beyond the list are masked. Both
+/// shares of a pair come from the same f64 `g` and the same (f32-rounded) masses: the pair
+/// forces `m_a m_b g` cancel to f64 rounding (eq 24's symmetric form). Empties the list.
+///
+/// # Safety
+/// The CPU must support AVX2; `D == 3`; `f.record32` is set (`f.rec` holds
+/// [`PairRecord32`]s); the contract of [`pressure_eval_half`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn pressure_eval_half_mixed_avx2<const D: usize, K: Kernel<D>>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    list: &mut CompactList,
+    acc: &mut [[f64; LANES]; 3],
+    out: &HalfTargets<'_, D>,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(D == 3 && uniform_ih > 0.0);
+    let origin = f.record32.unwrap_or_default();
+    let rec = f.rec.as_ptr() as *const f32;
+    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
+    let h = 1.0 / uniform_ih;
+    let vh = _mm256_set1_ps(h as f32);
+    let zero = _mm256_setzero_ps();
+    let c = [
+        _mm256_set1_ps((xd[0] - origin[0]) as f32),
+        _mm256_set1_ps((xd[1] - origin[1]) as f32),
+        _mm256_set1_ps((xd[2] - origin[2]) as f32),
+    ];
+    let u = [
+        _mm256_set1_ps(a.u[0] as f32),
+        _mm256_set1_ps(a.u[1] as f32),
+        _mm256_set1_ps(a.u[2] as f32),
+    ];
+    let pa = _mm256_set1_ps(a.p_rho2 as f32);
+    // Pi_ab = hv (beta hv - alpha c_ab q2) / (q2^2 rho_ab), c_ab = (c_a + c_b) / 2,
+    // rho_ab = (rho_a + rho_b) / 2: the halves folded into the constants
+    let (ca, rhoa) = (_mm256_set1_ps(a.c as f32), _mm256_set1_ps(a.rho as f32));
+    let (vbeta2, valpha) = (
+        _mm256_set1_ps((2.0 * beta) as f32),
+        _mm256_set1_ps(alpha as f32),
+    );
+    let eps_hh = _mm256_set1_ps((eps * h * h) as f32);
+    let ma = _mm256_set1_pd(a.m);
+    let mut l = 0;
+    while l < list.n {
+        let v = (list.n - l).min(8);
+        // SAFETY: the list holds sorted indices (or 0) and the records are padded beyond
+        // them; 8 - v + 8 <= 16 = OCTET_VALID.len(); l + 8 <= COMPACT + LANES.
+        unsafe {
+            let ix: [usize; 8] = std::array::from_fn(|j| list.idx[l + j] as usize);
+            let row = |j: usize| _mm256_loadu_ps(rec.add(ix[j] * 2 * REC_SLOTS));
+            // the 8x8 transpose of [x y z u_x u_y u_z m p/rho^2]
+            let (a0, a1, a2, a3) = (row(0), row(1), row(2), row(3));
+            let (a4, a5, a6, a7) = (row(4), row(5), row(6), row(7));
+            let (t0, t1) = (_mm256_unpacklo_ps(a0, a1), _mm256_unpackhi_ps(a0, a1));
+            let (t2, t3) = (_mm256_unpacklo_ps(a2, a3), _mm256_unpackhi_ps(a2, a3));
+            let (t4, t5) = (_mm256_unpacklo_ps(a4, a5), _mm256_unpackhi_ps(a4, a5));
+            let (t6, t7) = (_mm256_unpacklo_ps(a6, a7), _mm256_unpackhi_ps(a6, a7));
+            let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let s3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let s7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let x = [
+                _mm256_permute2f128_ps::<0x20>(s0, s4),
+                _mm256_permute2f128_ps::<0x20>(s1, s5),
+                _mm256_permute2f128_ps::<0x20>(s2, s6),
+            ];
+            let ub = [
+                _mm256_permute2f128_ps::<0x20>(s3, s7),
+                _mm256_permute2f128_ps::<0x31>(s0, s4),
+                _mm256_permute2f128_ps::<0x31>(s1, s5),
+            ];
+            let mb = _mm256_permute2f128_ps::<0x31>(s2, s6);
+            let pb = _mm256_permute2f128_ps::<0x31>(s3, s7);
+            let valid = _mm256_loadu_ps(OCTET_VALID.as_ptr().add(8 - v) as *const f32);
+            let r = [
+                _mm256_sub_ps(c[0], x[0]),
+                _mm256_sub_ps(c[1], x[1]),
+                _mm256_sub_ps(c[2], x[2]),
+            ];
+            let r2 = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(r[0], r[0]), _mm256_mul_ps(r[1], r[1])),
+                _mm256_mul_ps(r[2], r[2]),
+            );
+            let mut coef = _mm256_add_ps(pa, pb);
+            if use_av {
+                // [rho c] of the eight partners: X = [q0 q1 | q4 q5], Y = [q2 q3 | q6 q7]
+                let q = |j: usize| rec.add(ix[j] * 2 * REC_SLOTS + R32_RHO) as *const f64;
+                let v01 = _mm_loadh_pd(_mm_load_sd(q(0)), q(1));
+                let v23 = _mm_loadh_pd(_mm_load_sd(q(2)), q(3));
+                let v45 = _mm_loadh_pd(_mm_load_sd(q(4)), q(5));
+                let v67 = _mm_loadh_pd(_mm_load_sd(q(6)), q(7));
+                let xx = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v01), v45));
+                let yy = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v23), v67));
+                let rhob = _mm256_shuffle_ps::<0x88>(xx, yy);
+                let cb = _mm256_shuffle_ps::<0xDD>(xx, yy);
+                let mut vr = _mm256_mul_ps(_mm256_sub_ps(u[0], ub[0]), r[0]);
+                vr = _mm256_add_ps(vr, _mm256_mul_ps(_mm256_sub_ps(u[1], ub[1]), r[1]));
+                vr = _mm256_add_ps(vr, _mm256_mul_ps(_mm256_sub_ps(u[2], ub[2]), r[2]));
+                let q2 = _mm256_add_ps(r2, eps_hh);
+                let hv = _mm256_mul_ps(vh, vr);
+                // Pi_ab = hv (2 beta hv - alpha (c_a + c_b) q2) / (q2^2 (rho_a + rho_b))
+                let pi = _mm256_div_ps(
+                    _mm256_mul_ps(
+                        hv,
+                        _mm256_sub_ps(
+                            _mm256_mul_ps(vbeta2, hv),
+                            _mm256_mul_ps(_mm256_mul_ps(valpha, _mm256_add_ps(ca, cb)), q2),
+                        ),
+                    ),
+                    _mm256_mul_ps(_mm256_mul_ps(q2, q2), _mm256_add_ps(rhoa, rhob)),
+                );
+                coef = _mm256_add_ps(coef, _mm256_and_ps(pi, _mm256_cmp_ps::<_CMP_LT_OQ>(vr, zero)));
+            }
+            let fw = kernel.gradient_factor_inv_avx2_f32(_mm256_sqrt_ps(r2), uniform_ih);
+            let t = _mm256_and_ps(_mm256_mul_ps(fw, coef), valid);
+            // g = r t widened to f64: the low and high quads
+            let g = [
+                _mm256_mul_ps(r[0], t),
+                _mm256_mul_ps(r[1], t),
+                _mm256_mul_ps(r[2], t),
+            ];
+            let lo = |v: __m256| _mm256_cvtps_pd(_mm256_castps256_ps128(v));
+            let hi = |v: __m256| _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v));
+            let (mlo, mhi) = (lo(mb), hi(mb));
+            let q = l % LANES;
+            let mut gw = [[zero_pd(); 2]; 3];
+            for d in 0..3 {
+                let (gl, gh) = (lo(g[d]), hi(g[d]));
+                let p = acc[d].as_mut_ptr().add(q);
+                _mm256_storeu_pd(p, _mm256_sub_pd(_mm256_loadu_pd(p), _mm256_mul_pd(gl, mlo)));
+                let p = p.add(4);
+                _mm256_storeu_pd(p, _mm256_sub_pd(_mm256_loadu_pd(p), _mm256_mul_pd(gh, mhi)));
+                gw[d] = [_mm256_mul_pd(gl, ma), _mm256_mul_pd(gh, ma)];
+            }
+            // the partners' shares m_a g, (x, y) as one 128-bit pair and z as a scalar
+            for half in 0..2 {
+                let (s0, s1) = (gw[0][half], gw[1][half]);
+                let mut sz = [0.0f64; 4];
+                _mm256_storeu_pd(sz.as_mut_ptr(), gw[2][half]);
+                let (even, odd) = (_mm256_unpacklo_pd(s0, s1), _mm256_unpackhi_pd(s0, s1));
+                let xy = [
+                    _mm256_castpd256_pd128(even),
+                    _mm256_castpd256_pd128(odd),
+                    _mm256_extractf128_pd::<1>(even),
+                    _mm256_extractf128_pd::<1>(odd),
+                ];
+                for j in 0..4 {
+                    let lane = 4 * half + j;
+                    let kb = ix[lane];
+                    if lane >= v {
+                        break;
+                    }
+                    if kb >= out.wall_start {
+                        continue;
+                    }
+                    // SAFETY: as in `pressure_eval_half`; D == 3: three contiguous f64.
+                    let b = *out.sorted.get_unchecked(kb) as usize;
+                    let w = out.vector.get(b).as_mut_slice().as_mut_ptr();
+                    _mm_storeu_pd(w, _mm_add_pd(_mm_loadu_pd(w), xy[j]));
+                    *w.add(2) += sz[j];
+                }
+            }
+        }
+        l += 8;
+    }
+    list.n = 0;
+}
+
+/// A zero AVX2 f64 vector (for array initialisers).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn zero_pd() -> std::arch::x86_64::__m256d {
+    // SAFETY: `_mm256_setzero_pd` needs AVX, implied by every caller's AVX2.
+    unsafe { std::arch::x86_64::_mm256_setzero_pd() }
 }
 
 /// Phase 2 of the symmetric continuity sum (see [`pressure_eval_half`]): per pair
@@ -5589,6 +5896,7 @@ mod tests {
             h: sim.grid.sorted_smoothing_lengths(),
             rec: &sim.scratch.sorted_record,
             c,
+            record32: None,
         }
     }
 
@@ -5813,6 +6121,7 @@ mod tests {
             h: g.sorted_smoothing_lengths(),
             rec: &s.sorted_record,
             c: &[],
+            record32: None,
         };
         let uniform_ih = 1.0 / (3f64.sqrt() * 0.02);
         let (x, h) = (ctx.x, ctx.h);
@@ -6579,6 +6888,111 @@ mod tests {
         c.gravity = Vector3::new(0.0, 0.0, -9.81);
         c.execution = crate::config::Execution::Sequential;
         (p, c)
+    }
+
+    /// The mixed-precision records and particle closure of `sim`'s last step (sound speeds
+    /// `c`): the f64 records converted as the momentum pass of `solver.precision = "mixed"`
+    /// does, and their origin.
+    fn mixed_records(sim: &Simulation<3>, c: &[f64]) -> (Vec<PairRecord>, [f64; 3]) {
+        let n = sim.grid.sorted().len();
+        let x = sim.grid.sorted_positions();
+        let origin = record32_origin(x, n);
+        let mut rec = sim.scratch.sorted_record.clone();
+        convert_records32(
+            crate::config::Execution::Sequential,
+            x,
+            origin,
+            |k| c[k],
+            n,
+            &mut rec,
+        );
+        (rec, origin)
+    }
+
+    /// Session 14 (helper mixed), step 1: the symmetric momentum pass (walk, f64 phase 1,
+    /// records, phase 2) with the mixed-precision phase 2 ([`pressure_eval_half_mixed_avx2`])
+    /// against the f64 one on the reference 3D dam break after 5 steps (sound speeds varying
+    /// per particle), one thread, on-CPU, best of 5 alternately; the largest difference of the
+    /// accelerations from the f64 sums and from the per-pair reference, relative to the
+    /// largest |a|: `cargo test -p sph --release --lib mixed_momentum_pass -- --ignored
+    /// --nocapture`.
+    #[test]
+    #[ignore]
+    fn mixed_momentum_pass() {
+        assert!(have_avx2(), "the measurement needs AVX2");
+        let dp = 0.01;
+        let sim = dam_break_3d_after(dp, 5);
+        let n = sim.grid.sorted().len();
+        let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
+        let ctx = sorted_pair_arrays(&sim, &c);
+        let (rec32, origin) = mixed_records(&sim, &c);
+        let ctx32 = PairArrays {
+            rec: &rec32,
+            record32: Some(origin),
+            ..sorted_pair_arrays(&sim, &c)
+        };
+        let r32 = records32(&rec32);
+        let (x, h) = (sim.grid.sorted_positions(), sim.grid.sorted_smoothing_lengths());
+        let av = ArtificialViscosity::new(0.1, 0.0);
+        let uniform_ih = 1.0 / (3f64.sqrt() * dp);
+        let g = &sim.grid;
+        let mut slabs = Vec::new();
+        assert!(g.fluid_slabs(&mut slabs));
+        let passes = SymmetricPasses {
+            isa: Isa::Avx2,
+            grid: g,
+            ctx: &ctx,
+            slabs: &slabs,
+            particle: |k: usize| sorted_particle(&sim, &c, k),
+            av,
+            uniform_ih,
+        };
+        let passes32 = SymmetricPasses {
+            isa: Isa::Avx2,
+            grid: g,
+            ctx: &ctx32,
+            slabs: &slabs,
+            particle: |k: usize| particle32(x, h, &r32[k], k),
+            av,
+            uniform_ih,
+        };
+        let (mut acc, mut acc32) = (vec![Vector3::zeros(); n], vec![Vector3::zeros(); n]);
+        let mut masks = Phase1Masks::default();
+        let cpu = thread_cpu_seconds;
+        let (mut t64, mut t32) = (f64::INFINITY, f64::INFINITY);
+        let mut ratios = Vec::new();
+        for _ in 0..5 {
+            let t0 = cpu();
+            passes.momentum(&mut acc, &mut masks);
+            let t1 = cpu();
+            passes32.momentum(&mut acc32, &mut masks);
+            let t2 = cpu();
+            t64 = t64.min(t1 - t0);
+            t32 = t32.min(t2 - t1);
+            ratios.push((t1 - t0) / (t2 - t1));
+        }
+        let sorted = g.sorted();
+        let fluid = g.wall_block_start();
+        let (mut amax, mut d32, mut d64, mut d32r, mut rmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for k in 0..fluid {
+            let i = sorted[k] as usize;
+            let (reference, _, _) = reference_sums(g, &ctx, &sorted_particle(&sim, &c, k), &av, uniform_ih);
+            amax = amax.max(acc[i].norm());
+            rmax = rmax.max(reference.norm());
+            d32 = d32.max((acc32[i] - acc[i]).norm());
+            d64 = d64.max((acc[i] - reference).norm());
+            d32r = d32r.max((acc32[i] - reference).norm());
+        }
+        println!(
+            "{fluid} fluid, load {}: symmetric momentum pass f64 {t64:.4} s, mixed {t32:.4} s (best of 5: f64/mixed {:.3}; pair ratios {ratios:.3?}); largest |a| {amax:.3e} m/s^2 ({:.1} g); |a_mixed - a_f64| {:.2e} of the largest |a|; against the per-pair reference: mixed {:.2e}, f64 {:.2e}",
+            std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().next().unwrap_or("?"),
+            t64 / t32,
+            amax / 9.81,
+            d32 / amax,
+            d32r / rmax,
+            d64 / rmax,
+        );
+        assert!(d32 / amax < 1e-3, "mixed differs by {:.2e}", d32 / amax);
     }
 
     /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
