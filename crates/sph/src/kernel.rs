@@ -69,7 +69,7 @@ pub trait Kernel<const D: usize>: Copy + Send + Sync + 'static {
     }
 
     /// [`Kernel::gradient_factor_inv_branchless_f32`] on the eight f32 lanes of `r` (m) for one
-    /// `inv_h` (1/m), for the mixed-precision AVX2 pair loops (`solver.precision = "mixed"`).
+    /// `inv_h` (1/m), for the mixed-precision AVX2 pair loop (session 14's experiment).
     /// This default evaluates the lanes one by one; Wendland C2 (D = 2, 3) overrides it with
     /// vector code.
     ///
@@ -429,7 +429,8 @@ impl<const D: usize> Kernel<D> for WendlandC2 {
             let mut rs = [0.0f32; 8];
             // SAFETY: AVX2 is the contract.
             unsafe { _mm256_storeu_ps(rs.as_mut_ptr(), r) };
-            let fw = rs.map(|r| <Self as Kernel<D>>::gradient_factor_inv(self, r as f64, ih) as f32);
+            let fw =
+                rs.map(|r| <Self as Kernel<D>>::gradient_factor_inv(self, r as f64, ih) as f32);
             // SAFETY: as above.
             return unsafe { _mm256_loadu_ps(fw.as_ptr()) };
         }

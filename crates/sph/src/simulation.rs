@@ -2508,8 +2508,10 @@ struct PairArrays<'a> {
     h: &'a [f64],
     rec: &'a [PairRecord],
     c: &'a [f64],
-    /// `Some(origin)`: `rec` holds the mixed-precision layout [`PairRecord32`] (the momentum
-    /// pass of `solver.precision = "mixed"`), its positions relative to `origin` (m).
+    /// `Some(origin)`: `rec` holds the mixed-precision layout [`PairRecord32`], its positions
+    /// relative to `origin` (m), read by [`pressure_eval_half_mixed_avx2`]. `None` in every
+    /// run: the mixed phase 2 was measured (test `mixed_momentum_pass`, session 14) and not
+    /// built into the step (1.08-1.18x on the momentum pass).
     record32: Option<[f64; 3]>,
 }
 
@@ -3550,14 +3552,19 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         // contract for the rest (`record32`: the records are `PairRecord32`s).
         unsafe {
             if f.record32.is_some() {
-                pressure_eval_half_mixed_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
+                pressure_eval_half_mixed_avx2(
+                    f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out,
+                )
             } else {
                 pressure_eval_half_avx2(f, a, xd, kernel, av, use_av, uniform_ih, list, acc, out)
             }
         };
         return;
     }
-    debug_assert!(f.record32.is_none(), "mixed records only on the AVX2 3D uniform-h path");
+    debug_assert!(
+        f.record32.is_none(),
+        "mixed records only on the AVX2 3D uniform-h path"
+    );
     let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
     let mut o = 0;
     while o < list.n {
@@ -3929,21 +3936,26 @@ unsafe fn pressure_eval_half_avx2<const D: usize, K: Kernel<D>>(
     list.n = 0;
 }
 
+#[cfg(test)]
 /// f32 slots of a [`PairRecord32`]: position relative to the record's origin (m, 3 slots).
 const R32_X: usize = 0;
+#[cfg(test)]
 /// [`PairRecord32`] slots `R32_U..R32_U + 3`: velocity (m/s; as [`REC_U`]).
 const R32_U: usize = 3;
+#[cfg(test)]
 /// [`PairRecord32`] slot: mass (kg).
 const R32_M: usize = 6;
+#[cfg(test)]
 /// [`PairRecord32`] slot: `p / rho^2` (Pa m^6 kg^-2).
 const R32_P_RHO2: usize = 7;
 /// [`PairRecord32`] slot: apparent density eta (kg/m^3).
 const R32_RHO: usize = 8;
+#[cfg(test)]
 /// [`PairRecord32`] slot: sound speed (m/s, eq 15).
 const R32_C: usize = 9;
 
-/// The mixed-precision grid-order record of the momentum pass (`solver.precision =
-/// "mixed"`): 12 f32 `[x y z u_x u_y u_z m p/rho^2 | rho c - -]` (positions relative to an
+/// The mixed-precision grid-order record of the momentum pass (session 14's experiment, see
+/// [`PairArrays::record32`]): 12 f32 `[x y z u_x u_y u_z m p/rho^2 | rho c - -]` (positions relative to an
 /// origin near the centre of the particles, so that the rounding is at most ~6e-8 m for a
 /// domain under 1 m from it), in the same 48-byte, 16-aligned slot as the [`PairRecord`] it
 /// overwrites (the same allocation, no memory added): one 256-bit load per partner and an 8x8
@@ -3957,6 +3969,7 @@ const _: () = assert!(
         && std::mem::align_of::<PairRecord32>() == std::mem::align_of::<PairRecord>()
 );
 
+#[cfg(test)]
 /// The records of `rec` read as [`PairRecord32`]s (the same bytes).
 fn records32(rec: &[PairRecord]) -> &[PairRecord32] {
     // SAFETY: both are plain `repr(C)` arrays of floats of the same size and alignment
@@ -3964,13 +3977,16 @@ fn records32(rec: &[PairRecord]) -> &[PairRecord32] {
     unsafe { std::slice::from_raw_parts(rec.as_ptr() as *const PairRecord32, rec.len()) }
 }
 
+#[cfg(test)]
 /// The centre of the bounding box of the grid-order positions `x` (m; zero if empty): the
 /// origin of the [`PairRecord32`] positions.
 fn record32_origin(x: &[Vec<f64>; 3], n: usize) -> [f64; 3] {
     std::array::from_fn(|d| {
         let (lo, hi) = x[d][..n]
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
         if lo <= hi {
             0.5 * (lo + hi)
         } else {
@@ -3979,6 +3995,7 @@ fn record32_origin(x: &[Vec<f64>; 3], n: usize) -> [f64; 3] {
     })
 }
 
+#[cfg(test)]
 /// Overwrites every f64 [`PairRecord`] of `rec` (its velocity, mass, `p/rho^2` and density
 /// slots, the momentum pass's) in place with the [`PairRecord32`] of the same particle: the
 /// grid-order position `x` relative to `origin` and the sound speed `c(k)` of grid index `k`
@@ -4008,10 +4025,16 @@ fn convert_records32(
     });
 }
 
+#[cfg(test)]
 /// The particle `a` at grid index `k` of the mixed-precision momentum pass: its f64 grid
 /// position (phase 1 and the walk) and the other fields from its [`PairRecord32`] (so that
 /// `a`'s share of each pair uses the same rounded mass as its partners' do).
-fn particle32<const D: usize>(x: &[Vec<f64>; 3], h: &[f64], r: &PairRecord32, k: usize) -> PairParticle<D> {
+fn particle32<const D: usize>(
+    x: &[Vec<f64>; 3],
+    h: &[f64],
+    r: &PairRecord32,
+    k: usize,
+) -> PairParticle<D> {
     let r = &r.0;
     PairParticle {
         x: SVector::from_fn(|d, _| x[d][k]),
@@ -4028,8 +4051,8 @@ fn particle32<const D: usize>(x: &[Vec<f64>; 3], h: &[f64], r: &PairRecord32, k:
 /// lanes of an octet.
 const OCTET_VALID: [i32; 16] = [-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0];
 
-/// [`pressure_eval_half_avx2`] in mixed precision (`solver.precision = "mixed"`; 3D,
-/// uniform smoothing length): the pair arithmetic of eq 24's pressure term and of `Pi_ab` in
+/// [`pressure_eval_half_avx2`] in mixed precision (3D, uniform smoothing length; reached
+/// only with [`PairArrays::record32`] set, i.e. from the test `mixed_momentum_pass`): the pair arithmetic of eq 24's pressure term and of `Pi_ab` in
 /// eight f32 lanes (`vsqrtps`, `vdivps`, the f32 Wendland gradient factor) on the partners'
 /// [`PairRecord32`]s, eight list entries at a time (one 256-bit load per partner and an 8x8
 /// transpose); each pair's `g = (r_a - r_b) t` (f32) is widened to f64 and multiplied by
@@ -4138,8 +4161,10 @@ unsafe fn pressure_eval_half_mixed_avx2<const D: usize, K: Kernel<D>>(
                 let v23 = _mm_loadh_pd(_mm_load_sd(q(2)), q(3));
                 let v45 = _mm_loadh_pd(_mm_load_sd(q(4)), q(5));
                 let v67 = _mm_loadh_pd(_mm_load_sd(q(6)), q(7));
-                let xx = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v01), v45));
-                let yy = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v23), v67));
+                let xx =
+                    _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v01), v45));
+                let yy =
+                    _mm256_castpd_ps(_mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(v23), v67));
                 let rhob = _mm256_shuffle_ps::<0x88>(xx, yy);
                 let cb = _mm256_shuffle_ps::<0xDD>(xx, yy);
                 let mut vr = _mm256_mul_ps(_mm256_sub_ps(u[0], ub[0]), r[0]);
@@ -4158,7 +4183,10 @@ unsafe fn pressure_eval_half_mixed_avx2<const D: usize, K: Kernel<D>>(
                     ),
                     _mm256_mul_ps(_mm256_mul_ps(q2, q2), _mm256_add_ps(rhoa, rhob)),
                 );
-                coef = _mm256_add_ps(coef, _mm256_and_ps(pi, _mm256_cmp_ps::<_CMP_LT_OQ>(vr, zero)));
+                coef = _mm256_add_ps(
+                    coef,
+                    _mm256_and_ps(pi, _mm256_cmp_ps::<_CMP_LT_OQ>(vr, zero)),
+                );
             }
             let fw = kernel.gradient_factor_inv_avx2_f32(_mm256_sqrt_ps(r2), uniform_ih);
             let t = _mm256_and_ps(_mm256_mul_ps(fw, coef), valid);
@@ -6891,8 +6919,8 @@ mod tests {
     }
 
     /// The mixed-precision records and particle closure of `sim`'s last step (sound speeds
-    /// `c`): the f64 records converted as the momentum pass of `solver.precision = "mixed"`
-    /// does, and their origin.
+    /// `c`): the f64 records converted in place as a mixed-precision momentum pass would do,
+    /// and their origin.
     fn mixed_records(sim: &Simulation<3>, c: &[f64]) -> (Vec<PairRecord>, [f64; 3]) {
         let n = sim.grid.sorted().len();
         let x = sim.grid.sorted_positions();
@@ -6912,12 +6940,14 @@ mod tests {
     /// Session 14 (helper mixed), step 1: the symmetric momentum pass (walk, f64 phase 1,
     /// records, phase 2) with the mixed-precision phase 2 ([`pressure_eval_half_mixed_avx2`])
     /// against the f64 one on the reference 3D dam break after 5 steps (sound speeds varying
-    /// per particle), one thread, on-CPU, best of 5 alternately; the largest difference of the
-    /// accelerations from the f64 sums and from the per-pair reference, relative to the
-    /// largest |a|: `cargo test -p sph --release --lib mixed_momentum_pass -- --ignored
-    /// --nocapture`.
+    /// per particle), one thread, on-CPU, best of 5 alternate samples of 4 passes; the largest
+    /// difference of the accelerations from the f64 sums and from the per-pair reference,
+    /// relative to the largest |a|: `cargo test -p sph --release --lib mixed_momentum_pass --
+    /// --ignored --nocapture`. Not built for the runs (session 14: 1.08-1.16x on this pass, the
+    /// brief asked >= 1.4x; README, Benchmarks, "Session 14 (helper mixed)").
     #[test]
     #[ignore]
+    #[allow(clippy::needless_range_loop)]
     fn mixed_momentum_pass() {
         assert!(have_avx2(), "the measurement needs AVX2");
         let dp = 0.01;
@@ -6932,7 +6962,10 @@ mod tests {
             ..sorted_pair_arrays(&sim, &c)
         };
         let r32 = records32(&rec32);
-        let (x, h) = (sim.grid.sorted_positions(), sim.grid.sorted_smoothing_lengths());
+        let (x, h) = (
+            sim.grid.sorted_positions(),
+            sim.grid.sorted_smoothing_lengths(),
+        );
         let av = ArtificialViscosity::new(0.1, 0.0);
         let uniform_ih = 1.0 / (3f64.sqrt() * dp);
         let g = &sim.grid;
@@ -6961,22 +6994,29 @@ mod tests {
         let cpu = thread_cpu_seconds;
         let (mut t64, mut t32) = (f64::INFINITY, f64::INFINITY);
         let mut ratios = Vec::new();
+        // each sample 4 passes (the on-CPU clock ticks in 4 ms here)
         for _ in 0..5 {
             let t0 = cpu();
-            passes.momentum(&mut acc, &mut masks);
+            for _ in 0..4 {
+                passes.momentum(&mut acc, &mut masks);
+            }
             let t1 = cpu();
-            passes32.momentum(&mut acc32, &mut masks);
+            for _ in 0..4 {
+                passes32.momentum(&mut acc32, &mut masks);
+            }
             let t2 = cpu();
-            t64 = t64.min(t1 - t0);
-            t32 = t32.min(t2 - t1);
+            t64 = t64.min(0.25 * (t1 - t0));
+            t32 = t32.min(0.25 * (t2 - t1));
             ratios.push((t1 - t0) / (t2 - t1));
         }
         let sorted = g.sorted();
         let fluid = g.wall_block_start();
-        let (mut amax, mut d32, mut d64, mut d32r, mut rmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut amax, mut d32, mut d64, mut d32r, mut rmax) =
+            (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for k in 0..fluid {
             let i = sorted[k] as usize;
-            let (reference, _, _) = reference_sums(g, &ctx, &sorted_particle(&sim, &c, k), &av, uniform_ih);
+            let (reference, _, _) =
+                reference_sums(g, &ctx, &sorted_particle(&sim, &c, k), &av, uniform_ih);
             amax = amax.max(acc[i].norm());
             rmax = rmax.max(reference.norm());
             d32 = d32.max((acc32[i] - acc[i]).norm());
@@ -6992,7 +7032,15 @@ mod tests {
             d32r / rmax,
             d64 / rmax,
         );
-        assert!(d32 / amax < 1e-3, "mixed differs by {:.2e}", d32 / amax);
+        // measured 5.45e-6 (2026-12-24): f32 rounding of the positions (~3e-8 m at 0.8 m from
+        // the origin against separations of 0.01-0.035 m) and of the fields; a wrong field,
+        // lane or share gives O(1)
+        assert!(d32 / amax < 2e-5, "mixed differs by {:.2e}", d32 / amax);
+        assert!(
+            d32r / rmax < 2e-5,
+            "mixed differs from the reference by {:.2e}",
+            d32r / rmax
+        );
     }
 
     /// f64 vs f32 pair arithmetic of the momentum pass on the reference 3D dam break
