@@ -2511,7 +2511,7 @@ struct PairArrays<'a> {
     /// `Some(origin)`: `rec` holds the mixed-precision layout [`PairRecord32`], its positions
     /// relative to `origin` (m), read by [`pressure_eval_half_mixed_avx2`]. `None` in every
     /// run: the mixed phase 2 was measured (test `mixed_momentum_pass`, session 14) and not
-    /// built into the step (1.08-1.18x on the momentum pass).
+    /// built into the step (1.08-1.21x on the momentum pass).
     record32: Option<[f64; 3]>,
 }
 
@@ -6943,7 +6943,7 @@ mod tests {
     /// per particle), one thread, on-CPU, best of 5 alternate samples of 4 passes; the largest
     /// difference of the accelerations from the f64 sums and from the per-pair reference,
     /// relative to the largest |a|: `cargo test -p sph --release --lib mixed_momentum_pass --
-    /// --ignored --nocapture`. Not built for the runs (session 14: 1.08-1.16x on this pass, the
+    /// --ignored --nocapture`. Not built for the runs (session 14: 1.08-1.21x on this pass, the
     /// brief asked >= 1.4x; README, Benchmarks, "Session 14 (helper mixed)").
     #[test]
     #[ignore]
