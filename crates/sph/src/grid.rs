@@ -891,6 +891,101 @@ impl<const D: usize> NeighbourGrid<D> {
         walk.nr = nr;
     }
 
+    /// The fluid block's particles of the cell of `x`, if the particle at sorted index `k`
+    /// (at `x`) lies in it: the end of that cell's fluid range (a cell block of the blocked
+    /// phase 1 runs from `k` to it).
+    #[inline(always)]
+    pub(crate) fn fluid_cell_end(&self, x: &SVector<f64, D>, k: usize) -> Option<usize> {
+        let c = self.cell_index(x);
+        let (s, e) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+        (s <= k && k < e).then_some(e)
+    }
+
+    /// The walk rows of a block of particles of one cell (positions `xs`, smoothing lengths
+    /// `hs`), for the blocked phase 1: the cell's [`CellWalk`] table (built here when `walk`
+    /// holds another cell) and, per row `i` of it and particle `p`, the particle's own range
+    /// of that row into `windows[i * xs.len() + p]` as `[start, end]`, fluid ranges starting at
+    /// `clips[p]` or later (the half shell), `start >= end` where the particle's walk has no
+    /// range in that row. The non-empty windows of a particle are exactly the ranges that
+    /// [`NeighbourGrid::for_each_range_cached`] gives it (clipped at `clips[p]`), in the same
+    /// order. Returns the number of rows, or `None` (nothing written) with a periodic axis,
+    /// in 1D, or when the particles do not share one table (another cell or fluid floor).
+    pub(crate) fn cell_block_windows(
+        &self,
+        walk: &mut CellWalk,
+        xs: &[SVector<f64, D>],
+        hs: &[f64],
+        groups: Groups,
+        clips: &[usize],
+        windows: &mut [[u32; 2]],
+    ) -> Option<usize> {
+        if self.any_periodic || D < 2 || xs.is_empty() {
+            return None;
+        }
+        if self.reach_cells == 2 {
+            self.cell_block_windows_r::<2>(walk, xs, hs, groups, clips, windows)
+        } else {
+            self.cell_block_windows_r::<1>(walk, xs, hs, groups, clips, windows)
+        }
+    }
+
+    /// [`NeighbourGrid::cell_block_windows`] for the reach `R` (cells).
+    #[inline(always)]
+    fn cell_block_windows_r<const R: usize>(
+        &self,
+        walk: &mut CellWalk,
+        xs: &[SVector<f64, D>],
+        hs: &[f64],
+        groups: Groups,
+        clips: &[usize],
+        windows: &mut [[u32; 2]],
+    ) -> Option<usize> {
+        let np = xs.len();
+        let r0 = R as isize * SUB0 as isize;
+        let mut key = None;
+        for p in 0..np {
+            // the arithmetic of `cell_walk_ranges_r`, row by row
+            let (reach2, coords, offset_d2) = self.offset_bounds_r(&xs[p], hs[p], R as isize);
+            let mut cell = 0;
+            for (&c, &stride) in coords.iter().zip(&self.strides) {
+                cell += c as usize * stride;
+            }
+            let first = self.cell_start[cell] as usize;
+            let floor = if clips[p] >= first { first } else { 0 };
+            let k = (cell, floor, groups);
+            if p == 0 {
+                key = Some(k);
+                if walk.key != key {
+                    self.build_cell_walk::<R>(walk, &coords, floor, groups);
+                    walk.key = key;
+                }
+                if windows.len() < walk.n * np {
+                    return None;
+                }
+            } else if key != Some(k) {
+                return None;
+            }
+            let clip = clips[p].min(u32::MAX as usize) as u32;
+            for (i, row) in walk.rows[..walk.n].iter().enumerate() {
+                let mut d2 = 0.0;
+                let mut out = false;
+                for k in 1..D {
+                    let o = offset_d2[k][row.offsets[k - 1] as usize];
+                    out |= o >= reach2;
+                    d2 += o;
+                }
+                let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
+                let (a, b) = ((lo + r0) as usize, (hi + r0) as usize + 1);
+                let (mut s, e) = (row.starts[a], row.starts[b]);
+                if row.group == 0 {
+                    s = s.max(clip);
+                }
+                windows[i * np + p] = [s, if out { s } else { e }];
+            }
+        }
+        Some(walk.n)
+    }
+
     /// The rows of the walks from the cell at `coords` into `walk` (see
     /// [`NeighbourGrid::for_each_range_cached`]; no periodic axis): every row of offsets
     /// `-r..=r` along axes 1.. inside the grid, in the order of `for_each_range`, with the
@@ -1056,6 +1151,12 @@ impl CellWalk {
     /// Forgets the cell (call when the grid was rebuilt).
     pub fn reset(&mut self) {
         self.key = None;
+    }
+
+    /// The group (0 fluid, 1 wall) of row `i` of the table.
+    #[inline(always)]
+    pub(crate) fn row_group(&self, i: usize) -> usize {
+        self.rows[i].group as usize
     }
 }
 

@@ -24,7 +24,7 @@ use crate::config::{MirrorPlane, SphConfig, WallVelocity};
 use crate::exec::{
     fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
 };
-use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES};
+use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES, MAX_REACH};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
@@ -3109,6 +3109,473 @@ unsafe fn compact_chunk_avx512(
     mask
 }
 
+/// Most particles of one cell block of the blocked phase 1 ([`block_phase1`]): a cell with
+/// more particles is taken in blocks of this many (they share the cell's walk table).
+const BLOCK: usize = 16;
+
+/// Most rows of a cell's walk table (both groups; 3D, [`MAX_REACH`] cells per support).
+const BLOCK_ROWS: usize = 2 * (2 * MAX_REACH + 1) * (2 * MAX_REACH + 1);
+
+/// Scratch of the blocked phase 1 of one slab: the block's particles, their walk windows
+/// ([`NeighbourGrid::cell_block_windows`]) and their compact lists.
+struct BlockScratch<const D: usize> {
+    xs: [SVector<f64, D>; BLOCK],
+    hs: [f64; BLOCK],
+    clips: [usize; BLOCK],
+    windows: Vec<[u32; 2]>,
+    lists: Vec<CompactList>,
+}
+
+impl<const D: usize> BlockScratch<D> {
+    fn new() -> Self {
+        Self {
+            xs: [SVector::zeros(); BLOCK],
+            hs: [0.0; BLOCK],
+            clips: [0; BLOCK],
+            windows: vec![[0, 0]; BLOCK * BLOCK_ROWS],
+            lists: (0..BLOCK).map(|_| CompactList::new()).collect(),
+        }
+    }
+}
+
+/// Whether the symmetric passes take the blocked phase 1 ([`block_phase1`]) on this grid
+/// with this instruction set: AVX2 (not AVX-512, whose per-particle phase 1 is 16 lanes
+/// wide), 3D, uniform smoothing length; [`NeighbourGrid::cell_block_windows`] declines a
+/// grid with a periodic axis (the walks keep the per-particle phase 1 there).
+#[inline(always)]
+fn blocked_phase1(isa: Isa, d: usize, uniform_ih: f64) -> bool {
+    cfg!(target_arch = "x86_64") && isa == Isa::Avx2 && d == 3 && LANES == 16 && uniform_ih > 0.0
+}
+
+/// Phase 1 of the half-shell walks of a cell block (the fluid particles `k0..k0 + np` of one
+/// cell, consecutive in the sorted order, positions and smoothing lengths in `sc.xs`,
+/// `sc.hs`), all of them at once: their windows of the cell's walk rows (fluid partners
+/// after each particle), then [`block_phase1_avx2`]. Returns the number of walk rows and the
+/// bit set of the particles
+/// whose compact list `sc.lists[p]` now holds exactly the entries, in the same order, of
+/// the per-particle phase 1 of [`pressure_sum_half`] without a flush (its list never full:
+/// at most `COMPACT - LANES` entries), as `(bits, rows)`; the others (more candidates than a list holds, or
+/// more entries than fit without a flush) take the per-particle walk, their lists left
+/// empty. `None` (every list empty) where the block does not share one walk table.
+///
+/// # Safety
+/// The CPU must support AVX2; `uniform_ih > 0`; 3D; `np <= BLOCK`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn block_phase1<const D: usize>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    k0: usize,
+    np: usize,
+    uniform_ih: f64,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+) -> Option<(u32, usize)> {
+    debug_assert!(D == 3 && np <= BLOCK && uniform_ih > 0.0);
+    for p in 0..np {
+        sc.clips[p] = k0 + p + 1;
+    }
+    let nrows = grid.cell_block_windows(
+        walk,
+        &sc.xs[..np],
+        &sc.hs[..np],
+        Groups::All,
+        &sc.clips[..np],
+        &mut sc.windows,
+    )?;
+    let windows = &mut sc.windows[..nrows * np];
+    // a particle with more candidates than its list holds keeps the per-particle walk (its
+    // list could overflow): its windows emptied here
+    let mut ok = (1u32 << np) - 1;
+    let mut total = [0usize; BLOCK];
+    for row in windows.chunks_exact(np) {
+        for (t, &[s, e]) in total.iter_mut().zip(row) {
+            *t += e.saturating_sub(s) as usize;
+        }
+    }
+    for (p, &t) in total[..np].iter().enumerate() {
+        if t > COMPACT {
+            ok &= !(1 << p);
+            for row in windows.chunks_exact_mut(np) {
+                row[p][1] = row[p][0];
+            }
+        }
+    }
+    let mut xa = [[0.0f64; 3]; BLOCK];
+    for p in 0..np {
+        for d in 0..D {
+            xa[p][d] = sc.xs[p][d];
+        }
+    }
+    // SAFETY: AVX2 (the contract); every window lies in the sorted arrays (padded by LANES);
+    // the lists are empty and each particle's windows hold at most COMPACT candidates.
+    unsafe { block_phase1_avx2(f.x, &xa[..np], uniform_ih, windows, &mut sc.lists[..np]) };
+    for p in 0..np {
+        // a list the per-particle phase 1 would have flushed: that particle walks again
+        if sc.lists[p].n > COMPACT - LANES {
+            ok &= !(1 << p);
+        }
+        if ok & (1 << p) == 0 {
+            sc.lists[p].n = 0;
+        }
+    }
+    Some((ok, nrows))
+}
+
+/// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
+/// at `xa` (one cell) against the rows of their walk: in each row, each candidate quad of the
+/// union of the particles' windows `windows[row * np + p]` is loaded once and tested against
+/// every particle of the block, with the support test of [`compact_chunk_avx2`] operation
+/// for operation (`r_b - r_a` instead of `r_a - r_b`: the same squares), 64 candidates at a
+/// time; the inside lanes of each particle's own window are then left-packed into its list
+/// through [`PACK4`]. A list thus gets the inside candidates of its windows in row order,
+/// then candidate order: the entries of the per-particle phase 1, in the same order.
+///
+/// # Safety
+/// The CPU must support AVX2; `x[d]` readable 4 past every window end; the lists empty and
+/// each particle's windows hold at most `COMPACT` candidates in all.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::needless_range_loop)]
+unsafe fn block_phase1_avx2(
+    x: &[Vec<f64>; 3],
+    xa: &[[f64; 3]],
+    ih: f64,
+    windows: &[[u32; 2]],
+    lists: &mut [CompactList],
+) {
+    use std::arch::x86_64::*;
+    let np = xa.len();
+    debug_assert!(np <= BLOCK && lists.len() == np && windows.len() % np.max(1) == 0);
+    let vih = _mm256_set1_pd(ih);
+    let s2 = _mm256_set1_pd(SUPPORT2);
+    let zero = _mm256_setzero_pd();
+    let mut c = [[_mm256_setzero_pd(); 3]; BLOCK];
+    for p in 0..np {
+        for d in 0..3 {
+            c[p][d] = _mm256_set1_pd(xa[p][d]);
+        }
+    }
+    let c = &c[..np];
+    let mut n = [0usize; BLOCK];
+    // per particle: its window and its inside lanes in the current 64 candidates
+    let mut wm = [0u64; BLOCK];
+    let mut im = [0u64; BLOCK];
+    let (wm, im) = (&mut wm[..np], &mut im[..np]);
+    for row in windows.chunks_exact(np) {
+        let (mut us, mut ue) = (u32::MAX, 0u32);
+        for &[s, e] in row {
+            if s < e {
+                us = us.min(s);
+                ue = ue.max(e);
+            }
+        }
+        let (mut b, ue) = (us as usize, ue as usize);
+        while b < ue {
+            let be = (b + 64).min(ue);
+            for p in 0..np {
+                let [s, e] = row[p];
+                let (lo, hi) = ((s as usize).max(b), (e as usize).min(be));
+                wm[p] = if lo < hi {
+                    (u64::MAX >> (64 - (hi - lo))) << (lo - b)
+                } else {
+                    0
+                };
+                im[p] = 0;
+            }
+            let mut o = b;
+            while o < be {
+                // SAFETY: o < be <= a window end: readable at o..o + 4 (the contract).
+                let (x0, x1, x2) = unsafe {
+                    (
+                        _mm256_loadu_pd(x[0].as_ptr().add(o)),
+                        _mm256_loadu_pd(x[1].as_ptr().add(o)),
+                        _mm256_loadu_pd(x[2].as_ptr().add(o)),
+                    )
+                };
+                let sh = o - b;
+                for p in 0..np {
+                    let r0 = _mm256_sub_pd(x0, c[p][0]);
+                    let r1 = _mm256_sub_pd(x1, c[p][1]);
+                    let r2v = _mm256_sub_pd(x2, c[p][2]);
+                    // ((r0^2 + r1^2) + r2^2), as `compact_chunk_avx2`
+                    let qv = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
+                        _mm256_mul_pd(r2v, r2v),
+                    );
+                    let t = _mm256_mul_pd(_mm256_mul_pd(qv, vih), vih);
+                    let m = _mm256_and_pd(
+                        _mm256_cmp_pd::<_CMP_LT_OQ>(t, s2),
+                        _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
+                    );
+                    im[p] |= (_mm256_movemask_pd(m) as u64) << sh;
+                }
+                o += 4;
+            }
+            for p in 0..np {
+                let mut m = im[p] & wm[p];
+                let mut k = n[p];
+                let out = lists[p].idx.as_mut_ptr();
+                while m != 0 {
+                    let q = (m.trailing_zeros() / 4) as usize;
+                    let bits = ((m >> (4 * q)) & 15) as usize;
+                    // SAFETY: PACK4 rows are 4 u32; k <= the candidates so far <= COMPACT:
+                    // k + 4 <= COMPACT + LANES.
+                    unsafe {
+                        let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
+                        let idx = _mm_add_epi32(pos, _mm_set1_epi32((b + 4 * q) as i32));
+                        _mm_storeu_si128(out.add(k) as *mut __m128i, idx);
+                    }
+                    k += PACK4_COUNT[bits] as usize;
+                    m &= !(15u64 << (4 * q));
+                }
+                n[p] = k;
+            }
+            b = be;
+        }
+    }
+    for p in 0..np {
+        lists[p].n = n[p];
+    }
+}
+
+/// The [`Phase1Masks`] records of one particle (sorted index `ka`) from its blocked phase 1
+/// (see [`block_phase1`]): its non-empty windows `windows[row * np + p]` of the walk rows
+/// (group of each row from `walk`) and its compact list: the records that
+/// [`pressure_sum_half`] writes for the same ranges and entries (no image shift, no flush).
+fn record_block_masks(
+    masks: &mut Vec<u16>,
+    list: &CompactList,
+    windows: &[[u32; 2]],
+    np: usize,
+    p: usize,
+    walk: &CellWalk,
+    ka: usize,
+    wall_start: usize,
+) {
+    let mut base = [ka + 1, wall_start];
+    let entries = &list.idx[..list.n];
+    let mut at = 0;
+    for (row, w) in windows.chunks_exact(np).enumerate() {
+        let [s, e] = w[p];
+        if s >= e {
+            continue;
+        }
+        let group = walk.row_group(row);
+        let (mut s, e) = (s as usize, e as usize);
+        while s < e {
+            // the records of `pressure_sum_half` (no shift: never RANGE_SHIFTED)
+            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+            let end = e.min(s + chunks * LANES);
+            let b = base[group];
+            if chunks <= 8 && s >= b && s - b < 2048 {
+                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
+            } else {
+                let near = s >= b && s - b < 1 << 16;
+                let flags = if group == 1 { RANGE_WALL } else { 0 }
+                    | if near { RANGE_NEAR } else { 0 };
+                masks.push(RANGE_LONG | flags | chunks as u16);
+                if near {
+                    masks.push((s - b) as u16);
+                } else {
+                    masks.push(s as u16);
+                    masks.push((s >> 16) as u16);
+                }
+            }
+            base[group] = s + (chunks - 1) * LANES;
+            let mut k = s;
+            while k < end {
+                // the entries of this chunk: the next ones of the list inside k..k + 16
+                let w = (end - k).min(LANES);
+                let mut m = 0u16;
+                while at < entries.len() && (entries[at] as usize).wrapping_sub(k) < w {
+                    m |= 1 << (entries[at] as usize - k);
+                    at += 1;
+                }
+                masks.push(m);
+                k += LANES;
+            }
+            s = end;
+        }
+    }
+    debug_assert_eq!(at, entries.len(), "every entry in one of the windows");
+    masks.push(RANGE_END);
+}
+
+/// The symmetric momentum walks ([`pressure_sum_half`]) of the cell block `k0..k0 + np`
+/// (`particle(k)` the particle at sorted index `k`), phase 1 blocked ([`block_phase1`]):
+/// each particle's records, phase 2 and own sum in the particle order, bitwise those of its
+/// own walk; a particle whose list the blocked phase 1 does not give takes its own walk.
+///
+/// # Safety
+/// The CPU must support AVX2; 3D, `uniform_ih > 0`, `np <= BLOCK`; the slab discipline holds
+/// ([`pressure_sums_symmetric`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    particle: &impl Fn(usize) -> PairParticle<D>,
+    k0: usize,
+    np: usize,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+    masks: &mut Vec<u16>,
+    list: &mut CompactList,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+) {
+    for p in 0..np {
+        let a = particle(k0 + p);
+        sc.xs[p] = a.x;
+        sc.hs[p] = a.h;
+    }
+    // SAFETY: the contract.
+    let (ok, nrows) = unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc) }.unwrap_or((0, 0));
+    for p in 0..np {
+        let k = k0 + p;
+        let a = particle(k);
+        let own = if ok & (1 << p) != 0 {
+            record_block_masks(
+                masks,
+                &sc.lists[p],
+                &sc.windows[..nrows * np],
+                np,
+                p,
+                walk,
+                k,
+                out.wall_start,
+            );
+            let mut acc = [[0.0f64; LANES]; 3];
+            let mut xd = [0.0f64; 3];
+            for d in 0..D {
+                xd[d] = a.x[d];
+            }
+            // SAFETY: the contract; the list holds sorted indices of the walk's ranges.
+            unsafe {
+                pressure_eval_half::<D, K, SIMD_AVX2>(
+                    f,
+                    &a,
+                    &xd,
+                    kernel,
+                    av,
+                    use_av,
+                    uniform_ih,
+                    &mut sc.lists[p],
+                    &mut acc,
+                    out,
+                )
+            };
+            let mut sum = SVector::<f64, D>::zeros();
+            for d in 0..D {
+                sum[d] = acc[d].iter().sum();
+            }
+            sum
+        } else {
+            // SAFETY: the contract.
+            unsafe {
+                pressure_sum_half::<D, K, SIMD_AVX2>(
+                    grid, f, &a, k, kernel, av, use_av, uniform_ih, out, masks, list, walk,
+                )
+            }
+        };
+        // SAFETY: the slab discipline (the contract).
+        unsafe { *out.vector.get(out.sorted[k] as usize) += own };
+    }
+}
+
+/// The symmetric continuity walks ([`continuity_sum_half`], phase 1 tested) of the cell block
+/// `k0..k0 + np`, phase 1 blocked as in [`pressure_block_avx2`]: each particle's sums
+/// bitwise those of its own walk.
+///
+/// # Safety
+/// As [`pressure_block_avx2`] ([`continuity_sums_symmetric`]'s slab discipline).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn continuity_block_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    particle: &impl Fn(usize) -> PairParticle<D>,
+    k0: usize,
+    np: usize,
+    kernel: K,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+    list: &mut CompactList,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+) {
+    for p in 0..np {
+        let a = particle(k0 + p);
+        sc.xs[p] = a.x;
+        sc.hs[p] = a.h;
+    }
+    // SAFETY: the contract.
+    let (ok, _) = unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc) }.unwrap_or((0, 0));
+    for p in 0..np {
+        let k = k0 + p;
+        let a = particle(k);
+        let (own, own_x) = if ok & (1 << p) != 0 {
+            let mut drho = [0.0f64; LANES];
+            let mut xsph = [[0.0f64; LANES]; 3];
+            let mut xd = [0.0f64; 3];
+            for d in 0..D {
+                xd[d] = a.x[d];
+            }
+            // SAFETY: the contract; the list holds sorted indices of the walk's ranges.
+            unsafe {
+                continuity_eval_half::<D, K, XSPH, SIMD_AVX2>(
+                    f,
+                    &a,
+                    &xd,
+                    kernel,
+                    uniform_ih,
+                    &mut sc.lists[p],
+                    &mut drho,
+                    &mut xsph,
+                    out,
+                )
+            };
+            let mut x = SVector::<f64, D>::zeros();
+            for d in 0..D {
+                x[d] = -xsph[d].iter().sum::<f64>();
+            }
+            (drho.iter().sum(), x)
+        } else {
+            // SAFETY: the contract.
+            unsafe {
+                continuity_sum_half::<D, K, XSPH, SIMD_AVX2, false>(
+                    grid,
+                    f,
+                    &a,
+                    k,
+                    kernel,
+                    uniform_ih,
+                    out,
+                    &[],
+                    &mut 0,
+                    list,
+                )
+            }
+        };
+        let i = out.sorted[k] as usize;
+        // SAFETY: the slab discipline (the contract).
+        unsafe {
+            *out.scalar.get(i) += own;
+            if XSPH {
+                *out.vector.get(i) += own_x;
+            }
+        }
+    }
+}
+
 /// Separations `r_ab = (r_a - shift) - r_b` (m) and their squares of the compact-list chunk
 /// `idx` (lanes from `m` on get an infinite square), as [`chunk_separation`] computes them.
 ///
@@ -4495,6 +4962,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     }
     let t = &targets;
     let streams = &streams;
+    let blocked = blocked_phase1(isa, D, uniform_ih);
     for_each_slab(exec, slabs, |slab, lo, hi| {
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
@@ -4505,7 +4973,28 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // the walk's rows, built once per cell for its particles (consecutive in the slab)
         let mut walk = CellWalk::default();
         let w = &mut walk;
-        for k in lo..hi {
+        // the cell blocks of the blocked phase 1 (AVX2, 3D, uniform h)
+        let mut block = blocked.then(BlockScratch::<D>::new);
+        let mut k = lo;
+        while k < hi {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(sc) = block.as_mut() {
+                let x = particle(k).x;
+                let end = grid
+                    .fluid_cell_end(&x, k)
+                    .map_or(k + 1, |e| e.min(hi).min(k + BLOCK));
+                // SAFETY: `blocked` holds only with AVX2 detected, 3D and uniform h; the
+                // slab discipline as below.
+                unsafe {
+                    pressure_block_avx2(
+                        grid, f, &particle, k, end - k, kernel, av, use_av, uniform_ih, t, m, l,
+                        w, sc,
+                    )
+                };
+                k = end;
+                continue;
+            }
+            let _ = &mut block;
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
             // half shells (this slab and the next) are written by this call only
@@ -4522,6 +5011,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
                 };
                 *t.vector.get(sorted[k] as usize) += own;
             }
+            k += 1;
         }
     });
 }
@@ -4657,6 +5147,8 @@ fn continuity_sums_symmetric_with<
         }
     }
     let t = &targets;
+    // phase 1 tested: blocked where it applies (see `pressure_sums_symmetric`)
+    let blocked = !REPLAY && blocked_phase1(isa, D, uniform_ih);
     for_each_slab(exec, slabs, |slab, lo, hi| {
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
@@ -4664,7 +5156,26 @@ fn continuity_sums_symmetric_with<
         // one compact list per slab (see `pressure_sums_symmetric`)
         let mut list = CompactList::new();
         let l = &mut list;
-        for k in lo..hi {
+        let mut walk = CellWalk::default();
+        let mut block = blocked.then(BlockScratch::<D>::new);
+        let mut k = lo;
+        while k < hi {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(sc) = block.as_mut() {
+                let x = particle(k).x;
+                let end = grid
+                    .fluid_cell_end(&x, k)
+                    .map_or(k + 1, |e| e.min(hi).min(k + BLOCK));
+                // SAFETY: as in `pressure_sums_symmetric`.
+                unsafe {
+                    continuity_block_avx2::<D, K, XSPH>(
+                        grid, f, &particle, k, end - k, kernel, uniform_ih, t, l, &mut walk, sc,
+                    )
+                };
+                k = end;
+                continue;
+            }
+            let _ = (&mut block, &mut walk);
             let a = particle(k);
             // SAFETY: as in `pressure_sums_symmetric`.
             unsafe {
@@ -4687,6 +5198,7 @@ fn continuity_sums_symmetric_with<
                     *t.vector.get(i) += own_x;
                 }
             }
+            k += 1;
         }
         assert!(
             !REPLAY || cur == m.len(),
@@ -6075,6 +6587,178 @@ mod tests {
             assert!(
                 da < 1e-12 && dr < 1e-12 && dx < 1e-12,
                 "{da:.2e} {dr:.2e} {dx:.2e}"
+            );
+        }
+    }
+
+    /// The blocked phase 1 ([`block_phase1`]) gives every particle of a cell block exactly the
+    /// compact list of its own half-shell walk (entries and order; `for_each_range`, fluid
+    /// ranges clipped after the particle, then `compact_range` as the per-particle phase 1),
+    /// or declines it (per-particle walk) where that walk would flush; and the symmetric
+    /// passes through it give bitwise the sums and the phase-1 records of the per-particle
+    /// phase 1 (the portable instruction set). Fixtures: the dam break at dp = 0.04 m (about
+    /// 5 particles per cell, walls) and a dense box over a wall floor with h = 3.2 dp
+    /// (cells of more than [`BLOCK`] particles, half shells of more than a list holds).
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn blocked_phase1_gives_the_per_particle_lists() {
+        if !have_avx2() {
+            println!("no AVX2: the blocked phase 1 is not used");
+            return;
+        }
+        let dense = {
+            let dp = 0.01;
+            let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 20.0, 7.0).unwrap();
+            let mut p = Particles::<3>::new();
+            let mut seed = 11u64;
+            let mut rnd = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let (l, floor) = (16, 4);
+            for i in 0..l {
+                for j in 0..l {
+                    for k in 0..l + floor {
+                        let wall = k < floor;
+                        let jitter = if wall { 0.0 } else { 0.2 * dp };
+                        let x = Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * dp
+                            + Vector3::new(rnd(), rnd(), rnd()) * jitter;
+                        let kind = if wall {
+                            ParticleKind::Wall
+                        } else {
+                            ParticleKind::Fluid
+                        };
+                        let u = Vector3::new(rnd(), rnd(), rnd()) * 0.1;
+                        p.push(kind, x, u, 1000.0, 1000.0 * dp.powi(3), 3.2 * dp);
+                    }
+                }
+            }
+            let mut c = SphConfig::new(eos);
+            c.kernel = KernelKind::WendlandC2;
+            c.execution = crate::config::Execution::Sequential;
+            let mut sim = Simulation::new(p, c).unwrap();
+            sim.step().unwrap();
+            (sim, 1.0 / (3.2 * dp))
+        };
+        let dam = (dam_break_3d_after(0.04, 3), 1.0 / (3f64.sqrt() * 0.04));
+        for (name, (sim, uniform_ih)) in [("dam break", dam), ("dense box", dense)] {
+            let g = &sim.grid;
+            let n = g.sorted().len();
+            let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
+            let ctx = sorted_pair_arrays(&sim, &c);
+            let fluid = g.wall_block_start();
+            let mut walk = CellWalk::default();
+            let mut sc = BlockScratch::<3>::new();
+            let (mut blocks, mut shared, mut full, mut ok_n, mut declined) = (0, 0, 0, 0, 0);
+            let (mut entries_n, mut wall_entries, mut cut) = (0usize, 0usize, 0usize);
+            let mut k = 0;
+            while k < fluid {
+                let end = g
+                    .fluid_cell_end(&sorted_particle(&sim, &c, k).x, k)
+                    .expect("a fluid particle in its cell")
+                    .min(k + BLOCK);
+                let np = end - k;
+                for p in 0..np {
+                    let a = sorted_particle(&sim, &c, k + p);
+                    sc.xs[p] = a.x;
+                    sc.hs[p] = a.h;
+                }
+                // SAFETY: AVX2 detected; 3D, uniform h, np <= BLOCK.
+                let (ok, _) = unsafe {
+                    block_phase1(g, &ctx, k, np, uniform_ih, &mut walk, &mut sc)
+                        .expect("the particles of one cell share its walk table")
+                };
+                blocks += 1;
+                shared += (np > 1) as usize;
+                full += (np == BLOCK) as usize;
+                for p in 0..np {
+                    let ka = k + p;
+                    let a = sorted_particle(&sim, &c, ka);
+                    // the per-particle phase 1, its flushes appended in order
+                    let (mut want, mut flushes) = (Vec::new(), 0);
+                    let mut list = CompactList::new();
+                    let xd = [a.x[0], a.x[1], a.x[2]];
+                    g.for_each_range(&a.x, a.h, Groups::All, |s, e, group, _| {
+                        let s0 = if group == 0 { s.max(ka + 1) } else { s };
+                        cut += (group == 0 && s < ka + 1 && s0 < e) as usize;
+                        if s0 < e {
+                            compact_range::<3, SIMD_AVX2>(
+                                &ctx,
+                                &xd,
+                                a.h,
+                                s0,
+                                e,
+                                uniform_ih,
+                                &mut list,
+                                |l| {
+                                    want.extend_from_slice(&l.idx[..l.n]);
+                                    l.n = 0;
+                                    flushes += 1;
+                                },
+                            );
+                        }
+                    });
+                    want.extend_from_slice(&list.idx[..list.n]);
+                    let got = &sc.lists[p].idx[..sc.lists[p].n];
+                    if ok & (1 << p) != 0 {
+                        assert_eq!(flushes, 0, "{name}: particle {ka} flushed");
+                        assert_eq!(got, &want[..], "{name}: particle {ka} of block at {k}");
+                        ok_n += 1;
+                        entries_n += want.len();
+                        wall_entries += want.iter().filter(|&&b| b as usize >= fluid).count();
+                    } else {
+                        assert!(got.is_empty(), "{name}: a declined list is left empty");
+                        assert!(
+                            want.len() > COMPACT - LANES,
+                            "{name}: particle {ka} declined with {} entries",
+                            want.len()
+                        );
+                        declined += 1;
+                    }
+                    sc.lists[p].n = 0;
+                }
+                k = end;
+            }
+            println!(
+                "{name}: {fluid} fluid in {blocks} blocks ({shared} of several particles, {full} full), {ok_n} blocked lists ({:.1} entries each, {wall_entries} wall entries, {cut} ranges cut by the half shell), {declined} declined",
+                entries_n as f64 / ok_n.max(1) as f64
+            );
+            assert!(shared > blocks / 2 && ok_n > 0 && wall_entries > 0 && cut > 0);
+            if name == "dense box" {
+                assert!(declined > 0, "a half shell longer than a list");
+                assert!(full > 0, "cells of more than BLOCK particles");
+            }
+
+            // the passes: bitwise the per-particle (portable) sums and records
+            let mut slabs = Vec::new();
+            assert!(g.fluid_slabs(&mut slabs));
+            let av = ArtificialViscosity::new(0.1, 0.0);
+            let mut results = Vec::new();
+            for isa in [Isa::Portable, Isa::Avx2] {
+                let passes = SymmetricPasses {
+                    isa,
+                    grid: g,
+                    ctx: &ctx,
+                    slabs: &slabs,
+                    particle: |k: usize| sorted_particle(&sim, &c, k),
+                    av,
+                    uniform_ih,
+                };
+                let mut acc = vec![Vector3::zeros(); n];
+                let (mut drho, mut drho_r) = (vec![0.0; n], vec![0.0; n]);
+                let mut masks = Phase1Masks::default();
+                passes.momentum(&mut acc, &mut masks);
+                passes.continuity(&mut drho, None);
+                passes.continuity(&mut drho_r, Some(&masks));
+                assert!(drho == drho_r, "{name} {isa:?}: the replay differs");
+                results.push((acc, drho, masks.slabs));
+            }
+            assert!(results[0].2 == results[1].2, "{name}: the records differ");
+            assert!(
+                results[0].0 == results[1].0 && results[0].1 == results[1].1,
+                "{name}: the blocked sums differ"
             );
         }
     }
