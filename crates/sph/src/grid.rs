@@ -891,6 +891,12 @@ impl<const D: usize> NeighbourGrid<D> {
         walk.nr = nr;
     }
 
+    /// Whether an axis is periodic.
+    #[inline(always)]
+    pub(crate) fn has_periodic_axis(&self) -> bool {
+        self.any_periodic
+    }
+
     /// The fluid block's particles of the cell of `x`, if the particle at sorted index `k`
     /// (at `x`) lies in it: the end of that cell's fluid range (a cell block of the blocked
     /// phase 1 runs from `k` to it).

@@ -2244,7 +2244,7 @@ impl<const D: usize> Simulation<D> {
                     c: c[k],
                 }
             };
-            pressure_sums_symmetric(
+            let recorded = pressure_sums_symmetric(
                 exec,
                 isa,
                 grid,
@@ -2257,8 +2257,9 @@ impl<const D: usize> Simulation<D> {
                 uniform_ih,
                 &mut s.new_velocity,
                 &mut s.phase1,
+                BLOCKED_RECORDS,
             );
-            s.phase1_valid = !s.unshared_phase1;
+            s.phase1_valid = recorded && !s.unshared_phase1;
             return fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |a, out| {
                 if p.kind[a] != ParticleKind::Fluid {
                     *out = p.velocity[a];
@@ -3113,8 +3114,16 @@ unsafe fn compact_chunk_avx512(
 /// more particles is taken in blocks of this many (they share the cell's walk table).
 const BLOCK: usize = 16;
 
+/// Whether the blocked momentum pass records its phase 1 for the continuity pass's replay
+/// ([`Phase1Masks`]) or leaves the continuity pass its own blocked phase 1.
+const BLOCKED_RECORDS: bool = true;
+
 /// Most rows of a cell's walk table (both groups; 3D, [`MAX_REACH`] cells per support).
 const BLOCK_ROWS: usize = 2 * (2 * MAX_REACH + 1) * (2 * MAX_REACH + 1);
+
+/// Most 64-candidate words of the rows' unions of a recorded cell block (a block with more
+/// takes the per-particle walks).
+const BLOCK_WORDS: usize = 4 * BLOCK_ROWS;
 
 /// Scratch of the blocked phase 1 of one slab: the block's particles, their walk windows
 /// ([`NeighbourGrid::cell_block_windows`]) and their compact lists.
@@ -3124,6 +3133,11 @@ struct BlockScratch<const D: usize> {
     clips: [usize; BLOCK],
     windows: Vec<[u32; 2]>,
     lists: Vec<CompactList>,
+    /// The inside bits of the records ([`block_phase1_avx2`]): [`BLOCK`] words per 64
+    /// candidates of the rows' unions (at most [`BLOCK_WORDS`], plus one), and per row its
+    /// first word and candidate.
+    bits: Vec<u64>,
+    rows: Vec<(u32, u32)>,
 }
 
 impl<const D: usize> BlockScratch<D> {
@@ -3134,17 +3148,24 @@ impl<const D: usize> BlockScratch<D> {
             clips: [0; BLOCK],
             windows: vec![[0, 0]; BLOCK * BLOCK_ROWS],
             lists: (0..BLOCK).map(|_| CompactList::new()).collect(),
+            bits: vec![0; BLOCK * (BLOCK_WORDS + 1)],
+            rows: vec![(0, 0); BLOCK_ROWS],
         }
     }
 }
 
 /// Whether the symmetric passes take the blocked phase 1 ([`block_phase1`]) on this grid
 /// with this instruction set: AVX2 (not AVX-512, whose per-particle phase 1 is 16 lanes
-/// wide), 3D, uniform smoothing length; [`NeighbourGrid::cell_block_windows`] declines a
-/// grid with a periodic axis (the walks keep the per-particle phase 1 there).
+/// wide), 3D, uniform smoothing length, no periodic axis (the walks keep the per-particle
+/// phase 1 there: [`NeighbourGrid::cell_block_windows`] declines such a grid).
 #[inline(always)]
-fn blocked_phase1(isa: Isa, d: usize, uniform_ih: f64) -> bool {
-    cfg!(target_arch = "x86_64") && isa == Isa::Avx2 && d == 3 && LANES == 16 && uniform_ih > 0.0
+fn blocked_phase1<const D: usize>(isa: Isa, grid: &NeighbourGrid<D>, uniform_ih: f64) -> bool {
+    cfg!(target_arch = "x86_64")
+        && isa == Isa::Avx2
+        && D == 3
+        && LANES == 16
+        && uniform_ih > 0.0
+        && !grid.has_periodic_axis()
 }
 
 /// Phase 1 of the half-shell walks of a cell block (the fluid particles `k0..k0 + np` of one
@@ -3171,6 +3192,7 @@ unsafe fn block_phase1<const D: usize>(
     uniform_ih: f64,
     walk: &mut CellWalk,
     sc: &mut BlockScratch<D>,
+    record: bool,
 ) -> Option<(u32, usize)> {
     debug_assert!(D == 3 && np <= BLOCK && uniform_ih > 0.0);
     for p in 0..np {
@@ -3208,9 +3230,30 @@ unsafe fn block_phase1<const D: usize>(
             xa[p][d] = sc.xs[p][d];
         }
     }
+    let bits = if record {
+        // the words of the rows' unions: the records' bits must fit
+        let mut words = 0;
+        for row in windows.chunks_exact(np) {
+            let (mut us, mut ue) = (u32::MAX, 0u32);
+            for &[s, e] in row {
+                if s < e {
+                    us = us.min(s);
+                    ue = ue.max(e);
+                }
+            }
+            words += ue.saturating_sub(us).div_ceil(64) as usize;
+        }
+        if words > BLOCK_WORDS {
+            return Some((0, nrows));
+        }
+        Some((&mut sc.bits[..], &mut sc.rows[..]))
+    } else {
+        None
+    };
     // SAFETY: AVX2 (the contract); every window lies in the sorted arrays (padded by LANES);
-    // the lists are empty and each particle's windows hold at most COMPACT candidates.
-    unsafe { block_phase1_avx2(f.x, &xa[..np], uniform_ih, windows, &mut sc.lists[..np]) };
+    // the lists are empty and each particle's windows hold at most COMPACT candidates; the
+    // bits fit (above).
+    unsafe { block_phase1_avx2(f.x, &xa[..np], uniform_ih, windows, &mut sc.lists[..np], bits) };
     for p in 0..np {
         // a list the per-particle phase 1 would have flushed: that particle walks again
         if sc.lists[p].n > COMPACT - LANES {
@@ -3223,18 +3266,53 @@ unsafe fn block_phase1<const D: usize>(
     Some((ok, nrows))
 }
 
+/// For each 8-bit mask, the positions of its set bits in order (the rest 0): the
+/// left-packing table of the blocked phase 1 ([`block_phase1_avx2`]).
+const PACK8: [[u32; 8]; 256] = {
+    let mut t = [[0u32; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut n, mut j) = (0, 0);
+        while j < 8 {
+            if m & (1 << j) != 0 {
+                t[m][n] = j as u32;
+                n += 1;
+            }
+            j += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Number of set bits of each 8-bit mask (see [`PACK8`]).
+const PACK8_COUNT: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut m = 0;
+    while m < 256 {
+        t[m] = (m as u32).count_ones() as u8;
+        m += 1;
+    }
+    t
+};
+
 /// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
-/// at `xa` (one cell) against the rows of their walk: in each row, each candidate quad of the
-/// union of the particles' windows `windows[row * np + p]` is loaded once and tested against
-/// every particle of the block, with the support test of [`compact_chunk_avx2`] operation
-/// for operation (`r_b - r_a` instead of `r_a - r_b`: the same squares), 64 candidates at a
-/// time; the inside lanes of each particle's own window are then left-packed into its list
-/// through [`PACK4`]. A list thus gets the inside candidates of its windows in row order,
-/// then candidate order: the entries of the per-particle phase 1, in the same order.
+/// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
+/// particles' windows `windows[row * np + p]`) taken 64 at a time, and for each particle of
+/// the block, its position in registers, every candidate quad of those 64 tested (the
+/// separations, squares and support test of [`compact_chunk_avx2`] operation for operation:
+/// bitwise the same inside lanes) in one loop of the same length for every particle; the
+/// inside lanes of the particle's own window then left-packed into its list through
+/// [`PACK8`]. A list thus gets the inside candidates of its windows in row order, then
+/// candidate order: the entries of the per-particle phase 1, in the same order. With
+/// `bits`, each particle's windowed inside bits of every 64 candidates are kept there too
+/// (`bits[w * BLOCK + p]`, word `w` of the block, row `r`'s words from `rows[r].0`, its
+/// candidates from `rows[r].1`), for the records ([`record_block_masks`]).
 ///
 /// # Safety
 /// The CPU must support AVX2; `x[d]` readable 4 past every window end; the lists empty and
-/// each particle's windows hold at most `COMPACT` candidates in all.
+/// each particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds
+/// `BLOCK` words per 64 candidates of the rows' unions.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
@@ -3245,6 +3323,7 @@ unsafe fn block_phase1_avx2(
     ih: f64,
     windows: &[[u32; 2]],
     lists: &mut [CompactList],
+    mut bits: Option<(&mut [u64], &mut [(u32, u32)])>,
 ) {
     use std::arch::x86_64::*;
     let np = xa.len();
@@ -3252,19 +3331,9 @@ unsafe fn block_phase1_avx2(
     let vih = _mm256_set1_pd(ih);
     let s2 = _mm256_set1_pd(SUPPORT2);
     let zero = _mm256_setzero_pd();
-    let mut c = [[_mm256_setzero_pd(); 3]; BLOCK];
-    for p in 0..np {
-        for d in 0..3 {
-            c[p][d] = _mm256_set1_pd(xa[p][d]);
-        }
-    }
-    let c = &c[..np];
     let mut n = [0usize; BLOCK];
-    // per particle: its window and its inside lanes in the current 64 candidates
-    let mut wm = [0u64; BLOCK];
-    let mut im = [0u64; BLOCK];
-    let (wm, im) = (&mut wm[..np], &mut im[..np]);
-    for row in windows.chunks_exact(np) {
+    let mut word = 0usize;
+    for (r, row) in windows.chunks_exact(np).enumerate() {
         let (mut us, mut ue) = (u32::MAX, 0u32);
         for &[s, e] in row {
             if s < e {
@@ -3272,67 +3341,75 @@ unsafe fn block_phase1_avx2(
                 ue = ue.max(e);
             }
         }
+        if let Some((_, rows)) = bits.as_mut() {
+            rows[r] = (word as u32, us);
+        }
         let (mut b, ue) = (us as usize, ue as usize);
         while b < ue {
             let be = (b + 64).min(ue);
+            let nq = (be - b).div_ceil(4);
             for p in 0..np {
                 let [s, e] = row[p];
                 let (lo, hi) = ((s as usize).max(b), (e as usize).min(be));
-                wm[p] = if lo < hi {
-                    (u64::MAX >> (64 - (hi - lo))) << (lo - b)
-                } else {
-                    0
-                };
-                im[p] = 0;
-            }
-            let mut o = b;
-            while o < be {
-                // SAFETY: o < be <= a window end: readable at o..o + 4 (the contract).
-                let (x0, x1, x2) = unsafe {
-                    (
-                        _mm256_loadu_pd(x[0].as_ptr().add(o)),
-                        _mm256_loadu_pd(x[1].as_ptr().add(o)),
-                        _mm256_loadu_pd(x[2].as_ptr().add(o)),
-                    )
-                };
-                let sh = o - b;
-                for p in 0..np {
-                    let r0 = _mm256_sub_pd(x0, c[p][0]);
-                    let r1 = _mm256_sub_pd(x1, c[p][1]);
-                    let r2v = _mm256_sub_pd(x2, c[p][2]);
+                if lo >= hi {
+                    if let Some((w, _)) = bits.as_mut() {
+                        w[word * BLOCK + p] = 0;
+                    }
+                    continue;
+                }
+                let wm = (u64::MAX >> (64 - (hi - lo))) << (lo - b);
+                let (c0, c1, c2) = (
+                    _mm256_set1_pd(xa[p][0]),
+                    _mm256_set1_pd(xa[p][1]),
+                    _mm256_set1_pd(xa[p][2]),
+                );
+                let mut m = 0u64;
+                for q in 0..nq {
+                    let o = b + 4 * q;
+                    // SAFETY: o < be <= a window end: readable at o..o + 4 (the contract).
+                    let (x0, x1, x2) = unsafe {
+                        (
+                            _mm256_loadu_pd(x[0].as_ptr().add(o)),
+                            _mm256_loadu_pd(x[1].as_ptr().add(o)),
+                            _mm256_loadu_pd(x[2].as_ptr().add(o)),
+                        )
+                    };
+                    let r0 = _mm256_sub_pd(c0, x0);
+                    let r1 = _mm256_sub_pd(c1, x1);
+                    let r2v = _mm256_sub_pd(c2, x2);
                     // ((r0^2 + r1^2) + r2^2), as `compact_chunk_avx2`
                     let qv = _mm256_add_pd(
                         _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
                         _mm256_mul_pd(r2v, r2v),
                     );
                     let t = _mm256_mul_pd(_mm256_mul_pd(qv, vih), vih);
-                    let m = _mm256_and_pd(
+                    let inside = _mm256_and_pd(
                         _mm256_cmp_pd::<_CMP_LT_OQ>(t, s2),
                         _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
                     );
-                    im[p] |= (_mm256_movemask_pd(m) as u64) << sh;
+                    m |= (_mm256_movemask_pd(inside) as u64) << (4 * q);
                 }
-                o += 4;
-            }
-            for p in 0..np {
-                let mut m = im[p] & wm[p];
+                m &= wm;
+                if let Some((w, _)) = bits.as_mut() {
+                    w[word * BLOCK + p] = m;
+                }
+                // left-packed 8 lanes at a time (the same number of steps for every particle)
                 let mut k = n[p];
                 let out = lists[p].idx.as_mut_ptr();
-                while m != 0 {
-                    let q = (m.trailing_zeros() / 4) as usize;
-                    let bits = ((m >> (4 * q)) & 15) as usize;
-                    // SAFETY: PACK4 rows are 4 u32; k <= the candidates so far <= COMPACT:
-                    // k + 4 <= COMPACT + LANES.
+                for q in 0..nq.div_ceil(2) {
+                    let byte = ((m >> (8 * q)) & 255) as usize;
+                    // SAFETY: PACK8 rows are 8 u32; k <= the candidates so far <= COMPACT:
+                    // k + 8 <= COMPACT + LANES.
                     unsafe {
-                        let pos = _mm_loadu_si128(PACK4[bits].as_ptr() as *const __m128i);
-                        let idx = _mm_add_epi32(pos, _mm_set1_epi32((b + 4 * q) as i32));
-                        _mm_storeu_si128(out.add(k) as *mut __m128i, idx);
+                        let pos = _mm256_loadu_si256(PACK8[byte].as_ptr() as *const __m256i);
+                        let idx = _mm256_add_epi32(pos, _mm256_set1_epi32((b + 8 * q) as i32));
+                        _mm256_storeu_si256(out.add(k) as *mut __m256i, idx);
                     }
-                    k += PACK4_COUNT[bits] as usize;
-                    m &= !(15u64 << (4 * q));
+                    k += PACK8_COUNT[byte] as usize;
                 }
                 n[p] = k;
             }
+            word += 1;
             b = be;
         }
     }
@@ -3341,29 +3418,31 @@ unsafe fn block_phase1_avx2(
     }
 }
 
-/// The [`Phase1Masks`] records of one particle (sorted index `ka`) from its blocked phase 1
-/// (see [`block_phase1`]): its non-empty windows `windows[row * np + p]` of the walk rows
-/// (group of each row from `walk`) and its compact list: the records that
-/// [`pressure_sum_half`] writes for the same ranges and entries (no image shift, no flush).
+/// The [`Phase1Masks`] records of particle `p` (sorted index `ka`) of a blocked phase 1 (see
+/// [`block_phase1`]): its non-empty windows `windows[row * np + p]` of the walk rows (group
+/// of each row from `walk`), each 16-chunk's mask taken from the particle's inside bits
+/// (`bits`, `rows` of [`block_phase1_avx2`]): the records that [`pressure_sum_half`] writes
+/// for the same ranges and entries (no image shift, no flush).
+#[allow(clippy::too_many_arguments)]
 fn record_block_masks(
     masks: &mut Vec<u16>,
-    list: &CompactList,
     windows: &[[u32; 2]],
     np: usize,
     p: usize,
     walk: &CellWalk,
+    bits: &[u64],
+    rows: &[(u32, u32)],
     ka: usize,
     wall_start: usize,
 ) {
     let mut base = [ka + 1, wall_start];
-    let entries = &list.idx[..list.n];
-    let mut at = 0;
     for (row, w) in windows.chunks_exact(np).enumerate() {
         let [s, e] = w[p];
         if s >= e {
             continue;
         }
         let group = walk.row_group(row);
+        let (word0, us) = (rows[row].0 as usize, rows[row].1 as usize);
         let (mut s, e) = (s as usize, e as usize);
         while s < e {
             // the records of `pressure_sum_half` (no shift: never RANGE_SHIFTED)
@@ -3387,20 +3466,22 @@ fn record_block_masks(
             base[group] = s + (chunks - 1) * LANES;
             let mut k = s;
             while k < end {
-                // the entries of this chunk: the next ones of the list inside k..k + 16
-                let w = (end - k).min(LANES);
-                let mut m = 0u16;
-                while at < entries.len() && (entries[at] as usize).wrapping_sub(k) < w {
-                    m |= 1 << (entries[at] as usize - k);
-                    at += 1;
-                }
-                masks.push(m);
+                // the 16 bits from candidate k (two words where they straddle one)
+                let rel = k - us;
+                let (w, sh) = (word0 + rel / 64, rel % 64);
+                let lo = bits[w * BLOCK + p] >> sh;
+                let hi = if sh > 48 {
+                    bits[(w + 1) * BLOCK + p] << (64 - sh)
+                } else {
+                    0
+                };
+                let width = (end - k).min(LANES);
+                masks.push(((lo | hi) & ((1u64 << width) - 1)) as u16);
                 k += LANES;
             }
             s = end;
         }
     }
-    debug_assert_eq!(at, entries.len(), "every entry in one of the windows");
     masks.push(RANGE_END);
 }
 
@@ -3430,6 +3511,7 @@ unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
     list: &mut CompactList,
     walk: &mut CellWalk,
     sc: &mut BlockScratch<D>,
+    record: bool,
 ) {
     for p in 0..np {
         let a = particle(k0 + p);
@@ -3437,21 +3519,25 @@ unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
         sc.hs[p] = a.h;
     }
     // SAFETY: the contract.
-    let (ok, nrows) = unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc) }.unwrap_or((0, 0));
+    let (ok, nrows) =
+        unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc, record) }.unwrap_or((0, 0));
     for p in 0..np {
         let k = k0 + p;
         let a = particle(k);
         let own = if ok & (1 << p) != 0 {
-            record_block_masks(
-                masks,
-                &sc.lists[p],
-                &sc.windows[..nrows * np],
-                np,
-                p,
-                walk,
-                k,
-                out.wall_start,
-            );
+            if record {
+                record_block_masks(
+                    masks,
+                    &sc.windows[..nrows * np],
+                    np,
+                    p,
+                    walk,
+                    &sc.bits,
+                    &sc.rows,
+                    k,
+                    out.wall_start,
+                );
+            }
             let mut acc = [[0.0f64; LANES]; 3];
             let mut xd = [0.0f64; 3];
             for d in 0..D {
@@ -3518,7 +3604,8 @@ unsafe fn continuity_block_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
         sc.hs[p] = a.h;
     }
     // SAFETY: the contract.
-    let (ok, _) = unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc) }.unwrap_or((0, 0));
+    let (ok, _) =
+        unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc, false) }.unwrap_or((0, 0));
     for p in 0..np {
         let k = k0 + p;
         let a = particle(k);
@@ -4879,7 +4966,9 @@ unsafe fn continuity_sum_half<
 /// that the sums are lock-free and their order of summation fixed: bitwise the same under
 /// either policy, any thread count and every instruction set. `particle(k)` is the particle
 /// at sorted index `k`. The support masks of phase 1 are kept in `masks` (one stream per
-/// slab, [`Phase1Masks`]) for [`continuity_sums_symmetric`].
+/// slab, [`Phase1Masks`]) for [`continuity_sums_symmetric`], except where phase 1 is blocked
+/// ([`blocked_phase1`]) and `record` is false (the continuity pass then does its own blocked
+/// phase 1): returns whether `masks` holds the records.
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     exec: crate::config::Execution,
@@ -4894,7 +4983,8 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     uniform_ih: f64,
     out: &mut [SVector<f64, D>],
     masks: &mut Phase1Masks,
-) {
+    record: bool,
+) -> bool {
     let sorted = grid.sorted();
     assert!(out.len() >= sorted.len(), "one accumulator per particle");
     out.fill(SVector::zeros());
@@ -4962,7 +5052,8 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     }
     let t = &targets;
     let streams = &streams;
-    let blocked = blocked_phase1(isa, D, uniform_ih);
+    let blocked = blocked_phase1(isa, grid, uniform_ih);
+    let record = record || !blocked;
     for_each_slab(exec, slabs, |slab, lo, hi| {
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
@@ -4988,9 +5079,13 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
                 unsafe {
                     pressure_block_avx2(
                         grid, f, &particle, k, end - k, kernel, av, use_av, uniform_ih, t, m, l,
-                        w, sc,
+                        w, sc, record,
                     )
                 };
+                if !record {
+                    // the walks of declined particles recorded: not kept
+                    m.clear();
+                }
                 k = end;
                 continue;
             }
@@ -5014,6 +5109,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
             k += 1;
         }
     });
+    record
 }
 
 /// The symmetric continuity sums of eq 23 (kg m^-3 s^-1, into `drho`) and, with `XSPH`, the
@@ -5148,7 +5244,7 @@ fn continuity_sums_symmetric_with<
     }
     let t = &targets;
     // phase 1 tested: blocked where it applies (see `pressure_sums_symmetric`)
-    let blocked = !REPLAY && blocked_phase1(isa, D, uniform_ih);
+    let blocked = !REPLAY && blocked_phase1(isa, grid, uniform_ih);
     for_each_slab(exec, slabs, |slab, lo, hi| {
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
@@ -6119,6 +6215,17 @@ mod tests {
     impl<P: Fn(usize) -> PairParticle<3> + Sync + Send> SymmetricPasses<'_, P> {
         /// The symmetric momentum pass into `acc`, recording its phase 1 into `masks`.
         fn momentum(&self, acc: &mut [Vector3<f64>], masks: &mut Phase1Masks) {
+            assert!(self.momentum_recorded(acc, masks, true));
+        }
+
+        /// The symmetric momentum pass into `acc`, its phase 1 into `masks` with `record`
+        /// (see [`pressure_sums_symmetric`]): whether `masks` holds it.
+        fn momentum_recorded(
+            &self,
+            acc: &mut [Vector3<f64>],
+            masks: &mut Phase1Masks,
+            record: bool,
+        ) -> bool {
             pressure_sums_symmetric(
                 crate::config::Execution::Sequential,
                 self.isa,
@@ -6132,7 +6239,8 @@ mod tests {
                 self.uniform_ih,
                 acc,
                 masks,
-            );
+                record,
+            )
         }
 
         /// The symmetric continuity pass into `drho`, with its own phase 1 (`None`) or
@@ -6225,10 +6333,10 @@ mod tests {
                     let (mut drho, mut xsph) = (vec![0.0; n], vec![Vector3::zeros(); n]);
                     let (mut drho2, mut none) = (vec![0.0; n], Vec::new());
                     let mut masks = Phase1Masks::default();
-                    pressure_sums_symmetric(
+                    assert!(pressure_sums_symmetric(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, &av, true,
-                        uniform_ih, &mut acc, &mut masks,
-                    );
+                        uniform_ih, &mut acc, &mut masks, true,
+                    ));
                     continuity_sums_symmetric::<3, _, true>(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
                         &mut drho, &mut xsph, None,
@@ -6667,7 +6775,7 @@ mod tests {
                 }
                 // SAFETY: AVX2 detected; 3D, uniform h, np <= BLOCK.
                 let (ok, _) = unsafe {
-                    block_phase1(g, &ctx, k, np, uniform_ih, &mut walk, &mut sc)
+                    block_phase1(g, &ctx, k, np, uniform_ih, &mut walk, &mut sc, false)
                         .expect("the particles of one cell share its walk table")
                 };
                 blocks += 1;
@@ -6677,13 +6785,14 @@ mod tests {
                     let ka = k + p;
                     let a = sorted_particle(&sim, &c, ka);
                     // the per-particle phase 1, its flushes appended in order
-                    let (mut want, mut flushes) = (Vec::new(), 0);
+                    let (mut want, mut flushes, mut candidates) = (Vec::new(), 0, 0);
                     let mut list = CompactList::new();
                     let xd = [a.x[0], a.x[1], a.x[2]];
                     g.for_each_range(&a.x, a.h, Groups::All, |s, e, group, _| {
                         let s0 = if group == 0 { s.max(ka + 1) } else { s };
                         cut += (group == 0 && s < ka + 1 && s0 < e) as usize;
                         if s0 < e {
+                            candidates += e - s0;
                             compact_range::<3, SIMD_AVX2>(
                                 &ctx,
                                 &xd,
@@ -6710,9 +6819,10 @@ mod tests {
                         wall_entries += want.iter().filter(|&&b| b as usize >= fluid).count();
                     } else {
                         assert!(got.is_empty(), "{name}: a declined list is left empty");
+                        // more candidates than a list holds, or a list that would flush
                         assert!(
-                            want.len() > COMPACT - LANES,
-                            "{name}: particle {ka} declined with {} entries",
+                            candidates > COMPACT || want.len() > COMPACT - LANES,
+                            "{name}: particle {ka} declined with {} entries of {candidates}",
                             want.len()
                         );
                         declined += 1;
@@ -7095,15 +7205,32 @@ mod tests {
         let mut drho = vec![0.0; n];
         let mut masks = Phase1Masks::default();
         let (mut t_p, mut t_c) = (f64::INFINITY, f64::INFINITY);
+        // the momentum pass without records (where phase 1 is blocked), the continuity pass
+        // with its own phase 1
+        let (mut acc_n, mut drho_n) = (vec![Vector3::zeros(); n], vec![0.0; n]);
+        let mut masks_n = Phase1Masks::default();
+        let (mut t_pn, mut t_cn) = (f64::INFINITY, f64::INFINITY);
+        let mut recorded = true;
         for _ in 0..7 {
             let t0 = cpu();
             passes.momentum(&mut acc, &mut masks);
             let t1 = cpu();
             passes.continuity(&mut drho, Some(&masks));
             let t2 = cpu();
+            recorded = passes.momentum_recorded(&mut acc_n, &mut masks_n, false);
+            let t3 = cpu();
+            passes.continuity(&mut drho_n, None);
+            let t4 = cpu();
             t_p = t_p.min(t1 - t0);
             t_c = t_c.min(t2 - t1);
+            t_pn = t_pn.min(t3 - t2);
+            t_cn = t_cn.min(t4 - t3);
         }
+        assert!(acc_n == acc && drho_n == drho, "the sums without records differ");
+        println!(
+            "without records ({}): symmetric momentum {t_pn:.4} s, continuity (own phase 1) {t_cn:.4} s",
+            if recorded { "recorded all the same" } else { "none kept" }
+        );
         // FNV-1a over the bits
         let mix = |hash: u64, x: u64| {
             x.to_le_bytes()
