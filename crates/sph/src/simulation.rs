@@ -3128,27 +3128,51 @@ const BLOCK_WORDS: usize = 4 * BLOCK_ROWS;
 /// Scratch of the blocked phase 1 of one slab: the block's particles, their walk windows
 /// ([`NeighbourGrid::cell_block_windows`]) and their compact lists.
 struct BlockScratch<const D: usize> {
+    /// [`support_threshold`] of the uniform `1/h` (m^2).
+    q_support: f64,
     xs: [SVector<f64, D>; BLOCK],
     hs: [f64; BLOCK],
     clips: [usize; BLOCK],
     windows: Vec<[u32; 2]>,
     lists: Vec<CompactList>,
     /// The inside bits of the records ([`block_phase1_avx2`]): [`BLOCK`] words per 64
-    /// candidates of the rows' unions (at most [`BLOCK_WORDS`], plus one), and per row its
+    /// candidates of the rows' unions (at most [`BLOCK_WORDS`], plus two), and per row its
     /// first word and candidate.
     bits: Vec<u64>,
     rows: Vec<(u32, u32)>,
 }
 
+/// The least squared separation `q >= 0` (m^2) with `(q ih) ih >= SUPPORT2` in floating
+/// point. The rounded products grow with `q`, so the support test of [`compact_chunk_avx2`],
+/// `(q ih) ih < SUPPORT2`, holds exactly where `q < support_threshold(ih)` (both false for a
+/// NaN): the blocked phase 1 tests without the two products.
+fn support_threshold(ih: f64) -> f64 {
+    let outside = |q: f64| q * ih * ih >= SUPPORT2;
+    // bisection over the bit patterns of the non-negative doubles (ordered as integers)
+    let (mut lo, mut hi) = (0u64, f64::INFINITY.to_bits());
+    debug_assert!(!outside(0.0) && outside(f64::INFINITY));
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if outside(f64::from_bits(mid)) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    f64::from_bits(hi)
+}
+
 impl<const D: usize> BlockScratch<D> {
-    fn new() -> Self {
+    /// Scratch for the uniform inverse smoothing length `ih` (1/m).
+    fn new(ih: f64) -> Self {
         Self {
+            q_support: support_threshold(ih),
             xs: [SVector::zeros(); BLOCK],
             hs: [0.0; BLOCK],
             clips: [0; BLOCK],
             windows: vec![[0, 0]; BLOCK * BLOCK_ROWS],
             lists: (0..BLOCK).map(|_| CompactList::new()).collect(),
-            bits: vec![0; BLOCK * (BLOCK_WORDS + 1)],
+            bits: vec![0; BLOCK * (BLOCK_WORDS + 2)],
             rows: vec![(0, 0); BLOCK_ROWS],
         }
     }
@@ -3253,7 +3277,7 @@ unsafe fn block_phase1<const D: usize>(
     // SAFETY: AVX2 (the contract); every window lies in the sorted arrays (padded by LANES);
     // the lists are empty and each particle's windows hold at most COMPACT candidates; the
     // bits fit (above).
-    unsafe { block_phase1_avx2(f.x, &xa[..np], uniform_ih, windows, &mut sc.lists[..np], bits) };
+    unsafe { block_phase1_avx2(f.x, &xa[..np], sc.q_support, windows, &mut sc.lists[..np], bits) };
     for p in 0..np {
         // a list the per-particle phase 1 would have flushed: that particle walks again
         if sc.lists[p].n > COMPACT - LANES {
@@ -3300,8 +3324,9 @@ const PACK8_COUNT: [u8; 256] = {
 /// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
 /// particles' windows `windows[row * np + p]`) taken 64 at a time, and for each particle of
 /// the block, its position in registers, every candidate quad of those 64 tested (the
-/// separations, squares and support test of [`compact_chunk_avx2`] operation for operation:
-/// bitwise the same inside lanes) in one loop of the same length for every particle; the
+/// separations and squares of [`compact_chunk_avx2`] operation for operation, its support
+/// test as `q < q_support` ([`support_threshold`]): bitwise the same inside lanes) in one
+/// loop of the same length for every particle; the
 /// inside lanes of the particle's own window then left-packed into its list through
 /// [`PACK8`]. A list thus gets the inside candidates of its windows in row order, then
 /// candidate order: the entries of the per-particle phase 1, in the same order. With
@@ -3320,7 +3345,7 @@ const PACK8_COUNT: [u8; 256] = {
 unsafe fn block_phase1_avx2(
     x: &[Vec<f64>; 3],
     xa: &[[f64; 3]],
-    ih: f64,
+    q_support: f64,
     windows: &[[u32; 2]],
     lists: &mut [CompactList],
     mut bits: Option<(&mut [u64], &mut [(u32, u32)])>,
@@ -3328,8 +3353,7 @@ unsafe fn block_phase1_avx2(
     use std::arch::x86_64::*;
     let np = xa.len();
     debug_assert!(np <= BLOCK && lists.len() == np && windows.len() % np.max(1) == 0);
-    let vih = _mm256_set1_pd(ih);
-    let s2 = _mm256_set1_pd(SUPPORT2);
+    let vq = _mm256_set1_pd(q_support);
     let zero = _mm256_setzero_pd();
     let mut n = [0usize; BLOCK];
     let mut word = 0usize;
@@ -3382,9 +3406,9 @@ unsafe fn block_phase1_avx2(
                         _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
                         _mm256_mul_pd(r2v, r2v),
                     );
-                    let t = _mm256_mul_pd(_mm256_mul_pd(qv, vih), vih);
+                    // (qv ih) ih < SUPPORT2 exactly where qv < q_support
                     let inside = _mm256_and_pd(
-                        _mm256_cmp_pd::<_CMP_LT_OQ>(t, s2),
+                        _mm256_cmp_pd::<_CMP_LT_OQ>(qv, vq),
                         _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
                     );
                     m |= (_mm256_movemask_pd(inside) as u64) << (4 * q);
@@ -3424,6 +3448,7 @@ unsafe fn block_phase1_avx2(
 /// (`bits`, `rows` of [`block_phase1_avx2`]): the records that [`pressure_sum_half`] writes
 /// for the same ranges and entries (no image shift, no flush).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn record_block_masks(
     masks: &mut Vec<u16>,
     windows: &[[u32; 2]],
@@ -3435,6 +3460,10 @@ fn record_block_masks(
     ka: usize,
     wall_start: usize,
 ) {
+    // the records of one particle: at most 3 header words per window and one mask per 16
+    // of at most COMPACT candidates and per window, and a spare mask of the short form
+    let mut rec = [0u16; 4 * BLOCK_ROWS + COMPACT / LANES + 8];
+    let mut n = 0;
     let mut base = [ka + 1, wall_start];
     for (row, w) in windows.chunks_exact(np).enumerate() {
         let [s, e] = w[p];
@@ -3443,46 +3472,65 @@ fn record_block_masks(
         }
         let group = walk.row_group(row);
         let (word0, us) = (rows[row].0 as usize, rows[row].1 as usize);
+        // the 16 (at most) bits of `width` candidates from candidate k of this row
+        let chunk = |k: usize, width: usize| {
+            let rel = k - us;
+            let (w, sh) = (word0 + rel / 64, rel % 64);
+            let lo = bits[w * BLOCK + p] >> sh;
+            let hi = if sh > 48 {
+                bits[(w + 1) * BLOCK + p] << (64 - sh)
+            } else {
+                0
+            };
+            ((lo | hi) & ((1u64 << width) - 1)) as u16
+        };
         let (mut s, e) = (s as usize, e as usize);
+        let b = base[group];
+        if e - s <= 2 * LANES && s >= b && s - b < 2048 {
+            // one short record of one or two chunks (nearly every window): both masks
+            // written, the second kept for two chunks only
+            let chunks = (e - s).div_ceil(LANES);
+            rec[n] = ((chunks - 1) << 12 | group << 11 | (s - b)) as u16;
+            rec[n + 1] = chunk(s, (e - s).min(LANES));
+            rec[n + 2] = chunk(s + LANES, (e - s).saturating_sub(LANES));
+            n += 1 + chunks;
+            base[group] = s + (chunks - 1) * LANES;
+            continue;
+        }
         while s < e {
             // the records of `pressure_sum_half` (no shift: never RANGE_SHIFTED)
             let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
             let end = e.min(s + chunks * LANES);
             let b = base[group];
             if chunks <= 8 && s >= b && s - b < 2048 {
-                masks.push(((chunks - 1) << 12 | group << 11 | (s - b)) as u16);
+                rec[n] = ((chunks - 1) << 12 | group << 11 | (s - b)) as u16;
+                n += 1;
             } else {
                 let near = s >= b && s - b < 1 << 16;
                 let flags = if group == 1 { RANGE_WALL } else { 0 }
                     | if near { RANGE_NEAR } else { 0 };
-                masks.push(RANGE_LONG | flags | chunks as u16);
+                rec[n] = RANGE_LONG | flags | chunks as u16;
                 if near {
-                    masks.push((s - b) as u16);
+                    rec[n + 1] = (s - b) as u16;
+                    n += 2;
                 } else {
-                    masks.push(s as u16);
-                    masks.push((s >> 16) as u16);
+                    rec[n + 1] = s as u16;
+                    rec[n + 2] = (s >> 16) as u16;
+                    n += 3;
                 }
             }
             base[group] = s + (chunks - 1) * LANES;
             let mut k = s;
             while k < end {
-                // the 16 bits from candidate k (two words where they straddle one)
-                let rel = k - us;
-                let (w, sh) = (word0 + rel / 64, rel % 64);
-                let lo = bits[w * BLOCK + p] >> sh;
-                let hi = if sh > 48 {
-                    bits[(w + 1) * BLOCK + p] << (64 - sh)
-                } else {
-                    0
-                };
-                let width = (end - k).min(LANES);
-                masks.push(((lo | hi) & ((1u64 << width) - 1)) as u16);
+                rec[n] = chunk(k, (end - k).min(LANES));
+                n += 1;
                 k += LANES;
             }
             s = end;
         }
     }
-    masks.push(RANGE_END);
+    rec[n] = RANGE_END;
+    masks.extend_from_slice(&rec[..n + 1]);
 }
 
 /// The symmetric momentum walks ([`pressure_sum_half`]) of the cell block `k0..k0 + np`
@@ -5065,7 +5113,7 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         let mut walk = CellWalk::default();
         let w = &mut walk;
         // the cell blocks of the blocked phase 1 (AVX2, 3D, uniform h)
-        let mut block = blocked.then(BlockScratch::<D>::new);
+        let mut block = blocked.then(|| BlockScratch::<D>::new(uniform_ih));
         let mut k = lo;
         while k < hi {
             #[cfg(target_arch = "x86_64")]
@@ -5253,7 +5301,7 @@ fn continuity_sums_symmetric_with<
         let mut list = CompactList::new();
         let l = &mut list;
         let mut walk = CellWalk::default();
-        let mut block = blocked.then(BlockScratch::<D>::new);
+        let mut block = blocked.then(|| BlockScratch::<D>::new(uniform_ih));
         let mut k = lo;
         while k < hi {
             #[cfg(target_arch = "x86_64")]
@@ -6750,6 +6798,20 @@ mod tests {
             sim.step().unwrap();
             (sim, 1.0 / (3.2 * dp))
         };
+        // the threshold of the support test: the same answer as the products on both sides
+        for ih in [1.0 / (3f64.sqrt() * 0.04), 1.0 / (3.2 * 0.01), 1.0 / 3e-4, 7.0] {
+            let q = support_threshold(ih);
+            let below = f64::from_bits(q.to_bits() - 1);
+            assert!(q * ih * ih >= SUPPORT2 && below * ih * ih < SUPPORT2, "1/h = {ih}");
+            let mut seed = 3u64;
+            for _ in 0..10_000 {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let x = q * (1.0 + ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-12);
+                assert_eq!(x < q, x * ih * ih < SUPPORT2, "1/h = {ih}, q = {x:e}");
+            }
+        }
         let dam = (dam_break_3d_after(0.04, 3), 1.0 / (3f64.sqrt() * 0.04));
         for (name, (sim, uniform_ih)) in [("dam break", dam), ("dense box", dense)] {
             let g = &sim.grid;
@@ -6758,7 +6820,7 @@ mod tests {
             let ctx = sorted_pair_arrays(&sim, &c);
             let fluid = g.wall_block_start();
             let mut walk = CellWalk::default();
-            let mut sc = BlockScratch::<3>::new();
+            let mut sc = BlockScratch::<3>::new(uniform_ih);
             let (mut blocks, mut shared, mut full, mut ok_n, mut declined) = (0, 0, 0, 0, 0);
             let (mut entries_n, mut wall_entries, mut cut) = (0usize, 0usize, 0usize);
             let mut k = 0;
