@@ -325,6 +325,19 @@ fn fill_records(
     });
 }
 
+/// Whether the running CPU has POPCNT (the blocked phase 1 counts with it).
+#[inline]
+fn have_popcnt() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("popcnt")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Whether the running CPU has AVX2 (the vectorised pair loops are compiled for it too).
 #[inline]
 fn have_avx2() -> bool {
@@ -3184,7 +3197,7 @@ impl<const D: usize> BlockScratch<D> {
 /// phase 1 there: [`NeighbourGrid::cell_block_windows`] declines such a grid).
 #[inline(always)]
 fn blocked_phase1<const D: usize>(isa: Isa, grid: &NeighbourGrid<D>, uniform_ih: f64) -> bool {
-    cfg!(target_arch = "x86_64")
+    have_popcnt()
         && isa == Isa::Avx2
         && D == 3
         && LANES == 16
@@ -3204,7 +3217,7 @@ fn blocked_phase1<const D: usize>(isa: Isa, grid: &NeighbourGrid<D>, uniform_ih:
 /// empty. `None` (every list empty) where the block does not share one walk table.
 ///
 /// # Safety
-/// The CPU must support AVX2; `uniform_ih > 0`; 3D; `np <= BLOCK`.
+/// The CPU must support AVX2 and POPCNT; `uniform_ih > 0`; 3D; `np <= BLOCK`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
@@ -3277,7 +3290,16 @@ unsafe fn block_phase1<const D: usize>(
     // SAFETY: AVX2 (the contract); every window lies in the sorted arrays (padded by LANES);
     // the lists are empty and each particle's windows hold at most COMPACT candidates; the
     // bits fit (above).
-    unsafe { block_phase1_avx2(f.x, &xa[..np], sc.q_support, windows, &mut sc.lists[..np], bits) };
+    unsafe {
+        block_phase1_avx2(
+            f.x,
+            &xa[..np],
+            sc.q_support,
+            windows,
+            &mut sc.lists[..np],
+            bits,
+        )
+    };
     for p in 0..np {
         // a list the per-particle phase 1 would have flushed: that particle walks again
         if sc.lists[p].n > COMPACT - LANES {
@@ -3309,17 +3331,6 @@ const PACK8: [[u32; 8]; 256] = {
     t
 };
 
-/// Number of set bits of each 8-bit mask (see [`PACK8`]).
-const PACK8_COUNT: [u8; 256] = {
-    let mut t = [0u8; 256];
-    let mut m = 0;
-    while m < 256 {
-        t[m] = (m as u32).count_ones() as u8;
-        m += 1;
-    }
-    t
-};
-
 /// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
 /// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
 /// particles' windows `windows[row * np + p]`) taken 64 at a time, and for each particle of
@@ -3335,11 +3346,11 @@ const PACK8_COUNT: [u8; 256] = {
 /// candidates from `rows[r].1`), for the records ([`record_block_masks`]).
 ///
 /// # Safety
-/// The CPU must support AVX2; `x[d]` readable 4 past every window end; the lists empty and
-/// each particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds
+/// The CPU must support AVX2 and POPCNT; `x[d]` readable 4 past every window end; the lists
+/// empty and each particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds
 /// `BLOCK` words per 64 candidates of the rows' unions.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,popcnt")]
 #[inline]
 #[allow(clippy::needless_range_loop)]
 unsafe fn block_phase1_avx2(
@@ -3417,21 +3428,22 @@ unsafe fn block_phase1_avx2(
                 if let Some((w, _)) = bits.as_mut() {
                     w[word * BLOCK + p] = m;
                 }
-                // left-packed 8 lanes at a time (the same number of steps for every particle)
-                let mut k = n[p];
+                // left-packed 8 lanes at a time (the same number of steps for every particle),
+                // each step's place counted from the word (no chain through the list length)
+                let k = n[p];
                 let out = lists[p].idx.as_mut_ptr();
                 for q in 0..nq.div_ceil(2) {
                     let byte = ((m >> (8 * q)) & 255) as usize;
-                    // SAFETY: PACK8 rows are 8 u32; k <= the candidates so far <= COMPACT:
-                    // k + 8 <= COMPACT + LANES.
+                    let at = k + (m & ((1u64 << (8 * q)) - 1)).count_ones() as usize;
+                    // SAFETY: PACK8 rows are 8 u32; at <= the candidates so far <= COMPACT:
+                    // at + 8 <= COMPACT + LANES.
                     unsafe {
                         let pos = _mm256_loadu_si256(PACK8[byte].as_ptr() as *const __m256i);
                         let idx = _mm256_add_epi32(pos, _mm256_set1_epi32((b + 8 * q) as i32));
-                        _mm256_storeu_si256(out.add(k) as *mut __m256i, idx);
+                        _mm256_storeu_si256(out.add(at) as *mut __m256i, idx);
                     }
-                    k += PACK8_COUNT[byte] as usize;
                 }
-                n[p] = k;
+                n[p] = k + m.count_ones() as usize;
             }
             word += 1;
             b = be;
@@ -3507,8 +3519,8 @@ fn record_block_masks(
                 n += 1;
             } else {
                 let near = s >= b && s - b < 1 << 16;
-                let flags = if group == 1 { RANGE_WALL } else { 0 }
-                    | if near { RANGE_NEAR } else { 0 };
+                let flags =
+                    if group == 1 { RANGE_WALL } else { 0 } | if near { RANGE_NEAR } else { 0 };
                 rec[n] = RANGE_LONG | flags | chunks as u16;
                 if near {
                     rec[n + 1] = (s - b) as u16;
@@ -3539,7 +3551,8 @@ fn record_block_masks(
 /// own walk; a particle whose list the blocked phase 1 does not give takes its own walk.
 ///
 /// # Safety
-/// The CPU must support AVX2; 3D, `uniform_ih > 0`, `np <= BLOCK`; the slab discipline holds
+/// The CPU must support AVX2 and POPCNT; 3D, `uniform_ih > 0`, `np <= BLOCK`; the slab
+/// discipline holds
 /// ([`pressure_sums_symmetric`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -5122,12 +5135,25 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
                 let end = grid
                     .fluid_cell_end(&x, k)
                     .map_or(k + 1, |e| e.min(hi).min(k + BLOCK));
-                // SAFETY: `blocked` holds only with AVX2 detected, 3D and uniform h; the
-                // slab discipline as below.
+                // SAFETY: `blocked` holds only with AVX2 and POPCNT detected, 3D and uniform
+                // h; the slab discipline as below.
                 unsafe {
                     pressure_block_avx2(
-                        grid, f, &particle, k, end - k, kernel, av, use_av, uniform_ih, t, m, l,
-                        w, sc, record,
+                        grid,
+                        f,
+                        &particle,
+                        k,
+                        end - k,
+                        kernel,
+                        av,
+                        use_av,
+                        uniform_ih,
+                        t,
+                        m,
+                        l,
+                        w,
+                        sc,
+                        record,
                     )
                 };
                 if !record {
@@ -5313,7 +5339,17 @@ fn continuity_sums_symmetric_with<
                 // SAFETY: as in `pressure_sums_symmetric`.
                 unsafe {
                     continuity_block_avx2::<D, K, XSPH>(
-                        grid, f, &particle, k, end - k, kernel, uniform_ih, t, l, &mut walk, sc,
+                        grid,
+                        f,
+                        &particle,
+                        k,
+                        end - k,
+                        kernel,
+                        uniform_ih,
+                        t,
+                        l,
+                        &mut walk,
+                        sc,
                     )
                 };
                 k = end;
@@ -6758,8 +6794,8 @@ mod tests {
     #[test]
     #[allow(clippy::needless_range_loop)]
     fn blocked_phase1_gives_the_per_particle_lists() {
-        if !have_avx2() {
-            println!("no AVX2: the blocked phase 1 is not used");
+        if !have_avx2() || !have_popcnt() {
+            println!("no AVX2 or POPCNT: the blocked phase 1 is not used");
             return;
         }
         let dense = {
@@ -6799,10 +6835,18 @@ mod tests {
             (sim, 1.0 / (3.2 * dp))
         };
         // the threshold of the support test: the same answer as the products on both sides
-        for ih in [1.0 / (3f64.sqrt() * 0.04), 1.0 / (3.2 * 0.01), 1.0 / 3e-4, 7.0] {
+        for ih in [
+            1.0 / (3f64.sqrt() * 0.04),
+            1.0 / (3.2 * 0.01),
+            1.0 / 3e-4,
+            7.0,
+        ] {
             let q = support_threshold(ih);
             let below = f64::from_bits(q.to_bits() - 1);
-            assert!(q * ih * ih >= SUPPORT2 && below * ih * ih < SUPPORT2, "1/h = {ih}");
+            assert!(
+                q * ih * ih >= SUPPORT2 && below * ih * ih < SUPPORT2,
+                "1/h = {ih}"
+            );
             let mut seed = 3u64;
             for _ in 0..10_000 {
                 seed = seed
@@ -6835,7 +6879,7 @@ mod tests {
                     sc.xs[p] = a.x;
                     sc.hs[p] = a.h;
                 }
-                // SAFETY: AVX2 detected; 3D, uniform h, np <= BLOCK.
+                // SAFETY: AVX2 and POPCNT detected; 3D, uniform h, np <= BLOCK.
                 let (ok, _) = unsafe {
                     block_phase1(g, &ctx, k, np, uniform_ih, &mut walk, &mut sc, false)
                         .expect("the particles of one cell share its walk table")
@@ -7288,7 +7332,10 @@ mod tests {
             t_pn = t_pn.min(t3 - t2);
             t_cn = t_cn.min(t4 - t3);
         }
-        assert!(acc_n == acc && drho_n == drho, "the sums without records differ");
+        assert!(
+            acc_n == acc && drho_n == drho,
+            "the sums without records differ"
+        );
         println!(
             "without records ({}): symmetric momentum {t_pn:.4} s, continuity (own phase 1) {t_cn:.4} s",
             if recorded { "recorded all the same" } else { "none kept" }
