@@ -3221,6 +3221,7 @@ fn blocked_phase1<const D: usize>(isa: Isa, grid: &NeighbourGrid<D>, uniform_ih:
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 unsafe fn block_phase1<const D: usize>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
@@ -3312,6 +3313,10 @@ unsafe fn block_phase1<const D: usize>(
     Some((ok, nrows))
 }
 
+/// The inside bits of a recorded blocked phase 1 and its rows' first words and candidates
+/// (see [`block_phase1_avx2`]).
+type RecordBits<'a> = (&'a mut [u64], &'a mut [(u32, u32)]);
+
 /// For each 8-bit mask, the positions of its set bits in order (the rest 0): the
 /// left-packing table of the blocked phase 1 ([`block_phase1_avx2`]).
 const PACK8: [[u32; 8]; 256] = {
@@ -3359,11 +3364,11 @@ unsafe fn block_phase1_avx2(
     q_support: f64,
     windows: &[[u32; 2]],
     lists: &mut [CompactList],
-    mut bits: Option<(&mut [u64], &mut [(u32, u32)])>,
+    mut bits: Option<RecordBits<'_>>,
 ) {
     use std::arch::x86_64::*;
     let np = xa.len();
-    debug_assert!(np <= BLOCK && lists.len() == np && windows.len() % np.max(1) == 0);
+    debug_assert!(np <= BLOCK && lists.len() == np && windows.len().is_multiple_of(np.max(1)));
     let vq = _mm256_set1_pd(q_support);
     let zero = _mm256_setzero_pd();
     let mut n = [0usize; BLOCK];
@@ -3556,7 +3561,7 @@ fn record_block_masks(
 /// ([`pressure_sums_symmetric`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
@@ -3645,7 +3650,7 @@ unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
 /// As [`pressure_block_avx2`] ([`continuity_sums_symmetric`]'s slab discipline).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 unsafe fn continuity_block_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
     grid: &NeighbourGrid<D>,
     f: &PairArrays<'_>,
