@@ -7283,7 +7283,9 @@ mod tests {
     }
 
     /// On-CPU time of one thread (best of 7) of the symmetric momentum pass (walk, phase 1,
-    /// records, phase 2) and of the continuity pass replaying its records, on the reference 3D
+    /// records, phase 2) and of the continuity pass replaying its records, and of the two
+    /// passes without records (where phase 1 is blocked: the continuity pass with its own
+    /// blocked phase 1; the same sums asserted), on the reference 3D
     /// dam break after 5 steps (detected instruction set, sequential), and a fingerprint of
     /// the bits of both passes' sums and of the records (equal fingerprints: bitwise the same
     /// sums and streams): `cargo test -p sph --release --lib symmetric_pass_speed -- --ignored
