@@ -24,7 +24,7 @@ use crate::config::{MirrorPlane, SphConfig, WallVelocity};
 use crate::exec::{
     fill2_chunks, fill2_max, fill_chunks, fill_max, for_each_slab, min_over, SlabAccumulators,
 };
-use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES};
+use crate::grid::{CellWalk, GridLayout, Groups, NeighbourGrid, LANES, MAX_REACH};
 use crate::inlet::{Inlet, InletGeometry};
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2, SUPPORT_FACTOR};
 use crate::particles::{reflection, ParticleKind, Particles};
@@ -323,6 +323,19 @@ fn fill_records(
         f(order[k] as usize, &mut r.0);
         0.0
     });
+}
+
+/// Whether the running CPU has POPCNT (the blocked phase 1 counts with it).
+#[inline]
+fn have_popcnt() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("popcnt")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// Whether the running CPU has AVX2 (the vectorised pair loops are compiled for it too).
@@ -2249,7 +2262,7 @@ impl<const D: usize> Simulation<D> {
                     c: c[k],
                 }
             };
-            pressure_sums_symmetric(
+            let recorded = pressure_sums_symmetric(
                 exec,
                 isa,
                 grid,
@@ -2262,8 +2275,9 @@ impl<const D: usize> Simulation<D> {
                 uniform_ih,
                 &mut s.new_velocity,
                 &mut s.phase1,
+                BLOCKED_RECORDS,
             );
-            s.phase1_valid = !s.unshared_phase1;
+            s.phase1_valid = recorded && !s.unshared_phase1;
             return fill_max(exec, &mut s.new_velocity[..n_real], 0.0, |a, out| {
                 if p.kind[a] != ParticleKind::Fluid {
                     *out = p.velocity[a];
@@ -3118,6 +3132,612 @@ unsafe fn compact_chunk_avx512(
     unsafe { compress_indices(&mut list.idx, list.n, k as u32, mask as u16) };
     list.n += mask.count_ones() as usize;
     mask
+}
+
+/// Most particles of one cell block of the blocked phase 1 ([`block_phase1`]): a cell with
+/// more particles is taken in blocks of this many (they share the cell's walk table).
+const BLOCK: usize = 16;
+
+/// Whether the blocked momentum pass records its phase 1 for the continuity pass's replay
+/// ([`Phase1Masks`]) or leaves the continuity pass its own blocked phase 1.
+const BLOCKED_RECORDS: bool = true;
+
+/// Most rows of a cell's walk table (both groups; 3D, [`MAX_REACH`] cells per support).
+const BLOCK_ROWS: usize = 2 * (2 * MAX_REACH + 1) * (2 * MAX_REACH + 1);
+
+/// Most 64-candidate words of the rows' unions of a recorded cell block (a block with more
+/// takes the per-particle walks).
+const BLOCK_WORDS: usize = 4 * BLOCK_ROWS;
+
+/// Scratch of the blocked phase 1 of one slab: the block's particles, their walk windows
+/// ([`NeighbourGrid::cell_block_windows`]) and their compact lists.
+struct BlockScratch<const D: usize> {
+    /// [`support_threshold`] of the uniform `1/h` (m^2).
+    q_support: f64,
+    xs: [SVector<f64, D>; BLOCK],
+    hs: [f64; BLOCK],
+    clips: [usize; BLOCK],
+    windows: Vec<[u32; 2]>,
+    lists: Vec<CompactList>,
+    /// The inside bits of the records ([`block_phase1_avx2`]): [`BLOCK`] words per 64
+    /// candidates of the rows' unions (at most [`BLOCK_WORDS`], plus two), and per row its
+    /// first word and candidate.
+    bits: Vec<u64>,
+    rows: Vec<(u32, u32)>,
+}
+
+/// The least squared separation `q >= 0` (m^2) with `(q ih) ih >= SUPPORT2` in floating
+/// point. The rounded products grow with `q`, so the support test of [`compact_chunk_avx2`],
+/// `(q ih) ih < SUPPORT2`, holds exactly where `q < support_threshold(ih)` (both false for a
+/// NaN): the blocked phase 1 tests without the two products.
+fn support_threshold(ih: f64) -> f64 {
+    let outside = |q: f64| q * ih * ih >= SUPPORT2;
+    // bisection over the bit patterns of the non-negative doubles (ordered as integers)
+    let (mut lo, mut hi) = (0u64, f64::INFINITY.to_bits());
+    debug_assert!(!outside(0.0) && outside(f64::INFINITY));
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if outside(f64::from_bits(mid)) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    f64::from_bits(hi)
+}
+
+impl<const D: usize> BlockScratch<D> {
+    /// Scratch for the uniform inverse smoothing length `ih` (1/m).
+    fn new(ih: f64) -> Self {
+        Self {
+            q_support: support_threshold(ih),
+            xs: [SVector::zeros(); BLOCK],
+            hs: [0.0; BLOCK],
+            clips: [0; BLOCK],
+            windows: vec![[0, 0]; BLOCK * BLOCK_ROWS],
+            lists: (0..BLOCK).map(|_| CompactList::new()).collect(),
+            bits: vec![0; BLOCK * (BLOCK_WORDS + 2)],
+            rows: vec![(0, 0); BLOCK_ROWS],
+        }
+    }
+}
+
+/// Whether the symmetric passes take the blocked phase 1 ([`block_phase1`]) on this grid
+/// with this instruction set: AVX2 (not AVX-512, whose per-particle phase 1 is 16 lanes
+/// wide), 3D, uniform smoothing length, no periodic axis (the walks keep the per-particle
+/// phase 1 there: [`NeighbourGrid::cell_block_windows`] declines such a grid).
+#[inline(always)]
+fn blocked_phase1<const D: usize>(isa: Isa, grid: &NeighbourGrid<D>, uniform_ih: f64) -> bool {
+    have_popcnt()
+        && isa == Isa::Avx2
+        && D == 3
+        && LANES == 16
+        && uniform_ih > 0.0
+        && !grid.has_periodic_axis()
+}
+
+/// Phase 1 of the half-shell walks of a cell block (the fluid particles `k0..k0 + np` of one
+/// cell, consecutive in the sorted order, positions and smoothing lengths in `sc.xs`,
+/// `sc.hs`), all of them at once: their windows of the cell's walk rows (fluid partners
+/// after each particle), then [`block_phase1_avx2`]. Returns the number of walk rows and the
+/// bit set of the particles
+/// whose compact list `sc.lists[p]` now holds exactly the entries, in the same order, of
+/// the per-particle phase 1 of [`pressure_sum_half`] without a flush (its list never full:
+/// at most `COMPACT - LANES` entries), as `(bits, rows)`; the others (more candidates than a list holds, or
+/// more entries than fit without a flush) take the per-particle walk, their lists left
+/// empty. `None` (every list empty) where the block does not share one walk table.
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT; `uniform_ih > 0`; 3D; `np <= BLOCK`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn block_phase1<const D: usize>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    k0: usize,
+    np: usize,
+    uniform_ih: f64,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+    record: bool,
+) -> Option<(u32, usize)> {
+    debug_assert!(D == 3 && np <= BLOCK && uniform_ih > 0.0);
+    for p in 0..np {
+        sc.clips[p] = k0 + p + 1;
+    }
+    let nrows = grid.cell_block_windows(
+        walk,
+        &sc.xs[..np],
+        &sc.hs[..np],
+        Groups::All,
+        &sc.clips[..np],
+        &mut sc.windows,
+    )?;
+    let windows = &mut sc.windows[..nrows * np];
+    // a particle with more candidates than its list holds keeps the per-particle walk (its
+    // list could overflow): its windows emptied here
+    let mut ok = (1u32 << np) - 1;
+    let mut total = [0usize; BLOCK];
+    for row in windows.chunks_exact(np) {
+        for (t, &[s, e]) in total.iter_mut().zip(row) {
+            *t += e.saturating_sub(s) as usize;
+        }
+    }
+    for (p, &t) in total[..np].iter().enumerate() {
+        if t > COMPACT {
+            ok &= !(1 << p);
+            for row in windows.chunks_exact_mut(np) {
+                row[p][1] = row[p][0];
+            }
+        }
+    }
+    let mut xa = [[0.0f64; 3]; BLOCK];
+    for p in 0..np {
+        for d in 0..D {
+            xa[p][d] = sc.xs[p][d];
+        }
+    }
+    let bits = if record {
+        // the words of the rows' unions: the records' bits must fit
+        let mut words = 0;
+        for row in windows.chunks_exact(np) {
+            let (mut us, mut ue) = (u32::MAX, 0u32);
+            for &[s, e] in row {
+                if s < e {
+                    us = us.min(s);
+                    ue = ue.max(e);
+                }
+            }
+            words += ue.saturating_sub(us).div_ceil(64) as usize;
+        }
+        if words > BLOCK_WORDS {
+            return Some((0, nrows));
+        }
+        Some((&mut sc.bits[..], &mut sc.rows[..]))
+    } else {
+        None
+    };
+    // SAFETY: AVX2 (the contract); every window lies in the sorted arrays (padded by LANES);
+    // the lists are empty and each particle's windows hold at most COMPACT candidates; the
+    // bits fit (above).
+    unsafe {
+        block_phase1_avx2(
+            f.x,
+            &xa[..np],
+            sc.q_support,
+            windows,
+            &mut sc.lists[..np],
+            bits,
+        )
+    };
+    for p in 0..np {
+        // a list the per-particle phase 1 would have flushed: that particle walks again
+        if sc.lists[p].n > COMPACT - LANES {
+            ok &= !(1 << p);
+        }
+        if ok & (1 << p) == 0 {
+            sc.lists[p].n = 0;
+        }
+    }
+    Some((ok, nrows))
+}
+
+/// The inside bits of a recorded blocked phase 1 and its rows' first words and candidates
+/// (see [`block_phase1_avx2`]).
+type RecordBits<'a> = (&'a mut [u64], &'a mut [(u32, u32)]);
+
+/// For each 8-bit mask, the positions of its set bits in order (the rest 0): the
+/// left-packing table of the blocked phase 1 ([`block_phase1_avx2`]).
+const PACK8: [[u32; 8]; 256] = {
+    let mut t = [[0u32; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut n, mut j) = (0, 0);
+        while j < 8 {
+            if m & (1 << j) != 0 {
+                t[m][n] = j as u32;
+                n += 1;
+            }
+            j += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
+/// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
+/// particles' windows `windows[row * np + p]`) taken 64 at a time, and for each particle of
+/// the block, its position in registers, every candidate quad of those 64 tested (the
+/// separations and squares of [`compact_chunk_avx2`] operation for operation, its support
+/// test as `q < q_support` ([`support_threshold`]): bitwise the same inside lanes) in one
+/// loop of the same length for every particle; the
+/// inside lanes of the particle's own window then left-packed into its list through
+/// [`PACK8`]. A list thus gets the inside candidates of its windows in row order, then
+/// candidate order: the entries of the per-particle phase 1, in the same order. With
+/// `bits`, each particle's windowed inside bits of every 64 candidates are kept there too
+/// (`bits[w * BLOCK + p]`, word `w` of the block, row `r`'s words from `rows[r].0`, its
+/// candidates from `rows[r].1`), for the records ([`record_block_masks`]).
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT; `x[d]` readable 4 past every window end; the lists
+/// empty and each particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds
+/// `BLOCK` words per 64 candidates of the rows' unions.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+#[inline]
+#[allow(clippy::needless_range_loop)]
+unsafe fn block_phase1_avx2(
+    x: &[Vec<f64>; 3],
+    xa: &[[f64; 3]],
+    q_support: f64,
+    windows: &[[u32; 2]],
+    lists: &mut [CompactList],
+    mut bits: Option<RecordBits<'_>>,
+) {
+    use std::arch::x86_64::*;
+    let np = xa.len();
+    debug_assert!(np <= BLOCK && lists.len() == np && windows.len().is_multiple_of(np.max(1)));
+    let vq = _mm256_set1_pd(q_support);
+    let zero = _mm256_setzero_pd();
+    let mut n = [0usize; BLOCK];
+    let mut word = 0usize;
+    for (r, row) in windows.chunks_exact(np).enumerate() {
+        let (mut us, mut ue) = (u32::MAX, 0u32);
+        for &[s, e] in row {
+            if s < e {
+                us = us.min(s);
+                ue = ue.max(e);
+            }
+        }
+        if let Some((_, rows)) = bits.as_mut() {
+            rows[r] = (word as u32, us);
+        }
+        let (mut b, ue) = (us as usize, ue as usize);
+        while b < ue {
+            let be = (b + 64).min(ue);
+            let nq = (be - b).div_ceil(4);
+            for p in 0..np {
+                let [s, e] = row[p];
+                let (lo, hi) = ((s as usize).max(b), (e as usize).min(be));
+                if lo >= hi {
+                    if let Some((w, _)) = bits.as_mut() {
+                        w[word * BLOCK + p] = 0;
+                    }
+                    continue;
+                }
+                let wm = (u64::MAX >> (64 - (hi - lo))) << (lo - b);
+                let (c0, c1, c2) = (
+                    _mm256_set1_pd(xa[p][0]),
+                    _mm256_set1_pd(xa[p][1]),
+                    _mm256_set1_pd(xa[p][2]),
+                );
+                let mut m = 0u64;
+                for q in 0..nq {
+                    let o = b + 4 * q;
+                    // SAFETY: o < be <= a window end: readable at o..o + 4 (the contract).
+                    let (x0, x1, x2) = unsafe {
+                        (
+                            _mm256_loadu_pd(x[0].as_ptr().add(o)),
+                            _mm256_loadu_pd(x[1].as_ptr().add(o)),
+                            _mm256_loadu_pd(x[2].as_ptr().add(o)),
+                        )
+                    };
+                    let r0 = _mm256_sub_pd(c0, x0);
+                    let r1 = _mm256_sub_pd(c1, x1);
+                    let r2v = _mm256_sub_pd(c2, x2);
+                    // ((r0^2 + r1^2) + r2^2), as `compact_chunk_avx2`
+                    let qv = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
+                        _mm256_mul_pd(r2v, r2v),
+                    );
+                    // (qv ih) ih < SUPPORT2 exactly where qv < q_support
+                    let inside = _mm256_and_pd(
+                        _mm256_cmp_pd::<_CMP_LT_OQ>(qv, vq),
+                        _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
+                    );
+                    m |= (_mm256_movemask_pd(inside) as u64) << (4 * q);
+                }
+                m &= wm;
+                if let Some((w, _)) = bits.as_mut() {
+                    w[word * BLOCK + p] = m;
+                }
+                // left-packed 8 lanes at a time (the same number of steps for every particle),
+                // each step's place counted from the word (no chain through the list length)
+                let k = n[p];
+                let out = lists[p].idx.as_mut_ptr();
+                for q in 0..nq.div_ceil(2) {
+                    let byte = ((m >> (8 * q)) & 255) as usize;
+                    let at = k + (m & ((1u64 << (8 * q)) - 1)).count_ones() as usize;
+                    // SAFETY: PACK8 rows are 8 u32; at <= the candidates so far <= COMPACT:
+                    // at + 8 <= COMPACT + LANES.
+                    unsafe {
+                        let pos = _mm256_loadu_si256(PACK8[byte].as_ptr() as *const __m256i);
+                        let idx = _mm256_add_epi32(pos, _mm256_set1_epi32((b + 8 * q) as i32));
+                        _mm256_storeu_si256(out.add(at) as *mut __m256i, idx);
+                    }
+                }
+                n[p] = k + m.count_ones() as usize;
+            }
+            word += 1;
+            b = be;
+        }
+    }
+    for p in 0..np {
+        lists[p].n = n[p];
+    }
+}
+
+/// The [`Phase1Masks`] records of particle `p` (sorted index `ka`) of a blocked phase 1 (see
+/// [`block_phase1`]): its non-empty windows `windows[row * np + p]` of the walk rows (group
+/// of each row from `walk`), each 16-chunk's mask taken from the particle's inside bits
+/// (`bits`, `rows` of [`block_phase1_avx2`]): the records that [`pressure_sum_half`] writes
+/// for the same ranges and entries (no image shift, no flush).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn record_block_masks(
+    masks: &mut Vec<u16>,
+    windows: &[[u32; 2]],
+    np: usize,
+    p: usize,
+    walk: &CellWalk,
+    bits: &[u64],
+    rows: &[(u32, u32)],
+    ka: usize,
+    wall_start: usize,
+) {
+    // the records of one particle: at most 3 header words per window and one mask per 16
+    // of at most COMPACT candidates and per window, and a spare mask of the short form
+    let mut rec = [0u16; 4 * BLOCK_ROWS + COMPACT / LANES + 8];
+    let mut n = 0;
+    let mut base = [ka + 1, wall_start];
+    for (row, w) in windows.chunks_exact(np).enumerate() {
+        let [s, e] = w[p];
+        if s >= e {
+            continue;
+        }
+        let group = walk.row_group(row);
+        let (word0, us) = (rows[row].0 as usize, rows[row].1 as usize);
+        // the 16 (at most) bits of `width` candidates from candidate k of this row
+        let chunk = |k: usize, width: usize| {
+            let rel = k - us;
+            let (w, sh) = (word0 + rel / 64, rel % 64);
+            let lo = bits[w * BLOCK + p] >> sh;
+            let hi = if sh > 48 {
+                bits[(w + 1) * BLOCK + p] << (64 - sh)
+            } else {
+                0
+            };
+            ((lo | hi) & ((1u64 << width) - 1)) as u16
+        };
+        let (mut s, e) = (s as usize, e as usize);
+        let b = base[group];
+        if e - s <= 2 * LANES && s >= b && s - b < 2048 {
+            // one short record of one or two chunks (nearly every window): both masks
+            // written, the second kept for two chunks only
+            let chunks = (e - s).div_ceil(LANES);
+            rec[n] = ((chunks - 1) << 12 | group << 11 | (s - b)) as u16;
+            rec[n + 1] = chunk(s, (e - s).min(LANES));
+            rec[n + 2] = chunk(s + LANES, (e - s).saturating_sub(LANES));
+            n += 1 + chunks;
+            base[group] = s + (chunks - 1) * LANES;
+            continue;
+        }
+        while s < e {
+            // the records of `pressure_sum_half` (no shift: never RANGE_SHIFTED)
+            let chunks = (e - s).div_ceil(LANES).min(RANGE_CHUNKS);
+            let end = e.min(s + chunks * LANES);
+            let b = base[group];
+            if chunks <= 8 && s >= b && s - b < 2048 {
+                rec[n] = ((chunks - 1) << 12 | group << 11 | (s - b)) as u16;
+                n += 1;
+            } else {
+                let near = s >= b && s - b < 1 << 16;
+                let flags =
+                    if group == 1 { RANGE_WALL } else { 0 } | if near { RANGE_NEAR } else { 0 };
+                rec[n] = RANGE_LONG | flags | chunks as u16;
+                if near {
+                    rec[n + 1] = (s - b) as u16;
+                    n += 2;
+                } else {
+                    rec[n + 1] = s as u16;
+                    rec[n + 2] = (s >> 16) as u16;
+                    n += 3;
+                }
+            }
+            base[group] = s + (chunks - 1) * LANES;
+            let mut k = s;
+            while k < end {
+                rec[n] = chunk(k, (end - k).min(LANES));
+                n += 1;
+                k += LANES;
+            }
+            s = end;
+        }
+    }
+    rec[n] = RANGE_END;
+    masks.extend_from_slice(&rec[..n + 1]);
+}
+
+/// The symmetric momentum walks ([`pressure_sum_half`]) of the cell block `k0..k0 + np`
+/// (`particle(k)` the particle at sorted index `k`), phase 1 blocked ([`block_phase1`]):
+/// each particle's records, phase 2 and own sum in the particle order, bitwise those of its
+/// own walk; a particle whose list the blocked phase 1 does not give takes its own walk.
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT; 3D, `uniform_ih > 0`, `np <= BLOCK`; the slab
+/// discipline holds
+/// ([`pressure_sums_symmetric`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn pressure_block_avx2<const D: usize, K: Kernel<D>>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    particle: &impl Fn(usize) -> PairParticle<D>,
+    k0: usize,
+    np: usize,
+    kernel: K,
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+    masks: &mut Vec<u16>,
+    list: &mut CompactList,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+    record: bool,
+) {
+    for p in 0..np {
+        let a = particle(k0 + p);
+        sc.xs[p] = a.x;
+        sc.hs[p] = a.h;
+    }
+    // SAFETY: the contract.
+    let (ok, nrows) =
+        unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc, record) }.unwrap_or((0, 0));
+    for p in 0..np {
+        let k = k0 + p;
+        let a = particle(k);
+        let own = if ok & (1 << p) != 0 {
+            if record {
+                record_block_masks(
+                    masks,
+                    &sc.windows[..nrows * np],
+                    np,
+                    p,
+                    walk,
+                    &sc.bits,
+                    &sc.rows,
+                    k,
+                    out.wall_start,
+                );
+            }
+            let mut acc = [[0.0f64; LANES]; 3];
+            let mut xd = [0.0f64; 3];
+            for d in 0..D {
+                xd[d] = a.x[d];
+            }
+            // SAFETY: the contract; the list holds sorted indices of the walk's ranges.
+            unsafe {
+                pressure_eval_half::<D, K, SIMD_AVX2>(
+                    f,
+                    &a,
+                    &xd,
+                    kernel,
+                    av,
+                    use_av,
+                    uniform_ih,
+                    &mut sc.lists[p],
+                    &mut acc,
+                    out,
+                )
+            };
+            let mut sum = SVector::<f64, D>::zeros();
+            for d in 0..D {
+                sum[d] = acc[d].iter().sum();
+            }
+            sum
+        } else {
+            // SAFETY: the contract.
+            unsafe {
+                pressure_sum_half::<D, K, SIMD_AVX2>(
+                    grid, f, &a, k, kernel, av, use_av, uniform_ih, out, masks, list, walk,
+                )
+            }
+        };
+        // SAFETY: the slab discipline (the contract).
+        unsafe { *out.vector.get(out.sorted[k] as usize) += own };
+    }
+}
+
+/// The symmetric continuity walks ([`continuity_sum_half`], phase 1 tested) of the cell block
+/// `k0..k0 + np`, phase 1 blocked as in [`pressure_block_avx2`]: each particle's sums
+/// bitwise those of its own walk.
+///
+/// # Safety
+/// As [`pressure_block_avx2`] ([`continuity_sums_symmetric`]'s slab discipline).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+unsafe fn continuity_block_avx2<const D: usize, K: Kernel<D>, const XSPH: bool>(
+    grid: &NeighbourGrid<D>,
+    f: &PairArrays<'_>,
+    particle: &impl Fn(usize) -> PairParticle<D>,
+    k0: usize,
+    np: usize,
+    kernel: K,
+    uniform_ih: f64,
+    out: &HalfTargets<'_, D>,
+    list: &mut CompactList,
+    walk: &mut CellWalk,
+    sc: &mut BlockScratch<D>,
+) {
+    for p in 0..np {
+        let a = particle(k0 + p);
+        sc.xs[p] = a.x;
+        sc.hs[p] = a.h;
+    }
+    // SAFETY: the contract.
+    let (ok, _) =
+        unsafe { block_phase1(grid, f, k0, np, uniform_ih, walk, sc, false) }.unwrap_or((0, 0));
+    for p in 0..np {
+        let k = k0 + p;
+        let a = particle(k);
+        let (own, own_x) = if ok & (1 << p) != 0 {
+            let mut drho = [0.0f64; LANES];
+            let mut xsph = [[0.0f64; LANES]; 3];
+            let mut xd = [0.0f64; 3];
+            for d in 0..D {
+                xd[d] = a.x[d];
+            }
+            // SAFETY: the contract; the list holds sorted indices of the walk's ranges.
+            unsafe {
+                continuity_eval_half::<D, K, XSPH, SIMD_AVX2>(
+                    f,
+                    &a,
+                    &xd,
+                    kernel,
+                    uniform_ih,
+                    &mut sc.lists[p],
+                    &mut drho,
+                    &mut xsph,
+                    out,
+                )
+            };
+            let mut x = SVector::<f64, D>::zeros();
+            for d in 0..D {
+                x[d] = -xsph[d].iter().sum::<f64>();
+            }
+            (drho.iter().sum(), x)
+        } else {
+            // SAFETY: the contract.
+            unsafe {
+                continuity_sum_half::<D, K, XSPH, SIMD_AVX2, false>(
+                    grid,
+                    f,
+                    &a,
+                    k,
+                    kernel,
+                    uniform_ih,
+                    out,
+                    &[],
+                    &mut 0,
+                    list,
+                )
+            }
+        };
+        let i = out.sorted[k] as usize;
+        // SAFETY: the slab discipline (the contract).
+        unsafe {
+            *out.scalar.get(i) += own;
+            if XSPH {
+                *out.vector.get(i) += own_x;
+            }
+        }
+    }
 }
 
 /// Separations `r_ab = (r_a - shift) - r_b` (m) and their squares of the compact-list chunk
@@ -4748,7 +5368,9 @@ unsafe fn continuity_sum_half<
 /// that the sums are lock-free and their order of summation fixed: bitwise the same under
 /// either policy, any thread count and every instruction set. `particle(k)` is the particle
 /// at sorted index `k`. The support masks of phase 1 are kept in `masks` (one stream per
-/// slab, [`Phase1Masks`]) for [`continuity_sums_symmetric`].
+/// slab, [`Phase1Masks`]) for [`continuity_sums_symmetric`], except where phase 1 is blocked
+/// ([`blocked_phase1`]) and `record` is false (the continuity pass then does its own blocked
+/// phase 1): returns whether `masks` holds the records.
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     exec: crate::config::Execution,
@@ -4763,7 +5385,8 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     uniform_ih: f64,
     out: &mut [SVector<f64, D>],
     masks: &mut Phase1Masks,
-) {
+    record: bool,
+) -> bool {
     let sorted = grid.sorted();
     assert!(out.len() >= sorted.len(), "one accumulator per particle");
     out.fill(SVector::zeros());
@@ -4831,6 +5454,8 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
     }
     let t = &targets;
     let streams = &streams;
+    let blocked = blocked_phase1(isa, grid, uniform_ih);
+    let record = record || !blocked;
     for_each_slab(exec, slabs, |slab, lo, hi| {
         // SAFETY: each slab runs once per call: its stream is written by this call only.
         let m = unsafe { streams.get(slab) };
@@ -4841,7 +5466,45 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
         // the walk's rows, built once per cell for its particles (consecutive in the slab)
         let mut walk = CellWalk::default();
         let w = &mut walk;
-        for k in lo..hi {
+        // the cell blocks of the blocked phase 1 (AVX2, 3D, uniform h)
+        let mut block = blocked.then(|| BlockScratch::<D>::new(uniform_ih));
+        let mut k = lo;
+        while k < hi {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(sc) = block.as_mut() {
+                let x = particle(k).x;
+                let end = grid
+                    .fluid_cell_end(&x, k)
+                    .map_or(k + 1, |e| e.min(hi).min(k + BLOCK));
+                // SAFETY: `blocked` holds only with AVX2 and POPCNT detected, 3D and uniform
+                // h; the slab discipline as below.
+                unsafe {
+                    pressure_block_avx2(
+                        grid,
+                        f,
+                        &particle,
+                        k,
+                        end - k,
+                        kernel,
+                        av,
+                        use_av,
+                        uniform_ih,
+                        t,
+                        m,
+                        l,
+                        w,
+                        sc,
+                        record,
+                    )
+                };
+                if !record {
+                    // the walks of declined particles recorded: not kept
+                    m.clear();
+                }
+                k = end;
+                continue;
+            }
+            let _ = &mut block;
             let a = particle(k);
             // SAFETY: `isa` was detected on this CPU; the particles of this slab and their
             // half shells (this slab and the next) are written by this call only
@@ -4858,8 +5521,10 @@ fn pressure_sums_symmetric<const D: usize, K: Kernel<D>>(
                 };
                 *t.vector.get(sorted[k] as usize) += own;
             }
+            k += 1;
         }
     });
+    record
 }
 
 /// The symmetric continuity sums of eq 23 (kg m^-3 s^-1, into `drho`) and, with `XSPH`, the
@@ -4993,6 +5658,8 @@ fn continuity_sums_symmetric_with<
         }
     }
     let t = &targets;
+    // phase 1 tested: blocked where it applies (see `pressure_sums_symmetric`)
+    let blocked = !REPLAY && blocked_phase1(isa, grid, uniform_ih);
     for_each_slab(exec, slabs, |slab, lo, hi| {
         let m: &[u16] = if REPLAY { &masks[slab] } else { &[] };
         let mut cur = 0usize;
@@ -5000,7 +5667,36 @@ fn continuity_sums_symmetric_with<
         // one compact list per slab (see `pressure_sums_symmetric`)
         let mut list = CompactList::new();
         let l = &mut list;
-        for k in lo..hi {
+        let mut walk = CellWalk::default();
+        let mut block = blocked.then(|| BlockScratch::<D>::new(uniform_ih));
+        let mut k = lo;
+        while k < hi {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(sc) = block.as_mut() {
+                let x = particle(k).x;
+                let end = grid
+                    .fluid_cell_end(&x, k)
+                    .map_or(k + 1, |e| e.min(hi).min(k + BLOCK));
+                // SAFETY: as in `pressure_sums_symmetric`.
+                unsafe {
+                    continuity_block_avx2::<D, K, XSPH>(
+                        grid,
+                        f,
+                        &particle,
+                        k,
+                        end - k,
+                        kernel,
+                        uniform_ih,
+                        t,
+                        l,
+                        &mut walk,
+                        sc,
+                    )
+                };
+                k = end;
+                continue;
+            }
+            let _ = (&mut block, &mut walk);
             let a = particle(k);
             // SAFETY: as in `pressure_sums_symmetric`.
             unsafe {
@@ -5023,6 +5719,7 @@ fn continuity_sums_symmetric_with<
                     *t.vector.get(i) += own_x;
                 }
             }
+            k += 1;
         }
         assert!(
             !REPLAY || cur == m.len(),
@@ -5944,6 +6641,17 @@ mod tests {
     impl<P: Fn(usize) -> PairParticle<3> + Sync + Send> SymmetricPasses<'_, P> {
         /// The symmetric momentum pass into `acc`, recording its phase 1 into `masks`.
         fn momentum(&self, acc: &mut [Vector3<f64>], masks: &mut Phase1Masks) {
+            assert!(self.momentum_recorded(acc, masks, true));
+        }
+
+        /// The symmetric momentum pass into `acc`, its phase 1 into `masks` with `record`
+        /// (see [`pressure_sums_symmetric`]): whether `masks` holds it.
+        fn momentum_recorded(
+            &self,
+            acc: &mut [Vector3<f64>],
+            masks: &mut Phase1Masks,
+            record: bool,
+        ) -> bool {
             pressure_sums_symmetric(
                 crate::config::Execution::Sequential,
                 self.isa,
@@ -5957,7 +6665,8 @@ mod tests {
                 self.uniform_ih,
                 acc,
                 masks,
-            );
+                record,
+            )
         }
 
         /// The symmetric continuity pass into `drho`, with its own phase 1 (`None`) or
@@ -6050,10 +6759,10 @@ mod tests {
                     let (mut drho, mut xsph) = (vec![0.0; n], vec![Vector3::zeros(); n]);
                     let (mut drho2, mut none) = (vec![0.0; n], Vec::new());
                     let mut masks = Phase1Masks::default();
-                    pressure_sums_symmetric(
+                    assert!(pressure_sums_symmetric(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, &av, true,
-                        uniform_ih, &mut acc, &mut masks,
-                    );
+                        uniform_ih, &mut acc, &mut masks, true,
+                    ));
                     continuity_sums_symmetric::<3, _, true>(
                         exec, isa, &sim.grid, &ctx, &slabs, particle, WendlandC2, uniform_ih,
                         &mut drho, &mut xsph, None,
@@ -6417,6 +7126,202 @@ mod tests {
         }
     }
 
+    /// The blocked phase 1 ([`block_phase1`]) gives every particle of a cell block exactly the
+    /// compact list of its own half-shell walk (entries and order; `for_each_range`, fluid
+    /// ranges clipped after the particle, then `compact_range` as the per-particle phase 1),
+    /// or declines it (per-particle walk) where that walk would flush; and the symmetric
+    /// passes through it give bitwise the sums and the phase-1 records of the per-particle
+    /// phase 1 (the portable instruction set). Fixtures: the dam break at dp = 0.04 m (about
+    /// 5 particles per cell, walls) and a dense box over a wall floor with h = 3.2 dp
+    /// (cells of more than [`BLOCK`] particles, half shells of more than a list holds).
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn blocked_phase1_gives_the_per_particle_lists() {
+        if !have_avx2() || !have_popcnt() {
+            println!("no AVX2 or POPCNT: the blocked phase 1 is not used");
+            return;
+        }
+        let dense = {
+            let dp = 0.01;
+            let eos = Murnaghan::with_sound_speed(1000.0, 0.0, 20.0, 7.0).unwrap();
+            let mut p = Particles::<3>::new();
+            let mut seed = 11u64;
+            let mut rnd = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let (l, floor) = (16, 4);
+            for i in 0..l {
+                for j in 0..l {
+                    for k in 0..l + floor {
+                        let wall = k < floor;
+                        let jitter = if wall { 0.0 } else { 0.2 * dp };
+                        let x = Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * dp
+                            + Vector3::new(rnd(), rnd(), rnd()) * jitter;
+                        let kind = if wall {
+                            ParticleKind::Wall
+                        } else {
+                            ParticleKind::Fluid
+                        };
+                        let u = Vector3::new(rnd(), rnd(), rnd()) * 0.1;
+                        p.push(kind, x, u, 1000.0, 1000.0 * dp.powi(3), 3.2 * dp);
+                    }
+                }
+            }
+            let mut c = SphConfig::new(eos);
+            c.kernel = KernelKind::WendlandC2;
+            c.execution = crate::config::Execution::Sequential;
+            let mut sim = Simulation::new(p, c).unwrap();
+            sim.step().unwrap();
+            (sim, 1.0 / (3.2 * dp))
+        };
+        // the threshold of the support test: the same answer as the products on both sides
+        for ih in [
+            1.0 / (3f64.sqrt() * 0.04),
+            1.0 / (3.2 * 0.01),
+            1.0 / 3e-4,
+            7.0,
+        ] {
+            let q = support_threshold(ih);
+            let below = f64::from_bits(q.to_bits() - 1);
+            assert!(
+                q * ih * ih >= SUPPORT2 && below * ih * ih < SUPPORT2,
+                "1/h = {ih}"
+            );
+            let mut seed = 3u64;
+            for _ in 0..10_000 {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let x = q * (1.0 + ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-12);
+                assert_eq!(x < q, x * ih * ih < SUPPORT2, "1/h = {ih}, q = {x:e}");
+            }
+        }
+        let dam = (dam_break_3d_after(0.04, 3), 1.0 / (3f64.sqrt() * 0.04));
+        for (name, (sim, uniform_ih)) in [("dam break", dam), ("dense box", dense)] {
+            let g = &sim.grid;
+            let n = g.sorted().len();
+            let c: Vec<f64> = (0..n + LANES).map(|k| 30.0 + (k % 7) as f64).collect();
+            let ctx = sorted_pair_arrays(&sim, &c);
+            let fluid = g.wall_block_start();
+            let mut walk = CellWalk::default();
+            let mut sc = BlockScratch::<3>::new(uniform_ih);
+            let (mut blocks, mut shared, mut full, mut ok_n, mut declined) = (0, 0, 0, 0, 0);
+            let (mut entries_n, mut wall_entries, mut cut) = (0usize, 0usize, 0usize);
+            let mut k = 0;
+            while k < fluid {
+                let end = g
+                    .fluid_cell_end(&sorted_particle(&sim, &c, k).x, k)
+                    .expect("a fluid particle in its cell")
+                    .min(k + BLOCK);
+                let np = end - k;
+                for p in 0..np {
+                    let a = sorted_particle(&sim, &c, k + p);
+                    sc.xs[p] = a.x;
+                    sc.hs[p] = a.h;
+                }
+                // SAFETY: AVX2 and POPCNT detected; 3D, uniform h, np <= BLOCK.
+                let (ok, _) = unsafe {
+                    block_phase1(g, &ctx, k, np, uniform_ih, &mut walk, &mut sc, false)
+                        .expect("the particles of one cell share its walk table")
+                };
+                blocks += 1;
+                shared += (np > 1) as usize;
+                full += (np == BLOCK) as usize;
+                for p in 0..np {
+                    let ka = k + p;
+                    let a = sorted_particle(&sim, &c, ka);
+                    // the per-particle phase 1, its flushes appended in order
+                    let (mut want, mut flushes, mut candidates) = (Vec::new(), 0, 0);
+                    let mut list = CompactList::new();
+                    let xd = [a.x[0], a.x[1], a.x[2]];
+                    g.for_each_range(&a.x, a.h, Groups::All, |s, e, group, _| {
+                        let s0 = if group == 0 { s.max(ka + 1) } else { s };
+                        cut += (group == 0 && s < ka + 1 && s0 < e) as usize;
+                        if s0 < e {
+                            candidates += e - s0;
+                            compact_range::<3, SIMD_AVX2>(
+                                &ctx,
+                                &xd,
+                                a.h,
+                                s0,
+                                e,
+                                uniform_ih,
+                                &mut list,
+                                |l| {
+                                    want.extend_from_slice(&l.idx[..l.n]);
+                                    l.n = 0;
+                                    flushes += 1;
+                                },
+                            );
+                        }
+                    });
+                    want.extend_from_slice(&list.idx[..list.n]);
+                    let got = &sc.lists[p].idx[..sc.lists[p].n];
+                    if ok & (1 << p) != 0 {
+                        assert_eq!(flushes, 0, "{name}: particle {ka} flushed");
+                        assert_eq!(got, &want[..], "{name}: particle {ka} of block at {k}");
+                        ok_n += 1;
+                        entries_n += want.len();
+                        wall_entries += want.iter().filter(|&&b| b as usize >= fluid).count();
+                    } else {
+                        assert!(got.is_empty(), "{name}: a declined list is left empty");
+                        // more candidates than a list holds, or a list that would flush
+                        assert!(
+                            candidates > COMPACT || want.len() > COMPACT - LANES,
+                            "{name}: particle {ka} declined with {} entries of {candidates}",
+                            want.len()
+                        );
+                        declined += 1;
+                    }
+                    sc.lists[p].n = 0;
+                }
+                k = end;
+            }
+            println!(
+                "{name}: {fluid} fluid in {blocks} blocks ({shared} of several particles, {full} full), {ok_n} blocked lists ({:.1} entries each, {wall_entries} wall entries, {cut} ranges cut by the half shell), {declined} declined",
+                entries_n as f64 / ok_n.max(1) as f64
+            );
+            assert!(shared > blocks / 2 && ok_n > 0 && wall_entries > 0 && cut > 0);
+            if name == "dense box" {
+                assert!(declined > 0, "a half shell longer than a list");
+                assert!(full > 0, "cells of more than BLOCK particles");
+            }
+
+            // the passes: bitwise the per-particle (portable) sums and records
+            let mut slabs = Vec::new();
+            assert!(g.fluid_slabs(&mut slabs));
+            let av = ArtificialViscosity::new(0.1, 0.0);
+            let mut results = Vec::new();
+            for isa in [Isa::Portable, Isa::Avx2] {
+                let passes = SymmetricPasses {
+                    isa,
+                    grid: g,
+                    ctx: &ctx,
+                    slabs: &slabs,
+                    particle: |k: usize| sorted_particle(&sim, &c, k),
+                    av,
+                    uniform_ih,
+                };
+                let mut acc = vec![Vector3::zeros(); n];
+                let (mut drho, mut drho_r) = (vec![0.0; n], vec![0.0; n]);
+                let mut masks = Phase1Masks::default();
+                passes.momentum(&mut acc, &mut masks);
+                passes.continuity(&mut drho, None);
+                passes.continuity(&mut drho_r, Some(&masks));
+                assert!(drho == drho_r, "{name} {isa:?}: the replay differs");
+                results.push((acc, drho, masks.slabs));
+            }
+            assert!(results[0].2 == results[1].2, "{name}: the records differ");
+            assert!(
+                results[0].0 == results[1].0 && results[0].1 == results[1].1,
+                "{name}: the blocked sums differ"
+            );
+        }
+    }
+
     /// Candidate statistics of the walk on the reference 3D dam break (per fluid particle):
     /// `cargo test -p sph --release --lib walk_statistics -- --ignored --nocapture`.
     #[test]
@@ -6716,7 +7621,9 @@ mod tests {
     }
 
     /// On-CPU time of one thread (best of 7) of the symmetric momentum pass (walk, phase 1,
-    /// records, phase 2) and of the continuity pass replaying its records, on the reference 3D
+    /// records, phase 2) and of the continuity pass replaying its records, and of the two
+    /// passes without records (where phase 1 is blocked: the continuity pass with its own
+    /// blocked phase 1; the same sums asserted), on the reference 3D
     /// dam break after 5 steps (detected instruction set, sequential), and a fingerprint of
     /// the bits of both passes' sums and of the records (equal fingerprints: bitwise the same
     /// sums and streams): `cargo test -p sph --release --lib symmetric_pass_speed -- --ignored
@@ -6749,15 +7656,35 @@ mod tests {
         let mut drho = vec![0.0; n];
         let mut masks = Phase1Masks::default();
         let (mut t_p, mut t_c) = (f64::INFINITY, f64::INFINITY);
+        // the momentum pass without records (where phase 1 is blocked), the continuity pass
+        // with its own phase 1
+        let (mut acc_n, mut drho_n) = (vec![Vector3::zeros(); n], vec![0.0; n]);
+        let mut masks_n = Phase1Masks::default();
+        let (mut t_pn, mut t_cn) = (f64::INFINITY, f64::INFINITY);
+        let mut recorded = true;
         for _ in 0..7 {
             let t0 = cpu();
             passes.momentum(&mut acc, &mut masks);
             let t1 = cpu();
             passes.continuity(&mut drho, Some(&masks));
             let t2 = cpu();
+            recorded = passes.momentum_recorded(&mut acc_n, &mut masks_n, false);
+            let t3 = cpu();
+            passes.continuity(&mut drho_n, None);
+            let t4 = cpu();
             t_p = t_p.min(t1 - t0);
             t_c = t_c.min(t2 - t1);
+            t_pn = t_pn.min(t3 - t2);
+            t_cn = t_cn.min(t4 - t3);
         }
+        assert!(
+            acc_n == acc && drho_n == drho,
+            "the sums without records differ"
+        );
+        println!(
+            "without records ({}): symmetric momentum {t_pn:.4} s, continuity (own phase 1) {t_cn:.4} s",
+            if recorded { "recorded all the same" } else { "none kept" }
+        );
         // FNV-1a over the bits
         let mix = |hash: u64, x: u64| {
             x.to_le_bytes()
