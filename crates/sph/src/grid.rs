@@ -868,18 +868,8 @@ impl<const D: usize> NeighbourGrid<D> {
         debug_assert!(ranges.len() >= *n);
         let mut nr = 0;
         for row in &rows[..*n] {
-            // the per-axis pruning of `for_each_range`, then the row's extent along axis 0;
             // the range is written either way and kept (counted) without a branch
-            let mut d2 = 0.0;
-            let mut out = false;
-            for k in 1..D {
-                let o = offset_d2[k][row.offsets[k - 1] as usize];
-                out |= o >= reach2;
-                d2 += o;
-            }
-            let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
-            let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
-            let (s, e) = (row.starts[i], row.starts[j]);
+            let (s, e, out) = row.candidates::<D>(&offset_d2, reach2, r0);
             ranges[nr] = WalkRange {
                 start: s,
                 end: e,
@@ -973,16 +963,7 @@ impl<const D: usize> NeighbourGrid<D> {
             }
             let clip = clips[p].min(u32::MAX as usize) as u32;
             for (i, row) in walk.rows[..walk.n].iter().enumerate() {
-                let mut d2 = 0.0;
-                let mut out = false;
-                for k in 1..D {
-                    let o = offset_d2[k][row.offsets[k - 1] as usize];
-                    out |= o >= reach2;
-                    d2 += o;
-                }
-                let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
-                let (a, b) = ((lo + r0) as usize, (hi + r0) as usize + 1);
-                let (mut s, e) = (row.starts[a], row.starts[b]);
+                let (mut s, e, out) = row.candidates::<D>(&offset_d2, reach2, r0);
                 if row.group == 0 {
                     s = s.max(clip);
                 }
@@ -1114,6 +1095,31 @@ struct CellRow {
     group: u8,
     /// The starts of the cells `c_0 - r ..= c_0 + r + 1` of the row in the sorted order.
     starts: [u32; MAX_OFF + 1],
+}
+
+impl CellRow {
+    /// The sorted indices `start..end` of the row's candidates within the squared reach
+    /// `reach2` (m^2) of a particle whose offset distance tables are `offset_d2` (the per-axis
+    /// pruning of `for_each_range`, then the row's extent along axis 0, `r0` cells each way),
+    /// and whether the row lies wholly beyond the reach across axes 1 and 2.
+    #[inline(always)]
+    fn candidates<const D: usize>(
+        &self,
+        offset_d2: &[[f64; MAX_OFF]; D],
+        reach2: f64,
+        r0: isize,
+    ) -> (u32, u32, bool) {
+        let mut d2 = 0.0;
+        let mut out = false;
+        for k in 1..D {
+            let o = offset_d2[k][self.offsets[k - 1] as usize];
+            out |= o >= reach2;
+            d2 += o;
+        }
+        let (lo, hi) = row_extent(&offset_d2[0], reach2 - d2, r0);
+        let (i, j) = ((lo + r0) as usize, (hi + r0) as usize + 1);
+        (self.starts[i], self.starts[j], out)
+    }
 }
 
 /// One range of a walk: sorted indices `start..end` of `group` (0 fluid, 1 wall), image

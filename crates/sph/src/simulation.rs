@@ -2806,12 +2806,16 @@ const SIMD_AVX512: u8 = 2;
 
 /// For each 4-bit mask, the positions of its set bits in order (the rest 0): the
 /// left-packing table of the AVX2 neighbour compaction ([`compact_chunk_avx2`]).
-const PACK4: [[u32; 4]; 16] = {
-    let mut t = [[0u32; 4]; 16];
+const PACK4: [[u32; 4]; 16] = pack_table::<4, 16>();
+
+/// For each `W`-bit mask `m < N = 2^W`, the positions of its set bits in order (the rest 0):
+/// the left-packing tables [`PACK4`] and [`PACK8`].
+const fn pack_table<const W: usize, const N: usize>() -> [[u32; W]; N] {
+    let mut t = [[0u32; W]; N];
     let mut m = 0;
-    while m < 16 {
+    while m < N {
         let (mut n, mut j) = (0, 0);
-        while j < 4 {
+        while j < W {
             if m & (1 << j) != 0 {
                 t[m][n] = j as u32;
                 n += 1;
@@ -2821,7 +2825,7 @@ const PACK4: [[u32; 4]; 16] = {
         m += 1;
     }
     t
-};
+}
 
 /// Stores `k + j` for the set bits `j` of `mask`, in order, at `idx[n..]` (16 entries written).
 ///
@@ -3330,22 +3334,7 @@ type RecordBits<'a> = (&'a mut [u64], &'a mut [(u32, u32)]);
 
 /// For each 8-bit mask, the positions of its set bits in order (the rest 0): the
 /// left-packing table of the blocked phase 1 ([`block_phase1_avx2`]).
-const PACK8: [[u32; 8]; 256] = {
-    let mut t = [[0u32; 8]; 256];
-    let mut m = 0;
-    while m < 256 {
-        let (mut n, mut j) = (0, 0);
-        while j < 8 {
-            if m & (1 << j) != 0 {
-                t[m][n] = j as u32;
-                n += 1;
-            }
-            j += 1;
-        }
-        m += 1;
-    }
-    t
-};
+const PACK8: [[u32; 8]; 256] = pack_table::<8, 256>();
 
 /// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
 /// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
