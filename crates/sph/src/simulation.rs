@@ -3778,6 +3778,75 @@ unsafe fn compact_h(
     }
 }
 
+/// One chunk `idx` (`m` entries) of the portable momentum phase 2 ([`pressure_eval`],
+/// [`pressure_eval_half`]): the separations from `xd`, their squares, the inverse smoothing
+/// lengths, the support mask, the partners' masses and the bracket
+/// `p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab` of eq 24 per lane (`Pi_ab` of
+/// [`crate::terms::ArtificialViscosity::pi_ab`] in a branch-free form with one division).
+///
+/// # Safety
+/// Every `idx[j]` must index the sorted arrays (the compact list's contract).
+#[inline(always)]
+#[allow(
+    clippy::needless_range_loop,
+    clippy::too_many_arguments,
+    clippy::type_complexity
+)]
+unsafe fn pressure_chunk<const D: usize>(
+    f: &PairArrays<'_>,
+    a: &PairParticle<D>,
+    xd: &[f64; 3],
+    av: &crate::terms::ArtificialViscosity,
+    use_av: bool,
+    uniform_ih: f64,
+    idx: &[u32],
+    m: usize,
+) -> (
+    [[f64; LANES]; 3],
+    [f64; LANES],
+    [f64; LANES],
+    [bool; LANES],
+    [f64; LANES],
+    [f64; LANES],
+) {
+    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
+    // SAFETY: the contract.
+    let ((r, r2), (h, ih), ms, ps) = unsafe {
+        (
+            compact_separation::<D>(f.x, xd, idx, m),
+            compact_h(a.h, f.h, idx, uniform_ih),
+            gather_rec(f.rec, idx, REC_M),
+            gather_rec(f.rec, idx, REC_P_RHO2),
+        )
+    };
+    let inside = chunk_inside(&r2, &ih);
+    let mut coef = [0.0f64; LANES];
+    for j in 0..LANES {
+        coef[j] = a.p_rho2 + ps[j];
+    }
+    if use_av {
+        // SAFETY: as above.
+        let (rhos, cs) = unsafe { (gather_rec(f.rec, idx, REC_RHO), gather_lanes(f.c, idx)) };
+        let mut vr = [0.0f64; LANES];
+        for d in 0..D {
+            // SAFETY: as above.
+            let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
+            for j in 0..LANES {
+                vr[j] += (a.u[d] - vs[j]) * r[d][j];
+            }
+        }
+        for j in 0..LANES {
+            let q2 = r2[j] + eps * h[j] * h[j];
+            let c_ab = 0.5 * (a.c + cs[j]);
+            let rho_ab = 0.5 * (a.rho + rhos[j]);
+            let hv = h[j] * vr[j];
+            let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
+            coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
+        }
+    }
+    (r, r2, ih, inside, ms, coef)
+}
+
 /// Phase 2 of the two-phase momentum sum: the entries of `list` (separations from
 /// `xd = r_a - shift`) added to the lane sums `acc`: for each pair
 /// `-m_b (p_a/rho_a^2 + p_b/rho_b^2 + Pi_ab) grad_a W_ab` (eq 24 without the viscous stress,
@@ -3796,46 +3865,14 @@ fn pressure_eval<const D: usize, K: Kernel<D>>(
     list: &mut CompactList,
     acc: &mut [[f64; LANES]; 3],
 ) {
-    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
     let mut o = 0;
     while o < list.n {
         let m = (list.n - o).min(LANES);
         let idx = &list.idx[o..o + LANES];
         // SAFETY: the list holds indices of sorted particles (or 0), and every sorted array
         // is padded beyond them.
-        let ((r, r2), (h, ih), ms, ps) = unsafe {
-            (
-                compact_separation::<D>(f.x, xd, idx, m),
-                compact_h(a.h, f.h, idx, uniform_ih),
-                gather_rec(f.rec, idx, REC_M),
-                gather_rec(f.rec, idx, REC_P_RHO2),
-            )
-        };
-        let inside = chunk_inside(&r2, &ih);
-        let mut coef = [0.0f64; LANES];
-        for j in 0..LANES {
-            coef[j] = a.p_rho2 + ps[j];
-        }
-        if use_av {
-            // SAFETY: as above.
-            let (rhos, cs) = unsafe { (gather_rec(f.rec, idx, REC_RHO), gather_lanes(f.c, idx)) };
-            let mut vr = [0.0f64; LANES];
-            for d in 0..D {
-                // SAFETY: as above.
-                let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
-                for j in 0..LANES {
-                    vr[j] += (a.u[d] - vs[j]) * r[d][j];
-                }
-            }
-            for j in 0..LANES {
-                let q2 = r2[j] + eps * h[j] * h[j];
-                let c_ab = 0.5 * (a.c + cs[j]);
-                let rho_ab = 0.5 * (a.rho + rhos[j]);
-                let hv = h[j] * vr[j];
-                let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
-                coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
-            }
-        }
+        let (r, r2, ih, inside, ms, coef) =
+            unsafe { pressure_chunk::<D>(f, a, xd, av, use_av, uniform_ih, idx, m) };
         let mut w = [0.0f64; LANES];
         for j in 0..LANES {
             let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
@@ -4175,46 +4212,14 @@ unsafe fn pressure_eval_half<const D: usize, K: Kernel<D>, const SIMD: u8>(
         f.record32.is_none(),
         "mixed records only on the AVX2 3D uniform-h path"
     );
-    let (alpha, beta, eps) = (av.alpha, av.beta, av.epsilon);
     let mut o = 0;
     while o < list.n {
         let m = (list.n - o).min(LANES);
         let idx = &list.idx[o..o + LANES];
         // SAFETY: the list holds indices of sorted particles (or 0), and every sorted array
         // is padded beyond them.
-        let ((r, r2), (h, ih), ms, ps) = unsafe {
-            (
-                compact_separation::<D>(f.x, xd, idx, m),
-                compact_h(a.h, f.h, idx, uniform_ih),
-                gather_rec(f.rec, idx, REC_M),
-                gather_rec(f.rec, idx, REC_P_RHO2),
-            )
-        };
-        let inside = chunk_inside(&r2, &ih);
-        let mut coef = [0.0f64; LANES];
-        for j in 0..LANES {
-            coef[j] = a.p_rho2 + ps[j];
-        }
-        if use_av {
-            // SAFETY: as above.
-            let (rhos, cs) = unsafe { (gather_rec(f.rec, idx, REC_RHO), gather_lanes(f.c, idx)) };
-            let mut vr = [0.0f64; LANES];
-            for d in 0..D {
-                // SAFETY: as above.
-                let vs = unsafe { gather_rec(f.rec, idx, REC_U + d) };
-                for j in 0..LANES {
-                    vr[j] += (a.u[d] - vs[j]) * r[d][j];
-                }
-            }
-            for j in 0..LANES {
-                let q2 = r2[j] + eps * h[j] * h[j];
-                let c_ab = 0.5 * (a.c + cs[j]);
-                let rho_ab = 0.5 * (a.rho + rhos[j]);
-                let hv = h[j] * vr[j];
-                let pi = hv * (beta * hv - alpha * c_ab * q2) / (q2 * q2 * rho_ab);
-                coef[j] += if vr[j] < 0.0 { pi } else { 0.0 };
-            }
-        }
+        let (r, r2, ih, inside, ms, coef) =
+            unsafe { pressure_chunk::<D>(f, a, xd, av, use_av, uniform_ih, idx, m) };
         let mut t = [0.0f64; LANES];
         for j in 0..LANES {
             let fw = kernel.gradient_factor_inv_branchless(r2[j].sqrt(), ih[j]);
