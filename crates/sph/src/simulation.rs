@@ -2680,9 +2680,23 @@ pub(crate) enum Isa {
 }
 
 impl Isa {
-    /// The widest instruction set of the running CPU.
+    /// The widest instruction set of the running CPU, or the narrower one that the
+    /// environment variable `RESINFLOW_SIMD` (`portable`, `avx2`) asks for (read once).
     #[inline]
     pub(crate) fn detect() -> Self {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let widest = Self::widest();
+            match std::env::var("RESINFLOW_SIMD").as_deref() {
+                Ok("portable") => Isa::Portable,
+                Ok("avx2") if widest == Isa::Avx512 => Isa::Avx2,
+                _ => widest,
+            }
+        })
+    }
+
+    /// The widest instruction set of the running CPU.
+    fn widest() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f")
