@@ -128,6 +128,7 @@ pub fn bench(quick: bool, name: Option<&str>) -> ExitCode {
                 r.neighbours_per_particle,
                 r.bytes_per_particle
             );
+            crate::out!("    per step: {}", r.phases);
         }
     }
     if wanted("duct") {

@@ -56,6 +56,7 @@ pub mod grid;
 pub mod inlet;
 pub mod kernel;
 pub mod particles;
+pub mod phase_times;
 pub mod porous;
 pub mod restart;
 pub mod simulation;

@@ -379,6 +379,8 @@ pub struct Simulation<const D: usize> {
     wall_velocity_corrections: usize,
     /// Fluid particles beyond the wall surface after the last step.
     outside_walls: usize,
+    /// Wall-clock seconds of each phase of the steps.
+    phase_times: crate::phase_times::PhaseTimes,
 }
 
 impl<const D: usize> Simulation<D> {
@@ -442,6 +444,7 @@ impl<const D: usize> Simulation<D> {
             wall_corrections: 0,
             wall_velocity_corrections: 0,
             outside_walls: 0,
+            phase_times: Default::default(),
         };
         sim.wrap_periodic();
         sim.fill_inlets();
@@ -672,10 +675,23 @@ impl<const D: usize> Simulation<D> {
             self.apply_vents();
             self.escaped = self.count_escaped();
         }
+        self.phase_times.mark("inlets and vents");
         result
     }
 
+    /// Wall-clock seconds of each phase of the steps since the start (or the last
+    /// [`Simulation::reset_phase_times`]).
+    pub fn phase_times(&self) -> &crate::phase_times::PhaseTimes {
+        &self.phase_times
+    }
+
+    /// Forgets the phase times so far (e.g. after warm-up steps).
+    pub fn reset_phase_times(&mut self) {
+        self.phase_times.reset();
+    }
+
     fn step_inner<K: Kernel<D>>(&mut self, kernel: K, n_real: usize) -> Result<StepInfo, SphError> {
+        self.phase_times.start_step();
         let support = SUPPORT_FACTOR * self.max_smoothing_length();
         let exec = self.config.execution;
         let h_min = self
@@ -713,6 +729,7 @@ impl<const D: usize> Simulation<D> {
                 crate::particles::permute_in_place(&mut self.external_force, perm, &mut done);
             }
         }
+        self.phase_times.mark("reorder");
         // porous fields and inflow velocities at t^n.
         self.refresh_porous();
         self.set_inflow_velocities();
@@ -722,6 +739,7 @@ impl<const D: usize> Simulation<D> {
             return Err(self.unstable(format!("no finite positive stable time step (dt = {dt} s)")));
         }
         let dt_kick = 0.5 * (self.previous_dt + dt);
+        self.phase_times.mark("time step");
         // 1. mirror ghosts, 2. grid.
         self.append_ghosts(support);
         let n_total = self.particles.len();
@@ -740,6 +758,7 @@ impl<const D: usize> Simulation<D> {
                 exec,
             )?;
         }
+        self.phase_times.mark("grid");
         let viscous = !self.config.viscosity.is_inviscid();
         let s = &mut self.scratch;
         s.new_velocity.resize(n_total, SVector::zeros());
@@ -805,6 +824,7 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        self.phase_times.mark("eos");
         // 4. wall pass (Adami et al. 2012, eq 27-28 there). The fluid fields are read in grid
         // order: velocity (also read by the momentum pass), pressure and rho = eta / phi (in
         // the p/rho^2 and density slots of the records, reset by the momentum pass); the wall
@@ -1025,6 +1045,7 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        self.phase_times.mark("wall pass");
         if viscous {
             let rho = &self.particles.density;
             fill_max(exec, &mut self.scratch.inv_rho2, 0.0, |i, out| {
@@ -1200,6 +1221,7 @@ impl<const D: usize> Simulation<D> {
             });
         }
 
+        self.phase_times.mark("viscous");
         // 7. momentum (eq 24).
         self.scratch.phase1_valid = false;
         let max_acc = if viscous {
@@ -1207,6 +1229,7 @@ impl<const D: usize> Simulation<D> {
         } else {
             self.momentum_pass_inviscid(kernel, n_real, dt_kick, uniform_ih)
         };
+        self.phase_times.mark("momentum");
         // 7a. the wall guard on u^(n+1/2), before eq 23 and eq 25 read it.
         if self.config.wall_guard && self.config.wall_guard_velocity {
             if let Some(surface) = self.config.wall_surface.clone() {
@@ -1221,6 +1244,7 @@ impl<const D: usize> Simulation<D> {
             }
         }
 
+        self.phase_times.mark("wall guard");
         // 7b. wall velocity at n+1/2 for the continuity equation: 2 u_w - u~^(n+1/2), u~ the
         // Shepard average of the new fluid velocities (a fluid particle approaching a wall
         // compresses as against its mirror image). The fluid velocities are read from the
@@ -1341,6 +1365,7 @@ impl<const D: usize> Simulation<D> {
             });
         }
 
+        self.phase_times.mark("wall velocity");
         // 8. continuity (eq 23) and XSPH (eq 26); the positions (eq 25) follow the checks.
         if self.config.xsph_epsilon > 0.0 {
             self.continuity_pass_fast::<K, true>(kernel, n_real, dt, uniform_ih, !viscous);
@@ -1369,6 +1394,7 @@ impl<const D: usize> Simulation<D> {
             });
         }
 
+        self.phase_times.mark("continuity");
         // 9. checks before commit.
         let max_speed = self.config.max_speed;
         let eps = self.config.xsph_epsilon;
@@ -1449,6 +1475,7 @@ impl<const D: usize> Simulation<D> {
         self.last_max_acceleration = max_acc;
         self.time += dt;
         self.step += 1;
+        self.phase_times.mark("checks and commit");
         self.escaped = self.count_escaped();
         Ok(StepInfo {
             step: self.step,
@@ -2680,35 +2707,57 @@ pub(crate) enum Isa {
 }
 
 impl Isa {
-    /// The widest instruction set of the running CPU, or the narrower one that the
-    /// environment variable `RESINFLOW_SIMD` (`portable`, `avx2`) asks for (read once).
+    /// The instruction set of the pair loops (chosen once): AVX2 where the CPU has it, also
+    /// on CPUs with AVX-512: the AVX2 path has the cell-blocked phase 1 and the hand-written
+    /// phase 2, and on the one AVX-512 CPU measured (AMD EPYC, Zen 4, session 15) its
+    /// momentum and continuity passes took 0.75-0.80 of the AVX-512 path's time. The
+    /// environment variable `RESINFLOW_SIMD` (`portable`, `avx2`, `avx512`) asks for another
+    /// one; one the CPU lacks, or an unknown name, keeps the default (with a warning).
     #[inline]
     pub(crate) fn detect() -> Self {
         static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
         *CHOSEN.get_or_init(|| {
-            let widest = Self::widest();
-            match std::env::var("RESINFLOW_SIMD").as_deref() {
-                Ok("portable") => Isa::Portable,
-                Ok("avx2") if widest == Isa::Avx512 => Isa::Avx2,
-                _ => widest,
+            let default = if Isa::Avx2.supported() {
+                Isa::Avx2
+            } else {
+                Isa::Portable
+            };
+            let asked = match std::env::var("RESINFLOW_SIMD") {
+                Err(_) => return default,
+                Ok(v) => v,
+            };
+            let isa = match asked.as_str() {
+                "portable" => Some(Isa::Portable),
+                "avx2" => Some(Isa::Avx2),
+                "avx512" => Some(Isa::Avx512),
+                _ => None,
+            };
+            match isa {
+                Some(i) if i.supported() => i,
+                _ => {
+                    eprintln!(
+                        "warning: RESINFLOW_SIMD={asked:?}: expected one of portable, avx2, avx512 that this CPU supports; using {default:?}"
+                    );
+                    default
+                }
             }
         })
     }
 
-    /// The widest instruction set of the running CPU.
-    fn widest() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("popcnt")
-            {
-                return Isa::Avx512;
+    /// Whether the running CPU supports this instruction set.
+    pub(crate) fn supported(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("popcnt")
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
-            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
         }
-        Isa::Portable
     }
 }
 
@@ -6720,7 +6769,7 @@ mod tests {
             .filter(|&i| match i {
                 Isa::Portable => true,
                 Isa::Avx2 => have_avx2(),
-                Isa::Avx512 => Isa::detect() == Isa::Avx512,
+                Isa::Avx512 => Isa::Avx512.supported(),
             })
             .collect::<Vec<_>>();
         let (mut da, mut dr, mut dx) = (0.0f64, 0.0f64, 0.0f64);
@@ -7561,8 +7610,7 @@ mod tests {
             isa
         );
         for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
-            if (isa == Isa::Avx512 && detected != Isa::Avx512) || (isa == Isa::Avx2 && !have_avx2())
-            {
+            if !isa.supported() {
                 continue;
             }
             let (t_p, _) = time(&|k| {

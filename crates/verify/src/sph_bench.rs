@@ -34,6 +34,9 @@ pub struct BenchReport {
     /// first timed step, divided by all particles; the static estimate
     /// `Particles::bytes_per_particle()` where /proc is not available.
     pub bytes_per_particle: f64,
+    /// Where the timed steps' wall-clock time went: milliseconds per step of each phase
+    /// ([`sph::phase_times::PhaseTimes::report`]).
+    pub phases: String,
 }
 
 /// Resident set size in bytes (Linux), if available.
@@ -166,6 +169,7 @@ fn run_bench<const D: usize>(
         _ => Particles::<D>::bytes_per_particle() as f64,
     };
     let cpu0 = cpu_seconds();
+    sim.reset_phase_times();
     let t = Instant::now();
     let mut done = 0;
     for _ in 0..steps {
@@ -193,6 +197,7 @@ fn run_bench<const D: usize>(
         },
         neighbours_per_particle: neighbours,
         bytes_per_particle: bytes,
+        phases: sim.phase_times().report(),
     }
 }
 
