@@ -6747,6 +6747,28 @@ mod tests {
 
     /// On-CPU time of this thread (s), robust to the time slicing of a loaded machine.
     fn thread_cpu_seconds() -> f64 {
+        // clock_gettime(CLOCK_THREAD_CPUTIME_ID): to the nanosecond (the scheduler's
+        // /proc/thread-self/schedstat moves in ticks of a few milliseconds)
+        #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+        {
+            #[repr(C)]
+            struct Timespec {
+                tv_sec: i64,
+                tv_nsec: i64,
+            }
+            unsafe extern "C" {
+                fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+            }
+            const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+            let mut t = Timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            };
+            // SAFETY: a valid pointer to a timespec of the platform's layout (64-bit Linux).
+            if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut t) } == 0 {
+                return t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9;
+            }
+        }
         std::fs::read_to_string("/proc/thread-self/schedstat")
             .ok()
             .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
@@ -7718,7 +7740,11 @@ mod tests {
         let mut masks_n = Phase1Masks::default();
         let (mut t_pn, mut t_cn) = (f64::INFINITY, f64::INFINITY);
         let mut recorded = true;
-        for _ in 0..7 {
+        let repeats = std::env::var("RESINFLOW_REPEATS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(7);
+        for _ in 0..repeats {
             let t0 = cpu();
             passes.momentum(&mut acc, &mut masks);
             let t1 = cpu();
