@@ -664,6 +664,12 @@ fn run_sph<const D: usize>(
         "steps": sim.step_count(),
         "wall_time_s": wall,
         "steps_per_second": (sim.step_count() - first_step) as f64 / wall.max(1e-9),
+        "step_phases_s": sim
+            .phase_times()
+            .phases()
+            .iter()
+            .map(|&(phase, t)| (phase.to_string(), serde_json::json!(t)))
+            .collect::<serde_json::Map<_, _>>(),
         "particles": sim.particles.len(),
         "filling": filling_summary,
         "guards": {

@@ -51,6 +51,17 @@ fn dam_break_2d_runs_and_writes_outputs() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "completed");
     assert!(summary["steps"].as_u64().unwrap() > 10);
+    // where the steps' time went: every phase timed, together within the run's wall time
+    let phases = summary["step_phases_s"].as_object().unwrap();
+    for phase in ["grid", "wall pass", "momentum", "continuity"] {
+        assert!(phases[phase].as_f64().unwrap() > 0.0, "{phase}: {phases:?}");
+    }
+    let timed: f64 = phases.values().map(|t| t.as_f64().unwrap()).sum();
+    let wall = summary["wall_time_s"].as_f64().unwrap();
+    assert!(
+        timed > 0.0 && timed <= wall,
+        "{timed} s of phases in {wall} s"
+    );
     let pvd = std::fs::read_to_string(out.join("case.pvd")).unwrap();
     let frames = pvd.matches("<DataSet").count();
     assert!(frames >= 2, "{pvd}");
