@@ -3370,14 +3370,25 @@ unsafe fn block_phase1<const D: usize>(
     // the lists are empty and each particle's windows hold at most COMPACT candidates; the
     // bits fit (above).
     unsafe {
-        block_phase1_avx2(
-            f.x,
-            &xa[..np],
-            sc.q_support,
-            windows,
-            &mut sc.lists[..np],
-            bits,
-        )
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            block_phase1_avx512(
+                f.x,
+                &xa[..np],
+                sc.q_support,
+                windows,
+                &mut sc.lists[..np],
+                bits,
+            )
+        } else {
+            block_phase1_avx2(
+                f.x,
+                &xa[..np],
+                sc.q_support,
+                windows,
+                &mut sc.lists[..np],
+                bits,
+            )
+        }
     };
     for p in 0..np {
         // a list the per-particle phase 1 would have flushed: that particle walks again
@@ -3392,36 +3403,33 @@ unsafe fn block_phase1<const D: usize>(
 }
 
 /// The inside bits of a recorded blocked phase 1 and its rows' first words and candidates
-/// (see [`block_phase1_avx2`]).
+/// (see [`block_phase1_rows`]).
 type RecordBits<'a> = (&'a mut [u64], &'a mut [(u32, u32)]);
 
 /// For each 8-bit mask, the positions of its set bits in order (the rest 0): the
-/// left-packing table of the blocked phase 1 ([`block_phase1_avx2`]).
+/// left-packing table of the blocked phase 1 ([`block_word_avx2`]).
 const PACK8: [[u32; 8]; 256] = pack_table::<8, 256>();
 
-/// The blocked phase 1 (AVX2, 3D, uniform smoothing length, no image shift) of the particles
+/// The blocked phase 1 (3D, uniform smoothing length, no image shift) of the particles
 /// at `xa` (one cell) against the rows of their walk: each row's candidates (the union of the
 /// particles' windows `windows[row * np + p]`) taken 64 at a time, and for each particle of
-/// the block, its position in registers, every candidate quad of those 64 tested (the
-/// separations and squares of [`compact_chunk_avx2`] operation for operation, its support
-/// test as `q < q_support` ([`support_threshold`]): bitwise the same inside lanes) in one
-/// loop of the same length for every particle; the
-/// inside lanes of the particle's own window then left-packed into its list through
-/// [`PACK8`]. A list thus gets the inside candidates of its windows in row order, then
+/// the block, its position in registers, every candidate of those 64 tested in one loop of
+/// the same length for every particle and the inside lanes of the particle's own window
+/// left-packed into its list ([`block_word_avx2`], [`block_word_avx512`]). A list thus gets the inside candidates of its windows in row order, then
 /// candidate order: the entries of the per-particle phase 1, in the same order. With
 /// `bits`, each particle's windowed inside bits of every 64 candidates are kept there too
 /// (`bits[w * BLOCK + p]`, word `w` of the block, row `r`'s words from `rows[r].0`, its
 /// candidates from `rows[r].1`), for the records ([`record_block_masks`]).
 ///
 /// # Safety
-/// The CPU must support AVX2 and POPCNT; `x[d]` readable 4 past every window end; the lists
-/// empty and each particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds
-/// `BLOCK` words per 64 candidates of the rows' unions.
+/// The CPU must support AVX-512F (`WIDE`) or AVX2, and POPCNT; `x[d]` readable 8 past every
+/// window end (the sorted arrays are padded by [`LANES`]); the lists empty and each
+/// particle's windows hold at most `COMPACT` candidates in all; `bits` (if any) holds `BLOCK`
+/// words per 64 candidates of the rows' unions.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,popcnt")]
-#[inline]
+#[inline(always)]
 #[allow(clippy::needless_range_loop)]
-unsafe fn block_phase1_avx2(
+unsafe fn block_phase1_rows<const WIDE: bool>(
     x: &[Vec<f64>; 3],
     xa: &[[f64; 3]],
     q_support: f64,
@@ -3429,11 +3437,8 @@ unsafe fn block_phase1_avx2(
     lists: &mut [CompactList],
     mut bits: Option<RecordBits<'_>>,
 ) {
-    use std::arch::x86_64::*;
     let np = xa.len();
     debug_assert!(np <= BLOCK && lists.len() == np && windows.len().is_multiple_of(np.max(1)));
-    let vq = _mm256_set1_pd(q_support);
-    let zero = _mm256_setzero_pd();
     let mut n = [0usize; BLOCK];
     let mut word = 0usize;
     for (r, row) in windows.chunks_exact(np).enumerate() {
@@ -3450,7 +3455,6 @@ unsafe fn block_phase1_avx2(
         let (mut b, ue) = (us as usize, ue as usize);
         while b < ue {
             let be = (b + 64).min(ue);
-            let nq = (be - b).div_ceil(4);
             for p in 0..np {
                 let [s, e] = row[p];
                 let (lo, hi) = ((s as usize).max(b), (e as usize).min(be));
@@ -3461,55 +3465,19 @@ unsafe fn block_phase1_avx2(
                     continue;
                 }
                 let wm = (u64::MAX >> (64 - (hi - lo))) << (lo - b);
-                let (c0, c1, c2) = (
-                    _mm256_set1_pd(xa[p][0]),
-                    _mm256_set1_pd(xa[p][1]),
-                    _mm256_set1_pd(xa[p][2]),
-                );
-                let mut m = 0u64;
-                for q in 0..nq {
-                    let o = b + 4 * q;
-                    // SAFETY: o < be <= a window end: readable at o..o + 4 (the contract).
-                    let (x0, x1, x2) = unsafe {
-                        (
-                            _mm256_loadu_pd(x[0].as_ptr().add(o)),
-                            _mm256_loadu_pd(x[1].as_ptr().add(o)),
-                            _mm256_loadu_pd(x[2].as_ptr().add(o)),
-                        )
-                    };
-                    let r0 = _mm256_sub_pd(c0, x0);
-                    let r1 = _mm256_sub_pd(c1, x1);
-                    let r2v = _mm256_sub_pd(c2, x2);
-                    // ((r0^2 + r1^2) + r2^2), as `compact_chunk_avx2`
-                    let qv = _mm256_add_pd(
-                        _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
-                        _mm256_mul_pd(r2v, r2v),
-                    );
-                    // (qv ih) ih < SUPPORT2 exactly where qv < q_support
-                    let inside = _mm256_and_pd(
-                        _mm256_cmp_pd::<_CMP_LT_OQ>(qv, vq),
-                        _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
-                    );
-                    m |= (_mm256_movemask_pd(inside) as u64) << (4 * q);
-                }
-                m &= wm;
-                if let Some((w, _)) = bits.as_mut() {
-                    w[word * BLOCK + p] = m;
-                }
-                // left-packed 8 lanes at a time (the same number of steps for every particle),
-                // each step's place counted from the word (no chain through the list length)
                 let k = n[p];
                 let out = lists[p].idx.as_mut_ptr();
-                for q in 0..nq.div_ceil(2) {
-                    let byte = ((m >> (8 * q)) & 255) as usize;
-                    let at = k + (m & ((1u64 << (8 * q)) - 1)).count_ones() as usize;
-                    // SAFETY: PACK8 rows are 8 u32; at <= the candidates so far <= COMPACT:
-                    // at + 8 <= COMPACT + LANES.
-                    unsafe {
-                        let pos = _mm256_loadu_si256(PACK8[byte].as_ptr() as *const __m256i);
-                        let idx = _mm256_add_epi32(pos, _mm256_set1_epi32((b + 8 * q) as i32));
-                        _mm256_storeu_si256(out.add(at) as *mut __m256i, idx);
+                // SAFETY: the contract (AVX-512F with WIDE, AVX2 otherwise; the windows
+                // readable 8 past their ends; the list holds 16 entries past COMPACT).
+                let m = unsafe {
+                    if WIDE {
+                        block_word_avx512(x, &xa[p], q_support, b, be, wm, k, out)
+                    } else {
+                        block_word_avx2(x, &xa[p], q_support, b, be, wm, k, out)
                     }
+                };
+                if let Some((w, _)) = bits.as_mut() {
+                    w[word * BLOCK + p] = m;
                 }
                 n[p] = k + m.count_ones() as usize;
             }
@@ -3520,6 +3488,180 @@ unsafe fn block_phase1_avx2(
     for p in 0..np {
         lists[p].n = n[p];
     }
+}
+
+/// One 64-candidate word `b..be` of a row for one particle at `xa` of the blocked phase 1
+/// (AVX2): every candidate quad tested (the separations and squares of [`compact_chunk_avx2`]
+/// operation for operation, its support test as `q < q_support` ([`support_threshold`]):
+/// bitwise the same inside lanes), the inside bits masked by the particle's window `wm` and
+/// left-packed 8 at a time through [`PACK8`] into `out` from entry `k` (each step's place
+/// counted from the word: no chain through the list length). Returns the masked bits.
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT; `x[d]` readable at `b..be + 4`; `out` writable at
+/// `k..k + (be - b) + 8`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn block_word_avx2(
+    x: &[Vec<f64>; 3],
+    xa: &[f64; 3],
+    q_support: f64,
+    b: usize,
+    be: usize,
+    wm: u64,
+    k: usize,
+    out: *mut u32,
+) -> u64 {
+    use std::arch::x86_64::*;
+    let vq = _mm256_set1_pd(q_support);
+    let zero = _mm256_setzero_pd();
+    let nq = (be - b).div_ceil(4);
+    let (c0, c1, c2) = (
+        _mm256_set1_pd(xa[0]),
+        _mm256_set1_pd(xa[1]),
+        _mm256_set1_pd(xa[2]),
+    );
+    let mut m = 0u64;
+    for q in 0..nq {
+        let o = b + 4 * q;
+        // SAFETY: o < be: readable at o..o + 4 (the contract).
+        let (x0, x1, x2) = unsafe {
+            (
+                _mm256_loadu_pd(x[0].as_ptr().add(o)),
+                _mm256_loadu_pd(x[1].as_ptr().add(o)),
+                _mm256_loadu_pd(x[2].as_ptr().add(o)),
+            )
+        };
+        let r0 = _mm256_sub_pd(c0, x0);
+        let r1 = _mm256_sub_pd(c1, x1);
+        let r2v = _mm256_sub_pd(c2, x2);
+        // ((r0^2 + r1^2) + r2^2), as `compact_chunk_avx2`
+        let qv = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(r0, r0), _mm256_mul_pd(r1, r1)),
+            _mm256_mul_pd(r2v, r2v),
+        );
+        // (qv ih) ih < SUPPORT2 exactly where qv < q_support
+        let inside = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(qv, vq),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(qv, zero),
+        );
+        m |= (_mm256_movemask_pd(inside) as u64) << (4 * q);
+    }
+    m &= wm;
+    for q in 0..nq.div_ceil(2) {
+        let byte = ((m >> (8 * q)) & 255) as usize;
+        let at = k + (m & ((1u64 << (8 * q)) - 1)).count_ones() as usize;
+        // SAFETY: PACK8 rows are 8 u32; `out` writable at at..at + 8 (the contract).
+        unsafe {
+            let pos = _mm256_loadu_si256(PACK8[byte].as_ptr() as *const __m256i);
+            let idx = _mm256_add_epi32(pos, _mm256_set1_epi32((b + 8 * q) as i32));
+            _mm256_storeu_si256(out.add(at) as *mut __m256i, idx);
+        }
+    }
+    m
+}
+
+/// [`block_word_avx2`] with AVX-512F: eight candidates per test (the same operations lane for
+/// lane: bitwise the same bits) and 16 inside lanes left-packed by one `vpcompressd` (the same
+/// entries in the same order; the unused entries written past them are 0, not candidates).
+///
+/// # Safety
+/// The CPU must support AVX-512F and POPCNT; `x[d]` readable at `b..be + 8`; `out` writable at
+/// `k..k + (be - b) + 16`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,popcnt")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn block_word_avx512(
+    x: &[Vec<f64>; 3],
+    xa: &[f64; 3],
+    q_support: f64,
+    b: usize,
+    be: usize,
+    wm: u64,
+    k: usize,
+    out: *mut u32,
+) -> u64 {
+    use std::arch::x86_64::*;
+    let vq = _mm512_set1_pd(q_support);
+    let zero = _mm512_setzero_pd();
+    let no = (be - b).div_ceil(8);
+    let (c0, c1, c2) = (
+        _mm512_set1_pd(xa[0]),
+        _mm512_set1_pd(xa[1]),
+        _mm512_set1_pd(xa[2]),
+    );
+    let mut m = 0u64;
+    for q in 0..no {
+        let o = b + 8 * q;
+        // SAFETY: o < be: readable at o..o + 8 (the contract).
+        let (x0, x1, x2) = unsafe {
+            (
+                _mm512_loadu_pd(x[0].as_ptr().add(o)),
+                _mm512_loadu_pd(x[1].as_ptr().add(o)),
+                _mm512_loadu_pd(x[2].as_ptr().add(o)),
+            )
+        };
+        let r0 = _mm512_sub_pd(c0, x0);
+        let r1 = _mm512_sub_pd(c1, x1);
+        let r2v = _mm512_sub_pd(c2, x2);
+        let qv = _mm512_add_pd(
+            _mm512_add_pd(_mm512_mul_pd(r0, r0), _mm512_mul_pd(r1, r1)),
+            _mm512_mul_pd(r2v, r2v),
+        );
+        let inside =
+            _mm512_cmp_pd_mask::<_CMP_LT_OQ>(qv, vq) & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(qv, zero);
+        m |= (inside as u64) << (8 * q);
+    }
+    m &= wm;
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    for q in 0..no.div_ceil(2) {
+        let at = k + (m & ((1u64 << (16 * q)) - 1)).count_ones() as usize;
+        let idx = _mm512_add_epi32(iota, _mm512_set1_epi32((b + 16 * q) as i32));
+        let packed = _mm512_maskz_compress_epi32((m >> (16 * q)) as u16, idx);
+        // SAFETY: `out` writable at at..at + 16 (the contract).
+        unsafe { _mm512_storeu_si512(out.add(at) as *mut _, packed) };
+    }
+    m
+}
+
+/// The blocked phase 1 with AVX2 ([`block_phase1_rows`], [`block_word_avx2`]).
+///
+/// # Safety
+/// The CPU must support AVX2 and POPCNT; the contract of [`block_phase1_rows`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+unsafe fn block_phase1_avx2(
+    x: &[Vec<f64>; 3],
+    xa: &[[f64; 3]],
+    q_support: f64,
+    windows: &[[u32; 2]],
+    lists: &mut [CompactList],
+    bits: Option<RecordBits<'_>>,
+) {
+    // SAFETY: the contract.
+    unsafe { block_phase1_rows::<false>(x, xa, q_support, windows, lists, bits) }
+}
+
+/// The blocked phase 1 with AVX-512F ([`block_phase1_rows`], [`block_word_avx512`]): on Zen 4,
+/// 0.96-0.98x the momentum pass's time of [`block_phase1_avx2`] (session 15).
+///
+/// # Safety
+/// The CPU must support AVX-512F and POPCNT; the contract of [`block_phase1_rows`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,popcnt")]
+unsafe fn block_phase1_avx512(
+    x: &[Vec<f64>; 3],
+    xa: &[[f64; 3]],
+    q_support: f64,
+    windows: &[[u32; 2]],
+    lists: &mut [CompactList],
+    bits: Option<RecordBits<'_>>,
+) {
+    // SAFETY: the contract.
+    unsafe { block_phase1_rows::<true>(x, xa, q_support, windows, lists, bits) }
 }
 
 /// The [`Phase1Masks`] records of particle `p` (sorted index `ka`) of a blocked phase 1 (see
@@ -7201,6 +7343,91 @@ mod tests {
             assert!(
                 da < 1e-12 && dr < 1e-12 && dx < 1e-12,
                 "{da:.2e} {dr:.2e} {dx:.2e}"
+            );
+        }
+    }
+
+    /// The two words of the blocked phase 1 give bitwise the same inside bits and the same
+    /// list entries, in order, on windows of 1 to 64 candidates (random positions, some
+    /// coincident, some exactly at the support threshold), and the bits are the support test
+    /// of the per-pair sums.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn blocked_phase1_words_agree() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !(have_avx2() && have_popcnt()) {
+                return;
+            }
+            let wide = Isa::Avx512.supported();
+            let ih = 1.0 / (3f64.sqrt() * 0.01);
+            let q_support = support_threshold(ih);
+            let n = 4096;
+            let mut seed = 0x2545f4914f6cdd1du64;
+            let mut rnd = || {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let xa = [0.02, 0.03, 0.04];
+            let mut x: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; n + LANES]);
+            for i in 0..n {
+                for d in 0..3 {
+                    x[d][i] = xa[d] + (rnd() - 0.5) * 0.08;
+                }
+                match i % 97 {
+                    0 => (0..3).for_each(|d| x[d][i] = xa[d]),
+                    1 => {
+                        x[0][i] = xa[0] - q_support.sqrt();
+                        x[1][i] = xa[1];
+                        x[2][i] = xa[2];
+                    }
+                    _ => {}
+                }
+            }
+            let (mut words, mut entries) = (0, 0);
+            let mut b = 0;
+            while b + 64 <= n {
+                let len = 1 + (rnd() * 64.0) as usize % 64;
+                let be = b + len;
+                let lo = b + (rnd() * len as f64) as usize % len;
+                let hi = lo + 1 + (rnd() * (be - lo) as f64) as usize % (be - lo);
+                let wm = (u64::MAX >> (64 - (hi - lo))) << (lo - b);
+                let k = (rnd() * 100.0) as usize;
+                let mut l2 = CompactList::new();
+                let mut l5 = CompactList::new();
+                // SAFETY: AVX2 and POPCNT detected; x readable 16 past n; the lists hold
+                // k + 64 + 16 entries.
+                let m2 = unsafe {
+                    block_word_avx2(&x, &xa, q_support, b, be, wm, k, l2.idx.as_mut_ptr())
+                };
+                for i in b..be {
+                    let q = (0..3).map(|d| (xa[d] - x[d][i]).powi(2)).sum::<f64>();
+                    let want = i >= lo && i < hi && q > 0.0 && q * ih * ih < SUPPORT2;
+                    assert_eq!(m2 >> (i - b) & 1 == 1, want, "candidate {i}, q = {q:e}");
+                }
+                let c = m2.count_ones() as usize;
+                let want: Vec<u32> = (b..be)
+                    .filter(|&i| m2 >> (i - b) & 1 == 1)
+                    .map(|i| i as u32)
+                    .collect();
+                assert_eq!(&l2.idx[k..k + c], &want[..]);
+                if wide {
+                    // SAFETY: as above, AVX-512F detected.
+                    let m5 = unsafe {
+                        block_word_avx512(&x, &xa, q_support, b, be, wm, k, l5.idx.as_mut_ptr())
+                    };
+                    assert_eq!(m5, m2, "word at {b}");
+                    assert_eq!(&l5.idx[k..k + c], &want[..]);
+                }
+                words += 1;
+                entries += c;
+                b = be;
+            }
+            assert!(
+                words > 100 && entries > 100,
+                "{words} words, {entries} entries"
             );
         }
     }
