@@ -2744,6 +2744,17 @@ impl Isa {
         })
     }
 
+    /// Whether the blocked phase 1 of the AVX2 loops tests its words with AVX-512F
+    /// ([`block_word_avx512`]): where the CPU has it, unless `RESINFLOW_SIMD=avx2` asks for AVX2
+    /// throughout (read once).
+    #[inline]
+    pub(crate) fn wide_words() -> bool {
+        static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *WIDE.get_or_init(|| {
+            Isa::Avx512.supported() && std::env::var("RESINFLOW_SIMD").map_or(true, |v| v != "avx2")
+        })
+    }
+
     /// Whether the running CPU supports this instruction set.
     pub(crate) fn supported(self) -> bool {
         match self {
@@ -3370,7 +3381,7 @@ unsafe fn block_phase1<const D: usize>(
     // the lists are empty and each particle's windows hold at most COMPACT candidates; the
     // bits fit (above).
     unsafe {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if Isa::wide_words() {
             block_phase1_avx512(
                 f.x,
                 &xa[..np],
